@@ -1,0 +1,24 @@
+# One executable per tests/test_<name>.cpp, mirroring libct/ file for file.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+# Peer references (scipy, scikit-image) come from Debian's python3 packages, called by absolute path so
+# that a pyenv or venv python on PATH cannot shadow them.
+set(CT_PEER_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with Debian's numpy/scipy/skimage for reference results")
+file(GLOB CT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+add_library(ct_testutil STATIC ${CMAKE_CURRENT_SOURCE_DIR}/support/testutil.cpp)
+target_include_directories(ct_testutil PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
+target_link_libraries(ct_testutil PUBLIC ct::ct GTest::gtest)
+target_compile_definitions(ct_testutil PUBLIC
+  CT_PEER_PYTHON="${CT_PEER_PYTHON}"
+  CT_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
+  CT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  CT_BINARY_DIR="${PROJECT_BINARY_DIR}")
+foreach(src ${CT_TEST_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE ct_testutil GTest::gtest_main OpenMP::OpenMP_CXX fmt::fmt)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endforeach()
+if(CT_BUILD_FUZZ)
+  add_subdirectory(fuzz)
+endif()
