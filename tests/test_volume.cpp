@@ -48,7 +48,7 @@ TEST(Volume, SixtyFourBitIndexing) {
   VolumeView<const std::uint8_t> fake(nullptr, s, s.nx, s.nx * s.ny);
   const Offset o{1499, 1499, 1499};
   EXPECT_EQ(o.z * fake.stride_z() + o.y * fake.stride_y() + o.x, 3374999999LL);
-  EXPECT_GT(fake.stride_z(), std::int64_t(1) << 31);
+  EXPECT_GT(o.z * fake.stride_z(), std::int64_t(1) << 31);
 }
 
 TEST(Volume, DTypeNames) {
