@@ -1,0 +1,48 @@
+// The star-particle model shared by the DEM, the renderer and template matching.
+//
+// A star particle is a centre, a rotation and a set of arms along unit body-frame directions. Each arm is a
+// sphero-cylinder (capsule) of diameter d whose axis runs from the centre to the arm's cap centre at distance
+// h = L/2 − d/2, L being the tip-to-tip span of two opposite arms (so α = L/d; α = 1 gives h = 0, a sphere of
+// diameter d). The particle is the union of its arms' capsules; a sphere is the shape with no arms (the union of
+// nothing is replaced by the ball of diameter d around the centre).
+//
+// Conventions (fixed for the library, see also volume.hpp):
+//   * lengths in mm (names say so); conversions to SI (DEM) or voxels (image stages) happen at the callers' edges.
+//   * rotation matrix R: its columns are the body axes in the lab frame, p_lab = centre + R · p_body.
+//   * hexapod arm a points along (−1)^a × body axis ⌊a/2⌋: arms 0,1 = ±x, 2,3 = ±y, 4,5 = ±z.
+//   * the 12 nominally orthogonal arm pairs, in this order: (0,2), (0,3), (0,4), (0,5), (1,2), (1,3), (1,4),
+//     (1,5), (2,4), (2,5), (3,4), (3,5)  — `kHexapodArmPairs`.
+#pragma once
+#include <array>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Dense>
+
+namespace ct {
+
+struct StarShape {
+  double d_mm = 3.0;                   // arm (capsule) diameter
+  double L_mm = 30.0;                  // tip-to-tip span of two opposite arms
+  std::vector<Eigen::Vector3d> arms;   // unit arm directions in the body frame; empty for a sphere
+
+  static StarShape hexapod(double d_mm, double L_mm);  // throws ParameterError unless 0 < d ≤ L
+  static StarShape sphere(double d_mm);                // α = 1, no arms
+  bool is_sphere() const { return arms.empty(); }
+  int n_arms() const { return static_cast<int>(arms.size()); }
+  double radius_mm() const { return 0.5 * d_mm; }
+  double aspect_ratio() const { return L_mm / d_mm; }
+  double arm_half_length_mm() const { return 0.5 * (L_mm - d_mm); }  // centre to cap centre, h
+};
+
+inline constexpr std::array<std::pair<int, int>, 12> kHexapodArmPairs{{{0, 2}, {0, 3}, {0, 4}, {0, 5}, {1, 2}, {1, 3},
+                                                                       {1, 4}, {1, 5}, {2, 4}, {2, 5}, {3, 4}, {3, 5}}};
+
+// The exact volume of the union of the arms' capsules (the overlapping core counted once), in mm³.
+double volume_mm3(const StarShape& s);
+// The inertia tensor about the centre, in the body frame, of the union at unit density (mm⁵; × density → mass·mm²).
+Eigen::Matrix3d inertia_unit_density_mm5(const StarShape& s);
+// Signed distance (mm, negative inside) from a body-frame point (mm) to the straight (unbent) particle's surface.
+double signed_distance_mm(const StarShape& s, const Eigen::Vector3d& p_body_mm);
+
+}  // namespace ct
