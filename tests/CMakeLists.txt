@@ -22,3 +22,11 @@ endforeach()
 if(CT_BUILD_FUZZ)
   add_subdirectory(fuzz)
 endif()
+
+# The installed package works for a separate project (find_package(ct), ct::ct).
+option(CT_CONSUMER_TEST "Test find_package(ct) from a separate project against an installed tree" ON)
+if(CT_CONSUMER_TEST)
+  add_test(NAME consumer_find_package
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/consumer)
+  set_tests_properties(consumer_find_package PROPERTIES TIMEOUT 300 PASS_REGULAR_EXPRESSION "consumer: otsu threshold 1000")
+endif()

@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# libct set-up on a fresh Debian 12 machine: installs the Debian packages it lacks, configures and builds.
+#   ./setup.sh run    — then runs the main job on the embedded default scene (`ct demo`)
+#   ./setup.sh test   — then runs the test suite, again built with AddressSanitizer + UBSan, and the
+#                       find_package consumer test (.ci/run calls this)
+#   ./setup.sh build  — set-up and build only
+# Environment: BUILD_DIR (default build), JOBS (default nproc), CT_SKIP_ASAN=1 skips the sanitizer pass.
+set -euo pipefail
+cd "$(dirname "$0")"
+mode=${1:-build}
+case "$mode" in run|test|build) ;; *) echo "usage: $0 run|test|build" >&2; exit 2;; esac
+
+# Each package has one job: see CMakeLists.txt. python3-scipy/skimage/tifffile/h5py produce the tests' peer
+# references; matplotlib draws the benchmark plots.
+packages=(
+  cmake ninja-build g++ pkg-config git
+  libeigen3-dev libopencv-dev libhdf5-dev libtiff-dev libcgal-dev libgmp-dev libmpfr-dev
+  libomp-dev libgtest-dev libgmock-dev libbenchmark-dev
+  libcli11-dev nlohmann-json3-dev libfmt-dev
+  python3 python3-numpy python3-scipy python3-skimage python3-tifffile python3-h5py python3-matplotlib
+)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing ${missing[*]}"
+  sudo=""
+  [ "$(id -u)" -eq 0 ] || sudo="sudo"
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+build=${BUILD_DIR:-build}
+jobs=${JOBS:-$(nproc)}
+cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release
+cmake --build "$build" -j "$jobs"
+
+case "$mode" in
+  run)
+    "$build/apps/ct" demo
+    ;;
+  test)
+    ctest --test-dir "$build" --output-on-failure -j "$jobs"
+    if [ "${CT_SKIP_ASAN:-0}" != 1 ]; then
+      # Same tests under AddressSanitizer + UndefinedBehaviorSanitizer (benchmarks and consumer test left out).
+      cmake -S . -B "$build-asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCT_SANITIZE=ON \
+            -DCT_BUILD_BENCH=OFF -DCT_CONSUMER_TEST=OFF
+      cmake --build "$build-asan" -j "$jobs"
+      ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+        ctest --test-dir "$build-asan" --output-on-failure -j "$jobs"
+    fi
+    ;;
+esac
