@@ -1,0 +1,52 @@
+// The run report: which stages ran or were skipped (and why), each with its wall time and the process's peak
+// resident memory after it. The pipeline fills one; `ct` prints it and writes it as report.json.
+#pragma once
+#include <chrono>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace ct {
+
+// Peak resident set size of this process so far, in bytes (getrusage).
+double peak_rss_bytes();
+// Current resident set size, in bytes (/proc/self/statm; 0 where unavailable).
+double current_rss_bytes();
+
+struct StageRecord {
+  std::string name;
+  bool ran = false;
+  std::string note;            // why it was skipped, or what it did ("t = 19997", "253 components")
+  double wall_s = 0.0;
+  double peak_rss_bytes = 0.0;  // process peak after the stage
+};
+
+class RunReport {
+ public:
+  // Times `f()` as stage `name` and records it; returns what f returns.
+  template <class F>
+  auto run(const std::string& name, F&& f) {
+    const auto t0 = std::chrono::steady_clock::now();
+    if constexpr (std::is_void_v<decltype(f())>) {
+      f();
+      finish(name, t0);
+    } else {
+      auto r = f();
+      finish(name, t0);
+      return r;
+    }
+  }
+  void skip(const std::string& name, const std::string& why);
+  void note(const std::string& name, const std::string& text);  // attach a note to the last record of that name
+  const std::vector<StageRecord>& stages() const { return stages_; }
+  double total_wall_s() const;
+  nlohmann::json to_json() const;
+  std::string table() const;  // a plain text table for the terminal
+
+ private:
+  void finish(const std::string& name, std::chrono::steady_clock::time_point t0);
+  std::vector<StageRecord> stages_;
+};
+
+}  // namespace ct

@@ -1,0 +1,75 @@
+#include "ct/report.hpp"
+
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <cstdio>
+
+#include <fmt/core.h>
+
+namespace ct {
+
+double peak_rss_bytes() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_maxrss) * 1024.0;  // Linux reports kilobytes
+}
+
+double current_rss_bytes() {
+  std::FILE* f = std::fopen("/proc/self/statm", "r");
+  if (!f) return 0.0;
+  long pages = 0, resident = 0;
+  const int n = std::fscanf(f, "%ld %ld", &pages, &resident);
+  std::fclose(f);
+  return n == 2 ? double(resident) * double(sysconf(_SC_PAGESIZE)) : 0.0;
+}
+
+void RunReport::finish(const std::string& name, std::chrono::steady_clock::time_point t0) {
+  StageRecord r;
+  r.name = name;
+  r.ran = true;
+  r.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  r.peak_rss_bytes = peak_rss_bytes();
+  stages_.push_back(std::move(r));
+}
+
+void RunReport::skip(const std::string& name, const std::string& why) {
+  StageRecord r;
+  r.name = name;
+  r.ran = false;
+  r.note = why;
+  stages_.push_back(std::move(r));
+}
+
+void RunReport::note(const std::string& name, const std::string& text) {
+  for (auto it = stages_.rbegin(); it != stages_.rend(); ++it)
+    if (it->name == name) {
+      it->note = text;
+      return;
+    }
+}
+
+double RunReport::total_wall_s() const {
+  double s = 0;
+  for (const auto& r : stages_) s += r.wall_s;
+  return s;
+}
+
+nlohmann::json RunReport::to_json() const {
+  nlohmann::json a = nlohmann::json::array();
+  for (const auto& r : stages_)
+    a.push_back({{"stage", r.name}, {"ran", r.ran}, {"note", r.note}, {"wall_s", r.wall_s},
+                 {"peak_rss_bytes", r.peak_rss_bytes}});
+  return {{"stages", a}, {"total_wall_s", total_wall_s()}, {"peak_rss_bytes", peak_rss_bytes()}};
+}
+
+std::string RunReport::table() const {
+  std::string s = fmt::format("{:<16} {:<8} {:>9} {:>11}  {}\n", "stage", "status", "wall [s]", "peak [MiB]", "note");
+  for (const auto& r : stages_)
+    s += r.ran ? fmt::format("{:<16} {:<8} {:>9.3f} {:>11.1f}  {}\n", r.name, "ran", r.wall_s,
+                             r.peak_rss_bytes / (1 << 20), r.note)
+               : fmt::format("{:<16} {:<8} {:>9} {:>11}  {}\n", r.name, "skipped", "-", "-", r.note);
+  return s;
+}
+
+}  // namespace ct
