@@ -42,6 +42,15 @@ inline constexpr std::array<std::pair<int, int>, 12> kHexapodArmPairs{{{0, 2}, {
 double volume_mm3(const StarShape& s);
 // The inertia tensor about the centre, in the body frame, of the union at unit density (mm⁵; × density → mass·mm²).
 Eigen::Matrix3d inertia_unit_density_mm5(const StarShape& s);
+// Mass (kg) of the union at the given density (kg/m³): volume_mm3 × 1e-9 × density.
+double mass_kg(const StarShape& s, double density_kg_m3);
+// Radius (mm) of the smallest centred ball holding the straight particle: L/2 (d/2 for a sphere).
+double bounding_radius_mm(const StarShape& s);
+// The two independent hexapod volume evaluations behind volume_mm3 (exposed for tests and benchmarks):
+// closed-form inclusion–exclusion (valid for L ≥ 2d only; throws ParameterError otherwise) and the cone-slab
+// tanh-sinh quadrature (any 0 < d ≤ L; ≈ 1e-13 relative).
+double hexapod_volume_inclusion_exclusion_mm3(double d_mm, double L_mm);
+double hexapod_volume_quadrature_mm3(double d_mm, double L_mm);
 // Signed distance (mm, negative inside) from a body-frame point (mm) to the straight (unbent) particle's surface.
 double signed_distance_mm(const StarShape& s, const Eigen::Vector3d& p_body_mm);
 

@@ -3,6 +3,8 @@
 
 #include <cmath>
 #include <fstream>
+#include <numbers>
+#include <algorithm>
 #include <set>
 #include <sstream>
 #include <system_error>
@@ -119,6 +121,62 @@ bool SceneParticle::bent() const {
 
 Eigen::Vector3d arm_dir_lab(const Scene& s, const SceneParticle& p, int a) {
   return p.R * s.shapes.at(static_cast<std::size_t>(p.shape)).arms.at(static_cast<std::size_t>(a));
+}
+
+ArmCurve arm_curve(const StarShape& shape, int a, const ArmBend* bend) {
+  ArmCurve c;
+  c.a = shape.arms.at(static_cast<std::size_t>(a));
+  c.h_mm = shape.arm_half_length_mm();
+  c.start_mm = c.h_mm;
+  if (bend && !bend->straight() && bend->start_mm < c.h_mm) {
+    c.start_mm = bend->start_mm;
+    c.phi_rad = std::abs(bend->tip_angle_deg) * std::numbers::pi / 180.0;
+    c.n = (bend->tip_angle_deg > 0 ? 1.0 : -1.0) * bend->bend_dir_body;
+  }
+  return c;
+}
+
+Eigen::Vector3d ArmCurve::point(double sigma) const {
+  sigma = std::clamp(sigma, 0.0, h_mm);
+  if (straight() || sigma <= start_mm) return sigma * a;
+  const double Rc = arc_radius_mm(), t = (sigma - start_mm) / Rc;
+  return start_mm * a + Rc * std::sin(t) * a + Rc * (1.0 - std::cos(t)) * n;
+}
+
+Eigen::Vector3d ArmCurve::tangent(double sigma) const {
+  sigma = std::clamp(sigma, 0.0, h_mm);
+  if (straight() || sigma <= start_mm) return a;
+  const double t = (sigma - start_mm) / arc_radius_mm();
+  return std::cos(t) * a + std::sin(t) * n;
+}
+
+double ArmCurve::distance_mm(const Eigen::Vector3d& p) const {
+  // straight part [0, start]
+  const double ts = std::clamp(p.dot(a), 0.0, start_mm);
+  double d2 = (p - ts * a).squaredNorm();
+  if (straight()) return std::sqrt(d2);
+  // arc: centre C = start·a + Rc·n; points C + Rc(−n cos θ + a sin θ), θ ∈ [0, φ]
+  const double Rc = arc_radius_mm();
+  const Eigen::Vector3d q = p - (start_mm * a + Rc * n);
+  const double qa = q.dot(a), qn = q.dot(n);
+  const double z2 = std::max(0.0, q.squaredNorm() - qa * qa - qn * qn);  // off-plane part
+  const double theta = std::atan2(qa, -qn);
+  if (theta >= 0 && theta <= phi_rad) {
+    const double rho = std::sqrt(qa * qa + qn * qn);
+    d2 = std::min(d2, (rho - Rc) * (rho - Rc) + z2);
+  } else {
+    d2 = std::min(d2, (p - point(h_mm)).squaredNorm());  // the arc start is covered by the straight part's end
+    d2 = std::min(d2, (p - start_mm * a).squaredNorm());
+  }
+  return std::sqrt(d2);
+}
+
+double signed_distance_bent_mm(const StarShape& shape, const std::vector<ArmBend>& bends, const Eigen::Vector3d& p) {
+  if (shape.is_sphere() || bends.empty()) return signed_distance_mm(shape, p);
+  double best = p.norm();
+  for (int a = 0; a < shape.n_arms(); ++a)
+    best = std::min(best, arm_curve(shape, a, &bends[static_cast<std::size_t>(a)]).distance_mm(p));
+  return best - shape.radius_mm();
 }
 
 void validate_scene(const Scene& s) {

@@ -135,4 +135,26 @@ void write_scene(const std::filesystem::path& path, const Scene& s);
 // The lab-frame unit direction of arm `a` of particle p (straight part), = R · shape.arms[a].
 Eigen::Vector3d arm_dir_lab(const Scene& s, const SceneParticle& p, int a);
 
+// ---- geometry of a (possibly bent) arm, body frame, mm -------------------------------------------------------
+// The centreline of arm `a`: arc length σ ∈ [0, h] from the centre (see the ArmBend convention above).
+// `bend` may be nullptr (straight).
+struct ArmCurve {
+  Eigen::Vector3d a = Eigen::Vector3d::UnitX();  // unit arm direction
+  double h_mm = 0;                               // centreline length, centre to cap centre
+  double start_mm = 0;                           // end of the straight part
+  double phi_rad = 0;                            // |tip angle| (0: straight)
+  Eigen::Vector3d n = Eigen::Vector3d::Zero();   // unit turning direction (sign(φ) · bend_dir), ⟂ a
+  bool straight() const { return phi_rad == 0.0; }
+  double arc_radius_mm() const { return (h_mm - start_mm) / phi_rad; }
+  Eigen::Vector3d point(double sigma_mm) const;    // centreline point at arc length σ (clamped to [0, h])
+  Eigen::Vector3d tangent(double sigma_mm) const;  // unit tangent there
+  Eigen::Vector3d tip() const { return point(h_mm); }
+  // Exact Euclidean distance from p to the centreline (straight segment ∪ circular arc).
+  double distance_mm(const Eigen::Vector3d& p) const;
+};
+ArmCurve arm_curve(const StarShape& shape, int a, const ArmBend* bend);
+// Signed distance (mm, negative inside) from a body point to the bent particle (union of the arms' solids; a sphere
+// shape ignores bends). With no bends it equals ct::signed_distance_mm.
+double signed_distance_bent_mm(const StarShape& shape, const std::vector<ArmBend>& bends, const Eigen::Vector3d& p_body);
+
 }  // namespace ct::synth
