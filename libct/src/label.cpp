@@ -16,6 +16,8 @@ namespace ct {
 namespace {
 
 constexpr index_t kMaxLabel = std::numeric_limits<std::uint32_t>::max();
+// Below this many voxels per thread a parallel region costs more than it saves (and far more on a loaded machine).
+constexpr index_t kMinVoxelsPerThread = index_t(1) << 16;
 
 // ---- run extraction --------------------------------------------------------------------------------------------
 
@@ -162,7 +164,7 @@ void union_runs(P& s, RunLabels& rl, const std::vector<index_t>& slab_z) {
   };
   const index_t n_slabs = static_cast<index_t>(slab_z.size()) - 1;
   // Inside each slab: its own thread, touching only its own runs.
-#pragma omp parallel for schedule(static, 1)
+#pragma omp parallel for schedule(static, 1) if (n_slabs > 1)
   for (index_t t = 0; t < n_slabs; ++t)
     for (index_t z = slab_z[t]; z < slab_z[t + 1]; ++z)
       for (index_t y = 0; y < ny; ++y) join_row(z, y, false, slab_z[t]);
@@ -267,14 +269,15 @@ RunLabels label_runs(MaskView mask, Connectivity c) {
   if (n_rows == 0 || nx == 0) return rl;
 
   // Slabs of z, one per thread; the result does not depend on this split.
-  const index_t n_slabs = std::max<index_t>(1, std::min<index_t>(omp_get_max_threads(), nz));
+  const index_t n_slabs = std::max<index_t>(
+      1, std::min({index_t(omp_get_max_threads()), nz, rl.shape.size() / kMinVoxelsPerThread}));
   std::vector<index_t> slab_z(static_cast<std::size_t>(n_slabs + 1));
   for (index_t t = 0; t <= n_slabs; ++t) slab_z[t] = nz * t / n_slabs;
 
   // 1. Runs, counted per row.
   std::vector<RunBuffer> buf(static_cast<std::size_t>(n_slabs));
   index_t* rs = rl.row_start.data();
-#pragma omp parallel for schedule(static, 1)
+#pragma omp parallel for schedule(static, 1) if (n_slabs > 1)
   for (index_t t = 0; t < n_slabs; ++t)
     for (index_t z = slab_z[t]; z < slab_z[t + 1]; ++z)
       for (index_t y = 0; y < ny; ++y) rs[z * ny + y + 1] = scan_row(mask.row(z, y), nx, buf[t]);
@@ -287,7 +290,7 @@ RunLabels label_runs(MaskView mask, Connectivity c) {
     throw ResourceError(fmt::format("label_runs: cannot allocate {} runs ({} bytes)", n_runs,
                                     n_runs * index_t(sizeof(LabelRun))));
   }
-#pragma omp parallel for schedule(static, 1)
+#pragma omp parallel for schedule(static, 1) if (n_slabs > 1)
   for (index_t t = 0; t < n_slabs; ++t) {
     const index_t first = rs[slab_z[t] * ny];
     buf[t].drain_to(rl.runs.data() + first, first, !wide);
@@ -301,7 +304,7 @@ RunLabels label_runs(MaskView mask, Connectivity c) {
   } else {
     std::unique_ptr<std::uint64_t[]> parent(new (std::nothrow) std::uint64_t[static_cast<std::size_t>(n_runs)]);
     if (!parent) throw ResourceError(fmt::format("label_runs: cannot allocate the parents of {} runs", n_runs));
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n_slabs > 1)
     for (index_t r = 0; r < n_runs; ++r) parent[r] = static_cast<std::uint64_t>(r);
     WideParents s{parent.get()};
     union_runs(s, rl, slab_z);
@@ -327,7 +330,7 @@ void paint_labels(const RunLabels& rl, VolumeView<T> out, Offset lo) {
     throw ResourceError(fmt::format("paint_labels: {} components do not fit a {}-bit label volume (at most {})",
                                     rl.n_components, 8 * sizeof(T), std::numeric_limits<T>::max()));
   const index_t nz = out.nz(), ny = out.ny(), nx = out.nx();
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (nz > 1 && nz * ny * nx > 2 * kMinVoxelsPerThread)
   for (index_t i = 0; i < nz; ++i)
     for (index_t j = 0; j < ny; ++j)
       fill_row(rl.row_runs(lo.z + i, lo.y + j), lo.x, nx, out.row(i, j),
@@ -399,7 +402,7 @@ index_t remove_small_components(VolumeView<std::uint32_t> labels, index_t n_comp
   for (index_t l = 1; l <= n_components; ++l)
     if (st[l - 1].voxels >= min_voxels) relabel[l] = static_cast<std::uint32_t>(++m);
   const index_t nz = labels.nz(), ny = labels.ny(), nx = labels.nx();
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (nz > 1 && nz * ny * nx > 2 * kMinVoxelsPerThread)
   for (index_t i = 0; i < nz; ++i)
     for (index_t j = 0; j < ny; ++j) {
       std::uint32_t* p = labels.row(i, j);
