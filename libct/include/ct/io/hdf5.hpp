@@ -1,0 +1,28 @@
+// HDF5 volumes through the HDF5 C API: one rank-3 dataset (nz, ny, nx), C order (x fastest), default "/volume"
+// (OpenOptions::dataset / WriteOptions::dataset choose another), element type uint8/16/32 or float32 of either
+// byte order (HDF5 converts to native). Voxel size: the dataset attribute "voxel_size_mm", 3 values (z, y, x) or
+// one (isotropic), any float or integer type; OpenOptions::spacing overrides; a sidecar (raw_json.hpp) may give it
+// too, its shape/dtype must then agree.
+//
+// Reading: slabs by hyperslab; the dataset's chunk cache is sized to hold one layer of chunks (up to 256 MiB),
+// so reading slab by slab decompresses each chunk once. A truncated file, a file longer than HDF5's end of
+// allocation (trailing garbage), a missing dataset (the message lists the top-level names), a wrong rank or a
+// wrong type raise InputError naming the file.
+//
+// Writing: chunks of (min(nz, 16), min(ny, 256), min(nx, 256)), deflate (level WriteOptions::deflate_level,
+// default 1, with byte shuffle) when > 0, attribute voxel_size_mm = [z, y, x] as float64. The streaming writer
+// buffers one chunk layer (16 slices) and writes it whole.
+//
+// The HDF5 library of Debian is not thread-safe: every call here holds one process-wide mutex.
+#pragma once
+#include "ct/io/reader.hpp"
+
+namespace ct::io {
+
+std::unique_ptr<SlabReader> open_hdf5(const fs::path& file, const OpenOptions& opts = {});
+
+void write_hdf5(const fs::path& file, AnyView v, const WriteOptions& opts = {});
+std::unique_ptr<SlabWriter> open_hdf5_writer(const fs::path& file, Shape shape, DType dtype, Spacing spacing,
+                                             const WriteOptions& opts = {});
+
+}  // namespace ct::io
