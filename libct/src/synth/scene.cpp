@@ -340,8 +340,9 @@ Scene scene_from_json(const nlohmann::json& j, const std::string& source) {
       if (!jr.is_array() || jr.size() != 3) cr.fail("expected 3 rows of 3 numbers");
       for (int r = 0; r < 3; ++r) p.R.row(r) = vec3(jr[static_cast<std::size_t>(r)], cr.at(static_cast<std::size_t>(r))).transpose();
       if (!orthonormal(p.R, 1e-6)) cr.fail("not a rotation matrix (orthonormal to 1e-6, det +1)");
-      // Re-orthonormalise (SVD polar factor) so that downstream geometry is exact to rounding.
-      {
+      // Re-orthonormalise (SVD polar factor) so that downstream geometry is exact to rounding; a matrix that is
+      // already orthonormal to 1e-13 is kept as written (so that read → write reproduces the file).
+      if (!orthonormal(p.R, 1e-13)) {
         Eigen::JacobiSVD<Eigen::Matrix3d> svd(p.R, Eigen::ComputeFullU | Eigen::ComputeFullV);
         p.R = svd.matrixU() * svd.matrixV().transpose();
       }
