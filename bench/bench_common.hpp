@@ -50,7 +50,7 @@ inline Volume<std::uint16_t> hexapod_volume(index_t n, double d_vox = 12.0, doub
           const Eigen::Vector3d b = R.transpose() * (Eigen::Vector3d(double(k), double(j), double(i)) - c);
           double dist = 1e9;
           for (int a = 0; a < 3; ++a) {
-            Eigen::Vector3d q2 = b;
+            Eigen::Vector3d q2 = Eigen::Vector3d::Zero();  // closest point of the arm's axis segment
             q2[a] = std::max(-h, std::min(h, b[a]));
             dist = std::min(dist, (b - q2).norm() - r);
           }

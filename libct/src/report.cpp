@@ -9,6 +9,8 @@
 
 namespace ct {
 
+std::string version() { return CT_VERSION; }
+
 double peak_rss_bytes() {
   rusage u{};
   getrusage(RUSAGE_SELF, &u);
@@ -24,13 +26,17 @@ double current_rss_bytes() {
   return n == 2 ? double(resident) * double(sysconf(_SC_PAGESIZE)) : 0.0;
 }
 
-void RunReport::finish(const std::string& name, std::chrono::steady_clock::time_point t0) {
+std::size_t RunReport::begin(const std::string& name) {
   StageRecord r;
   r.name = name;
   r.ran = true;
-  r.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  r.peak_rss_bytes = peak_rss_bytes();
   stages_.push_back(std::move(r));
+  return stages_.size() - 1;
+}
+
+void RunReport::finish(std::size_t idx, std::chrono::steady_clock::time_point t0) {
+  stages_[idx].wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  stages_[idx].peak_rss_bytes = peak_rss_bytes();
 }
 
 void RunReport::skip(const std::string& name, const std::string& why) {
@@ -60,7 +66,7 @@ nlohmann::json RunReport::to_json() const {
   for (const auto& r : stages_)
     a.push_back({{"stage", r.name}, {"ran", r.ran}, {"note", r.note}, {"wall_s", r.wall_s},
                  {"peak_rss_bytes", r.peak_rss_bytes}});
-  return {{"stages", a}, {"total_wall_s", total_wall_s()}, {"peak_rss_bytes", peak_rss_bytes()}};
+  return {{"libct_version", version()}, {"stages", a}, {"total_wall_s", total_wall_s()}, {"peak_rss_bytes", peak_rss_bytes()}};
 }
 
 std::string RunReport::table() const {

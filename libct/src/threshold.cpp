@@ -124,24 +124,37 @@ std::uint8_t otsu_threshold(VolumeView<const std::uint8_t> vol) {
   return static_cast<std::uint8_t>(otsu(histogram(vol)).threshold);
 }
 
-std::vector<std::uint16_t> otsu_threshold_per_slice(VolumeView<const std::uint16_t> vol,
-                                                    std::uint16_t global_threshold,
-                                                    const PerSliceOtsuOptions& opt) {
-  if (!(opt.min_effectiveness >= 0.0 && opt.min_effectiveness <= 1.0))
-    throw ParameterError(fmt::format("per-slice Otsu min_effectiveness = {} is outside [0, 1]", opt.min_effectiveness));
-  std::vector<std::uint16_t> t(static_cast<std::size_t>(vol.nz()), global_threshold);
+std::vector<OtsuResult> otsu_slices(VolumeView<const std::uint16_t> vol) {
+  std::vector<OtsuResult> r(static_cast<std::size_t>(vol.nz()));
 #pragma omp parallel
   {
     std::vector<std::int64_t> counts(65536);
 #pragma omp for schedule(dynamic, 1)
     for (index_t i = 0; i < vol.nz(); ++i) {
       slice_histogram(vol, i, counts);
-      const OtsuResult r = otsu_counts(counts);
-      const bool weak = r.effectiveness <= 0.0 || r.effectiveness < opt.min_effectiveness;
-      t[static_cast<std::size_t>(i)] = weak ? global_threshold : static_cast<std::uint16_t>(r.threshold);
+      r[static_cast<std::size_t>(i)] = otsu_counts(counts);
     }
   }
+  return r;
+}
+
+std::vector<std::uint16_t> resolve_slice_thresholds(const std::vector<OtsuResult>& slices,
+                                                    std::uint16_t global_threshold,
+                                                    const PerSliceOtsuOptions& opt) {
+  if (!(opt.min_effectiveness >= 0.0 && opt.min_effectiveness <= 1.0))
+    throw ParameterError(fmt::format("per-slice Otsu min_effectiveness = {} is outside [0, 1]", opt.min_effectiveness));
+  std::vector<std::uint16_t> t(slices.size(), global_threshold);
+  for (std::size_t i = 0; i < slices.size(); ++i) {
+    const bool weak = slices[i].effectiveness <= 0.0 || slices[i].effectiveness < opt.min_effectiveness;
+    if (!weak) t[i] = static_cast<std::uint16_t>(slices[i].threshold);
+  }
   return t;
+}
+
+std::vector<std::uint16_t> otsu_threshold_per_slice(VolumeView<const std::uint16_t> vol,
+                                                    std::uint16_t global_threshold,
+                                                    const PerSliceOtsuOptions& opt) {
+  return resolve_slice_thresholds(otsu_slices(vol), global_threshold, opt);
 }
 
 void binarize_into(VolumeView<const std::uint16_t> vol, std::uint16_t t, VolumeView<std::uint8_t> out) {

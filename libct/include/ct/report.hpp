@@ -9,6 +9,9 @@
 
 namespace ct {
 
+// libct's version ("0.1.0"), as recorded in reports.
+std::string version();
+
 // Peak resident set size of this process so far, in bytes (getrusage).
 double peak_rss_bytes();
 // Current resident set size, in bytes (/proc/self/statm; 0 where unavailable).
@@ -27,13 +30,14 @@ class RunReport {
   // Times `f()` as stage `name` and records it; returns what f returns.
   template <class F>
   auto run(const std::string& name, F&& f) {
+    const std::size_t idx = begin(name);  // recorded first, so f may attach a note()
     const auto t0 = std::chrono::steady_clock::now();
     if constexpr (std::is_void_v<decltype(f())>) {
       f();
-      finish(name, t0);
+      finish(idx, t0);
     } else {
       auto r = f();
-      finish(name, t0);
+      finish(idx, t0);
       return r;
     }
   }
@@ -45,7 +49,8 @@ class RunReport {
   std::string table() const;  // a plain text table for the terminal
 
  private:
-  void finish(const std::string& name, std::chrono::steady_clock::time_point t0);
+  std::size_t begin(const std::string& name);
+  void finish(std::size_t idx, std::chrono::steady_clock::time_point t0);
   std::vector<StageRecord> stages_;
 };
 

@@ -47,7 +47,13 @@ std::uint8_t otsu_threshold(VolumeView<const std::uint8_t> vol);
 struct PerSliceOtsuOptions {
   double min_effectiveness = 0.75;  // below: the slice takes the global threshold (see the header comment)
 };
-// One threshold per z-slice (index = slice). `global_threshold` is the fallback for weak or constant slices.
+// The raw Otsu result of each z-slice (index = slice), single pass, parallel over slices.
+std::vector<OtsuResult> otsu_slices(VolumeView<const std::uint16_t> vol);
+// Per-slice thresholds from raw results: weak or constant slices take `global_threshold`.
+std::vector<std::uint16_t> resolve_slice_thresholds(const std::vector<OtsuResult>& slices,
+                                                    std::uint16_t global_threshold,
+                                                    const PerSliceOtsuOptions& opt = {});
+// One threshold per z-slice (index = slice) = resolve_slice_thresholds(otsu_slices(vol), ...). `global_threshold` is the fallback for weak or constant slices.
 std::vector<std::uint16_t> otsu_threshold_per_slice(VolumeView<const std::uint16_t> vol, std::uint16_t global_threshold,
                                                     const PerSliceOtsuOptions& opt = {});
 
