@@ -13,6 +13,8 @@ namespace ct::dem {
 namespace {
 
 constexpr double kMm = 1e-3;
+// Below this many items a loop runs serially: the OpenMP fork costs more than the work (results do not depend on it).
+constexpr std::int64_t kParallelMin = 32;
 
 ParticleType finish_type(const StarShape& shape, const Material& material, double mass_kg,
                          const Eigen::Matrix3d& I_body) {
@@ -62,7 +64,7 @@ inline std::uint64_t pair_key(std::int64_t i, std::int64_t j) {
 void update_lab_segments(System& sys) {
   const std::int64_t n = static_cast<std::int64_t>(sys.bodies.size());
   sys.segs_lab.resize(n);
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n > kParallelMin)
   for (std::int64_t i = 0; i < n; ++i) {
     const Body& b = sys.bodies[i];
     const ParticleType& t = sys.types[b.type];
@@ -179,7 +181,7 @@ void compute_forces(System& sys) {
   const std::int64_t np = static_cast<std::int64_t>(sys.pairs.size());
   double max_ov = sys.stats.max_overlap_m;
   // 1. Pair forces into the per-pair records.
-#pragma omp parallel for schedule(dynamic, 8) reduction(max : max_ov)
+#pragma omp parallel for schedule(dynamic, 8) reduction(max : max_ov) if (np > kParallelMin)
   for (std::int64_t k = 0; k < np; ++k) {
     PairRecord& pr = sys.pairs[k];
     pr.f_i.setZero();
@@ -227,7 +229,7 @@ void compute_forces(System& sys) {
   // 2. Per particle: gravity, walls, then the pair contributions in increasing pair index.
   sys.force_n.resize(n);
   sys.torque_nm.resize(n);
-#pragma omp parallel for schedule(dynamic, 8) reduction(max : max_ov)
+#pragma omp parallel for schedule(dynamic, 8) reduction(max : max_ov) if (n > kParallelMin)
   for (std::int64_t i = 0; i < n; ++i) {
     const Body& bi = sys.bodies[i];
     const ParticleType& ti = sys.types[bi.type];
@@ -287,7 +289,7 @@ void advance(System& sys, std::int64_t n_steps) {
   if (!sys.forces_valid) compute_forces(sys);
   const double dt = sys.dt_s, h = 0.5 * dt;
   for (std::int64_t step = 0; step < n_steps; ++step) {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n > kParallelMin)
     for (std::int64_t i = 0; i < n; ++i) {
       Body& b = sys.bodies[i];
       const ParticleType& t = sys.types[b.type];
@@ -305,7 +307,7 @@ void advance(System& sys, std::int64_t n_steps) {
     for (Wall& w : sys.walls.list) w.offset_m += dt * w.velocity_m_s;
     sys.time_s += dt;
     compute_forces(sys);
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n > kParallelMin)
     for (std::int64_t i = 0; i < n; ++i) {
       Body& b = sys.bodies[i];
       const ParticleType& t = sys.types[b.type];
