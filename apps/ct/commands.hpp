@@ -1,0 +1,10 @@
+// Each subcommand registers itself on the CLI11 app; its callback does the work by calling the library.
+#pragma once
+#include <CLI/CLI.hpp>
+
+namespace ct::app {
+
+void add_segment(CLI::App& app);
+void add_demo(CLI::App& app);
+
+}  // namespace ct::app

@@ -1,0 +1,25 @@
+// A SlabReader over a volume already in memory, so the slab-wise pipeline runs the same code on a file and on a
+// volume a program holds (a rendered scene, a crop).
+#pragma once
+#include "ct/io/reader.hpp"
+
+namespace ct::io {
+
+class MemoryReader final : public SlabReader {
+ public:
+  // The view must outlive the reader. `name` stands for the source in messages and reports.
+  template <class T>
+  explicit MemoryReader(VolumeView<T> v, std::string name = "<memory>")
+      : SlabReader(make_info(v.shape(), dtype_of<std::remove_const_t<T>>::value, v.spacing(), std::move(name))),
+        data_(v.data()), stride_y_(v.stride_y()), stride_z_(v.stride_z()) {}
+
+ protected:
+  void read_impl(index_t z0, index_t n, void* dst) override;
+
+ private:
+  static VolumeInfo make_info(Shape s, DType t, Spacing sp, std::string name);
+  const void* data_;
+  index_t stride_y_, stride_z_;
+};
+
+}  // namespace ct::io

@@ -1,0 +1,19 @@
+// Result tables as CSV text, and writing text files atomically (temp file + rename: nothing half-written).
+// Column conventions: (x, y, z) in voxels, voxel [i, j, k] centred at (x, y, z) = (k, j, i); boxes as
+// inclusive-exclusive voxel index ranges.
+#pragma once
+#include <filesystem>
+#include <string>
+
+#include "ct/label.hpp"
+
+namespace ct {
+
+// components.csv: id,voxels,x,y,z,box_x0,box_y0,box_z0,box_x1,box_y1,box_z1 (centroid in voxels, box exclusive end).
+std::string components_csv(const RunLabels& rl);
+
+// Writes `text` to `path` through a temporary file in the same folder, renamed on success.
+// ResourceError naming the file when the folder cannot be written.
+void write_text_file(const std::filesystem::path& path, const std::string& text);
+
+}  // namespace ct
