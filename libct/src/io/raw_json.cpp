@@ -119,6 +119,7 @@ Sidecar parse_sidecar(std::string_view text, const std::string& source) {
       throw InputError(fmt::format("'{}': shape must be [nz, ny, nx], found {}", source, it->dump()));
     s.shape = Shape{positive_extent((*it)[0], source, "shape[0] (nz)"), positive_extent((*it)[1], source, "shape[1] (ny)"),
                     positive_extent((*it)[2], source, "shape[2] (nx)")};
+    checked_volume_bytes(*s.shape, DType::u8, source);  // the voxel count must fit in 63 bits
   }
   if (auto it = j.find("dtype"); it != j.end()) {
     if (!it->is_string()) throw InputError(fmt::format("'{}': dtype must be a string, found {}", source, it->dump()));

@@ -22,6 +22,7 @@ namespace {
 // libtiff messages are collected per handle (TIFFOpenExt), never printed: they end up in the exception text.
 struct TiffLog {
   std::string error;
+  std::string io_warning;  // "IO error during reading of <tag>": the file ends inside a directory's values
 };
 int on_error(TIFF*, void* user, const char* module, const char* fmt, va_list ap) {
   auto* log = static_cast<TiffLog*>(user);
@@ -30,7 +31,14 @@ int on_error(TIFF*, void* user, const char* module, const char* fmt, va_list ap)
   if (log->error.empty()) log->error = (module && *module ? std::string(module) + ": " : std::string()) + buf;
   return 1;
 }
-int on_warning(TIFF*, void*, const char*, const char*, va_list) { return 1; }
+int on_warning(TIFF*, void* user, const char* module, const char* fmt, va_list ap) {
+  auto* log = static_cast<TiffLog*>(user);
+  char buf[512];
+  std::vsnprintf(buf, sizeof buf, fmt, ap);
+  if (log->io_warning.empty() && std::strstr(buf, "IO error"))
+    log->io_warning = (module && *module ? std::string(module) + ": " : std::string()) + buf;
+  return 1;
+}
 
 TIFF* tiff_open(const fs::path& p, const char* mode, TiffLog* log) {
   TIFFOpenOptions* o = TIFFOpenOptionsAlloc();
@@ -58,13 +66,18 @@ struct Page {
   std::uint32_t tile_w = 0, tile_h = 0, rows_per_strip = 0;
   std::uint16_t compression = COMPRESSION_NONE;
   bool same_as(const Page& o) const { return width == o.width && height == o.height && dtype == o.dtype; }
-  std::string text() const { return fmt::format("{}x{} {}", width, height, dtype_name(dtype)); }
+  std::string text() const { return fmt::format("width {} height {} {}", width, height, dtype_name(dtype)); }
 };
 
 constexpr std::uint64_t kMaxTileBytes = std::uint64_t(256) << 20;
 
 // Reads and checks the current directory of `t`. `where` names the page for messages ("'f' page 3").
-Page read_page_layout(TIFF* t, const std::string& where, std::uint64_t file_size) {
+Page read_page_layout(TIFF* t, const std::string& where, std::uint64_t file_size, TiffLog& log) {
+  if (!log.io_warning.empty()) {
+    const std::string w = log.io_warning;
+    log.io_warning.clear();
+    throw InputError(where + " is truncated: its directory points beyond the end of the file (libtiff: " + w + ")");
+  }
   Page p;
   std::uint16_t spp = 1, bps = 1, fmt_ = SAMPLEFORMAT_UINT, photometric = PHOTOMETRIC_MINISBLACK;
   if (!TIFFGetField(t, TIFFTAG_IMAGEWIDTH, &p.width) || !TIFFGetField(t, TIFFTAG_IMAGELENGTH, &p.height) ||
@@ -270,7 +283,7 @@ class TiffStackReader final : public SlabReader {
       TiffLog log;
       TiffPtr t(tiff_open(f, "r", &log));
       if (!t) throw InputError("cannot open " + where + libtiff_says(log));
-      const Page p = read_page_layout(t.get(), where, file_size_of(f));
+      const Page p = read_page_layout(t.get(), where, file_size_of(f), log);
       if (!p.same_as(page_))
         throw InputError(fmt::format("{} is {}, the stack is {}", where, p.text(), page_.text()));
       read_page(t.get(), p, static_cast<char*>(dst) + std::size_t(z - z0) * slice, where, log);
@@ -305,7 +318,7 @@ std::unique_ptr<SlabReader> open_tiff(const fs::path& file, const OpenOptions& o
   const bool big = TIFFIsBigTIFF(t.get());
   do {
     const std::string where = fmt::format("'{}' page {}", src, ifds.size());
-    Page p = read_page_layout(t.get(), where, size);
+    Page p = read_page_layout(t.get(), where, size, *log);
     if (ifds.empty())
       first = p;
     else if (!p.same_as(first))
@@ -391,7 +404,7 @@ std::unique_ptr<SlabReader> open_tiff_stack(const fs::path& folder, const OpenOp
     TiffLog log;
     TiffPtr t(tiff_open(f, "r", &log));
     if (!t) throw InputError("cannot open " + where + libtiff_says(log));
-    Page p = read_page_layout(t.get(), where, file_size_of(f));
+    Page p = read_page_layout(t.get(), where, file_size_of(f), log);
     if (z == 0) {
       first = p;
       embedded = spacing_from_description(t.get());
