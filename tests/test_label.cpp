@@ -504,7 +504,9 @@ TEST(Label, PaintingABoxEqualsCroppingTheFullPainting) {
             count += cm(i, j, k);
           }
       EXPECT_EQ(count, st.voxels);
-      if (pad == 0) EXPECT_EQ(cm.shape(), st.box_shape());
+      if (pad == 0) {
+        EXPECT_EQ(cm.shape(), st.box_shape());
+      }
     }
   Volume<std::uint32_t> too_big(Shape{5, 5, 5});
   EXPECT_THROW(paint_labels(rl, too_big.view(), Offset{22, 0, 0}), ParameterError);
@@ -552,7 +554,9 @@ TEST(Label, RunRepresentationIsCompact) {
         ASSERT_LT(runs[r].x_begin, runs[r].x_end);
         ASSERT_GE(runs[r].x_begin, 0);
         ASSERT_LE(runs[r].x_end, 32);
-        if (r + 1 < runs.size()) ASSERT_LT(runs[r].x_end, runs[r + 1].x_begin);
+        if (r + 1 < runs.size()) {
+          ASSERT_LT(runs[r].x_end, runs[r + 1].x_begin);
+        }
         for (index_t k = runs[r].x_begin; k < runs[r].x_end; ++k) ASSERT_TRUE(m(z, y, k));
       }
     }

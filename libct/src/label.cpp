@@ -7,6 +7,14 @@
 #include <memory>
 #include <new>
 #include <string>
+#include <type_traits>
+
+#include <sys/mman.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
+#include <cstdlib>
 
 #include <fmt/core.h>
 #include <omp.h>
@@ -21,64 +29,70 @@ constexpr index_t kMinVoxelsPerThread = index_t(1) << 16;
 
 // ---- run extraction --------------------------------------------------------------------------------------------
 
-inline std::uint64_t load8(const std::uint8_t* p) {
-  std::uint64_t w;
-  std::memcpy(&w, p, 8);
-  return w;
+// Bit j set iff p[j] != 0, for j < 64 (the next 64 bytes).
+inline std::uint64_t foreground_bits(const std::uint8_t* p) {
+#if defined(__SSE2__)
+  const __m128i zero = _mm_setzero_si128();
+  std::uint64_t bg = 0;
+  for (int q = 0; q < 4; ++q) {
+    const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p + 16 * q));
+    bg |= std::uint64_t(std::uint32_t(_mm_movemask_epi8(_mm_cmpeq_epi8(v, zero)))) << (16 * q);
+  }
+  return ~bg;
+#else
+  std::uint64_t f = 0;
+  for (int j = 0; j < 64; ++j) f |= std::uint64_t(p[j] != 0) << j;
+  return f;
+#endif
 }
-inline bool has_zero_byte(std::uint64_t v) {
-  return ((v - 0x0101010101010101ULL) & ~v & 0x8080808080808080ULL) != 0;
+// The same for the last n < 64 bytes of a row (bits n..63 clear).
+inline std::uint64_t foreground_bits_tail(const std::uint8_t* p, index_t n) {
+  std::uint64_t f = 0;
+  for (index_t j = 0; j < n; ++j) f |= std::uint64_t(p[j] != 0) << j;
+  return f;
 }
 
-// Per-thread run buffer in fixed blocks: no reallocation copies, at most one partly filled block of slack.
-class RunBuffer {
- public:
-  static constexpr std::size_t kBlock = std::size_t(1) << 16;
-  void push(std::int32_t b, std::int32_t e) {
-    if (used_ == kBlock || blocks_.empty()) {
-      blocks_.emplace_back(new (std::nothrow) LabelRun[kBlock]);
-      if (!blocks_.back()) throw ResourceError("label_runs: out of memory for the run buffers");
-      used_ = 0;
-    }
-    blocks_.back()[used_++] = LabelRun{b, e, 0};
-  }
-  std::size_t size() const { return blocks_.empty() ? 0 : (blocks_.size() - 1) * kBlock + used_; }
-  // Copies the runs to dst (numbering each run's parent as itself, from first_index) and frees the blocks.
-  void drain_to(LabelRun* dst, index_t first_index, bool self_parent) {
-    index_t r = first_index;
-    for (std::size_t b = 0; b < blocks_.size(); ++b) {
-      const std::size_t n = (b + 1 == blocks_.size()) ? used_ : kBlock;
-      for (std::size_t i = 0; i < n; ++i, ++r) {
-        dst[i] = blocks_[b][i];
-        if (self_parent) dst[i].label = static_cast<std::uint32_t>(r);
+// Calls emit(x_begin, x_end) for each maximal foreground run of one row, in x order; returns how many.
+// The row is read 64 voxels at a time as a bit mask; run starts are the 0→1 steps, run ends the 1→0 steps.
+template <class Emit>
+inline index_t scan_row(const std::uint8_t* p, index_t nx, Emit&& emit) {
+  index_t n = 0, begin = 0, k = 0;
+  std::uint64_t carry = 0;  // 1 when voxel k − 1 is foreground
+  auto word = [&](std::uint64_t f) {
+    const std::uint64_t prev = (f << 1) | carry;
+    std::uint64_t starts = f & ~prev, ends = ~f & prev;
+    carry = f >> 63;
+    if constexpr (std::is_invocable_v<Emit, index_t, index_t>) {
+      // starts and ends alternate along x; take them in order
+      while (starts | ends) {
+        const std::uint64_t low_s = starts & (0 - starts), low_e = ends & (0 - ends);
+        if (low_s && (!low_e || low_s < low_e)) {
+          begin = k + __builtin_ctzll(starts);
+          starts ^= low_s;
+        } else {
+          emit(begin, k + index_t(__builtin_ctzll(ends)));
+          ends ^= low_e;
+          ++n;
+        }
       }
-      dst += n;
-      blocks_[b].reset();
     }
-    blocks_.clear();
-    used_ = 0;
-  }
-
- private:
-  std::vector<std::unique_ptr<LabelRun[]>> blocks_;
-  std::size_t used_ = 0;
-};
-
-// Appends the maximal foreground runs of one row; returns how many.
-inline index_t scan_row(const std::uint8_t* p, index_t nx, RunBuffer& out) {
-  index_t k = 0, n = 0;
-  for (;;) {
-    while (k + 32 <= nx && (load8(p + k) | load8(p + k + 8) | load8(p + k + 16) | load8(p + k + 24)) == 0) k += 32;
-    while (k + 8 <= nx && load8(p + k) == 0) k += 8;
-    while (k < nx && p[k] == 0) ++k;
-    if (k >= nx) break;
-    const index_t b = k;
-    while (k + 8 <= nx && !has_zero_byte(load8(p + k))) k += 8;
-    while (k < nx && p[k] != 0) ++k;
-    out.push(static_cast<std::int32_t>(b), static_cast<std::int32_t>(k));
-    ++n;
-  }
+    if constexpr (!std::is_invocable_v<Emit, index_t, index_t>) n += __builtin_popcountll(f & ~prev);
+  };
+  for (; k + 64 <= nx; k += 64) word(foreground_bits(p + k));
+  word(foreground_bits_tail(p + k, nx - k));  // also closes a run open at the row's end
   return n;
+}
+struct CountOnly {};  // scan_row(p, nx, CountOnly{}) only counts
+
+constexpr std::size_t kHugePage = std::size_t(2) << 20;
+constexpr std::size_t kLargeBlock = std::size_t(4) << 20;
+
+// Asks for transparent huge pages on the 2 MiB-aligned interior of a fresh, large, untouched buffer.
+void advise_huge_pages(void* p, std::size_t bytes) {
+  if (bytes < kLargeBlock) return;
+  const auto lo = (reinterpret_cast<std::uintptr_t>(p) + kHugePage - 1) / kHugePage * kHugePage;
+  const auto hi = (reinterpret_cast<std::uintptr_t>(p) + bytes) / kHugePage * kHugePage;
+  if (hi > lo) (void)madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_HUGEPAGE);  // advice only: ignore failure
 }
 
 // ---- union-find over runs (root = smallest run index of the set) ----------------------------------------------
@@ -107,28 +121,31 @@ inline index_t find_root(P& s, index_t x) {
     x = g;
   }
 }
-template <class P>
-inline void unite(P& s, index_t a, index_t b) {
-  a = find_root(s, a);
-  b = find_root(s, b);
-  if (a == b) return;
-  if (a < b) s.set(b, a);
-  else s.set(a, b);
-}
-
 // Joins the runs [a0, a1) of a row with the runs [b0, b1) of an earlier neighbour row that touch them: shared x when
 // widen == 0, x distance <= 1 when widen == 1 (diagonal neighbours along x).
 template <class P>
 inline void join_rows(P& s, const LabelRun* runs, index_t a0, index_t a1, index_t b0, index_t b1, index_t widen) {
   index_t i = a0, j = b0;
+  index_t ra = -1;  // root of run i, once looked up
   while (i < a1 && j < b1) {
     const LabelRun& A = runs[i];
     const LabelRun& B = runs[j];
-    if (index_t(B.x_begin) < index_t(A.x_end) + widen && index_t(B.x_end) + widen > index_t(A.x_begin))
-      unite(s, i, j);
+    if (index_t(B.x_begin) < index_t(A.x_end) + widen && index_t(B.x_end) + widen > index_t(A.x_begin)) {
+      if (ra < 0) ra = find_root(s, i);
+      const index_t rb = find_root(s, j);
+      if (ra < rb) s.set(rb, ra);
+      else if (rb < ra) {
+        s.set(ra, rb);
+        ra = rb;
+      }
+    }
     // The run that ends first cannot touch anything further along the other row (runs are >= 1 voxel apart).
-    if (A.x_end <= B.x_end) ++i;
-    else ++j;
+    if (A.x_end <= B.x_end) {
+      ++i;
+      ra = -1;
+    } else {
+      ++j;
+    }
   }
 }
 
@@ -237,6 +254,21 @@ inline void fill_row(std::span<const LabelRun> runs, index_t x0, index_t n, T* d
 
 }  // namespace
 
+namespace detail {
+void* large_alloc(std::size_t bytes) {
+  if (bytes < kLargeBlock) return ::operator new(bytes);
+  const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
+  void* p = std::aligned_alloc(kHugePage, rounded);
+  if (!p) throw std::bad_alloc();
+  advise_huge_pages(p, rounded);
+  return p;
+}
+void large_free(void* p, std::size_t bytes) noexcept {
+  if (bytes < kLargeBlock) ::operator delete(p);
+  else std::free(p);
+}
+}  // namespace detail
+
 Connectivity connectivity_from_int(int n) {
   if (n == 6) return Connectivity::c6;
   if (n == 18) return Connectivity::c18;
@@ -274,13 +306,12 @@ RunLabels label_runs(MaskView mask, Connectivity c) {
   std::vector<index_t> slab_z(static_cast<std::size_t>(n_slabs + 1));
   for (index_t t = 0; t <= n_slabs; ++t) slab_z[t] = nz * t / n_slabs;
 
-  // 1. Runs, counted per row.
-  std::vector<RunBuffer> buf(static_cast<std::size_t>(n_slabs));
+  // 1. Runs: counted per row, then written once in place (runs numbered in raster order).
   index_t* rs = rl.row_start.data();
 #pragma omp parallel for schedule(static, 1) if (n_slabs > 1)
   for (index_t t = 0; t < n_slabs; ++t)
     for (index_t z = slab_z[t]; z < slab_z[t + 1]; ++z)
-      for (index_t y = 0; y < ny; ++y) rs[z * ny + y + 1] = scan_row(mask.row(z, y), nx, buf[t]);
+      for (index_t y = 0; y < ny; ++y) rs[z * ny + y + 1] = scan_row(mask.row(z, y), nx, CountOnly{});
   for (index_t r = 0; r < n_rows; ++r) rs[r + 1] += rs[r];
   const index_t n_runs = rs[n_rows];
   const bool wide = n_runs > kMaxLabel;
@@ -290,10 +321,18 @@ RunLabels label_runs(MaskView mask, Connectivity c) {
     throw ResourceError(fmt::format("label_runs: cannot allocate {} runs ({} bytes)", n_runs,
                                     n_runs * index_t(sizeof(LabelRun))));
   }
+  LabelRun* runs = rl.runs.data();
 #pragma omp parallel for schedule(static, 1) if (n_slabs > 1)
   for (index_t t = 0; t < n_slabs; ++t) {
-    const index_t first = rs[slab_z[t] * ny];
-    buf[t].drain_to(rl.runs.data() + first, first, !wide);
+    index_t r = rs[slab_z[t] * ny];
+    for (index_t z = slab_z[t]; z < slab_z[t + 1]; ++z)
+      for (index_t y = 0; y < ny; ++y)
+        scan_row(mask.row(z, y), nx, [&](index_t b, index_t e) {
+          // the label field holds the union-find parent (itself) until the numbering pass
+          runs[r] = LabelRun{static_cast<std::int32_t>(b), static_cast<std::int32_t>(e),
+                             wide ? 0u : static_cast<std::uint32_t>(r)};
+          ++r;
+        });
   }
 
   // 2.–3. Union-find and numbering.
@@ -321,6 +360,24 @@ Labels label(MaskView mask, Connectivity c) {
   out.stats = std::move(rl.stats);
   return out;
 }
+
+template <class T>
+Volume<T> label_volume(const RunLabels& rl) {
+  return label_volume<T>(rl, Offset{}, rl.shape);
+}
+template <class T>
+Volume<T> label_volume(const RunLabels& rl, Offset box_lo, Shape box) {
+  check_box(rl, box_lo, box, "label_volume");
+  Volume<T> v = Volume<T>::uninitialized(box, rl.spacing,
+                                         {rl.origin.z + box_lo.z, rl.origin.y + box_lo.y, rl.origin.x + box_lo.x});
+  advise_huge_pages(v.data(), v.bytes());
+  paint_labels<T>(rl, v.view(), box_lo);
+  return v;
+}
+template Volume<std::uint16_t> label_volume<std::uint16_t>(const RunLabels&);
+template Volume<std::uint32_t> label_volume<std::uint32_t>(const RunLabels&);
+template Volume<std::uint16_t> label_volume<std::uint16_t>(const RunLabels&, Offset, Shape);
+template Volume<std::uint32_t> label_volume<std::uint32_t>(const RunLabels&, Offset, Shape);
 
 template <class T>
 void paint_labels(const RunLabels& rl, VolumeView<T> out, Offset lo) {

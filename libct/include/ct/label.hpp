@@ -38,14 +38,20 @@
 //
 // Memory (bytes; the mask itself is the caller's, 1 byte per voxel)
 //   RunLabels holds 12 bytes per run (LabelRun: int32 x_begin, int32 x_end, uint32 label), 8 bytes per row
-//   (row_start, nz·ny + 1 entries) and 80 bytes per component (ComponentStats). label_runs peaks at that plus
-//   12 bytes per run (per-thread run buffers, copied once into place); above 2³² − 1 runs it needs 8 more bytes per
-//   run for a 64-bit union-find parent array. On a hexapod scan (runs ≈ 10 voxels long, ~12 % foreground) that is
-//   ~0.15–0.3 bytes per voxel, against 4 bytes per voxel for a uint32 label volume (13.5 GB at 1500³).
-//   label() adds its output, 4 bytes per voxel.
+//   (row_start, nz·ny + 1 entries) and 80 bytes per component (ComponentStats); that is also label_runs' peak: the
+//   runs are counted per row first (a second read of the mask is cheaper than a second copy of the runs), then
+//   written once in place, and the union-find parents live in the runs' label fields. Only above 2³² − 1 runs does
+//   it need 8 more bytes per run (a 64-bit parent array). On a hexapod scan (runs ≈ 8–10 voxels long, ~12 %
+//   foreground) that is ~0.2 bytes per voxel, against 4 bytes per voxel for a uint32 label volume (13.5 GB at
+//   1500³). label() adds its output, 4 bytes per voxel.
+//   Large buffers (runs, rows, painted volumes) are asked for transparent huge pages (madvise): first touching fresh
+//   memory is the dominant cost of painting a label volume, and it halves with 2 MiB pages.
 #pragma once
 #include <cstdint>
+#include <new>
 #include <span>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -53,6 +59,35 @@
 #include "ct/volume.hpp"
 
 namespace ct {
+
+namespace detail {
+// Allocation of large blocks (>= 4 MiB: 2 MiB-aligned, MADV_HUGEPAGE; smaller: operator new).
+void* large_alloc(std::size_t bytes);
+void large_free(void* p, std::size_t bytes) noexcept;
+// For the run vectors: large blocks as above, and elements default-initialised (resize does not zero what is about
+// to be overwritten).
+template <class T>
+struct LargeAllocator {
+  using value_type = T;
+  LargeAllocator() = default;
+  template <class U>
+  LargeAllocator(const LargeAllocator<U>&) noexcept {}
+  T* allocate(std::size_t n) { return static_cast<T*>(large_alloc(n * sizeof(T))); }
+  void deallocate(T* p, std::size_t n) noexcept { large_free(p, n * sizeof(T)); }
+  template <class U>
+  void construct(U* p) noexcept(std::is_nothrow_default_constructible_v<U>) {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <class U, class... A>
+  void construct(U* p, A&&... a) {
+    ::new (static_cast<void*>(p)) U(std::forward<A>(a)...);
+  }
+  template <class U>
+  bool operator==(const LargeAllocator<U>&) const noexcept {
+    return true;
+  }
+};
+}  // namespace detail
 
 enum class Connectivity : int { c6 = 6, c18 = 18, c26 = 26 };
 // 6, 18 or 26 → Connectivity; anything else throws ParameterError naming the value.
@@ -87,8 +122,8 @@ struct RunLabels {
   Offset origin{};                   // the labelled view's offset in its parent
   Connectivity connectivity = Connectivity::c26;
   index_t n_components = 0;
-  std::vector<index_t> row_start;    // nz·ny + 1 entries
-  std::vector<LabelRun> runs;
+  std::vector<index_t, detail::LargeAllocator<index_t>> row_start;  // nz·ny + 1 entries
+  std::vector<LabelRun, detail::LargeAllocator<LabelRun>> runs;
   std::vector<ComponentStats> stats;  // stats[l − 1] describes label l
 
   index_t n_runs() const { return static_cast<index_t>(runs.size()); }
@@ -119,19 +154,11 @@ Labels label(MaskView mask, Connectivity c = Connectivity::c26);
 template <class T>
 void paint_labels(const RunLabels& rl, VolumeView<T> out, Offset box_lo = {});
 // The whole label volume, or the box [box_lo, box_lo + box), as a new volume (offset = origin + box_lo, spacing kept).
+// T is std::uint16_t or std::uint32_t, with paint_labels' errors.
 template <class T = std::uint32_t>
-Volume<T> label_volume(const RunLabels& rl) {
-  Volume<T> v = Volume<T>::uninitialized(rl.shape, rl.spacing, rl.origin);
-  paint_labels<T>(rl, v.view());
-  return v;
-}
+Volume<T> label_volume(const RunLabels& rl);
 template <class T = std::uint32_t>
-Volume<T> label_volume(const RunLabels& rl, Offset box_lo, Shape box) {
-  Volume<T> v = Volume<T>::uninitialized(box, rl.spacing,
-                                         {rl.origin.z + box_lo.z, rl.origin.y + box_lo.y, rl.origin.x + box_lo.x});
-  paint_labels<T>(rl, v.view(), box_lo);
-  return v;
-}
+Volume<T> label_volume(const RunLabels& rl, Offset box_lo, Shape box);
 // The indicator (1 inside, 0 elsewhere) of component `label` over the box [box_lo, box_lo + out.shape()).
 void paint_component(const RunLabels& rl, std::uint32_t label, VolumeView<std::uint8_t> out, Offset box_lo);
 // Component `label` alone on its bounding box grown by pad_vox on every side (clipped to the volume);
