@@ -171,6 +171,25 @@ double ArmCurve::distance_mm(const Eigen::Vector3d& p) const {
   return std::sqrt(d2);
 }
 
+double ArmCurve::closest_sigma_mm(const Eigen::Vector3d& p) const {
+  double best_s = std::clamp(p.dot(a), 0.0, start_mm);
+  if (straight()) return best_s;
+  double best = (p - best_s * a).squaredNorm();
+  const double Rc = arc_radius_mm();
+  const Eigen::Vector3d q = p - (start_mm * a + Rc * n);
+  const double theta = std::atan2(q.dot(a), -q.dot(n));
+  auto consider = [&](double sig) {
+    const double d2 = (p - point(sig)).squaredNorm();
+    if (d2 < best) {
+      best = d2;
+      best_s = sig;
+    }
+  };
+  if (theta >= 0 && theta <= phi_rad) consider(start_mm + theta * Rc);
+  consider(h_mm);
+  return best_s;
+}
+
 double signed_distance_bent_mm(const StarShape& shape, const std::vector<ArmBend>& bends, const Eigen::Vector3d& p) {
   if (shape.is_sphere() || bends.empty()) return signed_distance_mm(shape, p);
   double best = p.norm();

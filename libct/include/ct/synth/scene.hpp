@@ -151,6 +151,8 @@ struct ArmCurve {
   Eigen::Vector3d tip() const { return point(h_mm); }
   // Exact Euclidean distance from p to the centreline (straight segment ∪ circular arc).
   double distance_mm(const Eigen::Vector3d& p) const;
+  // Arc length σ of the centreline point closest to p (ties: the straight part first, then the smaller σ).
+  double closest_sigma_mm(const Eigen::Vector3d& p) const;
 };
 ArmCurve arm_curve(const StarShape& shape, int a, const ArmBend* bend);
 // Signed distance (mm, negative inside) from a body point to the bent particle (union of the arms' solids; a sphere
