@@ -209,7 +209,12 @@ std::unique_ptr<SlabReader> open_hdf5(const fs::path& file, const OpenOptions& o
   Id fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
   H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG);
   Id f(H5Fopen(file.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose);
-  if (!f) throw InputError("'" + src + "' cannot be opened as HDF5 (truncated or corrupt?)" + hdf5_says());
+  if (!f) {
+    const std::string why = hdf5_says();
+    if (why.find("truncated file") != std::string::npos)
+      throw InputError("'" + src + "' is truncated: it ends before its HDF5 end of file" + why);
+    throw InputError("'" + src + "' cannot be opened as HDF5 (corrupt?)" + why);
+  }
   haddr_t eoa = 0;
   hsize_t userblock = 0;
   {
