@@ -57,6 +57,18 @@ inline void rotate_about(Eigen::Quaterniond& q, Eigen::Vector3d& L, const Eigen:
   L[b] = -sp * La + cp * Lb;
 }
 
+// Runs body(i) for i in [0, n): in parallel (dynamic chunks) above kParallelMin items, plainly below (an OpenMP
+// region, even with if(false), costs more than a few small items). body must not depend on the order.
+template <class F>
+void for_each_index(std::int64_t n, F&& body) {
+  if (n > kParallelMin) {
+#pragma omp parallel for schedule(dynamic, 8)
+    for (std::int64_t i = 0; i < n; ++i) body(i);
+  } else {
+    for (std::int64_t i = 0; i < n; ++i) body(i);
+  }
+}
+
 inline std::uint64_t pair_key(std::int64_t i, std::int64_t j) {
   return (static_cast<std::uint64_t>(i) << 32) ^ static_cast<std::uint64_t>(j);
 }
@@ -64,8 +76,7 @@ inline std::uint64_t pair_key(std::int64_t i, std::int64_t j) {
 void update_lab_segments(System& sys) {
   const std::int64_t n = static_cast<std::int64_t>(sys.bodies.size());
   sys.segs_lab.resize(n);
-#pragma omp parallel for schedule(static) if (n > kParallelMin)
-  for (std::int64_t i = 0; i < n; ++i) {
+  for_each_index(n, [&](std::int64_t i) {
     const Body& b = sys.bodies[i];
     const ParticleType& t = sys.types[b.type];
     const Eigen::Matrix3d R = b.q.toRotationMatrix() * t.principal_axes.transpose();
@@ -75,7 +86,7 @@ void update_lab_segments(System& sys) {
       segs[c].p0 = b.x_m + R * t.capsules.axes_m[c].p0;
       segs[c].p1 = b.x_m + R * t.capsules.axes_m[c].p1;
     }
-  }
+  });
 }
 
 void rebuild_neighbors(System& sys) {
@@ -175,15 +186,15 @@ void compute_forces(System& sys) {
   const std::int64_t n = static_cast<std::int64_t>(sys.bodies.size());
   update_lab_segments(sys);
   if (needs_rebuild(sys)) rebuild_neighbors(sys);
-  std::vector<Eigen::Vector3d> omega(n);
+  std::vector<Eigen::Vector3d>& omega = sys.omega_lab;
+  omega.resize(n);
   for (std::int64_t i = 0; i < n; ++i) omega[i] = angular_velocity_lab(sys, sys.bodies[i]);
   const double dt = sys.dt_s;
   const std::int64_t np = static_cast<std::int64_t>(sys.pairs.size());
-  double max_ov = sys.stats.max_overlap_m;
   // 1. Pair forces into the per-pair records.
-#pragma omp parallel for schedule(dynamic, 8) reduction(max : max_ov) if (np > kParallelMin)
-  for (std::int64_t k = 0; k < np; ++k) {
+  for_each_index(np, [&](std::int64_t k) {
     PairRecord& pr = sys.pairs[k];
+    pr.max_overlap_m = 0.0;
     pr.f_i.setZero();
     pr.t_i.setZero();
     pr.t_j.setZero();
@@ -194,7 +205,7 @@ void compute_forces(System& sys) {
     const double lim = ti.capsules.bounding_radius_m + tj.capsules.bounding_radius_m;
     if ((bi.x_m - bj.x_m).squaredNorm() >= lim * lim) {
       pr.springs.clear();
-      continue;
+      return;
     }
     const ContactLaw& law = sys.laws[bi.type][bj.type];
     const double ri = ti.capsules.radius_m, rj = tj.capsules.radius_m;
@@ -221,16 +232,16 @@ void compute_forces(System& sys) {
         pr.f_i += f.force_on_a;
         pr.t_i += ra.cross(f.force_on_a);
         pr.t_j -= rbv.cross(f.force_on_a);
-        max_ov = std::max(max_ov, cc.overlap);
+        pr.max_overlap_m = std::max(pr.max_overlap_m, cc.overlap);
         next.push_back({a, b, xi});
       }
     pr.springs = std::move(next);
-  }
+  });
   // 2. Per particle: gravity, walls, then the pair contributions in increasing pair index.
   sys.force_n.resize(n);
   sys.torque_nm.resize(n);
-#pragma omp parallel for schedule(dynamic, 8) reduction(max : max_ov) if (n > kParallelMin)
-  for (std::int64_t i = 0; i < n; ++i) {
+  sys.wall_max_overlap_m.assign(n, 0.0);
+  for_each_index(n, [&](std::int64_t i) {
     const Body& bi = sys.bodies[i];
     const ParticleType& ti = sys.types[bi.type];
     Eigen::Vector3d F = ti.mass_kg * sys.gravity_m_s2, T = Eigen::Vector3d::Zero();
@@ -260,7 +271,7 @@ void compute_forces(System& sys) {
           const ContactForce f = hertz_mindlin_force(law, r, ti.mass_kg, h.overlap_m, h.normal, vrel, xi, dt);
           F += f.force_on_a;
           T += ra.cross(f.force_on_a);
-          max_ov = std::max(max_ov, h.overlap_m);
+          sys.wall_max_overlap_m[i] = std::max(sys.wall_max_overlap_m[i], h.overlap_m);
           if (law.mu > 0) next.push_back({w, c, e, xi});
         }
       }
@@ -278,7 +289,10 @@ void compute_forces(System& sys) {
     }
     sys.force_n[i] = F;
     sys.torque_nm[i] = T;
-  }
+  });
+  double max_ov = sys.stats.max_overlap_m;
+  for (const PairRecord& pr : sys.pairs) max_ov = std::max(max_ov, pr.max_overlap_m);
+  for (double v : sys.wall_max_overlap_m) max_ov = std::max(max_ov, v);
   sys.stats.max_overlap_m = max_ov;
   sys.forces_valid = true;
 }
@@ -289,8 +303,7 @@ void advance(System& sys, std::int64_t n_steps) {
   if (!sys.forces_valid) compute_forces(sys);
   const double dt = sys.dt_s, h = 0.5 * dt;
   for (std::int64_t step = 0; step < n_steps; ++step) {
-#pragma omp parallel for schedule(static) if (n > kParallelMin)
-    for (std::int64_t i = 0; i < n; ++i) {
+    for_each_index(n, [&](std::int64_t i) {
       Body& b = sys.bodies[i];
       const ParticleType& t = sys.types[b.type];
       b.v_m_s += (h / t.mass_kg) * sys.force_n[i];
@@ -303,17 +316,16 @@ void advance(System& sys, std::int64_t n_steps) {
       rotate_about(b.q, b.L_body, I, 1, h);
       rotate_about(b.q, b.L_body, I, 2, h);
       b.q.normalize();
-    }
+    });
     for (Wall& w : sys.walls.list) w.offset_m += dt * w.velocity_m_s;
     sys.time_s += dt;
     compute_forces(sys);
-#pragma omp parallel for schedule(static) if (n > kParallelMin)
-    for (std::int64_t i = 0; i < n; ++i) {
+    for_each_index(n, [&](std::int64_t i) {
       Body& b = sys.bodies[i];
       const ParticleType& t = sys.types[b.type];
       b.v_m_s += (h / t.mass_kg) * sys.force_n[i];
       b.L_body += h * (b.q.conjugate() * sys.torque_nm[i]);
-    }
+    });
     ++sys.stats.steps;
   }
 }
@@ -385,6 +397,7 @@ std::vector<ContactRecord> contacts(const System& sys) {
       ContactRecord r;
       r.i = pr.i, r.j = pr.j, r.capsule_i = s.a, r.capsule_j = s.b;
       r.point_m = cc.point, r.normal = cc.normal, r.overlap_m = cc.overlap;
+      r.s_i = cc.s, r.s_j = cc.t;
       const Eigen::Vector3d vrel = (bi.v_m_s + wi.cross(cc.point - bi.x_m)) - (bj.v_m_s + wj.cross(cc.point - bj.x_m));
       Eigen::Vector3d xi = s.xi_m;
       // The stored spring already includes this step's increment: evaluate with dt = 0.
@@ -415,6 +428,7 @@ std::vector<ContactRecord> contacts(const System& sys) {
           ContactRecord rec;
           rec.i = i, rec.j = -1 - w, rec.capsule_i = c, rec.capsule_j = e;
           rec.point_m = h.point_m, rec.normal = h.normal, rec.overlap_m = h.overlap_m;
+          rec.s_i = e;
           rec.force_on_i_n = hertz_mindlin_force(law, r, t.mass_kg, h.overlap_m, h.normal, vrel, xi, 0.0).force_on_a;
           out.push_back(rec);
         }

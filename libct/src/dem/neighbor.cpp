@@ -47,8 +47,7 @@ std::vector<std::pair<std::int64_t, std::int64_t>> neighbor_pairs(const std::vec
     for (std::int64_t i = 0; i < n; ++i) order[fill[cid[i]]++] = i;
   }
   std::vector<std::vector<std::int64_t>> nb(n);
-#pragma omp parallel for schedule(dynamic, 16)
-  for (std::int64_t i = 0; i < n; ++i) {
+  auto search = [&](std::int64_t i) {
     const std::int64_t ci[3] = {cell_of(x[i], 0), cell_of(x[i], 1), cell_of(x[i], 2)};
     for (std::int64_t dz = -1; dz <= 1; ++dz)
       for (std::int64_t dy = -1; dy <= 1; ++dy)
@@ -64,6 +63,12 @@ std::vector<std::pair<std::int64_t, std::int64_t>> neighbor_pairs(const std::vec
           }
         }
     std::sort(nb[i].begin(), nb[i].end());
+  };
+  if (n > 64) {  // below this an OpenMP region costs more than the search
+#pragma omp parallel for schedule(dynamic, 16)
+    for (std::int64_t i = 0; i < n; ++i) search(i);
+  } else {
+    for (std::int64_t i = 0; i < n; ++i) search(i);
   }
   for (std::int64_t i = 0; i < n; ++i)
     for (std::int64_t j : nb[i]) out.emplace_back(i, j);

@@ -70,6 +70,7 @@ struct PairRecord {
   std::int64_t i = 0, j = 0;               // i < j
   std::vector<SpringRecord> springs;       // active contacts, in (a, b) order
   Eigen::Vector3d f_i{0, 0, 0}, t_i{0, 0, 0}, t_j{0, 0, 0};  // this step's force on i (j gets −f_i), torques
+  double max_overlap_m = 0.0;
 };
 struct WallSpring {
   int wall = 0, capsule = 0, end = 0;
@@ -84,6 +85,7 @@ struct ContactRecord {
   Eigen::Vector3d normal{0, 0, 1};         // from j (or the wall) towards i
   Eigen::Vector3d force_on_i_n{0, 0, 0};
   double overlap_m = 0.0;
+  double s_i = 0.0, s_j = 0.0;             // closest-point parameters on the capsule axes (wall: s_i = end point)
 };
 
 struct SystemStats {
@@ -111,6 +113,8 @@ struct System {
   std::vector<std::vector<WallSpring>> wall_springs;
   std::vector<Eigen::Vector3d> x_at_build;
   std::vector<std::vector<Segment>> segs_lab;
+  std::vector<Eigen::Vector3d> omega_lab;
+  std::vector<double> wall_max_overlap_m;
   bool forces_valid = false;
   SystemStats stats;
 };

@@ -1,0 +1,102 @@
+// The pour protocol on extreme shapes (α = 1.2 and α = 20, small counts, the real modulus, the paper's release
+// height): no NaN, none lost or escaped, every particle inserted, overlaps below 5 % of d, and (α = 20) settled
+// by the protocol's kinetic-energy criterion. The DEM → scene
+// edge round-trips through write_scene / read_scene.
+#include "ct/dem/pour.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "support/testutil.hpp"
+
+using namespace ct::dem;
+
+namespace {
+
+// require_settled: nearly spherical particles (α = 1.2) roll on the floor for seconds (no rolling resistance in
+// the model, as in LAMMPS's gran/hertz/history), so only the safety checks are asserted there, over max_time_s.
+void run_extreme(double L_mm, int n, int per_release, double max_time_s, bool require_settled) {
+  PourOptions o;
+  o.shape = ct::StarShape::hexapod(3.0, L_mm);
+  o.n_target = n;
+  o.n_per_release = per_release;
+  o.max_time_s = max_time_s;
+  o.seed = 3;
+  System sys;
+  const PourResult r = pour(o, &sys);
+  std::printf("alpha=%.1f: n=%d, t=%.3f s, %lld steps, dt=%.3g s (%.3f T_R, %.4f t_c, %s), KE/particle=%.3g J "
+              "(threshold %.3g), max overlap %.4f d, settled %d, cpu %.2f s\n",
+              L_mm / 3.0, r.n_inserted, r.time_s, static_cast<long long>(r.steps), r.time_step.dt_s,
+              r.time_step.fraction_of_rayleigh, r.time_step.fraction_of_collision, r.time_step.limited_by.c_str(),
+              r.ke_per_particle_j, r.settle_ke_j, r.max_overlap_m / 3e-3, r.settled, r.cpu_time_s);
+  EXPECT_FALSE(r.nan_found);
+  EXPECT_EQ(r.n_inserted, n);
+  EXPECT_EQ(r.n_escaped, 0);
+  if (require_settled) EXPECT_TRUE(r.settled);
+  EXPECT_GT(r.time_s, 0.25);  // past the fall (0.19 s from 18 cm)
+  EXPECT_LT(r.max_overlap_m, 0.05 * 3e-3);
+  EXPECT_GT(r.max_overlap_m, 0.0);  // they did land
+  ASSERT_EQ(sys.bodies.size(), static_cast<size_t>(n));
+  const double rb = L_mm * 0.5e-3;
+  for (const Body& b : sys.bodies) {
+    EXPECT_LT(b.x_m.head<2>().norm(), 0.048);  // inside the tube
+    EXPECT_GT(b.x_m.z(), 0.0);
+    EXPECT_LT(b.x_m.z(), 0.18 - rb);           // fallen
+  }
+  if (!r.settled) return;
+  // A settled pile: every particle touches something (floor, wall or another particle).
+  const auto cs = contacts(sys);
+  std::vector<int> touched(n, 0);
+  for (const auto& c : cs) {
+    touched[c.i] = 1;
+    if (c.j >= 0) touched[c.j] = 1;
+  }
+  for (int i = 0; i < n; ++i) EXPECT_EQ(touched[i], 1) << "particle " << i << " floats";
+}
+
+}  // namespace
+
+TEST(DemPour, ExtremeShapeAlpha1p2) { run_extreme(3.6, 6, 3, 0.4, false); }
+
+TEST(DemPour, ExtremeShapeAlpha20) { run_extreme(60.0, 3, 3, 1.5, true); }
+
+TEST(DemPour, SceneRoundTripAndOptions) {
+  PourOptions o;
+  o.shape = ct::StarShape::hexapod(3.0, 10.0);
+  o.n_target = 3;
+  o.n_per_release = 3;
+  o.release_height_m = 0.02;
+  o.max_time_s = 0.05;  // not settled: a snapshot is enough here
+  System sys;
+  const PourResult r = pour(o, &sys);
+  EXPECT_FALSE(r.settled);
+  EXPECT_NEAR(r.time_s, 0.05, 2 * r.time_step.dt_s + o.check_interval_s);
+  const auto cs = contacts(sys);
+  const ct::synth::Scene sc = to_scene(sys, 0.1, cs);
+  ct::test::TempDir tmp;
+  ct::synth::write_scene(tmp / "pour.json", sc);
+  const ct::synth::Scene back = ct::synth::read_scene(tmp / "pour.json");
+  ASSERT_EQ(back.particles.size(), 3u);
+  const auto ps = poses(sys);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR((back.particles[i].centre_mm - ps[i].centre_mm).norm(), 0.0, 1e-9);
+    EXPECT_NEAR((back.particles[i].R - ps[i].R).norm(), 0.0, 1e-9);
+  }
+  ASSERT_EQ(back.tubes.size(), 1u);
+  EXPECT_NEAR(back.tubes[0].inner_radius_mm, 48.0, 1e-12);
+  ASSERT_TRUE(back.floor.has_value());
+  EXPECT_EQ(back.contacts.size(), cs.size());
+  // Scene convention: normal from a to b, force on b by a — the negatives of the DEM record's.
+  for (size_t k = 0; k < cs.size(); ++k) {
+    EXPECT_NEAR((back.contacts[k].normal + cs[k].normal).norm(), 0.0, 1e-9);
+    EXPECT_NEAR((back.contacts[k].force_n + cs[k].force_on_i_n).norm(), 0.0, 1e-9 + 1e-9 * cs[k].force_on_i_n.norm());
+  }
+  // Bad options are parameter errors.
+  PourOptions bad = o;
+  bad.n_target = 0;
+  EXPECT_THROW(pour(bad), ct::ParameterError);
+  bad = o;
+  bad.shape = ct::StarShape::hexapod(3.0, 100.0);  // L/2 = 50 mm > tube radius
+  EXPECT_THROW(pour(bad), ct::ParameterError);
+}
