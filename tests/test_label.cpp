@@ -161,6 +161,35 @@ TEST(Label, EqualsFloodFillOnRandomMasks) {
   EXPECT_EQ(cases, 45);
 }
 
+// Rows longer than the 64-voxel words the row scan reads: runs crossing, starting and ending on word boundaries.
+TEST(Label, EqualsFloodFillOnLongRows) {
+  for (Connectivity c : kAll)
+    for (double p : {0.5, 0.9, 0.97})
+      for (index_t nx : {64, 128, 200}) {
+        const Mask m = random_mask({5, 6, nx}, p, std::uint64_t(nx * 7) + std::uint64_t(p * 100));
+        index_t n_ref = 0;
+        const auto ref = flood_fill(m, c, &n_ref);
+        const Labels got = label(m, c);
+        ASSERT_EQ(got.n_components, n_ref) << "c=" << int(c) << " p=" << p << " nx=" << nx;
+        ASSERT_TRUE(volumes_equal(got.labels, ref)) << "c=" << int(c) << " p=" << p << " nx=" << nx;
+        ASSERT_EQ(got.stats, brute_stats(ref, n_ref));
+      }
+  // Runs placed on the word boundaries of a 192-voxel row.
+  Mask row(Shape{1, 1, 192});
+  const std::vector<std::pair<index_t, index_t>> expect{{0, 1},     {60, 64},   {65, 70},  {127, 128},
+                                                        {129, 131}, {132, 133}, {140, 192}};
+  for (auto [b, e] : expect)
+    for (index_t k = b; k < e; ++k) row[k] = 1;
+  const RunLabels rl = label_runs(row);
+  std::vector<std::pair<index_t, index_t>> got;
+  for (const LabelRun& r : rl.row_runs(0, 0)) got.emplace_back(r.x_begin, r.x_end);
+  EXPECT_EQ(got, expect);
+  EXPECT_EQ(rl.n_components, 7);
+  Mask full(Shape{2, 1, 128}, 1);
+  EXPECT_EQ(label_runs(full).n_runs(), 2);
+  EXPECT_EQ(label_runs(full).component(1).voxels, 256);
+}
+
 TEST(Label, EqualsFloodFillOnBlobs) {
   for (Connectivity c : kAll)
     for (std::uint64_t seed = 1; seed <= 3; ++seed) {
@@ -245,10 +274,11 @@ TEST(LabelPeer, SamePartitionNumberingAndStatsAsScipy) {
   ASSERT_TRUE(ct::test::peers_available()) << "python3 with numpy/scipy/skimage is required (setup.sh installs it)";
   ct::test::TempDir tmp;
   std::vector<Mask> masks;
-  masks.push_back(random_mask({48, 48, 48}, 0.05, 11));  // sparse
-  masks.push_back(random_mask({48, 48, 48}, 0.3, 12));   // near percolation
-  masks.push_back(random_mask({48, 48, 48}, 0.6, 13));   // dense
-  masks.push_back(blob_mask({40, 44, 48}, 30, 1.5, 5.0, 14));
+  // ~48³ voxels each; rows longer than 64 so that runs cross the row scan's 64-voxel words.
+  masks.push_back(random_mask({40, 48, 72}, 0.05, 11));  // sparse
+  masks.push_back(random_mask({40, 48, 72}, 0.3, 12));   // near percolation
+  masks.push_back(random_mask({40, 48, 72}, 0.6, 13));   // dense
+  masks.push_back(blob_mask({32, 40, 160}, 40, 1.5, 6.0, 14));
   for (std::size_t i = 0; i < masks.size(); ++i) ct::test::write_npy(tmp / ("m" + std::to_string(i) + ".npy"), masks[i]);
   std::string out;
   ASSERT_EQ(ct::test::run_python(kScipyLabel, {tmp.path.string(), std::to_string(masks.size())}, &out), 0) << out;
