@@ -243,6 +243,45 @@ TEST(Scene, BentArmDistanceAgainstSampling) {
   }
 }
 
+// Cantilever bends from contact forces: a point load F⊥ at a from the clamp turns the tip by F⊥ a² / (2 E I).
+TEST(Scene, CantileverBendsFromForces) {
+  Scene s;
+  s.volume.shape = {10, 10, 10};
+  s.shapes = {StarShape::hexapod(3, 30)};  // h = 13.5, clamp d/2 = 1.5
+  SceneParticle p;
+  p.id = 4;
+  p.R = random_rotation(17);
+  p.centre_mm = {1, 2, 3};
+  s.particles = {p};
+  SceneContact c;
+  c.a = 4;
+  c.b = kWallId;
+  c.arm_a = 0;
+  const Eigen::Vector3d ax = p.R.col(0), side = p.R.col(1), up = p.R.col(2);
+  c.point_mm = p.centre_mm + 10.0 * ax + 1.5 * up;      // 10 mm out along arm 0 (projection 10)
+  c.force_n = -(2.0 * side + 5.0 * ax);                 // on the wall; the particle feels +2 N along +y_body, 5 N axial
+  s.contacts = {c};
+  const double E = 1.5e9, I = kPi * 81.0 / 64.0, a = 10.0 - 1.5;
+  const double phi_deg = 2.0 * a * a / (2.0 * E * 1e-6 * I) * 180 / kPi;
+  Scene b = with_cantilever_bends(s, E);
+  ASSERT_EQ(b.particles[0].bends.size(), 6u);
+  EXPECT_NEAR(b.particles[0].bends[0].tip_angle_deg, phi_deg, 1e-12);
+  EXPECT_NEAR((b.particles[0].bends[0].bend_dir_body - Eigen::Vector3d(0, 1, 0)).norm(), 0, 1e-12);
+  EXPECT_DOUBLE_EQ(b.particles[0].bends[0].start_mm, 1.5);
+  for (int k = 1; k < 6; ++k) EXPECT_TRUE(b.particles[0].bends[k].straight());
+  EXPECT_EQ(b.meta["cantilever_capped_arms"], 0);
+  // a huge force is capped
+  s.contacts[0].force_n *= 1e4;
+  Scene big = with_cantilever_bends(s, E);
+  EXPECT_DOUBLE_EQ(big.particles[0].bends[0].tip_angle_deg, 60.0);
+  EXPECT_EQ(big.meta["cantilever_capped_arms"], 1);
+  EXPECT_THROW(with_cantilever_bends(s, 0.0), ParameterError);
+  // the bent scene is valid and survives the file
+  test::TempDir tmp;
+  write_scene(tmp / "b.json", b);
+  EXPECT_NEAR(read_scene(tmp / "b.json").particles[0].bends[0].tip_angle_deg, phi_deg, 1e-12);
+}
+
 // ------------------------------------------------------------------------------------------------ renderer ----
 
 RenderParams plain() {

@@ -5,6 +5,7 @@
 #include <fstream>
 #include <numbers>
 #include <algorithm>
+#include <map>
 #include <set>
 #include <sstream>
 #include <system_error>
@@ -196,6 +197,59 @@ double signed_distance_bent_mm(const StarShape& shape, const std::vector<ArmBend
   for (int a = 0; a < shape.n_arms(); ++a)
     best = std::min(best, arm_curve(shape, a, &bends[static_cast<std::size_t>(a)]).distance_mm(p));
   return best - shape.radius_mm();
+}
+
+Scene with_cantilever_bends(const Scene& s, double E_pa, double clamp_mm, double max_tip_deg) {
+  if (!(E_pa > 0) || !std::isfinite(E_pa))
+    throw ParameterError(fmt::format("cantilever bends: youngs_modulus_pa must be > 0, found {}", E_pa));
+  if (!(max_tip_deg > 0 && max_tip_deg < 180))
+    throw ParameterError(fmt::format("cantilever bends: max_tip_deg must be in (0, 180), found {}", max_tip_deg));
+  validate_scene(s);
+  Scene out = s;
+  std::map<std::int64_t, std::size_t> pos;
+  for (std::size_t i = 0; i < s.particles.size(); ++i) pos[s.particles[i].id] = i;
+  // summed slope vectors (body frame) per particle and arm
+  std::vector<std::vector<Eigen::Vector3d>> slope(s.particles.size());
+  for (std::size_t i = 0; i < s.particles.size(); ++i)
+    slope[i].assign(s.shapes[static_cast<std::size_t>(s.particles[i].shape)].arms.size(), Eigen::Vector3d::Zero());
+  auto load = [&](std::int64_t id, int arm, const Eigen::Vector3d& point, const Eigen::Vector3d& F) {
+    auto it = pos.find(id);
+    if (it == pos.end()) return;
+    const SceneParticle& p = s.particles[it->second];
+    const StarShape& sh = s.shapes[static_cast<std::size_t>(p.shape)];
+    if (sh.is_sphere() || arm < 0 || arm >= sh.n_arms()) return;
+    const double h = sh.arm_half_length_mm(), c0 = clamp_mm >= 0 ? std::min(clamp_mm, h) : std::min(0.5 * sh.d_mm, h);
+    const Eigen::Vector3d ab = sh.arms[static_cast<std::size_t>(arm)];
+    const Eigen::Vector3d Fb = p.R.transpose() * F, xb = p.R.transpose() * (point - p.centre_mm);
+    const double xi = std::clamp(xb.dot(ab), c0, h), a = xi - c0;
+    const Eigen::Vector3d Fperp = Fb - Fb.dot(ab) * ab;
+    const double EI = E_pa * 1e-6 * std::numbers::pi * std::pow(sh.d_mm, 4) / 64.0;  // N·mm²
+    slope[it->second][static_cast<std::size_t>(arm)] += Fperp * (a * a / (2.0 * EI));
+  };
+  for (const auto& c : s.contacts) {
+    load(c.a, c.arm_a, c.point_mm, -c.force_n);
+    if (c.b >= 0) load(c.b, c.arm_b, c.point_mm, c.force_n);
+  }
+  int capped = 0;
+  for (std::size_t i = 0; i < s.particles.size(); ++i) {
+    SceneParticle& p = out.particles[i];
+    const StarShape& sh = s.shapes[static_cast<std::size_t>(p.shape)];
+    const double h = sh.arm_half_length_mm(), c0 = clamp_mm >= 0 ? std::min(clamp_mm, h) : std::min(0.5 * sh.d_mm, h);
+    for (std::size_t a = 0; a < slope[i].size(); ++a) {
+      const double phi = slope[i][a].norm();
+      if (!(phi > 0)) continue;
+      if (p.bends.empty()) p.bends.assign(sh.arms.size(), ArmBend{});
+      double deg = phi * 180.0 / std::numbers::pi;
+      if (deg > max_tip_deg) {
+        deg = max_tip_deg;
+        ++capped;
+      }
+      p.bends[a] = {deg, slope[i][a] / phi, c0};
+    }
+  }
+  out.meta["cantilever_capped_arms"] = capped;
+  out.meta["cantilever_youngs_modulus_pa"] = E_pa;
+  return out;
 }
 
 void validate_scene(const Scene& s) {

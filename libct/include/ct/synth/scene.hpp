@@ -155,6 +155,19 @@ struct ArmCurve {
   double closest_sigma_mm(const Eigen::Vector3d& p) const;
 };
 ArmCurve arm_curve(const StarShape& shape, int a, const ArmBend* bend);
+// Bends from the scene's contact forces by Euler–Bernoulli cantilever theory (the renderer's physically plausible
+// bending of a sheared DEM snapshot). Each arm is clamped at `clamp_mm` from the centre (< 0: d/2, the junction)
+// and loaded by the component F⊥ perpendicular to the arm of every contact force acting on that arm (on particle
+// a: −force_n, on b: +force_n; wall contacts too), applied at ξ = the contact point's projection on the arm,
+// clamped to [clamp, h]. A point load at a = ξ − clamp from the clamp turns the tangent beyond it by
+// F⊥ a² / (2 E I), I = π d⁴ / 64 (units: N, mm, E in Pa = 1e-6 N/mm²); the slopes of several loads add as vectors
+// ⟂ the arm (linear theory). The arm becomes the arc that starts at the clamp with that tip angle, turning along
+// the summed slope (same tip slope as the cantilever; arc tip deflection φℓ/2 vs the cantilever's φ·2a/3 for a
+// tip load). Arms without load keep the scene's bend; spheres are left alone. Tip angles are capped at
+// `max_tip_deg` (linear theory is far out of range there); the number of capped arms goes to
+// meta["cantilever_capped_arms"]. Throws ParameterError for E ≤ 0.
+Scene with_cantilever_bends(const Scene& s, double youngs_modulus_pa, double clamp_mm = -1.0, double max_tip_deg = 60.0);
+
 // Signed distance (mm, negative inside) from a body point to the bent particle (union of the arms' solids; a sphere
 // shape ignores bends). With no bends it equals ct::signed_distance_mm.
 double signed_distance_bent_mm(const StarShape& shape, const std::vector<ArmBend>& bends, const Eigen::Vector3d& p_body);
