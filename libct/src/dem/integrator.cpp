@@ -13,8 +13,8 @@ namespace ct::dem {
 namespace {
 
 constexpr double kMm = 1e-3;
-// Below this many items a loop runs serially: the OpenMP fork costs more than the work (results do not depend on it).
-constexpr std::int64_t kParallelMin = 32;
+// At or below this many items a loop runs serially: the OpenMP fork costs more than the work (results do not depend on it).
+constexpr std::int64_t kParallelMin = 64;
 
 ParticleType finish_type(const StarShape& shape, const Material& material, double mass_kg,
                          const Eigen::Matrix3d& I_body) {
@@ -57,7 +57,7 @@ inline void rotate_about(Eigen::Quaterniond& q, Eigen::Vector3d& L, const Eigen:
   L[b] = -sp * La + cp * Lb;
 }
 
-// Runs body(i) for i in [0, n): in parallel (dynamic chunks) above kParallelMin items, plainly below (an OpenMP
+// Runs body(i) for i in [0, n): in parallel (dynamic chunks) above kParallelMin items, plainly otherwise (an OpenMP
 // region, even with if(false), costs more than a few small items). body must not depend on the order.
 template <class F>
 void for_each_index(std::int64_t n, F&& body) {
