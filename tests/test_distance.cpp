@@ -275,11 +275,17 @@ TEST(Erode, ReachAndWindow) {
   EXPECT_EQ(Eroder(sh, Radius::mm(0.3), Spacing{0.05, 1, 1}).reach(), 5);
   EXPECT_EQ(Eroder(sh, Radius::vox(1e9), {}).reach(), 49);  // capped at nz − 1
   EXPECT_EQ(Eroder(sh, Radius::vox(double(kInf)), {}).reach(), 49);
-  const Eroder er(sh, Radius::vox(4.5), {});
+  // (2B + 2) int16 slices, B = max(R, min(16, nz)); plus one float slice per thread once slices are fed
+  Eroder er(sh, Radius::vox(4.5), {});
   EXPECT_EQ(er.reach(), 4);
-  // one float slice + (2R + 2) int16 slices: (8 + 4R)·ny·nx
-  EXPECT_EQ(er.window_bytes(), std::size_t((8 + 4 * 4) * 20 * 30));
-  EXPECT_EQ(Eroder(sh, Radius::vox(0.5), {}).window_bytes(), std::size_t((8 + 4 * 1) * 20 * 30));
+  EXPECT_EQ(er.window_bytes(), std::size_t(2 * (2 * 16 + 2) * 20 * 30));
+  EXPECT_EQ(Eroder(sh, Radius::vox(20.5), {}).window_bytes(), std::size_t(2 * (2 * 20 + 2) * 20 * 30));
+  EXPECT_EQ(Eroder({3, 20, 30}, Radius::vox(0.5), {}).window_bytes(), std::size_t(2 * (2 * 3 + 2) * 20 * 30));
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(2);
+  er.push(Mask(Shape{10, 20, 30}, std::uint8_t(1)).view());
+  EXPECT_EQ(er.window_bytes(), std::size_t((2 * (2 * 16 + 2) + 4 * 2) * 20 * 30));
+  omp_set_num_threads(saved);
 }
 
 TEST(Erode, StreamingEqualsWholeVolume) {
@@ -320,8 +326,10 @@ TEST(Erode, StreamingEqualsWholeVolume) {
       };
       for (index_t z = 0; z < m.nz(); z += slab) {
         take(er.push(m.view().slab(z, std::min(slab, m.nz() - z))));
-        // a slice is released at most 2·max(R,1) slices after it was fed
-        EXPECT_GE(er.slices_out(), er.slices_in() - 2 * std::max<index_t>(R, 1)) << what;
+        // a slice is released at most latency() slices after it was fed
+        EXPECT_GE(er.slices_out(), er.slices_in() - er.latency()) << what;
+        EXPECT_GE(er.latency(), R);
+        EXPECT_LE(er.latency(), 2 * std::max<index_t>(R, 16) - 1);
         EXPECT_EQ(er.slices_out(), next);
       }
       take(er.finish());
@@ -330,6 +338,27 @@ TEST(Erode, StreamingEqualsWholeVolume) {
     }
     if (c.keeps_some) EXPECT_GT(kept, 0) << "r=" << c.r.value;
   }
+}
+
+TEST(Erode, ZChunksPerThreadEqualOneChunkAndBruteForce) {
+  // erode() cuts volumes of ≥ 2·max(4R, 32) slices into one z-chunk per thread, each with R slices of halo:
+  // 1, 2 and 3 threads must give the same voxels, equal to brute force.
+  Mask m = blob_mask({100, 9, 10}, 18, 1.5, 4.5, 31);
+  const Mask noise = random_mask(m.shape(), 0.02, 32);
+  for (index_t n = 0; n < m.size(); ++n) m[n] = m[n] && !noise[n];
+  const int saved = omp_get_max_threads();
+  for (const auto& [r, s] : {std::pair{Radius::vox(1.5), Spacing{}}, std::pair{Radius::vox(3.0), Spacing{}},
+                             std::pair{Radius::mm(0.9), Spacing{0.25, 1, 1}}}) {
+    omp_set_num_threads(1);
+    const Mask one = erode(m, r, s);
+    const Mask ref = brute_erode(m, r.value, r.unit == Radius::Unit::mm ? s : Spacing{});
+    expect_same(one, ref, "1 thread vs brute force");
+    for (int t : {2, 3}) {
+      omp_set_num_threads(t);
+      expect_same(erode(m, r, s), one, std::to_string(t) + " threads");
+    }
+  }
+  omp_set_num_threads(saved);
 }
 
 TEST(Erode, StreamingRejectsMisuse) {
@@ -357,24 +386,30 @@ std::string fmt_double(double v) {
   return b;
 }
 
+// scipy's EDT of one mask for several samplings, in one python process: d_<i>.npy for sampling i.
 const char* kScipyEdt = R"PY(
 import sys, numpy as np
 from scipy import ndimage
 m = np.load(sys.argv[1])
-s = tuple(float(v) for v in sys.argv[3:6])
-np.save(sys.argv[2], ndimage.distance_transform_edt(m, sampling=s).astype(np.float64))
+v = [float(x) for x in sys.argv[3:]]
+for i in range(len(v) // 3):
+    d = ndimage.distance_transform_edt(m, sampling=tuple(v[3 * i:3 * i + 3]))
+    np.save(f"{sys.argv[2]}/d_{i}.npy", d.astype(np.float64))
 )PY";
 
-Volume<double> scipy_edt(const Mask& m, Spacing s) {
+std::vector<Volume<double>> scipy_edt(const Mask& m, const std::vector<Spacing>& spacings) {
   ct::test::TempDir tmp;
   ct::test::write_npy(tmp / "m.npy", m);
+  std::vector<std::string> args{(tmp / "m.npy").string(), tmp.path.string()};
+  for (const Spacing& s : spacings)
+    for (double v : {s.z_mm, s.y_mm, s.x_mm}) args.push_back(fmt_double(v));
   std::string out;
-  const int rc = ct::test::run_python(kScipyEdt,
-                                      {(tmp / "m.npy").string(), (tmp / "d.npy").string(), fmt_double(s.z_mm),
-                                       fmt_double(s.y_mm), fmt_double(s.x_mm)},
-                                      &out);
+  const int rc = ct::test::run_python(kScipyEdt, args, &out);
   EXPECT_EQ(rc, 0) << out;
-  return ct::test::read_npy<double>(tmp / "d.npy");
+  std::vector<Volume<double>> d;
+  for (std::size_t i = 0; i < spacings.size(); ++i)
+    d.push_back(ct::test::read_npy<double>(tmp / ("d_" + std::to_string(i) + ".npy")));
+  return d;
 }
 }  // namespace
 
@@ -385,8 +420,13 @@ TEST(DistanceTransform, MatchesScipyOnBlobs) {
   for (auto v : m) fg += v;
   ASSERT_GT(fg, m.size() / 10);
   ASSERT_LT(fg, m.size() * 9 / 10);
-  for (const Spacing& s : {Spacing{1, 1, 1}, Spacing::isotropic(0.08), Spacing{0.1, 0.08, 0.06}, Spacing{2.5, 1, 0.7}}) {
-    const Volume<double> ref = scipy_edt(m, s);
+  const std::vector<Spacing> spacings{Spacing{1, 1, 1}, Spacing::isotropic(0.08), Spacing{0.1, 0.08, 0.06},
+                                      Spacing{2.5, 1, 0.7}};
+  const std::vector<Volume<double>> refs = scipy_edt(m, spacings);
+  ASSERT_EQ(refs.size(), spacings.size());
+  for (std::size_t si = 0; si < spacings.size(); ++si) {
+    const Spacing& s = spacings[si];
+    const Volume<double>& ref = refs[si];
     ASSERT_EQ(ref.shape(), m.shape());
     const Volume<float> d = distance_transform(m, s);
     const Volume<float> d2 = distance_transform_sq(m, s);
@@ -421,10 +461,13 @@ TEST(Erode, MatchesScipyThresholdVoxelForVoxel) {
                         {Spacing::isotropic(0.08), Radius::mm(0.25), 0.25},
                         {Spacing{0.1, 0.08, 0.06}, Radius::mm(0.33), 0.33},
                         {Spacing{2.5, 1, 0.7}, Radius::mm(2.95), 2.95}};  // no tie: see distance.hpp
-  Spacing last{-1, -1, -1};
-  Volume<double> ref;
-  for (const Case& c : cases) {
-    if (!(c.s == last)) ref = scipy_edt(m, c.s), last = c.s;
+  std::vector<Spacing> spacings;
+  for (const Case& c : cases) spacings.push_back(c.s);
+  const std::vector<Volume<double>> refs = scipy_edt(m, spacings);
+  ASSERT_EQ(refs.size(), spacings.size());
+  for (std::size_t ci = 0; ci < std::size(cases); ++ci) {
+    const Case& c = cases[ci];
+    const Volume<double>& ref = refs[ci];
     const Mask e = erode(m, c.r, c.s);
     Eroder er(m.shape(), c.r, c.s);
     Mask streamed(m.shape());

@@ -4,11 +4,15 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <string>
 
 #include <fmt/core.h>
 #include <omp.h>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 namespace ct {
 
@@ -17,7 +21,11 @@ namespace {
 constexpr float kInf = std::numeric_limits<float>::infinity();
 // Columns handled together by the y and z passes: they are gathered from the volume into contiguous lines (B
 // consecutive floats per row or slice = whole cache lines), transformed, and scattered back.
-constexpr index_t kBlock = 32;
+// 16 measured best at 512³ (z pass: 8 → 0.69 s, 16 → 0.55 s, 32 → 0.83 s, 64 → 1.27 s of CPU, one thread): a block
+// of 16 lines of 512 floats (32 KiB) stays in L1 while it is transformed.
+constexpr index_t kBlock = 16;
+// The erosion's z blocks hold at least this many slices (see Eroder).
+constexpr index_t kMinBlock = 16;
 
 struct Weights {
   double wx = 1, wy = 1, wz = 1;  // (spacing / unit)² per axis
@@ -53,98 +61,113 @@ struct StoreRoot {  // the distance: sqrt(d · scale)
 
 // Per-thread working memory of the lower envelope of one line (n + 1 entries each) and the gathered block.
 struct Scratch {
-  std::vector<double> v, z, f;  // parabola apex positions, boundaries, apex values
-  std::vector<float> block;     // kBlock gathered lines
+  std::vector<double> v, f, h, zn, zd;  // the envelope: apex positions and values, f + w v², left boundaries
+  std::vector<float> block;             // kBlock gathered lines
   void reserve(index_t n) {
-    if (static_cast<index_t>(v.size()) < n + 1) {
-      v.resize(n + 1);
-      z.resize(n + 2);
-      f.resize(n + 1);
-    }
+    if (static_cast<index_t>(v.size()) < n + 1)
+      for (auto* a : {&v, &f, &h, &zn, &zd}) a->resize(static_cast<std::size_t>(n + 1));
     if (static_cast<index_t>(block.size()) < kBlock * n) block.resize(kBlock * n);
   }
 };
 
 // Pass 1 (along x), from the mask row: d = (distance in voxels to the nearest 0 of the row)² · wx, then store(d);
 // +inf when the row has no background. Values ≥ clamp are replaced by +inf (the erosion; clamp = inf otherwise).
+// The row is walked run by run: background runs are skipped 8 bytes at a time and filled with 0, and in a
+// foreground run [s, e) the distance is min(q − s + 1, e − q) (only the sides bounded by a zero count).
 template <class Store>
 void x_pass(const std::uint8_t* m, float* out, index_t nx, double wx, double clamp, const Store& store) {
-  // forward: distance to the last zero at or before k; backward: min with the next zero at or after k.
-  index_t last = -1;
-  for (index_t k = 0; k < nx; ++k) {
-    if (m[k] == 0) last = k;
-    out[k] = last < 0 ? kInf : static_cast<float>(k - last);  // exact: integer < 2^24 for any real row
-  }
-  if (last < 0) return;  // no background in the row: all +inf
-  index_t next = -1;
-  for (index_t k = nx - 1; k >= 0; --k) {
-    if (m[k] == 0) {
-      next = k;
-      out[k] = 0.0f;
-      continue;
+  index_t k = 0;
+  while (k < nx) {
+    const index_t a = k;
+    for (std::uint64_t word; k + 8 <= nx; k += 8) {
+      std::memcpy(&word, m + k, 8);
+      if (word != 0) break;
     }
-    double d = out[k];  // may be +inf before the first zero
-    if (next >= 0) d = std::min(d, static_cast<double>(next - k));
-    const double d2 = d * d * wx;
-    out[k] = d2 < clamp ? store(d2) : kInf;
+    while (k < nx && m[k] == 0) ++k;
+    std::fill(out + a, out + k, 0.0f);
+    if (k == nx) break;
+    const index_t s = k;
+    while (k < nx && m[k] != 0) ++k;
+    const index_t e = k;
+    // sides without a zero (the row's ends) are as far as the row is long: they never win unless both are missing
+    const double big = static_cast<double>(4 * nx + 4);
+    const double left = s > 0 ? static_cast<double>(s - 1) : -big;  // position of the zero before the run
+    const double right = e < nx ? static_cast<double>(e) : big;      // position of the zero after it
+    if (s == 0 && e == nx) {
+      std::fill(out + s, out + e, kInf);
+      break;
+    }
+    for (index_t q = s; q < e; ++q) {
+      const double x = static_cast<double>(q);
+      const double d = std::min(x - left, right - x);
+      const double d2 = d * d * wx;
+      out[q] = d2 < clamp ? store(d2) : kInf;
+    }
   }
 }
 
 // The lower envelope of the parabolas p ↦ f[p] + w (q − p)² over p ∈ [lo, hi] (entries +inf are no parabola),
 // evaluated at q ∈ [a, b) ⊂ [lo, hi] and written in place (the envelope keeps copies of the values it needs).
-// Positions are taken relative to lo, so the numbers stay small.
+// Positions are taken relative to lo, so the numbers stay small. The abscissa where parabola q overtakes parabola v
+// is N / (2w·D) with N = (f_q + w q²) − (f_v + w v²), D = q − v > 0; it is kept as the pair (N, D) and compared by
+// cross-multiplication, so there is no division and, for integer inputs, no rounding at all.
 template <class Store>
 void envelope(float* f, index_t lo, index_t hi, index_t a, index_t b, double w, Scratch& s, const Store& store) {
-  double* V = s.v.data();
-  double* Z = s.z.data();
-  double* F = s.f.data();
-  const double inv2w = 0.5 / w;
+  double* V = s.v.data();   // apex positions
+  double* F = s.f.data();   // apex values
+  double* H = s.h.data();   // f + w·v²
+  double* ZN = s.zn.data(); // left boundary of parabola k: ZN[k] / (2w·ZD[k]), k ≥ 1
+  double* ZD = s.zd.data();
   index_t k = -1;
   for (index_t p = lo; p <= hi; ++p) {
     const double fp = f[p];
     if (!(fp < static_cast<double>(kInf))) continue;
     const double q = static_cast<double>(p - lo);
     const double hq = fp + w * q * q;
-    double x = -std::numeric_limits<double>::infinity();
+    double N = 0, D = 1;
     while (k >= 0) {
-      // abscissa where parabola p overtakes parabola V[k]
-      x = (hq - (F[k] + w * V[k] * V[k])) * inv2w / (q - V[k]);
-      if (x <= Z[k]) {
+      N = hq - H[k];
+      D = q - V[k];
+      if (k > 0 && N * ZD[k] <= ZN[k] * D) {  // q overtakes k before k overtook k − 1: k is never lowest
         --k;
         continue;
       }
       break;
     }
-    if (k < 0) x = -std::numeric_limits<double>::infinity();
     ++k;
     V[k] = q;
     F[k] = fp;
-    Z[k] = x;
+    H[k] = hq;
+    ZN[k] = N;
+    ZD[k] = D;
   }
   if (k < 0) {
-    for (index_t q = a; q < b; ++q) f[q] = kInf;
+    for (index_t p = a; p < b; ++p) f[p] = kInf;
     return;
   }
-  Z[k + 1] = std::numeric_limits<double>::infinity();
+  const double w2 = 2.0 * w;
   index_t j = 0;
   for (index_t p = a; p < b; ++p) {
     const double q = static_cast<double>(p - lo);
-    while (Z[j + 1] < q) ++j;
+    while (j < k && ZN[j + 1] < w2 * q * ZD[j + 1]) ++j;
     const double dq = q - V[j];
     f[p] = store(F[j] + w * dq * dq);
   }
 }
 
 // Passes 2 and 3 on one contiguous line: each run of non-zero values is transformed with the zeros that bound it
-// (a zero is background: no parabola beyond it can win on its other side). Zeros stay 0.
+// (a zero is background: no parabola beyond it can win on its other side). Zeros stay 0 (+0.0f: all bits zero, so
+// background is skipped four values at a time).
 template <class Store>
 void line_pass(float* f, index_t n, double w, Scratch& s, const Store& store) {
   index_t i = 0;
   while (i < n) {
-    if (f[i] == 0.0f) {
-      ++i;
-      continue;
+    for (std::uint64_t u[2]; i + 4 <= n; i += 4) {
+      std::memcpy(u, f + i, 16);
+      if ((u[0] | u[1]) != 0) break;
     }
+    while (i < n && f[i] == 0.0f) ++i;
+    if (i == n) break;
     const index_t a = i;
     while (i < n && f[i] != 0.0f) ++i;
     const index_t b = i;
@@ -173,11 +196,26 @@ void strided_block_pass(float* base, index_t count, index_t n, index_t stride, d
   }
 }
 
+// Asks the kernel for transparent huge pages on a large fresh buffer (Linux, THP in "madvise" mode): its first touch
+// then costs one fault per 2 MiB instead of one per 4 KiB, which on this VM was ~20 % of the whole transform.
+void advise_huge_pages(void* p, std::size_t bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  constexpr std::uintptr_t huge = std::uintptr_t(2) << 20;
+  const std::uintptr_t a = (reinterpret_cast<std::uintptr_t>(p) + huge - 1) & ~(huge - 1);
+  const std::uintptr_t b = (reinterpret_cast<std::uintptr_t>(p) + bytes) & ~(huge - 1);
+  if (b > a) madvise(reinterpret_cast<void*>(a), b - a, MADV_HUGEPAGE);
+#else
+  (void)p;
+  (void)bytes;
+#endif
+}
+
 template <class Final>
 Volume<float> edt_sq_impl(MaskView mask, Spacing spacing, Final final_store) {
   check_spacing(spacing, "distance_transform");
   Volume<float> out = Volume<float>::uninitialized(mask.shape(), spacing, mask.offset());
   if (mask.size() == 0) return out;
+  advise_huge_pages(out.data(), out.bytes());
   const index_t nz = mask.nz(), ny = mask.ny(), nx = mask.nx();
   const Weights w = weights_of(spacing);
   final_store.scale = w.unit2;
@@ -278,9 +316,10 @@ Eroder::Eroder(Shape shape, Radius r, Spacing spacing) : shape_(shape), spacing_
   if (reach_ > std::numeric_limits<std::int16_t>::max() - 1)
     throw ParameterError(fmt::format("erode: the radius reaches {} slices along z, more than the 32766 supported",
                                      reach_));
-  block_ = std::max<index_t>(reach_, 1);
+  // Blocks of at least kMinBlock slices, so that a slab's slices are transformed several at a time (one per thread)
+  // and the z recursions run once per block, not once per slice.
+  block_ = std::max<index_t>(reach_, std::min<index_t>(kMinBlock, std::max<index_t>(shape.nz, 1)));
   const index_t sl = shape.ny * shape.nx;
-  g_.resize(static_cast<std::size_t>(sl));
   e_.resize(static_cast<std::size_t>(2 * block_ * sl));
   fwd_.assign(static_cast<std::size_t>(sl), std::int16_t(-1));
   bwd_.resize(static_cast<std::size_t>(sl));
@@ -290,16 +329,13 @@ std::size_t Eroder::window_bytes() const {
   return g_.size() * sizeof(float) + (e_.size() + fwd_.size() + bwd_.size()) * sizeof(std::int16_t);
 }
 
-// One slice: x pass (clamped at r²) into g_, then the y pass in column blocks; instead of scattering the squared
-// distances back, each gathered value becomes its reach e = max{k ≥ 0 : g + k² wz < r²} (−1 if none).
-void Eroder::slice_reach(MaskView slice, std::int16_t* e) {
-  const index_t ny = shape_.ny, nx = shape_.nx;
-  float* g = g_.data();
-  const StoreSq inter{1.0};
-  const double r2 = r2_, wz = wz_;
-  const index_t cap = reach_;
-  const std::int16_t bg = static_cast<std::int16_t>(reach_);
-  auto reach_of = [&](float gv) -> std::int16_t {
+namespace {
+// The reach of a clamped 2D squared distance g: max{k ≥ 0 : g + k² wz < r2} (−1 if none), `bg` for background.
+struct ReachOf {
+  double r2, wz;
+  index_t cap;
+  std::int16_t bg;
+  std::int16_t operator()(float gv) const {
     if (gv == 0.0f) return bg;
     const double d = gv;
     if (!(d < r2)) return -1;
@@ -307,24 +343,64 @@ void Eroder::slice_reach(MaskView slice, std::int16_t* e) {
     while (k > 0 && !(d + static_cast<double>(k) * static_cast<double>(k) * wz < r2)) --k;
     while (k < cap && d + static_cast<double>(k + 1) * static_cast<double>(k + 1) * wz < r2) ++k;
     return static_cast<std::int16_t>(k);
-  };
+  }
+};
+
+// Columns [c0, c0 + bw) of a slice whose x pass is in g: gathered, y pass, turned into reaches in e.
+void reach_columns(const float* g, std::int16_t* e, index_t ny, index_t nx, index_t c0, index_t bw, double wy,
+                   const ReachOf& reach_of, Scratch& s) {
+  float* buf = s.block.data();
+  for (index_t t = 0; t < ny; ++t)
+    for (index_t c = 0; c < bw; ++c) buf[c * ny + t] = g[t * nx + c0 + c];
+  if (ny > 1)
+    for (index_t c = 0; c < bw; ++c) line_pass(buf + c * ny, ny, wy, s, StoreSq{1.0});
+  for (index_t t = 0; t < ny; ++t)
+    for (index_t c = 0; c < bw; ++c) e[t * nx + c0 + c] = reach_of(buf[c * ny + t]);
+}
+}  // namespace
+
+// Reaches of `count` consecutive slices of a slab (slice t → e[t·ny·nx ...]): the x pass clamped at r² into a float
+// slice, then the y pass in column blocks whose squared distances become reaches instead of being scattered back.
+// Several slices: one per thread at a time (each thread its own float slice); one slice: its rows and column
+// blocks are shared among the threads.
+void Eroder::slices_reach(MaskView slab, index_t first, index_t count, std::int16_t* e) {
+  const index_t ny = shape_.ny, nx = shape_.nx, sl = ny * nx;
+  if (count <= 0 || sl == 0) return;
+  const ReachOf reach_of{r2_, wz_, reach_, static_cast<std::int16_t>(reach_)};
   const index_t nblocks = (nx + kBlock - 1) / kBlock;
-#pragma omp parallel
+  const StoreSq inter{1.0};
+  const int threads = serial_ ? 1 : std::max(1, omp_get_max_threads());
+  if (count == 1 || threads == 1) {
+    if (g_.size() < static_cast<std::size_t>(sl)) g_.resize(static_cast<std::size_t>(sl));
+    float* g = g_.data();
+    for (index_t t = 0; t < count; ++t) {
+      const MaskView slice = slab.slab(first + t, 1);
+      std::int16_t* et = e + t * sl;
+#pragma omp parallel if (!serial_ && sl >= 16384)
+      {
+        Scratch s;
+        s.reserve(ny);
+#pragma omp for schedule(static)
+        for (index_t j = 0; j < ny; ++j) x_pass(slice.row(0, j), g + j * nx, nx, wx_, r2_, inter);
+#pragma omp for schedule(dynamic, 1)
+        for (index_t b = 0; b < nblocks; ++b)
+          reach_columns(g, et, ny, nx, b * kBlock, std::min(kBlock, nx - b * kBlock), wy_, reach_of, s);
+      }
+    }
+    return;
+  }
+  if (g_.size() < static_cast<std::size_t>(sl * threads)) g_.resize(static_cast<std::size_t>(sl * threads));
+#pragma omp parallel num_threads(threads)
   {
     Scratch s;
     s.reserve(ny);
-#pragma omp for schedule(static)
-    for (index_t j = 0; j < ny; ++j) x_pass(slice.row(0, j), g + j * nx, nx, wx_, r2, inter);
+    float* g = g_.data() + static_cast<index_t>(omp_get_thread_num()) * sl;
 #pragma omp for schedule(dynamic, 1)
-    for (index_t b = 0; b < nblocks; ++b) {
-      const index_t c0 = b * kBlock, bw = std::min(kBlock, nx - c0);
-      float* buf = s.block.data();
-      for (index_t t = 0; t < ny; ++t)
-        for (index_t c = 0; c < bw; ++c) buf[c * ny + t] = g[t * nx + c0 + c];
-      if (ny > 1)
-        for (index_t c = 0; c < bw; ++c) line_pass(buf + c * ny, ny, wy_, s, inter);
-      for (index_t t = 0; t < ny; ++t)
-        for (index_t c = 0; c < bw; ++c) e[t * nx + c0 + c] = reach_of(buf[c * ny + t]);
+    for (index_t t = 0; t < count; ++t) {
+      const MaskView slice = slab.slab(first + t, 1);
+      for (index_t j = 0; j < ny; ++j) x_pass(slice.row(0, j), g + j * nx, nx, wx_, r2_, inter);
+      for (index_t b = 0; b < nblocks; ++b)
+        reach_columns(g, e + t * sl, ny, nx, b * kBlock, std::min(kBlock, nx - b * kBlock), wy_, reach_of, s);
     }
   }
 }
@@ -333,8 +409,9 @@ void Eroder::slice_reach(MaskView slice, std::int16_t* e) {
 // it. With B(i) = max_{j ≥ i} e_j − (j − i) (backward) and C(i) = max(C(i−1) − 1, B(i)) = max_j e_j − |i − j|,
 // voxel i is kept iff C(i) < 0.
 static void finalize_block(std::int16_t* e0, const std::int16_t* e1, index_t count0, index_t count1, index_t sl,
-                           std::int16_t* fwd, std::int16_t* bwd, std::uint8_t* out) {
-#pragma omp parallel for schedule(static)
+                           std::int16_t* fwd, std::int16_t* bwd, std::uint8_t* out, index_t w0, index_t w1,
+                           bool parallel) {
+#pragma omp parallel for schedule(static) if (parallel)
   for (index_t p0 = 0; p0 < sl; p0 += 4096) {
     const index_t p1 = std::min(sl, p0 + 4096);
     // backward recursion over block 1, from its end (nothing beyond it can reach block 0)
@@ -352,14 +429,15 @@ static void finalize_block(std::int16_t* e0, const std::int16_t* e1, index_t cou
         et[p] = b;
       }
     }
-    // forward: C(i) = max(C(i − 1) − 1, B(i)); keep iff C < 0
+    // forward: C(i) = max(C(i − 1) − 1, B(i)); keep iff C < 0 (written for the slices w0 ≤ t < w1 only)
     for (index_t t = 0; t < count0; ++t) {
       const std::int16_t* et = e0 + t * sl;
       std::uint8_t* ot = out + t * sl;
+      const bool write = t >= w0 && t < w1;
       for (index_t p = p0; p < p1; ++p) {
         const std::int16_t c = std::max<std::int16_t>(std::int16_t(fwd[p] - 1), et[p]);
-        fwd[p] = std::max<std::int16_t>(c, std::int16_t(-1));
-        ot[p] = c < 0 ? 1 : 0;
+        fwd[p] = c;
+        if (write) ot[p] = c < 0 ? 1 : 0;
       }
     }
   }
@@ -369,7 +447,10 @@ void Eroder::emit(index_t count0, index_t count1, Sink sink) {
   const index_t sl = shape_.ny * shape_.nx;
   std::int16_t* e0 = e_.data() + static_cast<index_t>(head_) * block_ * sl;
   const std::int16_t* e1 = e_.data() + static_cast<index_t>(1 - head_) * block_ * sl;
-  finalize_block(e0, e1, count0, count1, sl, fwd_.data(), bwd_.data(), sink.base + (block_start_ - sink.z0) * sl);
+  const index_t w0 = std::clamp<index_t>(sink.lo - block_start_, 0, count0);
+  const index_t w1 = std::clamp<index_t>(sink.hi - block_start_, 0, count0);
+  finalize_block(e0, e1, count0, count1, sl, fwd_.data(), bwd_.data(), sink.base + (block_start_ - sink.z0) * sl, w0,
+                 w1, !serial_ && sl >= 16384);
   n_out_ += count0;
   block_start_ += count0;
   head_ ^= 1;
@@ -377,11 +458,15 @@ void Eroder::emit(index_t count0, index_t count1, Sink sink) {
 
 void Eroder::feed(MaskView slab, Sink sink) {
   const index_t sl = shape_.ny * shape_.nx;
-  for (index_t s = 0; s < slab.nz(); ++s) {
+  index_t s = 0;
+  while (s < slab.nz()) {
+    // the slices up to the end of the current block go in together
     const index_t rel = n_in_ - block_start_;  // 0 ≤ rel < 2·block_
     const index_t half = rel < block_ ? head_ : 1 - head_;
-    slice_reach(slab.slab(s, 1), e_.data() + (half * block_ + rel % block_) * sl);
-    ++n_in_;
+    const index_t count = std::min((rel < block_ ? block_ : 2 * block_) - rel, slab.nz() - s);
+    slices_reach(slab, s, count, e_.data() + (half * block_ + rel % block_) * sl);
+    n_in_ += count;
+    s += count;
     if (n_in_ == block_start_ + 2 * block_) emit(block_, block_, sink);
   }
 }
@@ -405,6 +490,7 @@ Mask Eroder::push(MaskView slab) {
   const index_t after = n_in_ + slab.nz();
   const index_t blocks = std::max<index_t>(0, (after - block_start_) / block_ - 1);
   Mask out = Mask::uninitialized(Shape{blocks * block_, shape_.ny, shape_.nx}, spacing_, Offset{block_start_, 0, 0});
+  advise_huge_pages(out.data(), out.bytes());
   feed(slab, Sink{out.data(), block_start_});
   return out;
 }
@@ -418,11 +504,34 @@ Mask Eroder::finish() {
   return out;
 }
 
+// The whole volume is cut along z into one chunk per thread, each eroded by a serial Eroder fed the chunk plus R
+// slices on either side (a slice depends only on the slices within ±R), writing only its own slices: one parallel
+// region for the whole erosion, no barrier per block (they cost dearly on a loaded machine), and a window per
+// thread. The result does not depend on the chunking.
 Mask erode(MaskView mask, Radius r, Spacing spacing) {
-  Eroder er(mask.shape(), r, spacing);
+  const Eroder probe(Shape{mask.nz(), 0, 0}, r, spacing);  // validates r and the spacing; gives R
+  const index_t nz = mask.nz(), R = probe.reach();
   Mask out = Mask::uninitialized(mask.shape(), spacing, mask.offset());
-  er.feed(mask, Eroder::Sink{out.data(), 0});
-  er.flush(Eroder::Sink{out.data(), 0});
+  advise_huge_pages(out.data(), out.bytes());
+  const index_t sl = mask.ny() * mask.nx();
+  const index_t threads = std::max(1, omp_get_max_threads());
+  const index_t chunks = std::clamp<index_t>(nz / std::max<index_t>(4 * R, 32), 1, threads);
+  if (chunks == 1) {
+    Eroder er(mask.shape(), r, spacing);
+    er.feed(mask, Eroder::Sink{out.data(), 0});
+    er.flush(Eroder::Sink{out.data(), 0});
+    return out;
+  }
+#pragma omp parallel for schedule(static, 1) num_threads(static_cast<int>(chunks))
+  for (index_t c = 0; c < chunks; ++c) {
+    const index_t z0 = nz * c / chunks, z1 = nz * (c + 1) / chunks;
+    const index_t lo = std::max<index_t>(0, z0 - R), hi = std::min(nz, z1 + R);
+    Eroder er(Shape{hi - lo, mask.ny(), mask.nx()}, r, spacing);
+    er.serial_ = true;
+    const Eroder::Sink sink{out.data() + lo * sl, 0, z0 - lo, z1 - lo};
+    er.feed(mask.slab(lo, hi - lo), sink);
+    er.flush(sink);
+  }
   return out;
 }
 

@@ -31,16 +31,16 @@
 // g_j + ((i−j)·sz)² < r²" where g_j is the 2D (x,y) squared distance of slice j. That test is decided exactly from the
 // integer reach e_j = max{k ≥ 0 : g_j + (k·sz)² < r²} (−1 if none; background reaches at least 0): voxel i is dropped
 // iff some j has |i − j| ≤ e_j, evaluated with a forward and a blocked backward max-recursion over e (O(1) per voxel),
-// so the erosion streams slab by slab with a window of 2·max(R,1) slices of int16 reaches, R = reach of a background voxel
+// so the erosion streams slab by slab with a window of two blocks of B ≥ R slices of int16 reaches, R = reach of a background voxel
 // = the largest k with (k·sz)² < r².
 //
 // Memory (B/voxel beyond the input mask; T = threads, n = longest line):
 //   distance_transform_sq : output 4 (float32), working set: T per-thread line buffers of ~64·n bytes, i.e. ~0.
 //   distance_transform    : same (the square root is taken in place).
-//   erode / Eroder        : output 1 (uint8); window: one float32 (y,x) slice + (2·B + 2) int16 slices, B = max(R, 1),
-//                           + line buffers, i.e. (8 + 4·B)·ny·nx bytes in all — (8 + 4B)/nz bytes per voxel of the
-//                           volume (R ≤ nz − 1). An Eroder holds only that window; its caller holds the slabs it feeds
-//                           and gets.
+//   erode / Eroder        : output 1 (uint8); window: (2·B + 2) int16 slices, B = max(R, min(16, nz)), and one
+//                           float32 (y,x) slice per thread, i.e. (4·B + 4 + 4·T)·ny·nx bytes in all — that over nz
+//                           per voxel of the volume (e.g. r = 4 vox, T = 2: 76/nz B/voxel). An Eroder holds only
+//                           that window; its caller holds the slabs it feeds and gets.
 //
 // Complexity: O(N) for N voxels in every function (O(foreground + lines) for the y and z passes).
 #pragma once
@@ -77,7 +77,8 @@ Mask erode(MaskView mask, Radius r, Spacing spacing);
 inline Mask erode(MaskView mask, Radius r) { return erode(mask, r, mask.spacing()); }
 
 // Streaming erosion of a volume of a known shape: feed its slices in z order, in slabs of any size (≥ 1 slice), and
-// receive the eroded slices as soon as they are final (slice i is final once slice i + R has been fed, R = reach()).
+// receive the eroded slices once final (slice i needs slice i + R, R = reach(); they are released a block at a
+// time, so at most latency() fed slices are held back).
 // The concatenation of what push() and finish() return is exactly erode() of the whole volume.
 //
 //   Eroder er(shape, Radius::vox(4.0), spacing);
@@ -95,32 +96,35 @@ class Eroder {
   Mask finish();
 
   index_t reach() const { return reach_; }          // R: how many slices a background voxel erodes along z
+  index_t latency() const { return 2 * block_ - 1; } // at most this many fed slices are held back (≥ R)
   index_t slices_in() const { return n_in_; }
   index_t slices_out() const { return n_out_; }
   std::size_t window_bytes() const;                 // memory held between calls
 
  private:
   friend Mask erode(MaskView mask, Radius r, Spacing spacing);
-  struct Sink {  // where eroded slices go: slice z at base + (z − z0)·ny·nx
+  struct Sink {  // where eroded slices go: slice z at base + (z − z0)·ny·nx, only those with lo ≤ z < hi
     std::uint8_t* base;
     index_t z0;
+    index_t lo = 0, hi = INT64_MAX;
   };
   void feed(MaskView slab, Sink sink);                          // reaches of each slice; emits full blocks
   void flush(Sink sink);                                        // emits what is held after the last slice
   void emit(index_t count0, index_t count1, Sink sink);         // finalises block 0 given block 1
-  void slice_reach(MaskView slice, std::int16_t* e);            // 2D clamped EDT of one slice → reaches
+  void slices_reach(MaskView slab, index_t first, index_t count, std::int16_t* e);  // 2D clamped EDTs → reaches
 
   Shape shape_;
   Spacing spacing_;
   double wx_ = 1, wy_ = 1, wz_ = 1, r2_ = 0;  // weights and r² in units of the smallest spacing squared
   index_t reach_ = 0, block_ = 1;
   index_t n_in_ = 0, n_out_ = 0;
-  std::vector<float> g_;                        // one (y,x) slice of clamped squared distances
+  std::vector<float> g_;                        // per thread, one (y,x) slice of clamped squared distances
   std::vector<std::int16_t> e_;                 // 2 blocks of `block_` slices of reaches (ring of two blocks)
   std::vector<std::int16_t> fwd_;               // forward max-recursion state, one slice
   std::vector<std::int16_t> bwd_;               // backward recursion at the start of the next block, one slice
   index_t block_start_ = 0;                     // first slice of block 0 (the oldest one held)
   int head_ = 0;                                // which half of e_ holds block 0
+  bool serial_ = false;                         // run on the calling thread only (erode's z-chunks)
 };
 
 }  // namespace ct
