@@ -203,10 +203,7 @@ void number_runs(P& s, RunLabels& rl) {
       LabelRun& run = rl.runs[r];
       const index_t b = run.x_begin, e = run.x_end, len = e - b;
       ComponentStats* st;
-      if (p == r) {
-        if (n == kMaxLabel)
-          throw ResourceError(fmt::format("label_runs: more than {} components do not fit the uint32 label type",
-                                          kMaxLabel));
+      if (p == r) {  // at most kMaxLabel roots: checked before (wide) or implied by the run count
         ++n;
         run.label = static_cast<std::uint32_t>(n);
         st = &rl.stats.emplace_back();
@@ -347,6 +344,11 @@ RunLabels label_runs(MaskView mask, Connectivity c) {
     for (index_t r = 0; r < n_runs; ++r) parent[r] = static_cast<std::uint64_t>(r);
     WideParents s{parent.get()};
     union_runs(s, rl, slab_z);
+    index_t roots = 0;
+    for (index_t r = 0; r < n_runs; ++r) roots += s.get(r) == r;
+    if (roots > kMaxLabel)
+      throw ResourceError(fmt::format("label_runs: {} components do not fit the uint32 label type (at most {})", roots,
+                                      kMaxLabel));
     number_runs(s, rl);
   }
   return rl;
