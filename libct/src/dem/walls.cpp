@@ -57,8 +57,10 @@ Walls tube_with_floor(double radius_m, double height_m, bool tube_frictionless) 
 Walls shear_cell_walls(const ShearCell& c) {
   Walls ws;
   ws.list.push_back(Wall::plane({0, 0, 0}, {0, 0, 1}));
-  ws.list.push_back(Wall::tube(c.radius_m, 0.0, c.bottom_height_m, c.tube_frictionless));
-  ws.list.push_back(Wall::tube(c.radius_m, c.bottom_height_m + c.gap_m, c.top_height_m, c.tube_frictionless));
+  // Each tube acts up to the gap's mid-plane, so no capsule end can slip through the 1 mm gap (d = 3 mm).
+  const double z_mid = c.bottom_height_m + 0.5 * c.gap_m;
+  ws.list.push_back(Wall::tube(c.radius_m, 0.0, z_mid, c.tube_frictionless));
+  ws.list.push_back(Wall::tube(c.radius_m, z_mid, c.top_height_m, c.tube_frictionless));
   Wall sup = Wall::plane({0, 0, c.bottom_height_m + c.gap_m}, {0, 0, 1}, true);
   // Active where the point is outside the bottom tube's footprint (fixed in the lab, not moved by the offset).
   sup.exclude_radius_m = c.radius_m;

@@ -12,7 +12,8 @@
 // velocity_m_s each step); the velocity enters the contact's relative velocity.
 // The shear cell (paper Sec. II.A): bottom tube z ∈ [0, 85 mm], gap ≈ 1 mm, top tube above it driven along x,
 // floor at z = 0, the support plane at the top tube's lower rim, frictionless (Teflon) and linear in the overlap
-// (the paper's LAMMPS set-up).
+// (the paper's LAMMPS set-up). Each tube's wall acts on end points up to the gap's mid-plane (the gap is narrower
+// than an arm, so this only closes the gap to capsule end points; the rims themselves are not modelled).
 #pragma once
 #include <vector>
 

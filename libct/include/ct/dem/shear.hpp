@@ -1,0 +1,54 @@
+// Shear mode (paper Sec. II.A / IV.A): after pouring, the top tube of the shear cell moves along x at constant speed.
+//
+// install_shear_cell replaces the system's walls by the shear cell's (ct/dem/walls.hpp, keeping the contact laws);
+// shear then drives the top tube and its support at speed_m_s along x up to displacement_m, and records
+//   * the shear force: the x component of the total force the particles exert on the top tube,
+//       F_s = −Σ_{contacts c with the top tube} F_c,x   (F_c = force on the particle),
+//     every record_every_m of displacement (the force curve);
+//   * snapshots (poses and every contact) at the requested displacements;
+//   * the inertial number I = γ̇ l √(ρ / P), γ̇ = v / L (the paper's strain γ = s/L, L the particle span),
+//     l = L the grain size, P = G / A the weight of the particles above the shear plane (z > bottom height)
+//     over the tube section A = π R²; the run is quasi-static when I ≤ quasi_static_inertial_number (1e-3) —
+//     checked and reported, so a faster rate than the paper's 0.1 mm/s can be justified.
+// Not implemented yet: the piston (a constant normal force on top) — piston_force_n must be 0.
+#pragma once
+#include <vector>
+
+#include "ct/dem/pour.hpp"
+#include "ct/dem/system.hpp"
+#include "ct/dem/walls.hpp"
+
+namespace ct::dem {
+
+struct ShearOptions {
+  ShearCell cell;
+  double speed_m_s = 1e-4;               // the paper: 0.1 mm/s
+  double displacement_m = 0.03;          // the paper: up to 30 mm
+  double record_every_m = 1e-4;
+  std::vector<double> snapshot_displacements_m;
+  double quasi_static_inertial_number = 1e-3;
+  double piston_force_n = 0.0;
+};
+
+struct ShearSnapshot {
+  double displacement_m = 0.0;
+  double time_s = 0.0;
+  double shear_force_n = 0.0;
+  std::vector<Pose> poses;
+  std::vector<ContactRecord> contacts;
+};
+
+struct ShearResult {
+  std::vector<double> displacement_m, shear_force_n;  // the force curve
+  std::vector<ShearSnapshot> snapshots;
+  double inertial_number = 0.0;
+  bool quasi_static = false;
+  int n_escaped = 0;
+  bool nan_found = false;
+};
+
+void install_shear_cell(System& sys, const ShearCell& cell);
+double top_tube_shear_force_n(const std::vector<ContactRecord>& contacts);
+ShearResult shear(System& sys, const ShearOptions& opt);
+
+}  // namespace ct::dem

@@ -1,0 +1,98 @@
+// Shear mode; definitions in ct/dem/shear.hpp.
+#include "ct/dem/shear.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "ct/error.hpp"
+
+namespace ct::dem {
+
+void install_shear_cell(System& sys, const ShearCell& cell) {
+  sys.walls = shear_cell_walls(cell);
+  for (auto& s : sys.wall_springs) s.clear();  // the wall indices changed: no history carries over
+  sys.forces_valid = false;
+}
+
+double top_tube_shear_force_n(const std::vector<ContactRecord>& contacts) {
+  double f = 0;
+  for (const ContactRecord& c : contacts)
+    if (c.j == -1 - kShearTopTube) f -= c.force_on_i_n.x();
+  return f;
+}
+
+ShearResult shear(System& sys, const ShearOptions& opt) {
+  if (opt.piston_force_n != 0.0)
+    throw ParameterError("shear: piston_force_n is not implemented yet (must be 0), found " +
+                         std::to_string(opt.piston_force_n));
+  if (opt.speed_m_s == 0.0 || !(opt.displacement_m > 0) || !(opt.record_every_m > 0))
+    throw ParameterError("shear: need speed_m_s != 0, displacement_m > 0 and record_every_m > 0");
+  if (sys.walls.list.size() != 4 || sys.walls.list[kShearTopTube].kind != Wall::Kind::Tube)
+    install_shear_cell(sys, opt.cell);
+  ShearResult res;
+  // Inertial number from the weight above the shear plane.
+  double G = 0, L = 0, rho = 0;
+  for (const Body& b : sys.bodies) {
+    const ParticleType& t = sys.types[b.type];
+    L = std::max(L, t.shape.L_mm * 1e-3);
+    rho = std::max(rho, t.material.rho_kg_m3);
+    if (b.x_m.z() > opt.cell.bottom_height_m) G += t.mass_kg * sys.gravity_m_s2.norm();
+  }
+  const double A = M_PI * opt.cell.radius_m * opt.cell.radius_m;
+  const double P = G / A;
+  res.inertial_number = P > 0 ? std::abs(opt.speed_m_s) / L * L * std::sqrt(rho / P) : INFINITY;
+  res.quasi_static = res.inertial_number <= opt.quasi_static_inertial_number;
+  const Eigen::Vector3d v(opt.speed_m_s, 0, 0);
+  sys.walls.list[kShearTopTube].velocity_m_s = v;
+  sys.walls.list[kShearSupport].velocity_m_s = v;
+  const double s0 = sys.walls.list[kShearTopTube].offset_m.x();
+  std::vector<double> snaps = opt.snapshot_displacements_m;
+  std::sort(snaps.begin(), snaps.end());
+  size_t next_snap = 0;
+  double next_record = 0.0;
+  const double total_time = opt.displacement_m / std::abs(opt.speed_m_s);
+  const double t0 = sys.time_s;
+  while (true) {
+    const double s = std::abs(sys.walls.list[kShearTopTube].offset_m.x() - s0);
+    const bool want_record = s >= next_record - 1e-12;
+    const bool want_snap = next_snap < snaps.size() && s >= snaps[next_snap] - 1e-12;
+    if (want_record || want_snap) {
+      const std::vector<ContactRecord> cs = contacts(sys);
+      const double f = top_tube_shear_force_n(cs);
+      if (want_record) {
+        res.displacement_m.push_back(s);
+        res.shear_force_n.push_back(f);
+        next_record += opt.record_every_m;
+      }
+      while (next_snap < snaps.size() && s >= snaps[next_snap] - 1e-12) {
+        res.snapshots.push_back({s, sys.time_s, f, poses(sys), cs});
+        ++next_snap;
+      }
+    }
+    if (sys.time_s - t0 >= total_time - 0.5 * sys.dt_s) break;
+    const double t_rec = t0 + next_record / std::abs(opt.speed_m_s);
+    const double t_end = std::min(t0 + total_time, t_rec);
+    const std::int64_t steps =
+        std::max<std::int64_t>(1, static_cast<std::int64_t>(std::ceil((t_end - sys.time_s) / sys.dt_s - 1e-9)));
+    advance(sys, steps);
+    if (any_nonfinite(sys)) {
+      res.nan_found = true;
+      break;
+    }
+  }
+  sys.walls.list[kShearTopTube].velocity_m_s.setZero();
+  sys.walls.list[kShearSupport].velocity_m_s.setZero();
+  sys.forces_valid = false;
+  // Escaped: outside both tubes' footprints by more than d, or below the floor.
+  for (const Body& b : sys.bodies) {
+    const double d = 2 * sys.types[b.type].capsules.radius_m;
+    const Eigen::Vector2d top = sys.walls.list[kShearTopTube].offset_m.head<2>();
+    const bool in_bottom = b.x_m.head<2>().norm() <= opt.cell.radius_m + d;
+    const bool in_top = (b.x_m.head<2>() - top).norm() <= opt.cell.radius_m + d;
+    if (!(in_bottom || in_top) || b.x_m.z() < -d) ++res.n_escaped;
+  }
+  return res;
+}
+
+}  // namespace ct::dem

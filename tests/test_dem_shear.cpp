@@ -1,0 +1,85 @@
+// Shear cell walls and the shear mode: the support acts only outside the bottom tube's footprint and moves with the
+// top tube; a sphere on the support is held at the support height while the moving top tube's wall pushes it;
+// snapshots and the force curve are recorded at the requested displacements; the inertial number is reported.
+#include "ct/dem/shear.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "ct/error.hpp"
+
+using namespace ct::dem;
+using Eigen::Vector3d;
+
+TEST(DemShear, CellWallGeometry) {
+  ShearCell c;
+  Walls ws = shear_cell_walls(c);
+  ASSERT_EQ(ws.list.size(), 4u);
+  const double r = 1.5e-3;
+  // Bottom tube: a point 0.5 mm from the wall at z = 40 mm overlaps by r − 0.5 mm, normal inwards.
+  WallHit h = wall_contact(ws.list[1], Vector3d(0.0475, 0, 0.04), r);
+  EXPECT_TRUE(h.touching);
+  EXPECT_NEAR(h.overlap_m, 1e-3, 1e-12);
+  EXPECT_NEAR((h.normal - Vector3d(-1, 0, 0)).norm(), 0.0, 1e-12);
+  EXPECT_FALSE(wall_contact(ws.list[2], Vector3d(0.0475, 0, 0.04), r).touching);  // the top tube is higher
+  // Displace the top tube by 30 mm: its wall follows, the support appears outside the bottom footprint only.
+  ws.list[kShearTopTube].offset_m.x() = 0.03;
+  ws.list[kShearSupport].offset_m.x() = 0.03;
+  h = wall_contact(ws.list[kShearTopTube], Vector3d(0.0775, 0, 0.1), r);
+  EXPECT_NEAR(h.overlap_m, 1e-3, 1e-12);
+  const double z_sup = c.bottom_height_m + c.gap_m;
+  h = wall_contact(ws.list[kShearSupport], Vector3d(0.06, 0, z_sup + 1e-3), r);
+  EXPECT_TRUE(h.touching);
+  EXPECT_NEAR(h.overlap_m, 0.5e-3, 1e-12);
+  EXPECT_FALSE(wall_contact(ws.list[kShearSupport], Vector3d(0.03, 0, z_sup + 1e-3), r).touching);  // over the bottom
+  // No end point can pass through the gap: at the gap mid-plane one of the tubes acts.
+  const Vector3d in_gap(0.0475, 0, c.bottom_height_m + 0.5 * c.gap_m);
+  ws.list[kShearTopTube].offset_m.setZero();
+  EXPECT_TRUE(wall_contact(ws.list[1], in_gap, r).touching || wall_contact(ws.list[2], in_gap, r).touching);
+}
+
+TEST(DemShear, SupportedSpherePushedByTopTube) {
+  Material m = Material::acrylic();
+  const double r = 4.75e-3, mass = m.rho_kg_m3 * 4.0 / 3.0 * M_PI * r * r * r;
+  System sys;
+  add_type(sys, make_particle_type(ct::StarShape::sphere(9.5), m, mass, Eigen::Matrix3d::Identity() * 0.4 * mass * r * r),
+           0.6, m, 0.6, 0.36);
+  ShearCell cell;
+  install_shear_cell(sys, cell);
+  sys.walls.list[kShearTopTube].offset_m.x() = 0.03;
+  sys.walls.list[kShearSupport].offset_m.x() = 0.03;
+  const double z_sup = cell.bottom_height_m + cell.gap_m;
+  // On the support (x = 72 mm, outside the bottom footprint), 0.5 mm from the top tube's +x wall (at 78 mm).
+  Body b;
+  b.x_m = Vector3d(0.078 - r - 0.5e-3, 0, z_sup + r);
+  add_body(sys, b);
+  sys.dt_s = 2e-6;
+  ShearOptions o;
+  o.cell = cell;
+  o.speed_m_s = -0.05;  // drive back towards the bottom tube: the +x wall pushes the sphere
+  o.displacement_m = 0.005;
+  o.record_every_m = 0.5e-3;
+  o.snapshot_displacements_m = {0.0, 0.0025, 0.005};
+  const ShearResult res = shear(sys, o);
+  EXPECT_FALSE(res.nan_found);
+  EXPECT_EQ(res.n_escaped, 0);
+  ASSERT_EQ(res.snapshots.size(), 3u);
+  EXPECT_NEAR(res.snapshots[2].displacement_m, 0.005, 1e-6);
+  EXPECT_EQ(res.displacement_m.size(), 11u);
+  EXPECT_NEAR(sys.walls.list[kShearTopTube].offset_m.x(), 0.025, 1e-6);
+  // Pushed (struck at 0.05 m/s with e = 0.6 it slides ahead of the wall on the frictionless support): at least
+  // 4.5 mm from its start, never behind the wall (now at 73 mm), and still held by the support.
+  const Body& e = sys.bodies[0];
+  EXPECT_LT(e.x_m.x(), 0.078 - r - 0.5e-3 - 0.0045);
+  EXPECT_LT(e.x_m.x(), 0.073 - r + 1e-4);
+  EXPECT_LT(e.v_m_s.x(), 0.0);
+  EXPECT_NEAR(e.x_m.z(), z_sup + r, 2e-4);
+  // The wall pushes the sphere towards −x: the force on the tube is +x (F_s = −Σ F_x on the particle > 0).
+  double mean = 0;
+  for (size_t k = res.shear_force_n.size() / 2; k < res.shear_force_n.size(); ++k) mean += res.shear_force_n[k];
+  EXPECT_GE(mean, 0.0);
+  EXPECT_TRUE(std::isfinite(res.inertial_number));
+  o.piston_force_n = 1.0;
+  EXPECT_THROW(shear(sys, o), ct::ParameterError);
+}
