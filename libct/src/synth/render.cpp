@@ -265,7 +265,8 @@ std::vector<double> gauss_kernel(double sigma, int R) {
 }
 
 // Separable blur of buf (nz, ny, nx) with halo R on every side; the interior (nz−2R, ny−2R, nx−2R) goes to out.
-void blur_crop(const std::vector<float>& buf, index_t nz, index_t ny, index_t nx, const std::vector<double>& w, int R,
+// `buf` is consumed (freed after the x pass) to keep the peak at about two halo'd slabs plus the output.
+void blur_crop(std::vector<float>&& buf, index_t nz, index_t ny, index_t nx, const std::vector<double>& w, int R,
                float* out) {
   const index_t oz = nz - 2 * R, oy = ny - 2 * R, ox = nx - 2 * R;
   // x pass: all z, all y, interior x  → t1 (nz, ny, ox)
@@ -281,6 +282,7 @@ void blur_crop(const std::vector<float>& buf, index_t nz, index_t ny, index_t nx
         dst[x] = static_cast<float>(s);
       }
     }
+  buf = {};
   // y pass: all z, interior y → t2 (nz, oy, ox)
   std::vector<float> t2(static_cast<std::size_t>(nz * oy * ox));
 #pragma omp parallel for collapse(2) schedule(static)
@@ -416,7 +418,7 @@ Volume<float> render_slab_f32(const Scene& scene, const RenderParams& prm, index
   }
   fw = {};
   if (R > 0)
-    blur_crop(fp, box.nz, box.ny, box.nx, gauss_kernel(prm.blur_sigma_vox, R), R, out.data());
+    blur_crop(std::move(fp), box.nz, box.ny, box.nx, gauss_kernel(prm.blur_sigma_vox, R), R, out.data());
   else
     std::copy(fp.begin(), fp.end(), out.data());
   fp = {};
