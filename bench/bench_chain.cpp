@@ -1,6 +1,6 @@
 // The paper-scale chain: a 1500³ 16-bit scan (3.4×10⁹ voxels, 6.75 GB) made on disk slab by slab, then
 // `ct segment` (read → Otsu → binarize → erode → label) timed with its peak RSS by bench/run_chain.sh.
-//   bench_chain make N FILE.raw [COUNT]   render a random packing of COUNT (default 250) α = 10 hexapods
+//   bench_chain make N FILE.raw [COUNT]   render a random packing of COUNT (default 240) α = 10 hexapods
 //                                         (d = 3 mm, L = 30 mm) at 0.08 mm/voxel into an N³ raw + JSON sidecar,
 //                                         blur σ = 1 voxel, noise σ = 10 % of the contrast; writes FILE.scene.json
 #include <cstdio>
@@ -21,7 +21,7 @@ int main(int argc, char** argv) {
   }
   const ct::index_t n = std::atoll(argv[2]);
   const std::string file = argv[3];
-  const int count = argc > 4 ? std::atoi(argv[4]) : 250;
+  const int count = argc > 4 ? std::atoi(argv[4]) : 240;  // random sequential addition jams at ~245 α = 10 hexapods in 120 mm³
   ct::synth::RandomPackingParams pp;
   pp.volume_shape = {n, n, n};
   pp.voxel_mm = 0.08;

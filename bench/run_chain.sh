@@ -12,6 +12,6 @@ if [ ! -f "$scan" ] || [ ! -f "$scan.json" ]; then
   echo "making $scan ..."
   /usr/bin/time -f "make: %e s wall, %M KiB peak RSS" "$build/bench/bench_chain" make "$n" "$scan"
 fi
-export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2} OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-PASSIVE}  # as ct itself runs
 /usr/bin/time -f "chain: %e s wall, %M KiB peak RSS" \
   "$build/apps/ct" segment "$scan" --out "$work/out$n" --d-mm 3 --L-mm 30 2>&1 | tee "$work/chain$n.log"

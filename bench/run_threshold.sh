@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${1:-build}
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
-export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2} OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-PASSIVE}  # as ct itself runs
 "$build/bench/bench_threshold" --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
   --benchmark_format=json > "$tmp/ct.json"
 for n in 256 512; do
