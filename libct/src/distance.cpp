@@ -275,7 +275,10 @@ Volume<float> distance_transform(MaskView mask, Spacing spacing) {
 // ---------------------------------------------------------------------------------------------------------------
 // Erosion.
 
-Eroder::Eroder(Shape shape, Radius r, Spacing spacing) : shape_(shape), spacing_(spacing) {
+Eroder::Eroder(Shape shape, Radius r, Spacing spacing) : Eroder(shape, r, spacing, false) {}
+
+Eroder::Eroder(Shape shape, Radius r, Spacing spacing, bool serial)
+    : shape_(shape), spacing_(spacing), serial_(serial) {
   if (shape.nz < 0 || shape.ny < 0 || shape.nx < 0)
     throw ParameterError("Eroder: shape " + to_string(shape) + " has a negative extent");
   if (!(r.value >= 0.0))
@@ -317,8 +320,8 @@ Eroder::Eroder(Shape shape, Radius r, Spacing spacing) : shape_(shape), spacing_
     throw ParameterError(fmt::format("erode: the radius reaches {} slices along z, more than the 32766 supported",
                                      reach_));
   // Blocks of at least kMinBlock slices, so that a slab's slices are transformed several at a time (one per thread)
-  // and the z recursions run once per block, not once per slice.
-  block_ = std::max<index_t>(reach_, std::min<index_t>(kMinBlock, std::max<index_t>(shape.nz, 1)));
+  // and the z recursions run once per block, not once per slice; a serial Eroder needs only R ≥ 1.
+  block_ = std::max<index_t>(reach_, serial ? 1 : std::min<index_t>(kMinBlock, std::max<index_t>(shape.nz, 1)));
   const index_t sl = shape.ny * shape.nx;
   e_.resize(static_cast<std::size_t>(2 * block_ * sl));
   fwd_.assign(static_cast<std::size_t>(sl), std::int16_t(-1));
@@ -526,8 +529,7 @@ Mask erode(MaskView mask, Radius r, Spacing spacing) {
   for (index_t c = 0; c < chunks; ++c) {
     const index_t z0 = nz * c / chunks, z1 = nz * (c + 1) / chunks;
     const index_t lo = std::max<index_t>(0, z0 - R), hi = std::min(nz, z1 + R);
-    Eroder er(Shape{hi - lo, mask.ny(), mask.nx()}, r, spacing);
-    er.serial_ = true;
+    Eroder er(Shape{hi - lo, mask.ny(), mask.nx()}, r, spacing, true);
     const Eroder::Sink sink{out.data() + lo * sl, 0, z0 - lo, z1 - lo};
     er.feed(mask.slab(lo, hi - lo), sink);
     er.flush(sink);

@@ -37,10 +37,12 @@
 // Memory (B/voxel beyond the input mask; T = threads, n = longest line):
 //   distance_transform_sq : output 4 (float32), working set: T per-thread line buffers of ~64·n bytes, i.e. ~0.
 //   distance_transform    : same (the square root is taken in place).
-//   erode / Eroder        : output 1 (uint8); window: (2·B + 2) int16 slices, B = max(R, min(16, nz)), and one
-//                           float32 (y,x) slice per thread, i.e. (4·B + 4 + 4·T)·ny·nx bytes in all — that over nz
-//                           per voxel of the volume (e.g. r = 4 vox, T = 2: 76/nz B/voxel). An Eroder holds only
-//                           that window; its caller holds the slabs it feeds and gets.
+//   Eroder                : window: (2·B + 2) int16 slices, B = max(R, min(16, nz)), and one float32 (y,x) slice per
+//                           thread, i.e. (4·B + 4 + 4·T)·ny·nx bytes in all — that over nz per voxel of the volume
+//                           (e.g. r = 4 vox, T = 2: 76/nz B/voxel). It holds only that window; its caller holds the
+//                           slabs it feeds and gets (1 B/voxel each).
+//   erode                 : output 1 (uint8); one z-chunk per thread, each with an Eroder window of B = max(R, 1):
+//                           T·(4·B + 8)·ny·nx bytes (r = 4 vox, T = 2, 512³: 0.16 B/voxel).
 //
 // Complexity: O(N) for N voxels in every function (O(foreground + lines) for the y and z passes).
 #pragma once
@@ -103,6 +105,7 @@ class Eroder {
 
  private:
   friend Mask erode(MaskView mask, Radius r, Spacing spacing);
+  Eroder(Shape shape, Radius r, Spacing spacing, bool serial);
   struct Sink {  // where eroded slices go: slice z at base + (z − z0)·ny·nx, only those with lo ≤ z < hi
     std::uint8_t* base;
     index_t z0;
@@ -122,9 +125,9 @@ class Eroder {
   std::vector<std::int16_t> e_;                 // 2 blocks of `block_` slices of reaches (ring of two blocks)
   std::vector<std::int16_t> fwd_;               // forward max-recursion state, one slice
   std::vector<std::int16_t> bwd_;               // backward recursion at the start of the next block, one slice
+  bool serial_ = false;                         // run on the calling thread only (erode's z-chunks)
   index_t block_start_ = 0;                     // first slice of block 0 (the oldest one held)
   int head_ = 0;                                // which half of e_ holds block 0
-  bool serial_ = false;                         // run on the calling thread only (erode's z-chunks)
 };
 
 }  // namespace ct
