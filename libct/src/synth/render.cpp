@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <vector>
 
@@ -256,6 +257,18 @@ void coverage_box(const Prepared& P, const Box& b, int k, float* fp, float* fw) 
   }
 }
 
+// A float buffer that is not zero-filled on allocation (every element is written before it is read).
+struct FBuf {
+  std::unique_ptr<float[]> p;
+  std::size_t n = 0;
+  FBuf() = default;
+  explicit FBuf(std::size_t size) : p(std::make_unique_for_overwrite<float[]>(size)), n(size) {}
+  float* data() const { return p.get(); }
+  float& operator[](std::size_t i) const { return p[i]; }
+  std::size_t size() const { return n; }
+  bool empty() const { return n == 0; }
+};
+
 std::vector<double> gauss_kernel(double sigma, int R) {
   std::vector<double> w(static_cast<std::size_t>(2 * R + 1));
   double sum = 0;
@@ -266,11 +279,11 @@ std::vector<double> gauss_kernel(double sigma, int R) {
 
 // Separable blur of buf (nz, ny, nx) with halo R on every side; the interior (nz−2R, ny−2R, nx−2R) goes to out.
 // `buf` is consumed (freed after the x pass) to keep the peak at about two halo'd slabs plus the output.
-void blur_crop(std::vector<float>&& buf, index_t nz, index_t ny, index_t nx, const std::vector<double>& w, int R,
+void blur_crop(FBuf&& buf, index_t nz, index_t ny, index_t nx, const std::vector<double>& w, int R,
                float* out) {
   const index_t oz = nz - 2 * R, oy = ny - 2 * R, ox = nx - 2 * R;
   // x pass: all z, all y, interior x  → t1 (nz, ny, ox)
-  std::vector<float> t1(static_cast<std::size_t>(nz * ny * ox));
+  FBuf t1(static_cast<std::size_t>(nz * ny * ox));
 #pragma omp parallel for collapse(2) schedule(static)
   for (index_t z = 0; z < nz; ++z)
     for (index_t y = 0; y < ny; ++y) {
@@ -284,7 +297,7 @@ void blur_crop(std::vector<float>&& buf, index_t nz, index_t ny, index_t nx, con
     }
   buf = {};
   // y pass: all z, interior y → t2 (nz, oy, ox)
-  std::vector<float> t2(static_cast<std::size_t>(nz * oy * ox));
+  FBuf t2(static_cast<std::size_t>(nz * oy * ox));
 #pragma omp parallel for collapse(2) schedule(static)
   for (index_t z = 0; z < nz; ++z)
     for (index_t y = 0; y < oy; ++y) {
@@ -387,7 +400,7 @@ Volume<float> render_wall_coverage(const Scene& scene, const RenderParams& param
   const Prepared P = prepare(scene);
   const Shape& sh = scene.volume.shape;
   Volume<float> out({n, sh.ny, sh.nx}, Spacing::isotropic(scene.volume.voxel_mm), {z0, 0, 0});
-  std::vector<float> fp(static_cast<std::size_t>(out.size()));
+  FBuf fp(static_cast<std::size_t>(out.size()));
   if (out.size() > 0) coverage_box(P, {z0, 0, 0, n, sh.ny, sh.nx}, params.coverage_subsamples, fp.data(), out.data());
   return out;
 }
@@ -403,8 +416,8 @@ Volume<float> render_slab_f32(const Scene& scene, const RenderParams& prm, index
   // 1–3: coverage (with the blur halo), levels, blur
   const int R = prm.blur_sigma_vox > 0 ? static_cast<int>(std::ceil(3.0 * prm.blur_sigma_vox)) : 0;
   const Box box{z0 - R, -R, -R, n + 2 * R, sh.ny + 2 * R, sh.nx + 2 * R};
-  std::vector<float> fp(static_cast<std::size_t>(box.size())), fw;
-  if (P.walls.any()) fw.resize(fp.size());
+  FBuf fp(static_cast<std::size_t>(box.size())), fw;
+  if (P.walls.any()) fw = FBuf(fp.size());
   coverage_box(P, box, prm.coverage_subsamples, fp.data(), P.walls.any() ? fw.data() : nullptr);
   const float bg = static_cast<float>(prm.background_level);
   const float dp = static_cast<float>(prm.particle_level - prm.background_level);
@@ -420,7 +433,7 @@ Volume<float> render_slab_f32(const Scene& scene, const RenderParams& prm, index
   if (R > 0)
     blur_crop(std::move(fp), box.nz, box.ny, box.nx, gauss_kernel(prm.blur_sigma_vox, R), R, out.data());
   else
-    std::copy(fp.begin(), fp.end(), out.data());
+    std::copy(fp.data(), fp.data() + fp.size(), out.data());
   fp = {};
 
   // 4–7: background, rings, noise (per voxel of the whole volume)
