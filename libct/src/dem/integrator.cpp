@@ -7,6 +7,7 @@
 
 #include "ct/dem/system.hpp"
 #include "ct/error.hpp"
+#include "ct/geometry/segment_distance.hpp"
 
 namespace ct::dem {
 
@@ -109,6 +110,18 @@ void rebuild_neighbors(System& sys) {
     auto it = old.find(pair_key(np[k].first, np[k].second));
     if (it != old.end()) fresh[k].springs = std::move(sys.pairs[it->second].springs);
   }
+  // Capsule-pair candidates (needs the lab segments of this step).
+  for_each_index(static_cast<std::int64_t>(fresh.size()), [&](std::int64_t k) {
+    PairRecord& pr = fresh[k];
+    const auto& si = sys.segs_lab[pr.i];
+    const auto& sj = sys.segs_lab[pr.j];
+    const double lim = sys.types[sys.bodies[pr.i].type].capsules.radius_m +
+                       sys.types[sys.bodies[pr.j].type].capsules.radius_m + sys.skin_m;
+    pr.candidates.clear();
+    for (int a = 0; a < static_cast<int>(si.size()); ++a)
+      for (int b = 0; b < static_cast<int>(sj.size()); ++b)
+        if (closest_points_segments(si[a].p0, si[a].p1, sj[b].p0, sj[b].p1).distance < lim) pr.candidates.emplace_back(a, b);
+  });
   sys.pairs = std::move(fresh);
   sys.pairs_of.assign(n, {});
   for (std::int64_t k = 0; k < static_cast<std::int64_t>(sys.pairs.size()); ++k) {
@@ -116,14 +129,21 @@ void rebuild_neighbors(System& sys) {
     sys.pairs_of[sys.pairs[k].j].push_back(2 * k + 1);
   }
   sys.x_at_build = x;
+  sys.segs_at_build = sys.segs_lab;
   ++sys.stats.neighbor_builds;
 }
 
 bool needs_rebuild(const System& sys) {
-  if (sys.x_at_build.size() != sys.bodies.size()) return true;
+  if (sys.x_at_build.size() != sys.bodies.size() || sys.segs_at_build.size() != sys.bodies.size()) return true;
   const double lim2 = 0.25 * sys.skin_m * sys.skin_m;
-  for (size_t i = 0; i < sys.bodies.size(); ++i)
+  for (size_t i = 0; i < sys.bodies.size(); ++i) {
     if ((sys.bodies[i].x_m - sys.x_at_build[i]).squaredNorm() > lim2) return true;
+    const auto& now = sys.segs_lab[i];
+    const auto& then = sys.segs_at_build[i];
+    if (now.size() != then.size()) return true;
+    for (size_t c = 0; c < now.size(); ++c)
+      if ((now[c].p0 - then[c].p0).squaredNorm() > lim2 || (now[c].p1 - then[c].p1).squaredNorm() > lim2) return true;
+  }
   return false;
 }
 
@@ -215,8 +235,7 @@ void compute_forces(System& sys) {
     const auto& si = sys.segs_lab[pr.i];
     const auto& sj = sys.segs_lab[pr.j];
     size_t old_k = 0;
-    for (int a = 0; a < static_cast<int>(si.size()); ++a)
-      for (int b = 0; b < static_cast<int>(sj.size()); ++b) {
+    for (const auto& [a, b] : pr.candidates) {
         const CapsuleContact cc = capsule_contact(si[a], ri, sj[b], rj);
         // Advance the cursor in the (a, b)-sorted old springs.
         while (old_k < pr.springs.size() &&

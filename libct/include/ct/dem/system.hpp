@@ -22,8 +22,10 @@
 //
 // Determinism: pair forces are computed in parallel into a per-pair array, then summed per particle in
 // increasing pair index (each particle keeps its ordered list of pairs) — identical for 1 or N OpenMP threads.
-// The neighbour list (cell list over bounding spheres with a skin, ct/dem/neighbor.hpp) is rebuilt when any centre
-// has moved more than skin/2 since the last build (bounding spheres are rotation invariant).
+// Neighbours, two levels: particle pairs whose bounding spheres are within the skin (cell list, ct/dem/neighbor.hpp),
+// and for each such pair the capsule pairs whose axes are within r_a + r_b + skin. Both are rebuilt when any capsule
+// end point has moved more than skin/2 since the last build (translation or rotation). Exact: every point of a
+// segment moves by at most the larger end-point displacement, so a capsule pair left out cannot touch before then.
 #pragma once
 #include <cstdint>
 #include <vector>
@@ -68,6 +70,7 @@ struct SpringRecord {
 };
 struct PairRecord {
   std::int64_t i = 0, j = 0;               // i < j
+  std::vector<std::pair<int, int>> candidates;  // capsule pairs (a, b) within r_a + r_b + skin at the last build
   std::vector<SpringRecord> springs;       // active contacts, in (a, b) order
   Eigen::Vector3d f_i{0, 0, 0}, t_i{0, 0, 0}, t_j{0, 0, 0};  // this step's force on i (j gets −f_i), torques
   double max_overlap_m = 0.0;
@@ -112,6 +115,7 @@ struct System {
   std::vector<std::vector<std::int64_t>> pairs_of;  // per particle: pair indices, increasing (2k: as i, 2k+1: as j)
   std::vector<std::vector<WallSpring>> wall_springs;
   std::vector<Eigen::Vector3d> x_at_build;
+  std::vector<std::vector<Segment>> segs_at_build;
   std::vector<std::vector<Segment>> segs_lab;
   std::vector<Eigen::Vector3d> omega_lab;
   std::vector<double> wall_max_overlap_m;
