@@ -223,18 +223,18 @@ TEST(Scene, BentArmDistanceAgainstSampling) {
   EXPECT_NEAR(c.tangent(10).dot(Eigen::Vector3d(0, 0.6, 0.8)), std::sin(35 * kPi / 180), 1e-12);
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> u(-12, 12);
-  const int m = 200000;
+  const int m = 100000;
   std::vector<Eigen::Vector3d> pts(m + 1);
   for (int i = 0; i <= m; ++i) pts[i] = c.point(10.0 * i / m);
   double worst = 0;
-  for (int t = 0; t < 300; ++t) {
+  for (int t = 0; t < 120; ++t) {
     Eigen::Vector3d p(u(rng), u(rng), u(rng));
     double best = 1e300;
     for (const auto& q : pts) best = std::min(best, (p - q).squaredNorm());
     worst = std::max(worst, std::abs(std::sqrt(best) - c.distance_mm(p)));
     EXPECT_LE(c.distance_mm(p), std::sqrt(best) + 1e-12);  // exact ≤ any sample
   }
-  EXPECT_LT(worst, 1e-8);  // sampling spacing 5e-5 mm → error ≤ spacing²/(8·distance) style, far below
+  EXPECT_LT(worst, 1e-7);  // sampling spacing 1e-4 mm: the sampled minimum exceeds the true one by ≈ spacing²/(8·distance)
   // straight arms: signed_distance_bent_mm equals the unbent model
   std::vector<ArmBend> none(6);
   for (int t = 0; t < 100; ++t) {

@@ -75,7 +75,8 @@ Volume<std::uint32_t> render_labels(const Scene& scene, index_t z0, index_t n);
 
 // Renders the whole volume in slabs of `slab_slices` and hands each (in z order) to `sink`; the caller streams it
 // to a writer. Peak memory ≈ two float copies of the halo'd slab ((slab + 2R) × (ny + 2R) × (nx + 2R), R = ⌈3σ⌉)
-// plus the slab's float and uint16 output: e.g. 1500² × 16 slices, σ = 1 → about 0.7 GB.
+// plus the slab's float and uint16 output: e.g. 1500² × 16 slices, σ = 1 → about 0.7 GB by this count, 0.93 GB
+// peak RSS measured (whole process, 30 hexapods and a tube).
 void render_volume(const Scene& scene, const RenderParams& params, index_t slab_slices,
                    const std::function<void(const Volume<std::uint16_t>&)>& sink);
 
