@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <random>
 
 #include "support/testutil.hpp"
 
@@ -99,4 +100,42 @@ TEST(DemPour, SceneRoundTripAndOptions) {
   bad = o;
   bad.shape = ct::StarShape::hexapod(3.0, 100.0);  // L/2 = 50 mm > tube radius
   EXPECT_THROW(pour(bad), ct::ParameterError);
+}
+
+TEST(DemPour, PackingFractionDefinitions) {
+  // Spheres (d = 9.5 mm) on a simple cubic lattice of spacing 10 mm inside the tube, 6 layers from z = 4.75 mm.
+  PourOptions o;
+  o.shape = ct::StarShape::sphere(9.5);
+  o.material = Material::acrylic();
+  System sys = make_pour_system(o);
+  const double r = 4.75e-3, R = 0.048;
+  for (int k = 0; k < 6; ++k)
+    for (int j = -4; j <= 4; ++j)
+      for (int i = -4; i <= 4; ++i) {
+        Body b;
+        b.x_m = Eigen::Vector3d(0.01 * i, 0.01 * j, r + 0.01 * k);
+        if (b.x_m.head<2>().norm() > R - r) continue;
+        add_body(sys, b);
+      }
+  const auto pf = packing_fraction(sys, R, 100000);
+  const double H = r + 0.05 + r;
+  EXPECT_NEAR(pf.height_m, H, 1e-12);
+  const double V = 4.0 / 3.0 * M_PI * r * r * r;
+  EXPECT_NEAR(pf.to_top, sys.bodies.size() * V / (M_PI * R * R * H), 1e-9);
+  // Independent estimate of the bulk fraction: pseudo-random points in the slab [H/4, 3H/4], inside test |p − c| < r.
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> U(0, 1);
+  std::int64_t in = 0, n = 100000;
+  for (std::int64_t s = 0; s < n; ++s) {
+    const double rr = R * std::sqrt(U(rng)), th = 2 * M_PI * U(rng);
+    const Eigen::Vector3d p(rr * std::cos(th), rr * std::sin(th), 0.25 * H + 0.5 * H * U(rng));
+    for (const Body& b : sys.bodies)
+      if ((p - b.x_m).norm() < r) {
+        ++in;
+        break;
+      }
+  }
+  const double ref = static_cast<double>(in) / n;
+  EXPECT_NEAR(pf.bulk, ref, 4 * std::sqrt(ref * (1 - ref) / n) + 0.002);
+  EXPECT_GT(pf.bulk, 0.3);
 }
