@@ -32,7 +32,7 @@ namespace {
 constexpr double kArmDiameterVox = 12.0;  // arm diameter d
 constexpr double kSpanVox = 40.0;         // tip-to-tip span L (α = L/d = 3.3, one of the paper's shapes)
 const ct::Radius kRadius = ct::Radius::vox(kArmDiameterVox / 3.0);
-constexpr ct::index_t kStreamSlab = 16;   // slab size of the streaming erosion (a reader's slab)
+constexpr ct::index_t kStreamSlab = 16;  // slab size of the streaming erosion (a reader's slab)
 
 // n³ voxels of hexapods at random positions and orientations (no overlap check): each the union of three
 // orthogonal capsules of diameter d and tip-to-tip span L through its centre (ct::StarShape's model), a voxel being
@@ -56,7 +56,8 @@ ct::Mask make_mask(ct::index_t n, double d_vox = kArmDiameterVox, double L_vox =
     for (ct::index_t i = lo(c[2]); i < hi(c[2]); ++i)
       for (ct::index_t j = lo(c[1]); j < hi(c[1]); ++j)
         for (ct::index_t k = lo(c[0]); k < hi(c[0]); ++k) {
-          const Eigen::Vector3d b = R.transpose() * Eigen::Vector3d(double(k) - c[0], double(j) - c[1], double(i) - c[2]);
+          const Eigen::Vector3d b =
+              R.transpose() * Eigen::Vector3d(double(k) - c[0], double(j) - c[1], double(i) - c[2]);
           bool inside = false;
           for (int a = 0; a < 3 && !inside; ++a) {  // distance to the segment [−h, h] along body axis a
             const double t = std::clamp(b[a], -h, h);
@@ -114,7 +115,8 @@ ct::index_t stream_erode(const ct::Mask& m) {  // the pipeline's shape: slabs in
   auto count = [&](const ct::Mask& part) {
     for (auto v : part) kept += v;
   };
-  for (ct::index_t z = 0; z < m.nz(); z += kStreamSlab) count(er.push(m.view().slab(z, std::min(kStreamSlab, m.nz() - z))));
+  for (ct::index_t z = 0; z < m.nz(); z += kStreamSlab)
+    count(er.push(m.view().slab(z, std::min(kStreamSlab, m.nz() - z))));
   count(er.finish());
   return kept;
 }

@@ -48,7 +48,7 @@ const Spacing kExactSpacings[] = {Spacing{1, 1, 1}, Spacing{2, 1, 1}, Spacing{1,
 const Spacing kOtherSpacings[] = {Spacing::isotropic(0.08), Spacing{0.3, 0.7, 1.1}, Spacing{0.1, 0.08, 0.06}};
 
 const Shape kShapes[] = {{7, 9, 11}, {12, 5, 13}, {1, 13, 17}, {5, 1, 8}, {6, 7, 1}, {1, 1, 23},
-                         {19, 1, 1}, {1, 21, 1}, {1, 1, 1},  {2, 2, 2}, {3, 40, 2}};
+                         {19, 1, 1}, {1, 21, 1},  {1, 1, 1},   {2, 2, 2}, {3, 40, 2}};
 
 void expect_matches_brute(const Mask& m, Spacing s, bool exact, const std::string& what) {
   const Volume<float> d = distance_transform_sq(m, s);
@@ -216,7 +216,8 @@ TEST(Erode, MatchesBruteForce) {
     for (double p : {0.7, 0.95}) {
       const Mask m = random_mask(sh, p, seed++);
       for (double r : {0.0, 0.5, 1.0, 1.5, 2.0, std::sqrt(5.0), 3.0, 4.5, 100.0, double(kInf)})
-        expect_same(erode(m, Radius::vox(r)), brute_erode(m, r, Spacing{}), to_string(sh) + " vox r=" + std::to_string(r));
+        expect_same(erode(m, Radius::vox(r)), brute_erode(m, r, Spacing{}),
+                    to_string(sh) + " vox r=" + std::to_string(r));
       for (const Spacing& s : kExactSpacings)
         for (double r : {0.75, 1.0, 2.0, 2.6})
           expect_same(erode(m, Radius::mm(r), s), brute_erode(m, r, s), to_string(sh) + " mm r=" + std::to_string(r));
@@ -267,7 +268,7 @@ TEST(Erode, NoBackgroundKeepsEverythingAndAllBackgroundNothing) {
 
 TEST(Erode, ReachAndWindow) {
   const Shape sh{50, 20, 30};
-  EXPECT_EQ(Eroder(sh, Radius::vox(3.0), {}).reach(), 2);   // k² < 9 → k ≤ 2
+  EXPECT_EQ(Eroder(sh, Radius::vox(3.0), {}).reach(), 2);  // k² < 9 → k ≤ 2
   EXPECT_EQ(Eroder(sh, Radius::vox(3.5), {}).reach(), 3);
   EXPECT_EQ(Eroder(sh, Radius::vox(0.0), {}).reach(), 0);
   EXPECT_EQ(Eroder(sh, Radius::vox(1.0), {}).reach(), 0);
@@ -369,7 +370,7 @@ TEST(Erode, StreamingRejectsMisuse) {
     EXPECT_THROW(er.push(Mask(Shape{2, 4, 6}).view()), ParameterError);
     EXPECT_THROW(er.push(Mask(Shape{2, 3, 5}).view()), ParameterError);
     er.push(m.view().slab(0, 6));
-    EXPECT_THROW(er.finish(), ParameterError);  // 6 of 10 slices
+    EXPECT_THROW(er.finish(), ParameterError);                           // 6 of 10 slices
     EXPECT_THROW(er.push(Mask(Shape{5, 4, 5}).view()), ParameterError);  // 11 > 10
   }
   EXPECT_THROW(Eroder(sh, Radius::vox(-0.5), {}), ParameterError);

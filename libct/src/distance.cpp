@@ -35,8 +35,8 @@ struct Weights {
 void check_spacing(const Spacing& s, const char* where) {
   for (double v : {s.z_mm, s.y_mm, s.x_mm})
     if (!(v > 0.0) || !std::isfinite(v))
-      throw ParameterError(fmt::format("{}: spacing (z, y, x) = ({}, {}, {}) mm must be finite and > 0", where, s.z_mm,
-                                       s.y_mm, s.x_mm));
+      throw ParameterError(
+          fmt::format("{}: spacing (z, y, x) = ({}, {}, {}) mm must be finite and > 0", where, s.z_mm, s.y_mm, s.x_mm));
 }
 
 Weights weights_of(const Spacing& s) {
@@ -50,7 +50,7 @@ Weights weights_of(const Spacing& s) {
 }
 
 // What the last pass does with a squared distance d (in units²) before storing it.
-struct StoreSq {   // intermediate passes, or the squared transform: d · scale
+struct StoreSq {  // intermediate passes, or the squared transform: d · scale
   double scale = 1.0;
   float operator()(double d) const { return static_cast<float>(d * scale); }
 };
@@ -92,7 +92,7 @@ void x_pass(const std::uint8_t* m, float* out, index_t nx, double wx, double cla
     // sides without a zero (the row's ends) are as far as the row is long: they never win unless both are missing
     const double big = static_cast<double>(4 * nx + 4);
     const double left = s > 0 ? static_cast<double>(s - 1) : -big;  // position of the zero before the run
-    const double right = e < nx ? static_cast<double>(e) : big;      // position of the zero after it
+    const double right = e < nx ? static_cast<double>(e) : big;     // position of the zero after it
     if (s == 0 && e == nx) {
       std::fill(out + s, out + e, kInf);
       break;
@@ -113,10 +113,10 @@ void x_pass(const std::uint8_t* m, float* out, index_t nx, double wx, double cla
 // cross-multiplication, so there is no division and, for integer inputs, no rounding at all.
 template <class Store>
 void envelope(float* f, index_t lo, index_t hi, index_t a, index_t b, double w, Scratch& s, const Store& store) {
-  double* V = s.v.data();   // apex positions
-  double* F = s.f.data();   // apex values
-  double* H = s.h.data();   // f + w·v²
-  double* ZN = s.zn.data(); // left boundary of parabola k: ZN[k] / (2w·ZD[k]), k ≥ 1
+  double* V = s.v.data();    // apex positions
+  double* F = s.f.data();    // apex values
+  double* H = s.h.data();    // f + w·v²
+  double* ZN = s.zn.data();  // left boundary of parabola k: ZN[k] / (2w·ZD[k]), k ≥ 1
   double* ZD = s.zd.data();
   index_t k = -1;
   for (index_t p = lo; p <= hi; ++p) {
@@ -264,13 +264,9 @@ Volume<float> edt_sq_impl(MaskView mask, Spacing spacing, Final final_store) {
 
 }  // namespace
 
-Volume<float> distance_transform_sq(MaskView mask, Spacing spacing) {
-  return edt_sq_impl(mask, spacing, StoreSq{});
-}
+Volume<float> distance_transform_sq(MaskView mask, Spacing spacing) { return edt_sq_impl(mask, spacing, StoreSq{}); }
 
-Volume<float> distance_transform(MaskView mask, Spacing spacing) {
-  return edt_sq_impl(mask, spacing, StoreRoot{});
-}
+Volume<float> distance_transform(MaskView mask, Spacing spacing) { return edt_sq_impl(mask, spacing, StoreRoot{}); }
 
 // ---------------------------------------------------------------------------------------------------------------
 // Erosion.
@@ -317,8 +313,8 @@ Eroder::Eroder(Shape shape, Radius r, Spacing spacing, bool serial)
     reach_ = std::min(k, cap);
   }
   if (reach_ > std::numeric_limits<std::int16_t>::max() - 1)
-    throw ParameterError(fmt::format("erode: the radius reaches {} slices along z, more than the 32766 supported",
-                                     reach_));
+    throw ParameterError(
+        fmt::format("erode: the radius reaches {} slices along z, more than the 32766 supported", reach_));
   // Blocks of at least kMinBlock slices, so that a slab's slices are transformed several at a time (one per thread)
   // and the z recursions run once per block, not once per slice; a serial Eroder needs only R ≥ 1.
   block_ = std::max<index_t>(reach_, serial ? 1 : std::min<index_t>(kMinBlock, std::max<index_t>(shape.nz, 1)));
@@ -488,8 +484,8 @@ Mask Eroder::push(MaskView slab) {
     throw ParameterError("Eroder::push: slab of shape " + to_string(slab.shape()) + " does not match the volume " +
                          to_string(shape_) + " (ny, nx)");
   if (n_in_ + slab.nz() > shape_.nz)
-    throw ParameterError(fmt::format("Eroder::push: {} slices fed, {} more exceed the volume's nz = {}", n_in_,
-                                     slab.nz(), shape_.nz));
+    throw ParameterError(
+        fmt::format("Eroder::push: {} slices fed, {} more exceed the volume's nz = {}", n_in_, slab.nz(), shape_.nz));
   const index_t after = n_in_ + slab.nz();
   const index_t blocks = std::max<index_t>(0, (after - block_start_) / block_ - 1);
   Mask out = Mask::uninitialized(Shape{blocks * block_, shape_.ny, shape_.nx}, spacing_, Offset{block_start_, 0, 0});
@@ -501,8 +497,8 @@ Mask Eroder::push(MaskView slab) {
 Mask Eroder::finish() {
   if (n_in_ != shape_.nz)
     throw ParameterError(fmt::format("Eroder::finish: {} slices fed, the volume has nz = {}", n_in_, shape_.nz));
-  Mask out = Mask::uninitialized(Shape{n_in_ - block_start_, shape_.ny, shape_.nx}, spacing_,
-                                 Offset{block_start_, 0, 0});
+  Mask out =
+      Mask::uninitialized(Shape{n_in_ - block_start_, shape_.ny, shape_.nx}, spacing_, Offset{block_start_, 0, 0});
   flush(Sink{out.data(), block_start_});
   return out;
 }

@@ -18,31 +18,35 @@
 //   * results are identical for any number of OpenMP threads (each line is computed by one thread, in order).
 //   * precision: squared distances are computed in double along each line and stored as float32 between passes. They
 //     are held in units of the smallest spacing squared, so for isotropic spacing (or spacings in integer ratios whose
-//     squares are exact) every intermediate value is an integer and exact below 2^24; the result is rounded once
-//     when scaled to mm².
+//     squares are exact) every intermediate value is an integer and exact below 2^24 (the envelope compares its
+//     breakpoints by cross-multiplication, without division); the result is rounded once when scaled to mm².
 //
 // Erosion: keep the foreground voxels whose distance to the background is ≥ r. The tie rule: a voxel at exactly r is
 // KEPT ("the 1's for which the distance is smaller than r are set to 0" in the paper); so r = 0 keeps all the
-// foreground, and every background voxel stays 0. The radius is given either in mm (distances use the spacing) or in
-// voxels (distances computed with spacing 1 on every axis; the spacing is then ignored) — see Radius.
+// foreground, and every background voxel stays 0. Precisely, a voxel of squared distance x is kept iff
+// sqrt(x) ≥ r in double — the test `scipy_edt >= r` — so r = √5 voxels keeps a voxel at squared distance 5 although
+// √5·√5 > 5 in double. Ties are exact in voxels and for dyadic spacings; at an exact tie with a spacing such as
+// 0.08 mm the last bit of Σ(Δ·s)² decides, and may differ from scipy's rounding.
+// The radius is given either in mm (distances use the spacing) or in voxels (distances computed with spacing 1 on
+// every axis; the spacing is then ignored) — see Radius.
 // The erosion never materialises a float distance map of the volume: only distances < r matter, so values ≥ r² are
 // replaced by +∞ (a final value < r² derives only from intermediate values < r², which stay exact), the x and y
 // passes run on one z-slice at a time, and the z pass becomes, per column, the test "is there a slice j with
-// g_j + ((i−j)·sz)² < r²" where g_j is the 2D (x,y) squared distance of slice j. That test is decided exactly from the
-// integer reach e_j = max{k ≥ 0 : g_j + (k·sz)² < r²} (−1 if none; background reaches at least 0): voxel i is dropped
-// iff some j has |i − j| ≤ e_j, evaluated with a forward and a blocked backward max-recursion over e (O(1) per voxel),
-// so the erosion streams slab by slab with a window of two blocks of B ≥ R slices of int16 reaches, R = reach of a background voxel
-// = the largest k with (k·sz)² < r².
+// g_j + ((i−j)·sz)² < r²" where g_j is the 2D (x,y) squared distance of slice j. That test is decided exactly from
+// the integer reach e_j = max{k ≥ 0 : g_j + (k·sz)² < r²} (−1 if none; background reaches at least 0): voxel i is
+// dropped iff some j has |i − j| ≤ e_j, evaluated with a forward and a blocked backward max-recursion over e
+// (O(1) per voxel). So the erosion streams slab by slab with a window of two blocks of B ≥ R slices of int16
+// reaches, R = the reach of a background voxel = the largest k with (k·sz)² < r².
 //
 // Memory (B/voxel beyond the input mask; T = threads, n = longest line):
-//   distance_transform_sq : output 4 (float32), working set: T per-thread line buffers of ~64·n bytes, i.e. ~0.
+//   distance_transform_sq : output 4 (float32), working set: T per-thread line buffers of ~100·n bytes, i.e. ~0.
 //   distance_transform    : same (the square root is taken in place).
 //   Eroder                : window: (2·B + 2) int16 slices, B = max(R, min(16, nz)), and one float32 (y,x) slice per
 //                           thread, i.e. (4·B + 4 + 4·T)·ny·nx bytes in all — that over nz per voxel of the volume
 //                           (e.g. r = 4 vox, T = 2: 76/nz B/voxel). It holds only that window; its caller holds the
 //                           slabs it feeds and gets (1 B/voxel each).
 //   erode                 : output 1 (uint8); one z-chunk per thread, each with an Eroder window of B = max(R, 1):
-//                           T·(4·B + 8)·ny·nx bytes (r = 4 vox, T = 2, 512³: 0.16 B/voxel).
+//                           T·(4·B + 8)·ny·nx bytes (r = 4 vox: R = 3; T = 2, 512³: 0.08 B/voxel).
 //
 // Complexity: O(N) for N voxels in every function (O(foreground + lines) for the y and z passes).
 #pragma once
@@ -97,11 +101,11 @@ class Eroder {
   // After the last slice (shape.nz slices in all, else ParameterError): the remaining eroded slices.
   Mask finish();
 
-  index_t reach() const { return reach_; }          // R: how many slices a background voxel erodes along z
-  index_t latency() const { return 2 * block_ - 1; } // at most this many fed slices are held back (≥ R)
+  index_t reach() const { return reach_; }            // R: how many slices a background voxel erodes along z
+  index_t latency() const { return 2 * block_ - 1; }  // at most this many fed slices are held back (≥ R)
   index_t slices_in() const { return n_in_; }
   index_t slices_out() const { return n_out_; }
-  std::size_t window_bytes() const;                 // memory held between calls
+  std::size_t window_bytes() const;  // memory held between calls
 
  private:
   friend Mask erode(MaskView mask, Radius r, Spacing spacing);
@@ -111,9 +115,9 @@ class Eroder {
     index_t z0;
     index_t lo = 0, hi = INT64_MAX;
   };
-  void feed(MaskView slab, Sink sink);                          // reaches of each slice; emits full blocks
-  void flush(Sink sink);                                        // emits what is held after the last slice
-  void emit(index_t count0, index_t count1, Sink sink);         // finalises block 0 given block 1
+  void feed(MaskView slab, Sink sink);                   // reaches of each slice; emits full blocks
+  void flush(Sink sink);                                 // emits what is held after the last slice
+  void emit(index_t count0, index_t count1, Sink sink);  // finalises block 0 given block 1
   void slices_reach(MaskView slab, index_t first, index_t count, std::int16_t* e);  // 2D clamped EDTs → reaches
 
   Shape shape_;
@@ -121,13 +125,13 @@ class Eroder {
   double wx_ = 1, wy_ = 1, wz_ = 1, r2_ = 0;  // weights and r² in units of the smallest spacing squared
   index_t reach_ = 0, block_ = 1;
   index_t n_in_ = 0, n_out_ = 0;
-  std::vector<float> g_;                        // per thread, one (y,x) slice of clamped squared distances
-  std::vector<std::int16_t> e_;                 // 2 blocks of `block_` slices of reaches (ring of two blocks)
-  std::vector<std::int16_t> fwd_;               // forward max-recursion state, one slice
-  std::vector<std::int16_t> bwd_;               // backward recursion at the start of the next block, one slice
-  bool serial_ = false;                         // run on the calling thread only (erode's z-chunks)
-  index_t block_start_ = 0;                     // first slice of block 0 (the oldest one held)
-  int head_ = 0;                                // which half of e_ holds block 0
+  std::vector<float> g_;           // per thread, one (y,x) slice of clamped squared distances
+  std::vector<std::int16_t> e_;    // 2 blocks of `block_` slices of reaches (ring of two blocks)
+  std::vector<std::int16_t> fwd_;  // forward max-recursion state, one slice
+  std::vector<std::int16_t> bwd_;  // backward recursion at the start of the next block, one slice
+  bool serial_ = false;            // run on the calling thread only (erode's z-chunks)
+  index_t block_start_ = 0;        // first slice of block 0 (the oldest one held)
+  int head_ = 0;                   // which half of e_ holds block 0
 };
 
 }  // namespace ct
