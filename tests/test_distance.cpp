@@ -52,14 +52,19 @@ const Shape kShapes[] = {{7, 9, 11}, {12, 5, 13}, {1, 13, 17}, {5, 1, 8}, {6, 7,
 
 void expect_matches_brute(const Mask& m, Spacing s, bool exact, const std::string& what) {
   const Volume<float> d = distance_transform_sq(m, s);
+  const Volume<float> r = distance_transform(m, s);
   ASSERT_EQ(d.shape(), m.shape()) << what;
+  ASSERT_EQ(r.shape(), m.shape()) << what;
   const std::vector<double> ref = brute_sq(m, s);
   for (index_t n = 0; n < m.size(); ++n) {
-    const float want = static_cast<float>(ref[n]);
-    if (exact || std::isinf(want) || want == 0.0f)
+    const float want = static_cast<float>(ref[n]), want_root = static_cast<float>(std::sqrt(ref[n]));
+    if (exact || std::isinf(want) || want == 0.0f) {
       ASSERT_EQ(d[n], want) << what << " voxel " << n;
-    else
+      ASSERT_EQ(r[n], want_root) << what << " voxel " << n;  // sqrt of the exact double, rounded once
+    } else {
       ASSERT_NEAR(d[n], want, 4.0f * 1.2e-7f * want) << what << " voxel " << n;
+      ASSERT_NEAR(r[n], want_root, 4.0f * 1.2e-7f * want_root) << what << " voxel " << n;
+    }
   }
 }
 
