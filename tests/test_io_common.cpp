@@ -52,6 +52,17 @@ TEST(IoCommon, DetectsFormatsByExtensionThenMagic) {
   EXPECT_EQ(std::get<Volume<std::uint8_t>>(read_volume(tmp / "plain.dat", o))(0, 0, 9), '9');
 }
 
+TEST(IoCommon, SidecarOfATiffOpensTheTiff) {
+  TempDir tmp;
+  auto v = random_volume<std::uint16_t>({2, 3, 4}, {}, 1);
+  write_tiff(tmp / "a.tif", v);
+  write_bytes(tmp / "a.tif.json", R"({"voxel_size_mm": 0.25})");
+  auto r = open_volume(tmp / "a.tif.json");
+  EXPECT_EQ(r->info().format, Format::tiff);
+  EXPECT_EQ(r->info().spacing, Spacing::isotropic(0.25));
+  EXPECT_TRUE(same_volume(std::get<Volume<std::uint16_t>>(r->read_all()), v));
+}
+
 TEST(IoCommon, WriteVolumeDispatchesOnExtension) {
   TempDir tmp;
   AnyVolume any = random_volume<std::uint32_t>({3, 4, 5}, {0.5, 0.25, 0.125}, 2);

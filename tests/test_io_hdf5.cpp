@@ -82,6 +82,16 @@ TEST(IoHdf5, StreamingUnevenSlabsAndSlabReads) {
     for (index_t n : {1, 2, 7})
       if (z0 + n <= 37)
         EXPECT_TRUE(same_volume(r->read_slab<float>(z0, n), Volume<float>::copy_of(v.view().slab(z0, n))));
+  // Compression works, and the space reserved while writing is given back: zeros shrink to a small file.
+  Volume<std::uint16_t> zeros({40, 64, 64}, kAniso);
+  write_hdf5(tmp / "z.h5", zeros);
+  EXPECT_LT(fs::file_size(tmp / "z.h5"), zeros.bytes() / 10);
+  EXPECT_TRUE(same_volume(std::get<Volume<std::uint16_t>>(read_volume(tmp / "z.h5")), zeros));
+  WriteOptions plain;
+  plain.deflate_level = 0;
+  write_hdf5(tmp / "p.h5", zeros, plain);
+  EXPECT_GE(fs::file_size(tmp / "p.h5"), zeros.bytes());
+  EXPECT_LT(fs::file_size(tmp / "p.h5"), 48 * 64 * 64 * 2 + 65536);  // 3 whole chunk layers of 16, as h5py's
   // A contiguous whole volume goes straight through.
   auto u = random_volume<std::uint8_t>({33, 5, 4}, kAniso, 6);
   write_hdf5(tmp / "u.h5", u);
@@ -195,11 +205,22 @@ TEST(IoHdf5, WriterFailureLeavesNothing) {
   TempDir tmp;
   auto v = random_volume<std::uint16_t>({40, 64, 64}, kAniso, 9);
   EXPECT_TRUE(throws_with<ResourceError>([&] { write_hdf5(tmp / "missing" / "v.h5", v); }, {"v.h5"}));
-  {
+  {  // A disk too small: the space is reserved first, so this fails before HDF5 writes anything.
     FileSizeLimit limit(20000);
     WriteOptions o;
     o.deflate_level = 0;
-    EXPECT_TRUE(throws_with<ResourceError>([&] { write_hdf5(tmp / "full.h5", v, o); }, {"full.h5"}));
+    EXPECT_TRUE(throws_with<ResourceError>([&] { write_hdf5(tmp / "full.h5", v, o); }, {"full.h5", "reserve"}));
+  }
+  {  // A write that fails halfway (the limit comes after the reservation), then the writer is dropped.
+    WriteOptions o;
+    o.deflate_level = 0;
+    auto big = random_volume<std::uint16_t>({64, 128, 128}, kAniso, 9);  // 2 MiB: more than HDF5's chunk cache
+    auto w = open_writer(tmp / "late.h5", big.shape(), DType::u16, kAniso, o);
+    {
+      FileSizeLimit limit(20000);
+      EXPECT_TRUE(throws_with<ResourceError>([&] { w->write(big); }, {"late.h5"}));
+    }
+    EXPECT_THROW(w->commit(), ResourceError);
   }
   {
     auto w = open_writer(tmp / "half.h5", v.shape(), DType::u16, kAniso);

@@ -267,10 +267,21 @@ TEST(IoRaw, StreamingWriterAndFailuresLeaveNothing) {
   EXPECT_THROW(write_raw_json(tmp / "file" / "x.raw", v), ResourceError);
   EXPECT_EQ(names_in(tmp.path), std::set<std::string>{"file"});
 
-  // The disk fills up halfway through the data: ResourceError, and neither data nor sidecar remains.
+  // A disk too small: the space is reserved up front, so this fails at once; neither data nor sidecar remains.
   {
     FileSizeLimit limit(100);
-    EXPECT_TRUE(throws_with<ResourceError>([&] { write_raw_json(tmp / "full.raw", v); }, {"full.raw"}));
+    EXPECT_TRUE(throws_with<ResourceError>([&] { write_raw_json(tmp / "full.raw", v); }, {"full.raw", "reserve"}));
+  }
+  EXPECT_EQ(names_in(tmp.path), std::set<std::string>{"file"});
+  // The disk refuses halfway (the limit comes after the reservation).
+  {
+    auto w = open_writer(tmp / "late.raw", v.shape(), DType::u16, kAniso);
+    w->write(v.view().slab(0, 1));
+    {
+      FileSizeLimit limit(100);
+      EXPECT_TRUE(throws_with<ResourceError>([&] { w->write(v.view().slab(1, 7)); }, {"late.raw"}));
+    }
+    EXPECT_THROW(w->commit(), ResourceError);
   }
   EXPECT_EQ(names_in(tmp.path), std::set<std::string>{"file"});
 

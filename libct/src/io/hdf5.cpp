@@ -1,9 +1,12 @@
 #include "ct/io/hdf5.hpp"
 
+#include <fcntl.h>
 #include <fmt/core.h>
 #include <hdf5.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <mutex>
@@ -351,6 +354,7 @@ class Hdf5Writer final : public SlabWriter {
     quiet_hdf5();
     f_ = Id(H5Fcreate(file_.temp_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
     if (!f_) throw ResourceError("cannot write '" + path.string() + "'" + hdf5_says());
+    reserve_space();
     const hsize_t dims[3] = {static_cast<hsize_t>(s.nz), static_cast<hsize_t>(s.ny), static_cast<hsize_t>(s.nx)};
     Id space(H5Screate_simple(3, dims, nullptr), H5Sclose);
     Id dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
@@ -413,10 +417,43 @@ class Hdf5Writer final : public SlabWriter {
       const herr_t c = f_.reset();
       if (a < 0 || b < 0 || c < 0) throw ResourceError("cannot write '" + info_.source + "'" + hdf5_says());
     }
+    if (reserved_) shrink_to_hdf5_end();
     file_.commit(sync_);
   }
 
  private:
+  // libhdf5 (1.10) cannot recover from a write error: the file it then fails to close is left half-destroyed in
+  // its tables and crashes the process when the library shuts down at exit. So the space is reserved before any
+  // voxel is written (the whole uncompressed size, plus room for deflate's worst case and the metadata): a disk
+  // that is too small (or a file-size limit) is reported here, as a ResourceError, before HDF5 writes at all.
+  // Filesystems without fallocate() are written without the reservation.
+  void reserve_space() {
+    const std::uint64_t bound = info_.bytes() + info_.bytes() / 64 + (std::uint64_t(4) << 20);
+    const int fd = ::open(file_.temp_path().c_str(), O_WRONLY | O_CLOEXEC);
+    if (fd < 0) return;
+    const int r = ::fallocate(fd, 0, 0, static_cast<off_t>(bound));
+    const int e = errno;
+    ::close(fd);
+    if (r != 0 && e != EOPNOTSUPP && e != ENOSYS)
+      throw ResourceError(fmt::format("cannot write '{}': cannot reserve {} bytes for it: {}", info_.source, bound,
+                                      std::strerror(e)));
+    reserved_ = r == 0;
+  }
+  // After closing: cut the reservation back to HDF5's end of allocation (HDF5 truncates only when its own idea of
+  // the end of file differs from that end).
+  void shrink_to_hdf5_end() {
+    haddr_t eoa = HADDR_UNDEF;
+    {
+      Lock lock(h5_mutex());
+      Id f(H5Fopen(file_.temp_path().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+      if (!f || H5Fget_eoa(f.get(), &eoa) < 0 || eoa == HADDR_UNDEF)
+        throw ResourceError("cannot write '" + info_.source + "': cannot reopen what was written" + hdf5_says());
+    }
+    std::error_code ec;
+    if (fs::file_size(file_.temp_path(), ec) > eoa && ::truncate(file_.temp_path().c_str(), static_cast<off_t>(eoa)) != 0)
+      throw ResourceError(fmt::format("cannot write '{}': truncate failed: {}", info_.source, std::strerror(errno)));
+  }
+
   void flush() {
     write_rows(layer_.data(), filled_);
     filled_ = 0;
@@ -440,6 +477,7 @@ class Hdf5Writer final : public SlabWriter {
   bool sync_;
   Id f_, d_;
   hsize_t chunk_[3] = {1, 1, 1};
+  bool reserved_ = false;
   std::vector<char> layer_;
   index_t filled_ = 0, written_ = 0;
 };

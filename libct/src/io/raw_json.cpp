@@ -239,6 +239,10 @@ std::unique_ptr<SlabReader> open_raw_json(const fs::path& file, const OpenOption
     fs::path q = file;
     q.replace_extension();  // vol.raw.json -> vol.raw ; vol.json -> vol
     data = q.has_extension() ? q : fs::path(q.string() + ".raw");
+    // "vol.tif.json", "vol.h5.json": the sidecar of a self-describing file, which its own reader opens.
+    std::error_code ec2;
+    if (fs::exists(data, ec2) && detect_format(data) != Format::raw && detect_format(data) != Format::nikon)
+      return open_volume(data, opts);
   } else {
     side = find_sidecar(file);
   }
@@ -292,7 +296,13 @@ namespace {
 class RawJsonWriter final : public SlabWriter {
  public:
   RawJsonWriter(const fs::path& raw_file, VolumeInfo info, const WriteOptions& opts)
-      : SlabWriter(std::move(info)), raw_(raw_file), side_(sidecar_path_for(raw_file)), sync_(opts.fsync) {}
+      : SlabWriter(std::move(info)), raw_(raw_file), side_(sidecar_path_for(raw_file)), sync_(opts.fsync) {
+    // Reserve the whole file first: a disk too small fails now, not after hours of rendering. Writing then
+    // fills the reserved space from byte 0 (filesystems without fallocate() are written without it).
+    if (::fallocate(raw_.fd(), 0, 0, static_cast<off_t>(info_.bytes())) != 0 && errno != EOPNOTSUPP && errno != ENOSYS)
+      throw ResourceError(fmt::format("cannot write '{}': cannot reserve {} bytes for it: {}", raw_file.string(),
+                                      info_.bytes(), std::strerror(errno)));
+  }
 
  protected:
   void write_impl(const AnyView& v) override {

@@ -133,6 +133,10 @@ Page read_page_layout(TIFF* t, const std::string& where, std::uint64_t file_size
       throw InputError(fmt::format("{} has {} strips, expected {}", where, TIFFNumberOfStrips(t), strips));
     nstriles = TIFFNumberOfStrips(t);
   }
+  // Each strip/tile has an offset of at least 2 bytes in the file: a larger count is a corrupt directory.
+  if (nstriles > 1 && nstriles > file_size / 2)
+    throw InputError(fmt::format("{} claims {} {}s, more than its {} bytes can describe", where, nstriles,
+                                 p.tiled ? "tile" : "strip", file_size));
   // Every strip/tile must lie inside the file: a truncated file fails here, not halfway through a stage.
   for (std::uint32_t s = 0; s < nstriles; ++s) {
     int err = 0;

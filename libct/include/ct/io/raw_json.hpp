@@ -54,7 +54,8 @@ std::unique_ptr<SlabReader> open_raw_json(const fs::path& file, const OpenOption
 
 // Writes raw_file (native byte order) and its sidecar "<raw_file>.json" (shape, dtype, voxel_size_mm [z, y, x],
 // byte_order), each through a temporary file; the sidecar is renamed last, so a reader never finds a sidecar
-// without its complete data.
+// without its complete data. The data file's full size is reserved (fallocate) before writing, so a disk that is
+// too small fails at once with ResourceError.
 void write_raw_json(const fs::path& raw_file, AnyView v, const WriteOptions& opts = {});
 std::unique_ptr<SlabWriter> open_raw_json_writer(const fs::path& raw_file, Shape shape, DType dtype,
                                                  Spacing spacing, const WriteOptions& opts = {});
