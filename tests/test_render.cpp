@@ -349,6 +349,15 @@ TEST(Render, TubeWallCoverageMatchesAnnulus) {
   const double exact = kPi * (26.0 * 26 - 20.0 * 20) * 6;
   const double v = sum(render_wall_coverage(s, plain(), 0, 6));
   EXPECT_NEAR(v / exact, 1.0, 1e-3);
+  // the floor slab: a plane-bounded slab has exact ramp coverage (thickness 2.3 vox over 64 × 64)
+  {
+    Scene f;
+    f.volume.shape = {8, 64, 64};
+    f.floor = Floor{3.37, 2.3};
+    EXPECT_NEAR(sum(render_wall_coverage(f, plain(), 0, 8)), 64.0 * 64 * 2.3, 1e-6 * 64 * 64 * 2.3);
+    f.floor->thickness_mm = 0;  // thickness 0: geometry for the truth only, not drawn
+    EXPECT_EQ(sum(render_wall_coverage(f, plain(), 0, 8)), 0.0);
+  }
   // a particle inside the wall takes precedence: coverages never add up beyond 1
   s.shapes = {StarShape::sphere(8)};
   SceneParticle p;
