@@ -43,6 +43,10 @@ Scene single(const StarShape& shape, double voxel_mm, std::uint64_t seed) {
   std::uniform_real_distribution<double> u(-0.5, 0.5);
   p.centre_mm = Eigen::Vector3d(u(rng), u(rng), u(rng)) * voxel_mm;  // off-grid
   p.R = random_rotation(seed);
+  if (seed == 0) {  // the lattice-aligned worst case: arms along the voxel axes, centre on a voxel centre
+    p.R.setIdentity();
+    p.centre_mm = s.volume.to_mm(Eigen::Vector3d::Constant(double(n / 2)));
+  }
   s.particles = {p};
   return s;
 }
@@ -301,7 +305,7 @@ TEST(Render, CoverageVolumeMatchesAnalytic) {
   const double vox = 0.3;  // d = 3 mm → 10 voxels
   for (const auto& cs : {Case{StarShape::hexapod(3, 9.9), "hexapod alpha 3.3"}, Case{StarShape::hexapod(3, 30), "hexapod alpha 10"},
                          Case{StarShape::sphere(3), "sphere d 10 vox"}, Case{StarShape::hexapod(3, 4.5), "hexapod alpha 1.5"}}) {
-    for (std::uint64_t seed : {1u, 2u}) {
+    for (std::uint64_t seed : {0u, 1u, 2u}) {
       Scene s = single(cs.shape, vox, seed);
       const double exact = volume_mm3(cs.shape) / (vox * vox * vox);
       RenderParams p = plain();
