@@ -9,7 +9,8 @@
 //      signed distances are 1-Lipschitz) and are not sub-sampled. Error against the exact volume: the ramp is
 //      unbiased for planes; on a convex surface of radii R1, R2 it adds ≈ (area) · H · δ²/12 (δ = 1/k voxel,
 //      H the mean curvature), e.g. +δ²/(4R²) relative for a sphere of radius R voxels: 6e-4 for k = 4, R = 5;
-//      measured in test_render for hexapods and spheres (see there).
+//      measured in test_render (d = 10 voxels, k = 4): hexapods α = 1.5, 3.3, 10 within −0.020 … +0.034 %, sphere
+//      +0.052 … +0.067 % (k = 1, the plain ramp: +0.2 … +1.2 %).
 //   2. levels    — v = background + (particle − background)·f_p + (wall − background)·f_w.
 //   3. blur      — Gaussian PSF, σ = `blur_sigma_vox`: separable, sampled Gaussian truncated at ⌈3σ⌉ and normalised
 //      to sum 1; the halo of ⌈3σ⌉ voxels around the slab (in x, y and z, also beyond the volume's faces: the
