@@ -1,8 +1,9 @@
 // Connected components: voxels per second and peak bytes per voxel of ct::label / ct::label_runs, side by side with
 // scipy.ndimage.label (bench/peer_label.py) on the same synthetic hexapod mask, in the same run, at 256³ and 512³.
 //
-//   bench_label                       full run: writes the masks as .npy, times ours (Google Benchmark, medians) and
-//                                     scipy's, then peak RSS of every function in a process of its own; prints tables
+//   bench_label                       full run: writes the masks as .npy; times ours and scipy's interleaved call by
+//                                     call (medians, ratio per pair); Google Benchmark for the two reference rows;
+//                                     then the peak RSS of every function in a process of its own; prints tables
 //   bench_label --sizes 256 --reps 3  smaller run; also --python PATH, --peer PATH/peer_label.py, --dir DIR, --no-rss
 //   bench_label --child FUNC CONN MASK.npy   (internal) one call of FUNC in this process, prints its RSS
 //   bench_label --write-npy N FILE    just write the N³ mask
@@ -23,6 +24,7 @@
 
 #include <algorithm>
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -159,6 +161,12 @@ ct::Mask read_mask_npy(const std::string& file) {
   return m;
 }
 
+double cpu_seconds() {  // user + system of this process, all threads
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * double(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 double current_rss_bytes() {
   std::ifstream f("/proc/self/statm");
   long long pages_total = 0, pages_resident = 0;
@@ -289,7 +297,6 @@ int main(int argc, char** argv) {
 
   std::map<index_t, ct::Mask> masks;
   std::map<index_t, std::string> files;
-  std::map<std::string, index_t> n_ours;
   for (index_t n : sizes) {
     masks.emplace(n, hexapod_core_mask(n, mp));
     const ct::Mask& m = masks.at(n);
@@ -304,23 +311,6 @@ int main(int argc, char** argv) {
                "voxels; runs + stats hold {:.3f} bytes per voxel\n",
                n, 100.0 * double(fg) / double(m.size()), rl.n_runs(), double(fg) / double(rl.n_runs()),
                rl.n_components, biggest, double(rl.bytes()) / double(m.size()));
-    for (Fn f : fns)
-      for (int c : conns) {
-        const std::string key = std::string("BM_") + fn_name(f) + "_" + std::to_string(c) + "/" + std::to_string(n);
-        benchmark::RegisterBenchmark(key.substr(0, key.find('/')).c_str(),
-                                     [&m, f, c, &n_ours, key](benchmark::State& st) {
-                                       index_t k = 0;
-                                       for (auto _ : st) k = call(f, m, ct::connectivity_from_int(c));
-                                       st.SetItemsProcessed(st.iterations() * m.size());
-                                       n_ours[key] = k;
-                                     })
-            ->Arg(n)
-            ->Unit(benchmark::kMillisecond)
-            ->UseRealTime()
-            ->Iterations(1)
-            ->Repetitions(reps)
-            ->ReportAggregatesOnly(true);
-      }
     for (auto [name, fn] : {std::pair{"BM_paint_reused", &BM_paint_reused}, std::pair{"BM_fresh_volume", &BM_fresh_volume}})
       benchmark::RegisterBenchmark(name, fn, &m)
           ->Arg(n)
@@ -331,41 +321,85 @@ int main(int argc, char** argv) {
           ->ReportAggregatesOnly(true);
   }
   fmt::print("threads: {} (OpenMP)\n", omp_get_max_threads());
+  std::fflush(stdout);
   int gb_argc = int(gb_args.size());
   benchmark::Initialize(&gb_argc, gb_args.data());
   MedianReporter rep;
   benchmark::RunSpecifiedBenchmarks(&rep);
 
-  // scipy on the same files, now.
-  std::map<std::string, double> scipy_s;
-  std::map<std::string, index_t> n_scipy;
-  for (index_t n : sizes)
-    for (int c : conns) {
-      const std::string out = run_capture(fmt::format("'{}' '{}' time '{}' {} {}", python, peer, files[n], c, reps));
-      const std::string key = std::to_string(c) + "/" + std::to_string(n);
-      scipy_s[key] = json_number(out, "median_s");
-      n_scipy[key] = index_t(json_number(out, "n"));
-    }
-
+  // Ours and scipy's, interleaved call by call (the machine is shared: a paired run sees the same load), alternating
+  // which goes first. scipy runs in a fresh process per call; only the call itself is timed, inside python.
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    const std::size_t h = v.size() / 2;
+    return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
+  };
   fmt::print("\n| size | conn | scipy.ndimage.label | ct::label (uint32 volume) | ratio | ct::label_runs | ratio | "
              "components (ours = scipy) |\n|---|---|---|---|---|---|---|---|\n");
   bool all_equal = true;
+  std::vector<std::string> cpu_rows;
   for (index_t n : sizes)
     for (int c : conns) {
-      const std::string k = std::to_string(c) + "/" + std::to_string(n);
-      const double vox = double(n) * double(n) * double(n);
-      const double tv = rep.median_s.at("BM_label_" + k), tr = rep.median_s.at("BM_label_runs_" + k),
-                   ts = scipy_s.at(k);
-      const index_t a = n_ours["BM_label_" + k], b = n_scipy[k];
-      all_equal = all_equal && a == b;
+      const ct::Mask& m = masks.at(n);
+      const ct::Connectivity cc = ct::connectivity_from_int(c);
+      std::vector<double> ts, tv, tr, ratio_v, ratio_r, cs, cv, cr;  // wall and CPU (all threads) seconds
+      index_t n_ours = -1, n_scipy = -2;
+      for (int r = 0; r < reps; ++r) {
+        double s_time = 0, v_time = 0, r_time = 0;
+        auto ours = [&] {
+          const double c0 = cpu_seconds();
+          auto t0 = std::chrono::steady_clock::now();
+          n_ours = call(Fn::volume, m, cc);
+          auto t1 = std::chrono::steady_clock::now();
+          const double c1 = cpu_seconds();
+          call(Fn::runs, m, cc);
+          auto t2 = std::chrono::steady_clock::now();
+          const double c2 = cpu_seconds();
+          v_time = std::chrono::duration<double>(t1 - t0).count();
+          r_time = std::chrono::duration<double>(t2 - t1).count();
+          cv.push_back(c1 - c0);
+          cr.push_back(c2 - c1);
+        };
+        auto theirs = [&] {
+          const std::string out = run_capture(fmt::format("'{}' '{}' time '{}' {} 1", python, peer, files[n], c));
+          s_time = json_number(out, "median_s");
+          cs.push_back(json_number(out, "median_cpu_s"));
+          n_scipy = index_t(json_number(out, "n"));
+        };
+        if (r % 2) {
+          ours();
+          theirs();
+        } else {
+          theirs();
+          ours();
+        }
+        ts.push_back(s_time);
+        tv.push_back(v_time);
+        tr.push_back(r_time);
+        ratio_v.push_back(s_time / v_time);
+        ratio_r.push_back(s_time / r_time);
+      }
+      all_equal = all_equal && n_ours == n_scipy;
+      const double vox = double(n) * double(n) * double(n), s_m = median(ts), v_m = median(tv), r_m = median(tr);
       fmt::print("| {}³ | {} | {:.3f} s ({:.0f} Mvox/s) | {:.3f} s ({:.0f} Mvox/s) | {:.1f}× | {:.3f} s ({:.0f} Mvox/s) "
                  "| {:.1f}× | {} {} {} |\n",
-                 n, c, ts, vox / ts / 1e6, tv, vox / tv / 1e6, ts / tv, tr, vox / tr / 1e6, ts / tr, a,
-                 a == b ? "=" : "≠", b);
+                 n, c, s_m, vox / s_m / 1e6, v_m, vox / v_m / 1e6, median(ratio_v), r_m, vox / r_m / 1e6,
+                 median(ratio_r), n_ours, n_ours == n_scipy ? "=" : "≠", n_scipy);
+      cpu_rows.push_back(fmt::format("| {}³ | {} | {:.3f} s | {:.3f} s | {:.1f}× | {:.3f} s | {:.1f}× |", n, c, median(cs),
+                                     median(cv), median(cs) / median(cv), median(cr), median(cs) / median(cr)));
+      std::fflush(stdout);
     }
-  fmt::print("(medians of {} calls each; ratio = scipy time / ours)\n", reps);
+  fmt::print("(medians of {} interleaved calls each; ratio = median over the pairs of scipy time / ours)\n", reps);
+  fmt::print("\nCPU time of the same calls (user + system, all threads; scipy runs on one thread, ours on {}):\n"
+             "| size | conn | scipy.ndimage.label | ct::label | ratio | ct::label_runs | ratio |\n"
+             "|---|---|---|---|---|---|---|\n",
+             omp_get_max_threads());
+  for (const auto& row : cpu_rows) fmt::print("{}\n", row);
   for (index_t n : sizes) {
     const double vox = double(n) * double(n) * double(n);
+    if (!rep.median_s.count("BM_paint_reused/" + std::to_string(n)) ||
+        !rep.median_s.count("BM_fresh_volume/" + std::to_string(n)))
+      continue;  // filtered out
     const double tp = rep.median_s.at("BM_paint_reused/" + std::to_string(n)),
                  tf = rep.median_s.at("BM_fresh_volume/" + std::to_string(n));
     fmt::print("{}³: painting the 26-connected runs into a reused uint32 volume {:.3f} s ({:.0f} Mvox/s); allocating + "

@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Peer side of bench_label: scipy.ndimage.label on the mask bench_label wrote, in the same run.
 
-  peer_label.py time MASK.npy CONN REPS   one JSON line: median wall time of REPS calls, component count
+  peer_label.py time MASK.npy CONN REPS   one JSON line: median wall and CPU time of REPS calls, component count
   peer_label.py rss  MASK.npy CONN        one JSON line: RSS before the call and peak RSS (one call, this process)
 
 CONN is 6, 18 or 26 (generate_binary_structure(3, 1 / 2 / 3)); the output is scipy's default int32 label volume.
@@ -31,13 +31,14 @@ def main():
     structure = ndi.generate_binary_structure(3, RANK[conn])
     if mode == "time":
         reps = int(sys.argv[4])
-        times, n = [], 0
+        times, cpus, n = [], [], 0
         for _ in range(reps):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             _, n = ndi.label(mask, structure)
             times.append(time.perf_counter() - t0)
-        print(json.dumps({"conn": conn, "n": int(n), "median_s": statistics.median(times), "times_s": times,
-                          "scipy": scipy.__version__}))
+            cpus.append(time.process_time() - c0)
+        print(json.dumps({"conn": conn, "n": int(n), "median_s": statistics.median(times),
+                          "median_cpu_s": statistics.median(cpus), "times_s": times, "scipy": scipy.__version__}))
     elif mode == "rss":
         before = current_rss_bytes()
         _, n = ndi.label(mask, structure)
