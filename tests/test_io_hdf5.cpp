@@ -9,6 +9,10 @@ using namespace ct;
 using namespace ct::io;
 using namespace ct::test;
 
+// libhdf5 1.10 loses one chunk buffer when a chunk write fails (WriterFailureLeavesNothing provokes exactly that).
+// The leak is inside libhdf5 (its stack has no libct frame); LeakSanitizer is told to ignore that library only.
+extern "C" const char* __lsan_default_suppressions() { return "leak:libhdf5_serial.so\n"; }
+
 namespace {
 
 const Spacing kAniso{0.08, 0.05, 0.03};
