@@ -22,8 +22,9 @@
 //     and renumbers the kept components 1..M preserving their order (so still raster order of first voxel).
 //
 // Algorithm (label_runs)
-//   1. Runs: each row (z, y) is scanned for maximal foreground runs [x_begin, x_end) along x (8 bytes at a time over
-//      uniform stretches). Parallel over z-slabs (OpenMP), one slab per thread.
+//   1. Runs: each row (z, y) is scanned for maximal foreground runs [x_begin, x_end) along x, 64 voxels at a time
+//      as a bit mask (starts = 0→1 steps, ends = 1→0 steps). Parallel over z-slabs (OpenMP), one slab per thread,
+//      none thinner than 2¹⁶ voxels; a first pass counts the runs per row, a second writes them in place.
 //   2. Union-find over runs, runs numbered in raster order. A run [b, e) of row (z, y) is joined to each run [b', e')
 //      of the earlier neighbour rows that it touches:
 //        6-connected:  rows (z, y−1) and (z−1, y), overlap b' < e && e' > b (a shared x);
