@@ -1,0 +1,219 @@
+// Lee, Kashyap & Chu (1994) 3D thinning: see skeleton.hpp for the conventions and the exact visiting order.
+#include "ct/skeleton.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <cstdint>
+#include <exception>
+#include <new>
+#include <string>
+
+namespace ct {
+namespace {
+
+constexpr int kCentre = 13;
+constexpr std::uint32_t kCentreBit = 1u << kCentre;
+constexpr int bit_of(int dz, int dy, int dx) { return 9 * (dz + 1) + 3 * (dy + 1) + (dx + 1); }
+
+// Local Euler number (×8) of the vertex shared by a 2×2×2 block of voxels, for the cubical complex of closed unit
+// voxels: χ = Σ over cells (−1)^dim; a cell of dimension dim touches 2^dim vertices, so a vertex
+// block owns its vertex wholly, 1/2 of its 6 edges, 1/4 of its 12 faces and 1/8 of its 8 voxels. A cell is present
+// iff any block voxel containing it is. `cfg` bit (4a + 2b + c) = block voxel at local (z, y, x) = (a, b, c).
+int vertex_euler8(unsigned cfg) {
+  int chi = 0;
+  // Per axis: 2 = the cell is degenerate on that axis (contains the vertex's coordinate only), 0/1 = it extends to
+  // that side of the vertex.
+  for (int tz = 0; tz < 3; ++tz)
+    for (int ty = 0; ty < 3; ++ty)
+      for (int tx = 0; tx < 3; ++tx) {
+        const int dim = (tz != 2) + (ty != 2) + (tx != 2);
+        bool present = false;
+        for (int a = 0; a < 2; ++a)
+          for (int b = 0; b < 2; ++b)
+            for (int c = 0; c < 2; ++c) {
+              if ((tz != 2 && a != tz) || (ty != 2 && b != ty) || (tx != 2 && c != tx)) continue;
+              if (cfg >> (4 * a + 2 * b + c) & 1u) present = true;
+            }
+        if (present) chi += (dim % 2 ? -1 : 1) * (1 << (3 - dim));
+      }
+  return chi;
+}
+
+struct Tables {
+  // Octant o (signs sz, sy, sx = ±1 from its bits): the neighbour bit index of block voxel (a, b, c), which sits at
+  // offset (a·sz, b·sy, c·sx) from the centre; local voxel (0, 0, 0) is the centre.
+  std::array<std::array<int, 8>, 8> octant_bits{};
+  // Change ×8 of the vertex's local Euler number when the centre (local bit 0) is deleted; indexed by cfg with bit 0 set.
+  std::array<int, 256> euler_delta{};
+  // Neighbours of each of the 27 positions (26-adjacent, excluding itself and the centre).
+  std::array<std::uint32_t, 27> adjacent{};
+  Tables() {
+    for (int o = 0; o < 8; ++o) {
+      const int sz = (o & 4) ? 1 : -1, sy = (o & 2) ? 1 : -1, sx = (o & 1) ? 1 : -1;
+      for (int l = 0; l < 8; ++l) octant_bits[o][l] = bit_of((l >> 2 & 1) * sz, (l >> 1 & 1) * sy, (l & 1) * sx);
+    }
+    for (unsigned cfg = 0; cfg < 256; ++cfg)
+      euler_delta[cfg] = (cfg & 1u) ? vertex_euler8(cfg) - vertex_euler8(cfg & ~1u) : 0;
+    for (int p = 0; p < 27; ++p) {
+      const int pz = p / 9 - 1, py = p / 3 % 3 - 1, px = p % 3 - 1;
+      for (int q = 0; q < 27; ++q) {
+        const int qz = q / 9 - 1, qy = q / 3 % 3 - 1, qx = q % 3 - 1;
+        if (q == p || q == kCentre) continue;
+        if (std::abs(pz - qz) <= 1 && std::abs(py - qy) <= 1 && std::abs(px - qx) <= 1) adjacent[p] |= 1u << q;
+      }
+    }
+  }
+};
+const Tables& tables() {
+  static const Tables t;
+  return t;
+}
+
+// Deleting the centre keeps the Euler characteristic (26-connected object, closed voxels).
+inline bool euler_invariant(std::uint32_t nb, const Tables& t) {
+  int sum = 0;
+  for (int o = 0; o < 8; ++o) {
+    unsigned cfg = 0;
+    for (int l = 0; l < 8; ++l) cfg |= (nb >> t.octant_bits[o][l] & 1u) << l;
+    sum += t.euler_delta[cfg | 1u];
+  }
+  return sum == 0;
+}
+
+// The foreground 26-neighbours (centre excluded) form at most one 26-connected component.
+inline bool at_most_one_component(std::uint32_t nb, const Tables& t) {
+  const std::uint32_t obj = nb & ~kCentreBit;
+  if (obj == 0) return true;
+  std::uint32_t comp = obj & (~obj + 1u), frontier = comp;
+  while (frontier) {
+    std::uint32_t grow = 0;
+    for (std::uint32_t f = frontier; f; f &= f - 1) grow |= t.adjacent[std::countr_zero(f)];
+    grow &= obj & ~comp;
+    comp |= grow;
+    frontier = grow;
+  }
+  return comp == obj;
+}
+
+// The full deletion test (a) of skeleton.hpp: not an end point, Euler invariant, one object component.
+inline bool deletable(std::uint32_t nb, const Tables& t) {
+  const int n = std::popcount(nb & ~kCentreBit);
+  if (n == 1) return false;  // end point
+  if (!euler_invariant(nb, t)) return false;
+  return n > 0 && at_most_one_component(nb, t);
+}
+
+}  // namespace
+
+Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
+  const Shape s = mask.shape();
+  Mask out(s, mask.spacing(), mask.offset());
+  if (s.empty()) return out;
+  const Tables& t = tables();
+
+  const index_t px = s.nx + 2, py = s.ny + 2, pz = s.nz + 2;
+  const index_t sy = px, sz = px * py;
+  Mask padded_vol = Mask(Shape{pz, py, px});  // zero-filled: the padding is background
+  std::uint8_t* P = padded_vol.data();
+  for (index_t i = 0; i < s.nz; ++i)
+    for (index_t j = 0; j < s.ny; ++j) {
+      const std::uint8_t* src = mask.row(i, j);
+      std::uint8_t* dst = P + (i + 1) * sz + (j + 1) * sy + 1;
+      for (index_t k = 0; k < s.nx; ++k) dst[k] = src[k] != 0;
+    }
+
+  std::array<index_t, 27> off{};
+  for (int n = 0; n < 27; ++n) off[n] = (n / 9 - 1) * sz + (n / 3 % 3 - 1) * sy + (n % 3 - 1);
+  auto gather = [&](index_t v) {
+    std::uint32_t nb = 0;
+    for (int n = 0; n < 27; ++n) nb |= std::uint32_t(P[v + off[n]] & 1u) << n;
+    return nb;
+  };
+  constexpr std::uint8_t kFg = 1, kSurface = 2;
+  const index_t six[6] = {-sy, +sy, +1, -1, +sz, -sz};  // −y, +y, +x, −x, +z, −z (scikit-image's order)
+  const int n_dirs = s.nz == 1 ? 4 : 6;
+  const bool thin = options.preserve_thin;
+
+  std::vector<index_t> surface, candidates, fresh;
+  try {
+    for (index_t i = 1; i <= s.nz; ++i)
+      for (index_t j = 1; j <= s.ny; ++j) {
+        const index_t base = i * sz + j * sy;
+        for (index_t k = 1; k <= s.nx; ++k) {
+          const index_t v = base + k;
+          if (!P[v]) continue;
+          if (!P[v - 1] || !P[v + 1] || !P[v - sy] || !P[v + sy] || !P[v - sz] || !P[v + sz]) {
+            P[v] |= kSurface;
+            surface.push_back(v);
+          }
+        }
+      }
+
+    int unchanged = 0;
+    while (unchanged < n_dirs) {
+      unchanged = 0;
+      for (int d = 0; d < n_dirs; ++d) {
+        const index_t step = six[d];
+        candidates.clear();
+        for (const index_t v : surface)
+          if (!(P[v + step] & kFg) && (!thin || (P[v - step] & kFg)) && deletable(gather(v), t))
+            candidates.push_back(v);
+        fresh.clear();
+        bool changed = false;
+        for (const index_t v : candidates) {
+          const std::uint32_t nb = gather(v);
+          if (thin ? !(P[v - step] & kFg) || !deletable(nb, t) : !at_most_one_component(nb, t)) continue;
+          P[v] = 0;
+          changed = true;
+          for (const index_t st : six)
+            if (P[v + st] == kFg) {  // foreground, not yet in the surface list
+              P[v + st] |= kSurface;
+              fresh.push_back(v + st);
+            }
+        }
+        if (!changed) {
+          ++unchanged;
+          continue;
+        }
+        surface.erase(std::remove_if(surface.begin(), surface.end(), [&](index_t v) { return !(P[v] & kFg); }),
+                      surface.end());
+        std::sort(fresh.begin(), fresh.end());
+        const auto mid = surface.size();
+        surface.insert(surface.end(), fresh.begin(), fresh.end());
+        std::inplace_merge(surface.begin(), surface.begin() + std::ptrdiff_t(mid), surface.end());
+      }
+    }
+  } catch (const std::bad_alloc&) {
+    throw ResourceError("skeletonize: cannot allocate the surface list for a mask of shape " + to_string(s));
+  }
+
+  for (index_t i = 0; i < s.nz; ++i)
+    for (index_t j = 0; j < s.ny; ++j) {
+      const std::uint8_t* src = P + (i + 1) * sz + (j + 1) * sy + 1;
+      std::uint8_t* dst = out.row(i, j);
+      for (index_t k = 0; k < s.nx; ++k) dst[k] = src[k] & kFg;
+    }
+  return out;
+}
+
+std::vector<Mask> skeletonize_each(const std::vector<MaskView>& crops, const SkeletonOptions& options) {
+  std::vector<Mask> out(crops.size());
+  std::exception_ptr err;
+  const auto n = static_cast<std::int64_t>(crops.size());
+#pragma omp parallel for schedule(dynamic, 1) if (n > 1)
+  for (std::int64_t c = 0; c < n; ++c) {
+    try {
+      out[std::size_t(c)] = skeletonize(crops[std::size_t(c)], options);
+    } catch (...) {
+#pragma omp critical(ct_skeleton_error)
+      if (!err) err = std::current_exception();
+    }
+  }
+  if (err) std::rethrow_exception(err);
+  return out;
+}
+
+}  // namespace ct
