@@ -7,6 +7,7 @@
 //   bench_label --sizes 256 --reps 3  smaller run; also --python PATH, --peer PATH/peer_label.py, --dir DIR, --no-rss
 //   bench_label --child FUNC CONN MASK.npy   (internal) one call of FUNC in this process, prints its RSS
 //   bench_label --write-npy N FILE    just write the N³ mask
+// Like ct, it runs with OMP_WAIT_POLICY=PASSIVE unless the environment sets another policy.
 //
 // The mask: hexapod cores — three orthogonal cylinders of diameter 8 voxels and length 40 (flat ends), about what an
 // erosion by d/3 leaves of a 24-voxel arm — at random poses, 12 % foreground, deterministic (seed 7). A candidate that
@@ -256,6 +257,12 @@ struct MedianReporter : benchmark::ConsoleReporter {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Run as ct runs: passive OpenMP waiting (libgomp reads it at load time, hence the re-execution); a value already
+  // set in the environment is kept.
+  if (!std::getenv("OMP_WAIT_POLICY")) {
+    setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+    execv("/proc/self/exe", argv);  // returns only on failure: then carry on with the default policy
+  }
   if (argc == 5 && std::strcmp(argv[1], "--child") == 0) return child_main(argv[2], std::atoi(argv[3]), argv[4]);
   if (argc == 4 && std::strcmp(argv[1], "--write-npy") == 0) {
     const ct::Mask m = hexapod_core_mask(std::atoll(argv[2]));
@@ -292,6 +299,13 @@ int main(int argc, char** argv) {
     else gb_args.push_back(argv[a]);
   }
   fs::create_directories(dir);
+  struct RemoveDir {  // the .npy masks go, also when a step throws
+    std::string d;
+    ~RemoveDir() {
+      std::error_code ec;
+      fs::remove_all(d, ec);
+    }
+  } remove_dir{dir};
   const std::array<int, 2> conns{26, 6};
   const std::array<Fn, 2> fns{Fn::volume, Fn::runs};
 
@@ -320,7 +334,7 @@ int main(int argc, char** argv) {
           ->Repetitions(reps)
           ->ReportAggregatesOnly(true);
   }
-  fmt::print("threads: {} (OpenMP)\n", omp_get_max_threads());
+  fmt::print("threads: {} (OpenMP), OMP_WAIT_POLICY={}\n", omp_get_max_threads(), std::getenv("OMP_WAIT_POLICY"));
   std::fflush(stdout);
   int gb_argc = int(gb_args.size());
   benchmark::Initialize(&gb_argc, gb_args.data());
@@ -424,8 +438,6 @@ int main(int argc, char** argv) {
               run_capture(fmt::format("'{}' --child {} {} '{}'", argv[0], fn_name(f), c, files[n])));
       }
   }
-  for (index_t n : sizes) fs::remove(files[n]);
-  fs::remove(dir);
   if (!all_equal) {
     fmt::print(stderr, "component counts differ from scipy's\n");
     return 1;
