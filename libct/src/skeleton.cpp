@@ -7,6 +7,9 @@
 #include <array>
 #include <bit>
 #include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
 #include <exception>
 #include <new>
 #include <string>
@@ -116,14 +119,39 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
 
   const index_t px = s.nx + 2, py = s.ny + 2, pz = s.nz + 2;
   const index_t sy = px, sz = px * py;
-  Mask padded_vol = Mask(Shape{pz, py, px});  // zero-filled: the padding is background
-  std::uint8_t* P = padded_vol.data();
-  for (index_t i = 0; i < s.nz; ++i)
-    for (index_t j = 0; j < s.ny; ++j) {
-      const std::uint8_t* src = mask.row(i, j);
-      std::uint8_t* dst = P + (i + 1) * sz + (j + 1) * sy + 1;
-      for (index_t k = 0; k < s.nx; ++k) dst[k] = src[k] != 0;
-    }
+  // calloc: the zero pages come from the kernel untouched, so only pages holding foreground are ever written.
+  std::unique_ptr<std::uint8_t, void (*)(void*)> padded(
+      static_cast<std::uint8_t*>(std::calloc(static_cast<std::size_t>(pz * py * px), 1)), &std::free);
+  if (!padded)
+    throw ResourceError("skeletonize: cannot allocate the padded copy (" + std::to_string(pz * py * px) +
+                        " bytes) of a mask of shape " + to_string(s));
+  std::uint8_t* P = padded.get();
+  std::vector<index_t> foreground;  // every foreground voxel, raster order (the output is read back from it)
+  try {
+    for (index_t i = 0; i < s.nz; ++i)
+      for (index_t j = 0; j < s.ny; ++j) {
+        const std::uint8_t* src = mask.row(i, j);
+        const index_t base = (i + 1) * sz + (j + 1) * sy + 1;
+        index_t k = 0;
+        while (k < s.nx) {
+          if (k + 8 <= s.nx) {  // skip background 8 voxels at a time
+            std::uint64_t w;
+            std::memcpy(&w, src + k, 8);
+            if (w == 0) {
+              k += 8;
+              continue;
+            }
+          }
+          if (src[k]) {
+            P[base + k] = 1;
+            foreground.push_back(base + k);
+          }
+          ++k;
+        }
+      }
+  } catch (const std::bad_alloc&) {
+    throw ResourceError("skeletonize: cannot allocate the voxel list for a mask of shape " + to_string(s));
+  }
 
   std::array<index_t, 27> off{};
   for (int n = 0; n < 27; ++n) off[n] = (n / 9 - 1) * sz + (n / 3 % 3 - 1) * sy + (n % 3 - 1);
@@ -139,17 +167,10 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
 
   std::vector<index_t> surface, candidates, fresh;
   try {
-    for (index_t i = 1; i <= s.nz; ++i)
-      for (index_t j = 1; j <= s.ny; ++j) {
-        const index_t base = i * sz + j * sy;
-        for (index_t k = 1; k <= s.nx; ++k) {
-          const index_t v = base + k;
-          if (!P[v]) continue;
-          if (!P[v - 1] || !P[v + 1] || !P[v - sy] || !P[v + sy] || !P[v - sz] || !P[v + sz]) {
-            P[v] |= kSurface;
-            surface.push_back(v);
-          }
-        }
+    for (const index_t v : foreground)
+      if (!P[v - 1] || !P[v + 1] || !P[v - sy] || !P[v + sy] || !P[v - sz] || !P[v + sz]) {
+        P[v] |= kSurface;
+        surface.push_back(v);
       }
 
     int unchanged = 0;
@@ -190,12 +211,8 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
     throw ResourceError("skeletonize: cannot allocate the surface list for a mask of shape " + to_string(s));
   }
 
-  for (index_t i = 0; i < s.nz; ++i)
-    for (index_t j = 0; j < s.ny; ++j) {
-      const std::uint8_t* src = P + (i + 1) * sz + (j + 1) * sy + 1;
-      std::uint8_t* dst = out.row(i, j);
-      for (index_t k = 0; k < s.nx; ++k) dst[k] = src[k] & kFg;
-    }
+  for (const index_t v : foreground)
+    if (P[v] & kFg) out(v / sz - 1, v % sz / sy - 1, v % sy - 1) = 1;
   return out;
 }
 
