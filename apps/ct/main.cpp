@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "ct " + ct::version());
   ct::app::add_segment(app);
   ct::app::add_demo(app);
+  ct::app::add_synth(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,75 @@
+// `ct synth` end to end: the volume it writes is the renderer's, the truth files list the scene's particles, and a
+// re-run from the written scene reproduces the volume bit for bit.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "ct/io/reader.hpp"
+#include "ct/synth/render.hpp"
+#include "testutil.hpp"
+
+using namespace ct;
+
+namespace {
+int ct_cli(const std::string& args, std::string* out = nullptr) {
+  const std::string cmd = std::string(CT_BINARY_DIR) + "/apps/ct " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string s;
+  char buf[4096];
+  std::size_t n;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) s.append(buf, n);
+  const int st = pclose(p);
+  if (out) *out = s;
+  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+}  // namespace
+
+TEST(AppSynth, RandomSceneVolumeAndTruth) {
+  test::TempDir tmp;
+  std::string log;
+  ASSERT_EQ(ct_cli("synth --random 3 --size 80 --d-mm 1 --L-mm 3 --voxel-mm 0.1 --blur-vox 1 --noise 0.1 --seed 9 --out " +
+                       (tmp / "a").string(),
+                   &log),
+            0)
+      << log;
+  const auto scene = synth::read_scene(tmp / "a" / "scene.json");
+  ASSERT_EQ(scene.particles.size(), 3u);
+  const auto vol = std::get<Volume<std::uint16_t>>(io::read_volume(tmp / "a" / "volume.raw"));
+  synth::RenderParams rp;
+  rp.blur_sigma_vox = 1;
+  rp.noise_sigma = 0.1 * (rp.particle_level - rp.background_level);
+  rp.seed = 9;
+  const auto expect = synth::render_slab(scene, rp, 0, 80);
+  ASSERT_EQ(vol.shape(), expect.shape());
+  EXPECT_TRUE(std::equal(vol.begin(), vol.end(), expect.begin()));
+  EXPECT_DOUBLE_EQ(vol.spacing().x_mm, 0.1);
+
+  std::ifstream csv(tmp / "a" / "particles.csv");
+  std::string line;
+  int rows = -1;
+  while (std::getline(csv, line)) ++rows;
+  EXPECT_EQ(rows, 3);
+
+  ASSERT_EQ(ct_cli("synth " + (tmp / "a" / "scene.json").string() +
+                       " --blur-vox 1 --noise 0.1 --seed 9 --volume-name v.tif --out " + (tmp / "b").string(),
+                   &log),
+            0)
+      << log;
+  const auto again = std::get<Volume<std::uint16_t>>(io::read_volume(tmp / "b" / "v.tif"));
+  EXPECT_TRUE(std::equal(again.begin(), again.end(), vol.begin()));
+}
+
+TEST(AppSynth, BadArgumentsExitNonZeroNamingThem) {
+  test::TempDir tmp;
+  std::string log;
+  EXPECT_EQ(ct_cli("synth --out " + (tmp / "x").string(), &log), 3);
+  EXPECT_NE(log.find("scene"), std::string::npos) << log;
+  EXPECT_EQ(ct_cli("synth " + (tmp / "none.json").string() + " --out " + (tmp / "x").string(), &log), 2);
+  EXPECT_NE(log.find("none.json"), std::string::npos) << log;
+  EXPECT_EQ(ct_cli("synth --random 2 --size 64 --d-mm 1 --L-mm 3 --voxel-mm 0.1 --blur-vox -1 --out " +
+                       (tmp / "x").string(),
+                   &log),
+            3);
+  EXPECT_FALSE(test::fs::exists(tmp / "x" / "volume.raw"));
+}
