@@ -2,6 +2,7 @@
 #include "ct/skeleton.hpp"
 
 #include <omp.h>
+#include <sys/mman.h>
 
 #include <algorithm>
 #include <array>
@@ -113,8 +114,16 @@ inline bool deletable(std::uint32_t nb, const Tables& t) {
 
 Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
   const Shape s = mask.shape();
-  Mask out(s, mask.spacing(), mask.offset());
+  Mask out = Mask::uninitialized(s, mask.spacing(), mask.offset());
   if (s.empty()) return out;
+  {
+    // The dense output is the only whole-volume write; on a sparse crop its first-touch page faults cost more than
+    // the thinning, so ask for transparent huge pages before zeroing it (a hint: ignored where unsupported).
+    const auto lo = (reinterpret_cast<std::uintptr_t>(out.data()) + (2u << 20) - 1) & ~std::uintptr_t((2u << 20) - 1);
+    const auto hi = (reinterpret_cast<std::uintptr_t>(out.data()) + out.bytes()) & ~std::uintptr_t((2u << 20) - 1);
+    if (hi > lo) madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_HUGEPAGE);
+    std::memset(out.data(), 0, out.bytes());
+  }
   const Tables& t = tables();
 
   const index_t px = s.nx + 2, py = s.ny + 2, pz = s.nz + 2;

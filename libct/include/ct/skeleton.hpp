@@ -31,15 +31,15 @@
 //           and counts "no neighbour at all" as simple; hence an even-width bar can vanish: see preserve_thin.)
 //   * ties: there are none beyond the order above; the result is a deterministic function of the input.
 //
-// Implementation: a zero-padded copy of the mask (calloc, 1 byte per voxel of (nz+2)(ny+2)(nx+2), only pages with
-// foreground written; bit 0 = foreground,
-// bit 1 = "in the surface list") and a list of surface voxels (foreground voxels with a background 6-neighbour),
+// Implementation: a zero-padded copy of the mask (calloc'd, 1 byte per voxel of (nz+2)(ny+2)(nx+2), only the pages
+// holding foreground are written; bit 0 = foreground, bit 1 = "in the surface list"), the list of foreground voxels,
+// and a list of surface voxels (foreground voxels with a background 6-neighbour),
 // kept sorted in raster order. A border point of any direction is a surface voxel, so scanning the sorted list
 // visits exactly the voxels the full-volume raster scan would find, in the same order; after a sub-iteration the
 // deleted voxels leave the list and their foreground 6-neighbours join it (sorted, merged). The cost per
 // sub-iteration is proportional to the surface, not the volume; only the first scan touches every voxel.
 // Memory: the padded copy + 8 bytes per foreground voxel + 8 per surface voxel (+ 8 per candidate), besides the
-// output. Only the copy-in scan and the output allocation touch the whole volume.
+// output. Only the copy-in scan and the zeroing of the output (huge pages requested) touch the whole volume.
 #pragma once
 #include <vector>
 
