@@ -241,16 +241,32 @@ TEST(Skeleton, ThinBarVanishesInPeerKeptByPreserveThin) {
     EXPECT_EQ(count(ref[b]), 0) << "the peer no longer erases the bar";
     EXPECT_EQ(count(skeletonize(bars[b])), 0);
     const Mask thin = skeletonize(bars[b], {.preserve_thin = true});
-    // A 1-voxel line along the bar's axis: one voxel per cross-section, all on one voxel line, N voxels.
+    // A 1-voxel line along the bar's axis, N − 4 … N voxels long.
     EXPECT_LE(count(thin), length[b]);
     EXPECT_GE(count(thin), length[b] - 4);  // the ends shrink by up to two voxels each (measured: 26 of 30)
     EXPECT_EQ(components26(thin), 1);
-    std::set<std::pair<index_t, index_t>> lines;
+    // A simple path (two end points, every other voxel with two 26-neighbours) inside the bar's central 2×2 voxel
+    // lines (the even width has no central voxel line; the path may step between them).
+    index_t ends = 0, inner = 0, outside = 0;
+    const Offset lo = b == 2 ? Offset{3, 2, 2} : Offset{2, 2, b == 0 ? 4 : 3};
+    const index_t w = b == 1 ? 2 : 4;
     for (index_t i = 0; i < thin.nz(); ++i)
       for (index_t j = 0; j < thin.ny(); ++j)
-        for (index_t k = 0; k < thin.nx(); ++k)
-          if (thin(i, j, k)) lines.insert(b == 2 ? std::pair{j, k} : std::pair{i, j});
-    EXPECT_EQ(lines.size(), 1u);
+        for (index_t k = 0; k < thin.nx(); ++k) {
+          if (!thin(i, j, k)) continue;
+          int nb = 0;
+          for (index_t dz = -1; dz <= 1; ++dz)
+            for (index_t dy = -1; dy <= 1; ++dy)
+              for (index_t dx = -1; dx <= 1; ++dx)
+                nb += (dz || dy || dx) && thin.in_bounds(i + dz, j + dy, k + dx) && thin(i + dz, j + dy, k + dx);
+          ends += nb == 1;
+          inner += nb == 2;
+          const index_t a0 = b == 2 ? j - lo.y : i - lo.z, a1 = b == 2 ? k - lo.x : j - lo.y;
+          outside += std::abs(2 * a0 - (w - 1)) > 1 || std::abs(2 * a1 - (w - 1)) > 1;
+        }
+    EXPECT_EQ(ends, 2);
+    EXPECT_EQ(inner, count(thin) - 2);
+    EXPECT_EQ(outside, 0);
   }
   // A 5×5 (odd) bar has a centreline of its own: both modes give it, the same as the peer.
   const Mask odd = box({9, 9, 30}, {2, 2, 3}, {5, 5, 24});

@@ -169,12 +169,12 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
     for (int n = 0; n < 27; ++n) nb |= std::uint32_t(P[v + off[n]] & 1u) << n;
     return nb;
   };
-  constexpr std::uint8_t kFg = 1, kSurface = 2;
+  constexpr std::uint8_t kFg = 1, kSurface = 2, kDeletedNow = 4;
   const index_t six[6] = {-sy, +sy, +1, -1, +sz, -sz};  // −y, +y, +x, −x, +z, −z (scikit-image's order)
   const int n_dirs = s.nz == 1 ? 4 : 6;
   const bool thin = options.preserve_thin;
 
-  std::vector<index_t> surface, candidates, fresh;
+  std::vector<index_t> surface, candidates, fresh, deleted;
   try {
     for (const index_t v : foreground)
       if (!P[v - 1] || !P[v + 1] || !P[v - sy] || !P[v + sy] || !P[v - sz] || !P[v + sz]) {
@@ -189,25 +189,35 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
         const index_t step = six[d];
         candidates.clear();
         for (const index_t v : surface)
-          if (!(P[v + step] & kFg) && (!thin || (P[v - step] & kFg)) && deletable(gather(v), t))
-            candidates.push_back(v);
+          if (!(P[v + step] & kFg) && deletable(gather(v), t)) candidates.push_back(v);
         fresh.clear();
-        bool changed = false;
+        deleted.clear();
         for (const index_t v : candidates) {
           const std::uint32_t nb = gather(v);
-          if (thin ? !(P[v - step] & kFg) || !deletable(nb, t) : !at_most_one_component(nb, t)) continue;
-          P[v] = 0;
-          changed = true;
+          if (!thin) {
+            if (!at_most_one_component(nb, t)) continue;
+            P[v] = 0;
+          } else {
+            if (!deletable(nb, t)) continue;
+            if (!(P[v - step] & kFg)) {  // one voxel thick along d: no chain of deletions through it
+              bool near_deleted = false;
+              for (int n = 0; n < 27 && !near_deleted; ++n) near_deleted = P[v + off[n]] & kDeletedNow;
+              if (near_deleted) continue;
+            }
+            P[v] = kDeletedNow;
+          }
+          deleted.push_back(v);
           for (const index_t st : six)
             if (P[v + st] == kFg) {  // foreground, not yet in the surface list
               P[v + st] |= kSurface;
               fresh.push_back(v + st);
             }
         }
-        if (!changed) {
+        if (deleted.empty()) {
           ++unchanged;
           continue;
         }
+        for (const index_t v : deleted) P[v] = 0;
         surface.erase(std::remove_if(surface.begin(), surface.end(), [&](index_t v) { return !(P[v] & kFg); }),
                       surface.end());
         std::sort(fresh.begin(), fresh.end());

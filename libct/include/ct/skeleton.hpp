@@ -50,17 +50,19 @@ namespace ct {
 struct SkeletonOptions {
   // false (default): scikit-image-identical (see above). An even-width bar (2×2×N, 4×4×N, …) is erased entirely
   // because the re-check lets a voxel that became an end point, or isolated, be deleted.
-  // true: two changes, both in the direction d of the sub-iteration:
-  //   * a voxel whose 6-neighbour opposite to d (the inward one) is background — the object is one voxel thick
-  //     along d there — is not deleted in that sub-iteration (it is thinned, if at all, from its other sides);
-  //   * the sequential re-check (b) applies the full candidate test (a) on the current image — not an end point,
-  //     Euler invariant, exactly one object component — as Lee et al.'s re-check of the deletion conditions does.
-  // Every deletion is then of a simple point (topology kept: no component vanishes, no tunnel or cavity appears
-  // or disappears; tested on random inputs by brute-force Euler numbers), end points are never deleted, and a
-  // 1-voxel-thick ribbon is not eaten along the raster order: a 4×4×N (or 2×2×N) bar along any axis thins to one
-  // straight 1-voxel line of N − 4 … N voxels at (+0.5, +0.5) voxel from the bar's centreline (an even width has
-  // no central voxel line; the −y,+y,+x,−x,+z,−z order keeps the +side one). Odd-width objects and anything
-  // thicker than two voxels get a skeleton like the default's, not identical to it. Default off.
+  // true: two changes to the sequential re-check (b), none to the candidates (a):
+  //   * a candidate is deleted only if it passes the full test (a) on the current image — not an end point, Euler
+  //     invariant, exactly one object component — as in Lee et al.'s re-check of the deletion conditions. Every
+  //     deletion is then of a simple point: topology kept (no component vanishes, no tunnel or cavity appears or
+  //     disappears; tested on random inputs against brute-force Euler numbers), and end points are never deleted;
+  //   * a candidate one voxel thick along the sub-iteration's direction d (its inward 6-neighbour, opposite to d, is
+  //     background) is not deleted if one of its 26-neighbours was already deleted in this sub-iteration: without
+  //     this, the raster-order re-check eats a 1-voxel-thick ribbon voxel after voxel along the scan (a 4×4×N bar
+  //     along z would end as 2 voxels). Such a voxel is reconsidered in later sub-iterations.
+  // A 4×4×N or 2×2×N bar along any axis then thins to a simple 26-path of N − 4 … N voxels inside the bar's central
+  // 2×2 voxel lines (an even width has no central voxel line). Deterministic like the default. On non-thin objects
+  // the skeleton is close to, not identical with, the default's (measured on the eroded hexapod in bench/RESULTS.md:
+  // more voxels, from short spurs kept as end points). Default off.
   bool preserve_thin = false;
 };
 
