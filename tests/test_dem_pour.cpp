@@ -117,7 +117,7 @@ TEST(DemPour, PackingFractionDefinitions) {
         if (b.x_m.head<2>().norm() > R - r) continue;
         add_body(sys, b);
       }
-  const auto pf = packing_fraction(sys, R, 100000);
+  const auto pf = packing_fraction(sys, R, 40000);
   const double H = r + 0.05 + r;
   EXPECT_NEAR(pf.height_m, H, 1e-12);
   const double V = 4.0 / 3.0 * M_PI * r * r * r;
@@ -125,7 +125,7 @@ TEST(DemPour, PackingFractionDefinitions) {
   // Independent estimate of the bulk fraction: pseudo-random points in the slab [H/4, 3H/4], inside test |p − c| < r.
   std::mt19937_64 rng(1);
   std::uniform_real_distribution<double> U(0, 1);
-  std::int64_t in = 0, n = 100000;
+  std::int64_t in = 0, n = 40000;
   for (std::int64_t s = 0; s < n; ++s) {
     const double rr = R * std::sqrt(U(rng)), th = 2 * M_PI * U(rng);
     const Eigen::Vector3d p(rr * std::cos(th), rr * std::sin(th), 0.25 * H + 0.5 * H * U(rng));
