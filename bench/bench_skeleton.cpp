@@ -118,6 +118,24 @@ index_t count(const ct::Mask& m) {
   return s;
 }
 
+// End points (one 26-neighbour) and branch voxels (more than two) of a skeleton.
+std::pair<index_t, index_t> ends_and_branches(const ct::Mask& m) {
+  index_t ends = 0, branches = 0;
+  for (index_t i = 0; i < m.nz(); ++i)
+    for (index_t j = 0; j < m.ny(); ++j)
+      for (index_t k = 0; k < m.nx(); ++k) {
+        if (!m(i, j, k)) continue;
+        int nb = 0;
+        for (index_t dz = -1; dz <= 1; ++dz)
+          for (index_t dy = -1; dy <= 1; ++dy)
+            for (index_t dx = -1; dx <= 1; ++dx)
+              nb += (dz || dy || dx) && m.in_bounds(i + dz, j + dy, k + dx) && m(i + dz, j + dy, k + dx);
+        ends += nb == 1;
+        branches += nb > 2;
+      }
+  return {ends, branches};
+}
+
 int child_main(double scale, double erode, bool thin) {
   const ct::Mask m = eroded_hexapod(scale, erode);
   const double before = current_rss_bytes();
@@ -190,10 +208,12 @@ int main(int argc, char** argv) {
     index_t differ = 0;
     for (index_t v = 0; v < m.size(); ++v) differ += (sk[v] != 0) != (ref[v] != 0);
     const double ours = median(wall), theirs = json_number(pj, "median_s");
-    std::printf("  ct::skeletonize            median %.3f s (CPU %.3f s), %lld skeleton voxels\n", ours, median(cpu),
-                (long long)count(sk));
-    std::printf("  ct::skeletonize preserve   median %.3f s, %lld skeleton voxels\n", median(wall_thin),
-                (long long)count(sk_thin));
+    const auto [e0, b0] = ends_and_branches(sk);
+    const auto [e1, b1] = ends_and_branches(sk_thin);
+    std::printf("  ct::skeletonize            median %.3f s (CPU %.3f s), %lld skeleton voxels (%lld end points, "
+                "%lld branch voxels)\n", ours, median(cpu), (long long)count(sk), (long long)e0, (long long)b0);
+    std::printf("  ct::skeletonize preserve   median %.3f s, %lld skeleton voxels (%lld end points, %lld branch voxels)\n",
+                median(wall_thin), (long long)count(sk_thin), (long long)e1, (long long)b1);
     std::printf("  skimage skeletonize_3d     median %.3f s (CPU %.3f s), %lld skeleton voxels\n", theirs,
                 json_number(pj, "median_cpu_s"), (long long)json_number(pj, "n"));
     std::printf("  ratio skimage / ct         %.1fx   voxels differing from skimage: %lld\n", theirs / ours,

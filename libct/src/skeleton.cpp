@@ -194,18 +194,13 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
         deleted.clear();
         for (const index_t v : candidates) {
           const std::uint32_t nb = gather(v);
-          if (!thin) {
-            if (!at_most_one_component(nb, t)) continue;
-            P[v] = 0;
-          } else {
-            if (!deletable(nb, t)) continue;
-            if (!(P[v - step] & kFg)) {  // one voxel thick along d: no chain of deletions through it
-              bool near_deleted = false;
-              for (int n = 0; n < 27 && !near_deleted; ++n) near_deleted = P[v + off[n]] & kDeletedNow;
-              if (near_deleted) continue;
-            }
-            P[v] = kDeletedNow;
+          if (!at_most_one_component(nb, t)) continue;
+          if (thin && !(P[v - step] & kFg)) {  // one voxel thick along d: no chain of deletions through it
+            bool near_deleted = false;
+            for (int n = 0; n < 27 && !near_deleted; ++n) near_deleted = P[v + off[n]] & kDeletedNow;
+            if (near_deleted) continue;
           }
+          P[v] = thin ? kDeletedNow : 0;
           deleted.push_back(v);
           for (const index_t st : six)
             if (P[v + st] == kFg) {  // foreground, not yet in the surface list

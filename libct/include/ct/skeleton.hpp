@@ -50,19 +50,20 @@ namespace ct {
 struct SkeletonOptions {
   // false (default): scikit-image-identical (see above). An even-width bar (2×2×N, 4×4×N, …) is erased entirely
   // because the re-check lets a voxel that became an end point, or isolated, be deleted.
-  // true: two changes to the sequential re-check (b), none to the candidates (a):
-  //   * a candidate is deleted only if it passes the full test (a) on the current image — not an end point, Euler
-  //     invariant, exactly one object component — as in Lee et al.'s re-check of the deletion conditions. Every
-  //     deletion is then of a simple point: topology kept (no component vanishes, no tunnel or cavity appears or
-  //     disappears; tested on random inputs against brute-force Euler numbers), and end points are never deleted;
-  //   * a candidate one voxel thick along the sub-iteration's direction d (its inward 6-neighbour, opposite to d, is
-  //     background) is not deleted if one of its 26-neighbours was already deleted in this sub-iteration: without
-  //     this, the raster-order re-check eats a 1-voxel-thick ribbon voxel after voxel along the scan (a 4×4×N bar
-  //     along z would end as 2 voxels). Such a voxel is reconsidered in later sub-iterations.
-  // A 4×4×N or 2×2×N bar along any axis then thins to a simple 26-path of N − 4 … N voxels inside the bar's central
-  // 2×2 voxel lines (an even width has no central voxel line). Deterministic like the default. On non-thin objects
-  // the skeleton is close to, not identical with, the default's (measured on the eroded hexapod in bench/RESULTS.md:
-  // more voxels, from short spurs kept as end points). Default off.
+  // true: one change to the sequential re-check (b), none to the candidates (a): a candidate that is one voxel
+  // thick along the sub-iteration's direction d (its inward 6-neighbour, opposite to d, is background) is not
+  // deleted if one of its 26-neighbours was already deleted in this same sub-iteration; it is reconsidered in later
+  // sub-iterations. This stops the raster-order chain that eats a 1-voxel-thick ribbon voxel after voxel (how the
+  // peers erase a 4×4×N bar: the ribbon's end becomes an end point, then isolated, and is deleted each time).
+  // Consequences (tested):
+  //   * no component vanishes: a voxel isolated at its re-check lost its neighbours in this sub-iteration and is
+  //     thin along every direction, so it is kept;
+  //   * a 4×4×N or 2×2×N bar along any axis thins to a simple 26-path of N − 4 … N voxels inside the bar's central
+  //     2×2 voxel lines (an even width has no central voxel line);
+  //   * on random blobs the number of 26-components and the Euler number are kept (the default loses components);
+  //   * on thick objects it keeps short spurs the default prunes by the same chain (eroded hexapod, arm radius
+  //     12.3 voxels: 1144 voxels and 80 end points against 947 and 6; bench/RESULTS.md), so prune spurs downstream.
+  // Deterministic like the default. Default off.
   bool preserve_thin = false;
 };
 
