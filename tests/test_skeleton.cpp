@@ -184,6 +184,10 @@ std::vector<Case> peer_cases() {
   c.push_back({"full", Mask({12, 10, 9}, std::uint8_t(1))});
   c.push_back({"bar4", box({8, 8, 30}, {2, 2, 3}, {4, 4, 24})});
   c.push_back({"single", box({3, 3, 3}, {1, 1, 1}, {1, 1, 1})});
+  // White noise: every local configuration, many thin and touching parts.
+  c.push_back({"noise50", ct::test::random_mask({16, 18, 20}, 0.5, 9)});
+  c.push_back({"noise75", ct::test::random_mask({16, 18, 20}, 0.75, 10)});
+  c.push_back({"slice_noise", ct::test::random_mask({1, 30, 30}, 0.6, 11)});
   return c;
 }
 
@@ -290,6 +294,15 @@ TEST(Skeleton, PreserveThinKeepsTopologyOnRandomInputs) {
     nontrivial += e0 != c0;  // some inputs have tunnels or cavities
   }
   EXPECT_GE(nontrivial, 1);
+  // White noise (many thin parts): components never vanish; the Euler number, not guaranteed (the re-check keeps
+  // the peer's component test only), is measured equal on these seeds.
+  for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+    SCOPED_TRACE("noise seed " + std::to_string(seed));
+    const Mask m = ct::test::random_mask({14, 16, 18}, 0.45 + 0.1 * double(seed), 400 + seed);
+    const Mask s = skeletonize(m, {.preserve_thin = true});
+    EXPECT_EQ(components26(s), components26(m));
+    EXPECT_EQ(euler_number(s), euler_number(m));
+  }
   // Known objects: a torus keeps its tunnel (χ = 0), a shell its cavity (χ = 2).
   const Mask torus = shape_mask({14, 34, 34}, [](double x, double y, double z) {
     const double q = std::hypot(x, y) - 11.0;
