@@ -110,6 +110,18 @@ inline bool deletable(std::uint32_t nb, const Tables& t) {
   return n > 0 && at_most_one_component(nb, t);
 }
 
+// f(v) for each foreground voxel (bit 0) of the padded slices [z_lo, z_hi], in raster order.
+template <class F>
+void for_each_foreground(const std::uint8_t* P, index_t z_lo, index_t z_hi, const Shape& s, index_t sy, index_t sz,
+                         F&& f) {
+  for (index_t i = z_lo; i <= z_hi; ++i)
+    for (index_t j = 1; j <= s.ny; ++j) {
+      const index_t base = i * sz + j * sy;
+      for (index_t k = 1; k <= s.nx; ++k)
+        if (P[base + k] & 1u) f(base + k);
+    }
+}
+
 }  // namespace
 
 Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
@@ -135,7 +147,12 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
     throw ResourceError("skeletonize: cannot allocate the padded copy (" + std::to_string(pz * py * px) +
                         " bytes) of a mask of shape " + to_string(s));
   std::uint8_t* P = padded.get();
-  std::vector<index_t> foreground;  // every foreground voxel, raster order (the output is read back from it)
+  // Every foreground voxel in raster order, while that list is smaller than the volume (a sparse particle crop);
+  // a denser mask is re-scanned instead (the list would cost 8 bytes per voxel).
+  std::vector<index_t> foreground;
+  const std::size_t list_cap = static_cast<std::size_t>(std::max<index_t>(1, s.size() / 8));
+  bool dense = false;
+  index_t z_lo = s.nz, z_hi = -1;  // padded slices holding foreground
   try {
     for (index_t i = 0; i < s.nz; ++i)
       for (index_t j = 0; j < s.ny; ++j) {
@@ -153,7 +170,11 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
           }
           if (src[k]) {
             P[base + k] = 1;
-            foreground.push_back(base + k);
+            z_lo = std::min(z_lo, i + 1), z_hi = std::max(z_hi, i + 1);
+            if (!dense) {
+              if (foreground.size() < list_cap) foreground.push_back(base + k);
+              else dense = true;
+            }
           }
           ++k;
         }
@@ -176,11 +197,20 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
 
   std::vector<index_t> surface, candidates, fresh, deleted;
   try {
-    for (const index_t v : foreground)
+    if (dense) {
+      foreground.clear();
+      foreground.shrink_to_fit();
+    }
+    auto add_if_surface = [&](index_t v) {
       if (!P[v - 1] || !P[v + 1] || !P[v - sy] || !P[v + sy] || !P[v - sz] || !P[v + sz]) {
         P[v] |= kSurface;
         surface.push_back(v);
       }
+    };
+    if (!dense)
+      for (const index_t v : foreground) add_if_surface(v);
+    else
+      for_each_foreground(P, z_lo, z_hi, s, sy, sz, add_if_surface);
 
     int unchanged = 0;
     while (unchanged < n_dirs) {
@@ -225,8 +255,13 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
     throw ResourceError("skeletonize: cannot allocate the surface list for a mask of shape " + to_string(s));
   }
 
-  for (const index_t v : foreground)
-    if (P[v] & kFg) out(v / sz - 1, v % sz / sy - 1, v % sy - 1) = 1;
+  auto emit = [&](index_t v) { out(v / sz - 1, v % sz / sy - 1, v % sy - 1) = 1; };
+  if (!dense) {
+    for (const index_t v : foreground)
+      if (P[v] & kFg) emit(v);
+  } else {
+    for_each_foreground(P, z_lo, z_hi, s, sy, sz, emit);
+  }
   return out;
 }
 

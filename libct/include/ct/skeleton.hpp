@@ -38,8 +38,8 @@
 // visits exactly the voxels the full-volume raster scan would find, in the same order; after a sub-iteration the
 // deleted voxels leave the list and their foreground 6-neighbours join it (sorted, merged). The cost per
 // sub-iteration is proportional to the surface, not the volume; only the first scan touches every voxel.
-// Memory: the padded copy + 8 bytes per foreground voxel + 8 per surface voxel (+ 8 per candidate), besides the
-// output. Only the copy-in scan and the zeroing of the output (huge pages requested) touch the whole volume.
+// Memory: the padded copy + 8 bytes per foreground voxel (kept only while under 1 byte per volume voxel; a denser
+// mask is re-scanned instead) + 8 per surface voxel (+ 8 per candidate), besides the output. Only the copy-in scan and the zeroing of the output (huge pages requested) touch the whole volume.
 #pragma once
 #include <vector>
 
