@@ -7,10 +7,12 @@
 //   bench_skeleton --scales 0.5 --reps 3   smaller run; also --python PATH, --peer PATH, --dir DIR, --erode F
 //                                          (erosion as a fraction of d, default 1/3), --no-rss
 //   bench_skeleton --child SCALE ERODE     (internal) one call in a fresh process, prints its RSS as JSON
+#include <omp.h>
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -20,9 +22,6 @@
 #include <fstream>
 #include <string>
 #include <vector>
-
-#include <Eigen/Dense>
-#include <omp.h>
 
 #include "bench_common.hpp"
 #include "ct/skeleton.hpp"
@@ -154,7 +153,9 @@ int main(int argc, char** argv) {
   int reps = 5, peer_reps = 3;
   double erode = 1.0 / 3.0;
   bool rss = true;
-  std::string python = "/usr/bin/python3", peer = std::string(__FILE__).substr(0, std::string(__FILE__).rfind('/') + 1) + "peer_skeleton.py", dir = "/tmp";
+  std::string python = "/usr/bin/python3",
+              peer = std::string(__FILE__).substr(0, std::string(__FILE__).rfind('/') + 1) + "peer_skeleton.py",
+              dir = "/tmp";
   for (int a = 1; a < argc; ++a) {
     const std::string s = argv[a];
     auto next = [&]() -> std::string {
@@ -172,15 +173,21 @@ int main(int argc, char** argv) {
     } else if (s == "--reps") {
       reps = std::atoi(next().c_str());
       peer_reps = std::max(1, std::min(reps, 3));
-    } else if (s == "--python") python = next();
-    else if (s == "--peer") peer = next();
-    else if (s == "--dir") dir = next();
-    else if (s == "--erode") erode = std::atof(next().c_str());
-    else if (s == "--no-rss") rss = false;
-    else throw ct::ParameterError("unknown option " + s);
+    } else if (s == "--python")
+      python = next();
+    else if (s == "--peer")
+      peer = next();
+    else if (s == "--dir")
+      dir = next();
+    else if (s == "--erode")
+      erode = std::atof(next().c_str());
+    else if (s == "--no-rss")
+      rss = false;
+    else
+      throw ct::ParameterError("unknown option " + s);
   }
-  std::printf("bench_skeleton: %d OpenMP threads available, erosion %.3f d, %d reps (peer %d)\n",
-              omp_get_max_threads(), erode, reps, peer_reps);
+  std::printf("bench_skeleton: %d OpenMP threads available, erosion %.3f d, %d reps (peer %d)\n", omp_get_max_threads(),
+              erode, reps, peer_reps);
   char self_buf[4096] = {};
   const ssize_t self_len = readlink("/proc/self/exe", self_buf, sizeof self_buf - 1);
   const std::string self = self_len > 0 ? std::string(self_buf, std::size_t(self_len)) : std::string(argv[0]);
@@ -202,18 +209,21 @@ int main(int argc, char** argv) {
       sk_thin = ct::skeletonize(m, {.preserve_thin = true});
       wall_thin.push_back(now_s() - t1);
     }
-    const std::string pj =
-        run_capture("'" + python + "' '" + peer + "' time '" + in + "' " + std::to_string(peer_reps) + " '" + out + "'");
+    const std::string pj = run_capture("'" + python + "' '" + peer + "' time '" + in + "' " +
+                                       std::to_string(peer_reps) + " '" + out + "'");
     const ct::Mask ref = read_u8_npy(out, m.shape());
     index_t differ = 0;
     for (index_t v = 0; v < m.size(); ++v) differ += (sk[v] != 0) != (ref[v] != 0);
     const double ours = median(wall), theirs = json_number(pj, "median_s");
     const auto [e0, b0] = ends_and_branches(sk);
     const auto [e1, b1] = ends_and_branches(sk_thin);
-    std::printf("  ct::skeletonize            median %.3f s (CPU %.3f s), %lld skeleton voxels (%lld end points, "
-                "%lld branch voxels)\n", ours, median(cpu), (long long)count(sk), (long long)e0, (long long)b0);
-    std::printf("  ct::skeletonize preserve   median %.3f s, %lld skeleton voxels (%lld end points, %lld branch voxels)\n",
-                median(wall_thin), (long long)count(sk_thin), (long long)e1, (long long)b1);
+    std::printf(
+        "  ct::skeletonize            median %.3f s (CPU %.3f s), %lld skeleton voxels (%lld end points, "
+        "%lld branch voxels)\n",
+        ours, median(cpu), (long long)count(sk), (long long)e0, (long long)b0);
+    std::printf(
+        "  ct::skeletonize preserve   median %.3f s, %lld skeleton voxels (%lld end points, %lld branch voxels)\n",
+        median(wall_thin), (long long)count(sk_thin), (long long)e1, (long long)b1);
     std::printf("  skimage skeletonize_3d     median %.3f s (CPU %.3f s), %lld skeleton voxels\n", theirs,
                 json_number(pj, "median_cpu_s"), (long long)json_number(pj, "n"));
     std::printf("  ratio skimage / ct         %.1fx   voxels differing from skimage: %lld\n", theirs / ours,
@@ -245,8 +255,8 @@ int main(int argc, char** argv) {
       }
       t[nt - 1] = median(w);
     }
-    std::printf("\nskeletonize_each, 8 half-resolution crops: 1 thread %.3f s, 2 threads %.3f s (speed-up %.2fx)\n", t[0],
-                t[1], t[0] / t[1]);
+    std::printf("\nskeletonize_each, 8 half-resolution crops: 1 thread %.3f s, 2 threads %.3f s (speed-up %.2fx)\n",
+                t[0], t[1], t[0] / t[1]);
   }
   return 0;
 }

@@ -34,7 +34,8 @@ for i in range(n):
 // The peer's skeleton of each mask (one python run for all of them).
 std::vector<Mask> peer_skeletons(const std::vector<Mask>& masks) {
   ct::test::TempDir tmp;
-  for (std::size_t i = 0; i < masks.size(); ++i) ct::test::write_npy(tmp / ("in" + std::to_string(i) + ".npy"), masks[i]);
+  for (std::size_t i = 0; i < masks.size(); ++i)
+    ct::test::write_npy(tmp / ("in" + std::to_string(i) + ".npy"), masks[i]);
   std::string out;
   const int rc = ct::test::run_python(kSkimageSkeleton, {tmp.path.string(), std::to_string(masks.size())}, &out);
   EXPECT_EQ(rc, 0) << out;
@@ -148,12 +149,14 @@ struct Case {
 
 std::vector<Case> peer_cases() {
   std::vector<Case> c;
-  for (std::uint64_t seed : {1, 2, 3}) c.push_back({"blobs" + std::to_string(seed), blob_mask({40, 40, 40}, 12, 3.0, 8.0, seed)});
+  for (std::uint64_t seed : {1, 2, 3})
+    c.push_back({"blobs" + std::to_string(seed), blob_mask({40, 40, 40}, 12, 3.0, 8.0, seed)});
   c.push_back({"dense_blobs", blob_mask({24, 30, 36}, 40, 2.0, 6.0, 7)});
   c.push_back({"box", box({20, 24, 28}, {3, 4, 5}, {12, 15, 19})});
   c.push_back({"hexapod", hexapod(40, 4.5, 15.0, 0.0)});
   c.push_back({"hexapod_rot", hexapod(40, 4.5, 14.0, 27.0)});
-  c.push_back({"sphere", shape_mask({25, 25, 25}, [](double x, double y, double z) { return x * x + y * y + z * z <= 100; })});
+  c.push_back(
+      {"sphere", shape_mask({25, 25, 25}, [](double x, double y, double z) { return x * x + y * y + z * z <= 100; })});
   c.push_back({"shell", shape_mask({27, 27, 27}, [](double x, double y, double z) {
                  const double r2 = x * x + y * y + z * z;
                  return r2 <= 144 && r2 > 64;

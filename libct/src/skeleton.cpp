@@ -10,8 +10,8 @@
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
-#include <memory>
 #include <exception>
+#include <memory>
 #include <new>
 #include <string>
 
@@ -50,7 +50,7 @@ struct Tables {
   // Octant o (signs sz, sy, sx = ±1 from its bits): the neighbour bit index of block voxel (a, b, c), which sits at
   // offset (a·sz, b·sy, c·sx) from the centre; local voxel (0, 0, 0) is the centre.
   std::array<std::array<int, 8>, 8> octant_bits{};
-  // Change ×8 of the vertex's local Euler number when the centre (local bit 0) is deleted; indexed by cfg with bit 0 set.
+  // Change ×8 of the vertex's local Euler number when the centre (local bit 0) is deleted; indexed by cfg, bit 0 set.
   std::array<int, 256> euler_delta{};
   // Neighbours of each of the 27 positions (26-adjacent, excluding itself and the centre).
   std::array<std::uint32_t, 27> adjacent{};
@@ -172,8 +172,10 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
             P[base + k] = 1;
             z_lo = std::min(z_lo, i + 1), z_hi = std::max(z_hi, i + 1);
             if (!dense) {
-              if (foreground.size() < list_cap) foreground.push_back(base + k);
-              else dense = true;
+              if (foreground.size() < list_cap)
+                foreground.push_back(base + k);
+              else
+                dense = true;
             }
           }
           ++k;

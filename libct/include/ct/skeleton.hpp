@@ -37,9 +37,10 @@
 // kept sorted in raster order. A border point of any direction is a surface voxel, so scanning the sorted list
 // visits exactly the voxels the full-volume raster scan would find, in the same order; after a sub-iteration the
 // deleted voxels leave the list and their foreground 6-neighbours join it (sorted, merged). The cost per
-// sub-iteration is proportional to the surface, not the volume; only the first scan touches every voxel.
+// sub-iteration is proportional to the surface, not the volume.
 // Memory: the padded copy + 8 bytes per foreground voxel (kept only while under 1 byte per volume voxel; a denser
-// mask is re-scanned instead) + 8 per surface voxel (+ 8 per candidate), besides the output. Only the copy-in scan and the zeroing of the output (huge pages requested) touch the whole volume.
+// mask is re-scanned instead) + 8 per surface voxel (+ 8 per candidate), besides the output. Only the copy-in scan
+// and the zeroing of the output (huge pages requested) touch the whole volume. Measured: bench/RESULTS.md.
 #pragma once
 #include <vector>
 
