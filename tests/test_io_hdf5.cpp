@@ -12,6 +12,16 @@ using namespace ct::test;
 // libhdf5 1.10 loses one chunk buffer when a chunk write fails (WriterFailureLeavesNothing provokes exactly that).
 // The leak is inside libhdf5 (its stack has no libct frame); LeakSanitizer is told to ignore that library only.
 extern "C" const char* __lsan_default_suppressions() { return "leak:libhdf5_serial.so\n"; }
+// A corrupt length makes libhdf5 ask malloc for exabytes (tests/data/io/hdf5_huge_alloc.h5); it handles NULL.
+extern "C" const char* __asan_default_options() { return "allocator_may_return_null=1"; }
+
+#if defined(__SANITIZE_ADDRESS__)
+#define CT_UNDER_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define CT_UNDER_ASAN 1
+#endif
+#endif
 
 namespace {
 
@@ -231,4 +241,32 @@ TEST(IoHdf5, WriterFailureLeavesNothing) {
     w->write(v.view().slab(0, 20));
   }
   EXPECT_TRUE(names_in(tmp.path).empty());
+}
+
+// Inputs found by fuzz_hdf5 (tests/fuzz, tests/data/io/README.md): each must give InputError naming the file.
+TEST(IoHdf5, FuzzRegressions) {
+  const fs::path dir = fs::path(CT_TEST_SOURCE_DIR) / "data" / "io";
+  auto refused = [&](const char* name, std::vector<std::string> parts) {
+    parts.insert(parts.begin(), name);
+    return throws_with<InputError>([&] { open_volume(dir / name)->read_all(); }, parts);
+  };
+  // libhdf5 leaked memory inside a failing H5Fopen (suppressed above); the reader must still just refuse it.
+  EXPECT_TRUE(refused("hdf5_open_leak.h5", {"cannot be opened as HDF5"}));
+  // Chunks larger than the fixed extent: libhdf5 read past its chunk buffer; now refused before any read.
+  EXPECT_TRUE(refused("hdf5_chunk_beyond_extent.h5", {"corrupt", "chunks (1, 117440516, 4)", "(2, 8, 520)"}));
+  EXPECT_TRUE(refused("hdf5_chunk_beyond_extent2.h5", {"corrupt", "chunks (1, 53, 4)", "(2, 8, 8)"}));
+  // A length field of 5e18: libhdf5 asks malloc for it and fails cleanly.
+  EXPECT_TRUE(refused("hdf5_huge_alloc.h5", {}));
+}
+
+// libhdf5 1.10.8 reads freed memory inside H5Aexists on this corrupt object header (an upstream bug of the
+// H5O attribute decoder; no libct frame). AddressSanitizer aborts on it, so under ASan the test cannot run; in
+// a normal build the reader must refuse the file.
+TEST(IoHdf5, FuzzRegressionAttributeUseAfterFreeInLibhdf5) {
+#ifdef CT_UNDER_ASAN
+  GTEST_SKIP() << "libhdf5 itself reads freed memory on this input (not instrumented, but ASan sees its memcpy)";
+#else
+  const fs::path f = fs::path(CT_TEST_SOURCE_DIR) / "data" / "io" / "hdf5_attr_use_after_free.h5";
+  EXPECT_TRUE(throws_with<InputError>([&] { open_volume(f)->read_all(); }, {"hdf5_attr_use_after_free.h5"}));
+#endif
 }

@@ -237,8 +237,8 @@ std::unique_ptr<SlabReader> open_hdf5(const fs::path& file, const OpenOptions& o
   Id space(H5Dget_space(d.get()), H5Sclose);
   const int rank = space ? H5Sget_simple_extent_ndims(space.get()) : -1;
   if (rank != 3) throw InputError(fmt::format("{} has rank {}, expected 3 (nz, ny, nx)", where, rank));
-  hsize_t dims[3] = {0, 0, 0};
-  H5Sget_simple_extent_dims(space.get(), dims, nullptr);
+  hsize_t dims[3] = {0, 0, 0}, maxdims[3] = {0, 0, 0};
+  H5Sget_simple_extent_dims(space.get(), dims, maxdims);
   for (hsize_t x : dims)
     if (x == 0 || x > (hsize_t(1) << 40))
       throw InputError(fmt::format("{} has shape ({}, {}, {}): extents must be positive", where, dims[0], dims[1], dims[2]));
@@ -257,11 +257,36 @@ std::unique_ptr<SlabReader> open_hdf5(const fs::path& file, const OpenOptions& o
 
   // Filters must be available, else reading fails halfway; and a chunk cache that holds one layer of chunks.
   std::string detail = "dataset " + name;
+  // The storage layout is checked against the shape first: libhdf5 1.10 reads past its own buffers when a corrupt
+  // file's chunks are larger than a fixed extent or its compact/contiguous storage is not the dataset's size
+  // (found by fuzz_hdf5; tests/data/io/hdf5_chunk_beyond_extent*.h5).
   Id dcpl(H5Dget_create_plist(d.get()), H5Pclose);
+  if (!dcpl) throw InputError(where + ": cannot read its creation properties" + hdf5_says());
+  const H5D_layout_t layout = H5Pget_layout(dcpl.get());
+  const std::uint64_t expect_bytes = checked_volume_bytes(
+      {static_cast<index_t>(dims[0]), static_cast<index_t>(dims[1]), static_cast<index_t>(dims[2])}, dt, src);
+  const std::uint64_t stored = H5Dget_storage_size(d.get());
+  if (layout == H5D_COMPACT && stored != expect_bytes)
+    throw InputError(fmt::format("{} is corrupt: compact storage of {} bytes for {} bytes of data", where, stored,
+                                 expect_bytes));
+  if (layout == H5D_CONTIGUOUS && stored != 0 && stored != expect_bytes)
+    throw InputError(fmt::format("{} is corrupt: contiguous storage of {} bytes for {} bytes of data", where, stored,
+                                 expect_bytes));
+  if (layout != H5D_COMPACT && layout != H5D_CONTIGUOUS && layout != H5D_CHUNKED)
+    throw InputError(fmt::format("{} has an unsupported storage layout ({})", where, static_cast<int>(layout)));
   Id dapl;
-  if (dcpl && H5Pget_layout(dcpl.get()) == H5D_CHUNKED) {
-    hsize_t chunk[3] = {1, 1, 1};
-    if (H5Pget_chunk(dcpl.get(), 3, chunk) == 3 && chunk[0] > 0 && chunk[1] > 0 && chunk[2] > 0) {
+  if (layout == H5D_CHUNKED) {
+    hsize_t chunk[3] = {0, 0, 0};
+    if (H5Pget_chunk(dcpl.get(), 3, chunk) != 3)
+      throw InputError(where + ": cannot read its chunk shape" + hdf5_says());
+    for (int i = 0; i < 3; ++i)
+      if (chunk[i] == 0 || (maxdims[i] != H5S_UNLIMITED && chunk[i] > maxdims[i]) || chunk[i] > (hsize_t(1) << 32))
+        throw InputError(fmt::format("{} is corrupt: chunks ({}, {}, {}) do not fit its shape ({}, {}, {})", where,
+                                     chunk[0], chunk[1], chunk[2], dims[0], dims[1], dims[2]));
+    if (double(chunk[0]) * double(chunk[1]) * double(chunk[2]) * double(tsize) >= 4294967296.0)
+      throw InputError(fmt::format("{} is corrupt: chunks ({}, {}, {}) exceed HDF5's 4 GiB", where, chunk[0], chunk[1],
+                                   chunk[2]));
+    {
       const double chunk_bytes = double(chunk[0]) * double(chunk[1]) * double(chunk[2]) * double(tsize);
       const double per_layer = std::ceil(double(dims[1]) / double(chunk[1])) * std::ceil(double(dims[2]) / double(chunk[2]));
       const double cache = std::min(per_layer * chunk_bytes + chunk_bytes, double(std::size_t(256) << 20));
