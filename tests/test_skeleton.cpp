@@ -363,3 +363,38 @@ TEST(Skeleton, EachIsDeterministicAcrossThreads) {
     EXPECT_EQ(n_differ(two_default[i], skeletonize(masks[i])), 0);
   }
 }
+
+TEST(Skeleton, ThinArmedHexapodKeepsSixArms) {
+  // Eroded arms a few voxels wide (the risk point 5 of issue 4 names): arm radius 1.5-2.5 voxels about axes through
+  // the half-integer centre (even-width cross-sections). Measured: the default (= skimage) keeps only 3 of the 6
+  // arms of the axis-aligned ones (the other three are eaten like the 4x4xN bar); preserve_thin keeps all six.
+  for (double r : {1.5, 2.0, 2.5}) {
+    SCOPED_TRACE("arm radius " + std::to_string(r));
+    const Mask m = hexapod(36, r, 14.0, 0.0);
+    for (bool thin : {false, true}) {
+      const Mask s = skeletonize(m, {.preserve_thin = thin});
+      EXPECT_EQ(components26(s), 1);
+      // Arm reach along each of the six directions ±x, ±y, ±z (tips at 14 + r from the centre 17.5).
+      int arms = 0;
+      for (int ax = 0; ax < 3; ++ax)
+        for (int sign : {-1, 1}) {
+          double reach = -1e9;
+          for (index_t i = 0; i < s.nz(); ++i)
+            for (index_t j = 0; j < s.ny(); ++j)
+              for (index_t k = 0; k < s.nx(); ++k)
+                if (s(i, j, k)) {
+                  const double p[3] = {double(k) - 17.5, double(j) - 17.5, double(i) - 17.5};
+                  reach = std::max(reach, sign * p[ax]);
+                }
+          arms += reach >= 10.0;
+        }
+      EXPECT_EQ(arms, thin ? 6 : 3) << (thin ? "preserve_thin" : "default");
+    }
+  }
+  // Rotated (27 degrees about (1, 1, 1)): preserve_thin keeps the topology (one tree, Euler number 1).
+  for (double r : {1.5, 2.0, 2.5}) {
+    const Mask s = skeletonize(hexapod(36, r, 14.0, 27.0), {.preserve_thin = true});
+    EXPECT_EQ(components26(s), 1);
+    EXPECT_EQ(euler_number(s), 1);
+  }
+}

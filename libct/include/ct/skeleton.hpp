@@ -62,6 +62,7 @@ struct SkeletonOptions {
   //   * a 4×4×N or 2×2×N bar along any axis thins to a simple 26-path of N − 4 … N voxels inside the bar's central
   //     2×2 voxel lines (an even width has no central voxel line);
   //   * on random blobs the number of 26-components and the Euler number are kept (the default loses components);
+  //   * a hexapod with even-width arms of radius 1.5-2.5 voxels keeps its six arms (the default keeps three);
   //   * on thick objects it keeps short spurs the default prunes by the same chain (eroded hexapod, arm radius
   //     12.3 voxels: 1144 voxels and 80 end points against 947 and 6; bench/RESULTS.md), so prune spurs downstream.
   // Deterministic like the default. Default off.
