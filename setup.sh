@@ -45,7 +45,7 @@ case "$mode" in
     if [ "${CT_SKIP_ASAN:-0}" != 1 ]; then
       # Same tests under AddressSanitizer + UndefinedBehaviorSanitizer (benchmarks and consumer test left out).
       cmake -S . -B "$build-asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCT_SANITIZE=ON \
-            -DCT_BUILD_BENCH=OFF -DCT_CONSUMER_TEST=OFF
+            -DCT_BUILD_BENCH=OFF -DCT_CONSUMER_TEST=OFF -DCT_DATA_TEST=OFF
       cmake --build "$build-asan" -j "$jobs"
       ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
         ctest --test-dir "$build-asan" --output-on-failure -j "$jobs"

@@ -31,3 +31,11 @@ if(CT_CONSUMER_TEST)
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/consumer)
   set_tests_properties(consumer_find_package PROPERTIES TIMEOUT 300 PASS_REGULAR_EXPRESSION "consumer: otsu threshold 1000")
 endif()
+
+# data-synthetic/ regenerates bit for bit from its one command (needs the ct binary and /usr/bin/python3).
+option(CT_DATA_TEST "Check that data-synthetic/ regenerates bit for bit" ON)
+if(CT_DATA_TEST)
+  add_test(NAME data_synthetic_regenerates
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/data_synthetic_check.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+  set_tests_properties(data_synthetic_regenerates PROPERTIES TIMEOUT 600)
+endif()

@@ -77,6 +77,15 @@ TEST(IoTiff, BigTiffOnRequestAndStreaming) {
   EXPECT_TRUE(same_volume(std::get<Volume<float>>(r->read_all()), v));
 }
 
+TEST(IoTiff, BigTiffChosenAutomaticallyBeyond4GiB) {
+  // Only the decision: the writers are dropped before writing, so nothing of the 4 GiB is written.
+  TempDir tmp;
+  EXPECT_EQ(open_writer(tmp / "a.tif", {1100, 1400, 1400}, DType::u16, {})->info().detail, "BigTIFF");  // 4.3 GB
+  EXPECT_EQ(open_writer(tmp / "b.tif", {1000, 1000, 1000}, DType::u16, {})->info().detail, "TIFF");     // 2.0 GB
+  EXPECT_EQ(open_writer(tmp / "c.tif", {1024, 1024, 1024}, DType::u32, {})->info().detail, "BigTIFF");  // 4.29 GB
+  EXPECT_TRUE(names_in(tmp.path).empty());
+}
+
 TEST(IoTiff, ReadsPeerWrittenFiles) {
   TempDir tmp;
   auto u16 = random_volume<std::uint16_t>({4, 20, 30}, {}, 1);

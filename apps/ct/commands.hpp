@@ -7,5 +7,6 @@ namespace ct::app {
 void add_segment(CLI::App& app);
 void add_demo(CLI::App& app);
 void add_synth(CLI::App& app);
+void add_dem(CLI::App& app);
 
 }  // namespace ct::app

@@ -1,0 +1,99 @@
+// ct dem: pour hexapods (or spheres) into a tube with the embedded DEM, as the experiment does, and write the
+// settled packing as a scene (poses + contacts with forces) that `ct synth` renders.
+#include <filesystem>
+
+#include <fmt/core.h>
+
+#include "commands.hpp"
+#include "ct/dem/pour.hpp"
+#include "ct/report.hpp"
+#include "ct/tables.hpp"
+#include "options.hpp"
+
+namespace ct::app {
+
+void add_dem(CLI::App& app) {
+  auto* cmd = app.add_subcommand("dem", "pour particles into a tube (DEM) and write the settled packing as a scene");
+  struct Args {
+    std::string out, shape = "hexapod";
+    double d_mm = 3.0, L_mm = 30.0, tube_d_mm = 96.0, voxel_mm = 0.08, softening = 1.0, max_time_s = 30.0;
+    int count = 250, per_release = 5;
+    std::uint64_t seed = 1;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--out", a->out, "output folder (created): scene.json, report.json")->required();
+  cmd->add_option("--shape", a->shape, "hexapod or sphere")->check(CLI::IsMember({"hexapod", "sphere"}))
+      ->capture_default_str();
+  cmd->add_option("--d-mm", a->d_mm, "arm diameter (sphere: diameter), mm")->capture_default_str();
+  cmd->add_option("--L-mm", a->L_mm, "hexapod tip-to-tip span, mm")->capture_default_str();
+  cmd->add_option("--count", a->count, "particles to pour")->capture_default_str();
+  cmd->add_option("--per-release", a->per_release, "particles released every 0.12 s")->capture_default_str();
+  cmd->add_option("--tube-diameter-mm", a->tube_d_mm, "inner tube diameter, mm")->capture_default_str();
+  cmd->add_option("--voxel-mm", a->voxel_mm, "voxel size of the scene's volume geometry, mm")->capture_default_str();
+  cmd->add_option("--softening", a->softening,
+                  "modulus softening s (E used = s·E; 1 = the real material; the run reports it)")
+      ->capture_default_str();
+  cmd->add_option("--max-time-s", a->max_time_s, "simulated time limit, s")->capture_default_str();
+  cmd->add_option("--seed", a->seed, "random seed")->capture_default_str();
+  cmd->callback([a] {
+    if (!(a->softening > 0 && a->softening <= 1))
+      throw ParameterError(fmt::format("--softening {} must be in (0, 1]", a->softening));
+    if (a->count < 1) throw ParameterError(fmt::format("--count {} must be ≥ 1", a->count));
+    if (a->per_release < 1) throw ParameterError(fmt::format("--per-release {} must be ≥ 1", a->per_release));
+    if (!(a->tube_d_mm > 0)) throw ParameterError(fmt::format("--tube-diameter-mm {} must be > 0", a->tube_d_mm));
+    if (!(a->voxel_mm > 0)) throw ParameterError(fmt::format("--voxel-mm {} must be > 0", a->voxel_mm));
+    dem::PourOptions o;
+    if (a->shape == "sphere") {
+      o.shape = StarShape::sphere(a->d_mm);
+      o.material = dem::Material::acrylic();
+    } else {
+      o.shape = StarShape::hexapod(a->d_mm, a->L_mm);
+    }
+    o.n_target = a->count;
+    o.n_per_release = a->per_release;
+    o.tube_radius_m = 0.5e-3 * a->tube_d_mm;
+    o.time_step.modulus_softening = a->softening;
+    o.max_time_s = a->max_time_s;
+    o.seed = a->seed;
+    const std::filesystem::path out = a->out;
+    make_output_dir(out);
+    RunReport report;
+    dem::System sys;
+    const dem::PourResult r = report.run("pour", [&] { return dem::pour(o, &sys); });
+    report.note("pour", fmt::format("{} particles, {} steps of {:.3g} s ({} limited, {:.2f} T_R), settled: {}",
+                                    r.n_inserted, r.steps, r.time_step.dt_s, r.time_step.limited_by,
+                                    r.time_step.fraction_of_rayleigh, r.settled ? "yes" : "NO"));
+    const dem::PackingFraction pf = dem::packing_fraction(sys, o.tube_radius_m);
+    const synth::Scene scene = dem::to_scene(sys, a->voxel_mm, dem::contacts(sys));
+    synth::write_scene(out / "scene.json", scene);
+    nlohmann::json j;
+    j["pour"] = {{"settled", r.settled},
+                 {"time_s", r.time_s},
+                 {"steps", r.steps},
+                 {"dt_s", r.time_step.dt_s},
+                 {"dt_fraction_of_rayleigh", r.time_step.fraction_of_rayleigh},
+                 {"dt_fraction_of_collision", r.time_step.fraction_of_collision},
+                 {"dt_limited_by", r.time_step.limited_by},
+                 {"modulus_softening", r.time_step.modulus_softening},
+                 {"particles", r.n_inserted},
+                 {"escaped", r.n_escaped},
+                 {"nan_found", r.nan_found},
+                 {"max_overlap_over_d", r.max_overlap_m / (1e-3 * a->d_mm)},
+                 {"particle_steps_per_cpu_s", r.cpu_time_s > 0 ? double(r.particle_steps) / r.cpu_time_s : 0.0},
+                 {"packing_fraction_bulk", pf.bulk},
+                 {"packing_fraction_to_top", pf.to_top},
+                 {"bed_height_mm", 1e3 * pf.height_m},
+                 {"contacts", scene.contacts.size()}};
+    j["report"] = report.to_json();
+    write_text_file(out / "report.json", j.dump(2) + "\n");
+    fmt::print("{}", report.table());
+    fmt::print("packing fraction: bulk (z in [H/4, 3H/4]) {:.3f}, to the top (H = {:.1f} mm) {:.3f}; {} contacts\n",
+               pf.bulk, 1e3 * pf.height_m, pf.to_top, scene.contacts.size());
+    if (r.nan_found || r.n_escaped > 0)
+      throw ResourceError(fmt::format("the pour lost particles ({} escaped, NaN: {}): lower --softening's stiffness "
+                                      "or check the parameters",
+                                      r.n_escaped, r.nan_found));
+  });
+}
+
+}  // namespace ct::app
