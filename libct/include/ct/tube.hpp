@@ -1,0 +1,140 @@
+// The container tube, found from the volume itself: its axis and inner / outer
+// wall radii; a mask that drops the wall (and everything outside the inner
+// wall) from binarized slabs, so that particles touching the wall separate from
+// it; and the radial geometry for wall contacts.
+//
+// Method (find_tube), on `sample_slices` z-slices evenly spaced through the
+// volume (slice ⌊(s + ½)·nz / S⌋, s = 0..S−1; only those slices are read):
+//   1. Outer circle from the binarized slice (value > threshold): the first and
+//   last foreground voxel of every row
+//      and of every column (extreme points not on the volume border). Inside a
+//      tube every particle is inside the wall, so these points lie on the
+//      tube's outer surface. Kåsa's algebraic circle fit (I. Kåsa, IEEE Trans.
+//      Instrum. Meas. 25 (1976) 8–14) as the start, then the geometric
+//      (orthogonal-distance) circle fit by Levenberg–Marquardt, points beyond
+//      max(3σ, 1 voxel) rejected (σ = 1.4826 · median |residual|) and refitted
+//      until stable.
+//   2. Radial grey profiles from that centre (rays = clamp(⌈2π·r_out⌉, 64,
+//   1024), bilinear samples every ¼ voxel
+//      from r_out + 4 inward): the outer edge is the first crossing of the mid
+//      level m = (wall + background) / 2 coming from outside, the inner edge
+//      the next crossing below m going further in, each located by linear
+//      interpolation between samples (the half-coverage iso-line of a blurred
+//      step is its surface). Background = median of the slice's voxels ≤
+//      threshold; wall = median over rays of the profile maximum in the outer 3
+//      voxels of the wall, then refined to the median grey of the wall's middle
+//      where the wall is > 3 voxels thick. No grey-level order is assumed
+//      between the wall and the particles: the ring SHAPE is the cue. A
+//      particle touching the inner wall delays (or removes) that ray's inner
+//      crossing: such rays are outliers of step 3.
+//   3. Per slice, the geometric fit of two CONCENTRIC circles (centre, r_in,
+//   r_out) to the outer and inner edge
+//      points, by LM with the same robust rejection. The slice shows a ring
+//      when: ≥ `min_ray_fraction` of the rays (with the outer edge inside the
+//      volume: at least half of all rays) give an inlier outer edge, and as
+//      many an inlier inner edge; the rms residual ≤ `max_slice_rms_vox`; r_in
+//      ≥ `min_inner_radius_vox`; r_out − r_in ≥ `min_wall_vox`.
+//   4. The axis: total-least-squares line through the ring centres (centroid +
+//   principal eigenvector). Then ONE
+//      geometric fit of two coaxial cylinders (axis point, axis direction,
+//      r_in, r_out: 6 parameters) to every inlier edge point of every ring
+//      slice, by LM with the robust rejection (so a tilted axis — elliptic
+//      sections — is exact; the per-slice circles only start it). The residual
+//      is the distance of a point from the axis minus the radius.
+// No tube (nullopt) when: fewer than max(min_ring_slices, ⌈min_ring_fraction ·
+// S⌉) sampled slices show a ring, or the 3D fit ends with rms > max_rms_vox,
+// r_in < min_inner_radius_vox or a wall thinner than min_wall_vox. A volume
+// without a tube costs S slice reads and one pass over each (no profile is cast
+// when the extreme points do not lie on a circle). Empty, constant or saturated
+// volumes give nullopt. Limits: the axis within ~15° of z (sections are fitted
+// as circles first; the cylinder fit then takes the tilt), the outer wall at
+// least half visible in the ring slices, the tube's outer surface the outermost
+// foreground of the slice (nothing bright outside the tube).
+//
+// Conventions:
+//   * foreground = value > threshold. Positions (x, y, z) are voxel
+//   coordinates, voxel [i, j, k] centred at
+//     (x, y, z) = (k, j, i). Geometry is computed in the PHYSICAL frame: a
+//     point's physical coordinates are (x·sx, y·sy, z·sz) / sx, i.e. lengths in
+//     units of the x voxel size — "_vox" lengths below are such units (plain
+//     voxels for isotropic data); the _mm fields are the same lengths in mm.
+//   * axis_dir is a unit vector in the physical frame with z component ≥ 0;
+//   axis_point_vox is the axis' point in
+//     the volume's middle slice z = (nz − 1)/2 (voxel coordinates; for an axis
+//     ⟂ z, the point nearest the centre).
+//   * the tube is taken as infinite along its axis (the mask applies to every
+//   slice).
+// Memory: one slice of the input (2 bytes/voxel of a slice) plus profiles;
+// mask_tube works in place, O(1) extra.
+#pragma once
+#include <Eigen/Core>
+#include <cstdint>
+#include <optional>
+
+#include "ct/io/reader.hpp"
+#include "ct/volume.hpp"
+
+namespace ct {
+
+struct TubeOptions {
+  index_t sample_slices = 16;       // S: slices read (fewer when nz < S)
+  index_t min_ring_slices = 3;      // a tube needs at least this many ring slices ...
+  double min_ring_fraction = 0.25;  // ... and at least this fraction of the sampled ones
+  double min_ray_fraction = 0.5;    // per slice: fraction of the rays with inlier outer and inner edges
+  double max_slice_rms_vox = 1.5;   // per slice: rms of the concentric-circle fit
+                                    // (a tilted axis adds to it)
+  double max_rms_vox = 0.75;        // final coaxial-cylinder fit
+  double min_inner_radius_vox = 4.0;
+  double min_wall_vox = 1.0;
+  void validate() const;  // ParameterError naming the option
+};
+
+struct TubeFit {
+  Eigen::Vector3d axis_point_vox = Eigen::Vector3d::Zero();  // on the axis, in the middle slice (see above)
+  Eigen::Vector3d axis_dir = Eigen::Vector3d::UnitZ();       // unit, physical frame, z ≥ 0
+  double inner_radius_vox = 0,
+         outer_radius_vox = 0;  // units of the x voxel size
+  double inner_radius_mm = 0, outer_radius_mm = 0;
+  double rms_residual_vox = 0;  // rms distance of the inlier edge points from their cylinder
+  index_t slices_used = 0;      // ring slices in the final fit
+  index_t slices_sampled = 0;   // slices read
+  index_t edge_points = 0;      // inlier edge points in the final fit
+  double wall_level = 0;        // median grey of the wall (over the ring slices)
+  double background_level = 0;  // median grey of the background (voxels ≤ threshold)
+  Spacing spacing{};            // of the volume (defines the physical frame)
+};
+
+// Finds the tube in a volume of 8- or 16-bit integers (InputError otherwise,
+// naming the source). Reads only min(options.sample_slices, nz) slices.
+// threshold: foreground = value > threshold (the segmentation's Otsu t).
+std::optional<TubeFit> find_tube(io::SlabReader &reader, std::uint16_t threshold, const TubeOptions &options = {});
+
+// Distance of a point (voxel coordinates) from the tube axis, in x-voxel units
+// (physical frame).
+double tube_radial_distance_vox(const TubeFit &tube, const Eigen::Vector3d &p_vox);
+// Clearance to the inner wall: inner_radius − radial distance (> 0 inside the
+// bore, ≤ 0 in or beyond the wall).
+inline double tube_wall_clearance_vox(const TubeFit &tube, const Eigen::Vector3d &p_vox) {
+  return tube.inner_radius_vox - tube_radial_distance_vox(tube, p_vox);
+}
+// Cylindrical coordinates of a point: radial distance, axial coordinate from
+// axis_point (along axis_dir), both in x-voxel units, and the outward unit
+// normal of the wall there (physical frame, ⟂ axis; for a point on the axis an
+// arbitrary unit vector ⟂ axis).
+struct TubeCoordinates {
+  double radial_vox = 0, axial_vox = 0;
+  Eigen::Vector3d outward = Eigen::Vector3d::UnitX();
+};
+TubeCoordinates tube_coordinates(const TubeFit &tube, const Eigen::Vector3d &p_vox);
+
+// Zeroes every voxel of `slab` whose centre is at radial distance ≥
+// inner_radius_vox − margin_vox from the axis (the wall, what lies outside it,
+// and a band of margin_vox inside it). `slab` holds slices z0 .. z0 + nz − 1 of
+// the volume the tube was found in (its own offset is ignored; y, x are the
+// volume's). Per row the kept voxels are one interval, solved from the
+// quadratic radial distance; the decision equals tube_radial_distance_vox(...)
+// < inner − margin up to rounding. ParameterError when margin_vox is not finite
+// or inner − margin ≤ 0.
+void mask_tube(const TubeFit &tube, double margin_vox, VolumeView<std::uint8_t> slab, index_t z0);
+
+}  // namespace ct

@@ -1,0 +1,650 @@
+#include "ct/tube.hpp"
+
+#include <fmt/core.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <numbers>
+#include <vector>
+
+#include "ct/error.hpp"
+
+namespace ct {
+
+void TubeOptions::validate() const {
+  auto bad = [](const std::string &m) { throw ParameterError(m); };
+  if (sample_slices < 1) bad(fmt::format("tube sample_slices = {} must be ≥ 1", sample_slices));
+  if (min_ring_slices < 1) bad(fmt::format("tube min_ring_slices = {} must be ≥ 1", min_ring_slices));
+  if (!(min_ring_fraction >= 0 && min_ring_fraction <= 1))
+    bad(fmt::format("tube min_ring_fraction = {} must be in [0, 1]", min_ring_fraction));
+  if (!(min_ray_fraction > 0 && min_ray_fraction <= 1))
+    bad(fmt::format("tube min_ray_fraction = {} must be in (0, 1]", min_ray_fraction));
+  if (!(max_slice_rms_vox > 0) || !(max_rms_vox > 0))
+    bad(fmt::format("tube max_slice_rms_vox = {}, max_rms_vox = {} must be > 0", max_slice_rms_vox, max_rms_vox));
+  if (!(min_inner_radius_vox >= 0) || !(min_wall_vox >= 0))
+    bad(fmt::format("tube min_inner_radius_vox = {}, min_wall_vox = {} must be ≥ 0", min_inner_radius_vox,
+                    min_wall_vox));
+}
+
+namespace {
+
+using Eigen::Vector2d;
+using Eigen::Vector3d;
+
+constexpr double kPi = std::numbers::pi;
+constexpr double kStep = 0.25;      // profile sample step (x-voxel units)
+constexpr double kOutside = 4.0;    // profiles start this far outside the outer circle
+constexpr double kMinReject = 1.0;  // rejection threshold floor (x-voxel units)
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  double m = *mid;
+  if (v.size() % 2 == 0) m = 0.5 * (m + *std::max_element(v.begin(), mid));
+  return m;
+}
+
+// Levenberg–Marquardt on a state re-linearised at every step: eval(state, JᵀJ,
+// Jᵀr) returns the cost Σr² and the normal equations of the residuals w.r.t. a
+// local parameter step; apply(state, δ) returns the moved state.
+template <class State, class Eval, class Apply>
+State levenberg_marquardt(State s, int n, Eval eval, Apply apply, int max_iter = 60) {
+  Eigen::MatrixXd A(n, n), A2(n, n);
+  Eigen::VectorXd g(n), g2(n);
+  double cost = eval(s, A, g);
+  double lambda = 1e-4;
+  for (int it = 0; it < max_iter; ++it) {
+    Eigen::MatrixXd M = A;
+    for (int i = 0; i < n; ++i) M(i, i) += lambda * A(i, i) + 1e-12;
+    const Eigen::VectorXd delta = -M.ldlt().solve(g);
+    if (!delta.allFinite()) break;
+    State s2 = apply(s, delta);
+    const double cost2 = eval(s2, A2, g2);
+    if (std::isfinite(cost2) && cost2 <= cost) {
+      const double gain = cost - cost2;
+      s = s2;
+      A = A2;
+      g = g2;
+      cost = cost2;
+      lambda = std::max(lambda * 0.1, 1e-12);
+      if (gain <= 1e-14 * (cost + 1e-30) || delta.norm() < 1e-10) break;
+    } else {
+      lambda *= 10;
+      if (lambda > 1e8) break;
+    }
+  }
+  return s;
+}
+
+// Robust scale of residuals: 1.4826 · median |r| over the given ones.
+double robust_sigma(const std::vector<double> &r) {
+  std::vector<double> a(r.size());
+  for (std::size_t i = 0; i < r.size(); ++i) a[i] = std::abs(r[i]);
+  return 1.4826 * median(std::move(a));
+}
+
+// ---- concentric circles in a slice (physical 2D coordinates) --------------------------------------------------------
+struct Rings {
+  Vector2d c = Vector2d::Zero();
+  std::array<double, 2> r{0, 0};  // [0] outer, [1] inner
+};
+struct EdgePoint2 {
+  Vector2d p;
+  int set;  // 0 outer, 1 inner
+};
+
+// Kåsa: minimise Σ (x² + y² + D x + E y + F)²; nullopt when degenerate.
+std::optional<Rings> kasa_fit(const std::vector<EdgePoint2> &pts) {
+  if (pts.size() < 3) return std::nullopt;
+  Vector2d mean = Vector2d::Zero();
+  for (const auto &e : pts) mean += e.p;
+  mean /= static_cast<double>(pts.size());
+  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  for (const auto &e : pts) {
+    const Vector2d q = e.p - mean;
+    const Eigen::Vector3d row(q.x(), q.y(), 1.0);
+    A += row * row.transpose();
+    b -= row * q.squaredNorm();
+  }
+  const Eigen::Vector3d x = A.ldlt().solve(b);
+  if (!x.allFinite()) return std::nullopt;
+  Rings out;
+  out.c = mean + Vector2d(-0.5 * x(0), -0.5 * x(1));
+  const double r2 = 0.25 * (x(0) * x(0) + x(1) * x(1)) - x(2);
+  if (!(r2 > 0)) return std::nullopt;
+  out.r = {std::sqrt(r2), 0.0};
+  return out;
+}
+
+// Geometric fit of `nsets` concentric circles to the inliers.
+Rings fit_rings(Rings start, const std::vector<EdgePoint2> &pts, const std::vector<char> &inlier, int nsets) {
+  const int n = 2 + nsets;
+  auto eval = [&](const Rings &s, Eigen::MatrixXd &A, Eigen::VectorXd &g) {
+    A.setZero();
+    g.setZero();
+    double cost = 0;
+    Eigen::VectorXd J(n);
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      if (!inlier[i]) continue;
+      const Vector2d d = pts[i].p - s.c;
+      const double rho = d.norm();
+      if (rho == 0) continue;
+      const double res = rho - s.r[pts[i].set];
+      J.setZero();
+      J(0) = -d.x() / rho;
+      J(1) = -d.y() / rho;
+      J(2 + pts[i].set) = -1.0;
+      A.selfadjointView<Eigen::Lower>().rankUpdate(J);
+      g += J * res;
+      cost += res * res;
+    }
+    A = A.selfadjointView<Eigen::Lower>();
+    return cost;
+  };
+  auto apply = [&](Rings s, const Eigen::VectorXd &d) {
+    s.c += Vector2d(d(0), d(1));
+    for (int k = 0; k < nsets; ++k) s.r[k] += d(2 + k);
+    return s;
+  };
+  return levenberg_marquardt(start, n, eval, apply);
+}
+
+std::vector<double> ring_residuals(const Rings &s, const std::vector<EdgePoint2> &pts) {
+  std::vector<double> r(pts.size());
+  for (std::size_t i = 0; i < pts.size(); ++i) r[i] = (pts[i].p - s.c).norm() - s.r[pts[i].set];
+  return r;
+}
+
+// Re-selects the inliers as |r| ≤ max(3σ, kMinReject), σ per set (outer / inner) from the current inliers'
+// residuals. True when any point changed side.
+template <class Point>
+bool reselect_inliers(const std::vector<double>& r, const std::vector<Point>& pts, std::vector<char>& inlier) {
+  std::array<std::vector<double>, 2> rk;
+  for (std::size_t i = 0; i < pts.size(); ++i)
+    if (inlier[i]) rk[pts[i].set].push_back(r[i]);
+  const std::array<double, 2> tau{std::max(3.0 * robust_sigma(rk[0]), kMinReject),
+                                  std::max(3.0 * robust_sigma(rk[1]), kMinReject)};
+  bool changed = false;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const char in = std::abs(r[i]) <= tau[pts[i].set];
+    changed |= in != inlier[i];
+    inlier[i] = in;
+  }
+  return changed;
+}
+
+// Robust loop: fit the inliers, re-select them, until stable.
+Rings robust_rings(Rings s, const std::vector<EdgePoint2>& pts, std::vector<char>& inlier, int nsets) {
+  inlier.assign(pts.size(), 1);
+  for (int round = 0; round < 8; ++round) {
+    s = fit_rings(s, pts, inlier, nsets);
+    if (!reselect_inliers(ring_residuals(s, pts), pts, inlier)) break;
+  }
+  return s;
+}
+
+// ---- one slice ------------------------------------------------------------------------------------------------------
+struct Slice {
+  const std::uint16_t *g;
+  index_t ny, nx;
+  double ky;  // physical y per index y (sy / sx)
+  double at(double x,
+            double yi) const {  // bilinear, index coordinates; NaN outside
+    if (!(x >= 0 && yi >= 0 && x <= double(nx - 1) && yi <= double(ny - 1))) return NAN;
+    const index_t x0 = std::min<index_t>(static_cast<index_t>(x), nx - 2 < 0 ? 0 : nx - 2);
+    const index_t y0 = std::min<index_t>(static_cast<index_t>(yi), ny - 2 < 0 ? 0 : ny - 2);
+    const double fx = x - double(x0), fy = yi - double(y0);
+    const index_t x1 = std::min(x0 + 1, nx - 1), y1 = std::min(y0 + 1, ny - 1);
+    const double a = g[y0 * nx + x0], b = g[y0 * nx + x1], c = g[y1 * nx + x0], d = g[y1 * nx + x1];
+    return (1 - fy) * ((1 - fx) * a + fx * b) + fy * ((1 - fx) * c + fx * d);
+  }
+};
+
+struct SliceRing {
+  double z_phys = 0;
+  Rings rings;
+  double rms = 0;
+  std::vector<Vector3d> outer, inner;  // inlier edge points, physical 3D
+  double wall = 0, background = 0;
+};
+
+// Extreme foreground points of rows and columns, off the border (physical
+// coordinates).
+std::vector<EdgePoint2> extreme_points(const Slice &s, std::uint16_t t) {
+  std::vector<index_t> col_first(s.nx, -1), col_last(s.nx, -1);
+  std::vector<EdgePoint2> pts;
+  for (index_t j = 0; j < s.ny; ++j) {
+    const std::uint16_t *row = s.g + j * s.nx;
+    index_t first = -1, last = -1;
+    for (index_t k = 0; k < s.nx; ++k)
+      if (row[k] > t) {
+        if (first < 0) first = k;
+        last = k;
+        if (col_first[k] < 0) col_first[k] = j;
+        col_last[k] = j;
+      }
+    if (first > 0) pts.push_back({{double(first), double(j) * s.ky}, 0});
+    if (last >= 0 && last < s.nx - 1) pts.push_back({{double(last), double(j) * s.ky}, 0});
+  }
+  for (index_t k = 0; k < s.nx; ++k) {
+    if (col_first[k] > 0) pts.push_back({{double(k), double(col_first[k]) * s.ky}, 0});
+    if (col_last[k] >= 0 && col_last[k] < s.ny - 1) pts.push_back({{double(k), double(col_last[k]) * s.ky}, 0});
+  }
+  return pts;
+}
+
+double background_median(const Slice &s, std::uint16_t t) {
+  std::vector<index_t> h(static_cast<std::size_t>(t) + 1, 0);
+  index_t n = 0;
+  for (index_t i = 0; i < s.ny * s.nx; ++i)
+    if (s.g[i] <= t) {
+      ++h[s.g[i]];
+      ++n;
+    }
+  index_t acc = 0;
+  for (std::size_t v = 0; v < h.size(); ++v) {
+    acc += h[v];
+    if (2 * acc >= n && n > 0) return double(v);
+  }
+  return 0.0;
+}
+
+// One ray's stored profile: samples at r = r0 − i·kStep.
+struct Ray {
+  Vector2d dir;
+  std::vector<double> v;
+  double r0 = 0;
+  double r(double i) const { return r0 - i * kStep; }
+};
+
+// Outer crossing (first rise to ≥ m from a valid sample < m) and the next fall
+// below m: radii, NaN when absent.
+std::pair<double, double> crossings(const Ray &ray, double m) {
+  double ro = NAN, ri = NAN;
+  std::size_t i = 1;
+  for (; i < ray.v.size(); ++i) {
+    const double a = ray.v[i - 1], b = ray.v[i];
+    if (std::isnan(a) || std::isnan(b)) continue;
+    if (a < m && b >= m) {
+      ro = ray.r(double(i - 1) + (m - a) / (b - a));
+      break;
+    }
+    if (a >= m) return {NAN, NAN};  // starts inside the foreground: no outer edge on this ray
+  }
+  if (std::isnan(ro)) return {NAN, NAN};
+  for (++i; i < ray.v.size(); ++i) {
+    const double a = ray.v[i - 1], b = ray.v[i];
+    if (std::isnan(b)) break;
+    if (a >= m && b < m) {
+      ri = ray.r(double(i - 1) + (a - m) / (a - b));
+      break;
+    }
+  }
+  return {ro, ri};
+}
+
+std::optional<SliceRing> ring_in_slice(const Slice &s, double z_phys, std::uint16_t t, const TubeOptions &o) {
+  // 1. outer circle from the extreme points
+  std::vector<EdgePoint2> ext = extreme_points(s, t);
+  if (ext.size() < 12) return std::nullopt;
+  const auto start = kasa_fit(ext);
+  if (!start) return std::nullopt;
+  std::vector<char> in;
+  const Rings outer = robust_rings(*start, ext, in, 1);
+  {
+    const auto r = ring_residuals(outer, ext);
+    double ss = 0;
+    index_t n = 0;
+    for (std::size_t i = 0; i < ext.size(); ++i)
+      if (in[i]) ss += r[i] * r[i], ++n;
+    // Extreme points are whole voxels: a circle gives rms ≈ 0.3–0.5; particles
+    // alone scatter much more.
+    if (n < index_t(0.6 * double(ext.size())) ||
+        std::sqrt(ss / double(std::max<index_t>(n, 1))) > 2.0 * o.max_slice_rms_vox)
+      return std::nullopt;
+  }
+  const double R = outer.r[0];
+  if (!(R > o.min_inner_radius_vox + o.min_wall_vox) || !(R < 4.0 * double(s.nx + s.ny))) return std::nullopt;
+
+  // 2. radial profiles, stored from r_out + 4 inward until the inner crossing
+  // (or the centre)
+  const int n_rays = static_cast<int>(std::clamp(std::ceil(2 * kPi * R), 64.0, 1024.0));
+  const double bg = background_median(s, t);
+  std::vector<Ray> rays(n_rays);
+  std::vector<double> peaks;
+  for (int a = 0; a < n_rays; ++a) {
+    Ray &ray = rays[a];
+    const double th = 2 * kPi * (a + 0.5) / n_rays;
+    ray.dir = {std::cos(th), std::sin(th)};
+    ray.r0 = R + kOutside;
+    const index_t n_samp = static_cast<index_t>(std::floor(ray.r0 / kStep)) + 1;
+    ray.v.resize(static_cast<std::size_t>(n_samp));
+    double peak = NAN;
+    for (index_t i = 0; i < n_samp; ++i) {
+      const Vector2d p = outer.c + ray.r(double(i)) * ray.dir;
+      const double v = s.at(p.x(), p.y() / s.ky);
+      ray.v[i] = v;
+      const double r = ray.r(double(i));
+      if (r >= R - 3 && r <= R + 1 && !std::isnan(v)) peak = std::isnan(peak) ? v : std::max(peak, v);
+    }
+    if (!std::isnan(peak)) peaks.push_back(peak);
+  }
+  if (peaks.size() < std::size_t(n_rays / 2)) return std::nullopt;  // less than half the circle in view
+  double wall = median(peaks);
+  if (!(wall > t) || !(wall > bg)) return std::nullopt;
+
+  // Edges at the mid level; the wall level refined from the middle of thick
+  // walls, and the edges redone.
+  std::vector<std::pair<double, double>> edge(n_rays);
+  for (int pass = 0; pass < 2; ++pass) {
+    const double m = 0.5 * (wall + bg);
+    for (int a = 0; a < n_rays; ++a) edge[a] = crossings(rays[a], m);
+    if (pass == 1) break;
+    std::vector<double> mid;
+    for (int a = 0; a < n_rays; ++a) {
+      const auto [ro, ri] = edge[a];
+      if (std::isnan(ri) || ro - ri < 3.5) continue;
+      for (std::size_t i = 0; i < rays[a].v.size(); ++i) {
+        const double r = rays[a].r(double(i));
+        if (r < ro - 1.5 && r > ri + 1.5 && !std::isnan(rays[a].v[i])) mid.push_back(rays[a].v[i]);
+      }
+    }
+    if (mid.size() < std::size_t(4 * n_rays)) break;  // thin wall: keep the peak level
+    wall = median(std::move(mid));
+  }
+
+  // 3. concentric circles through the outer and inner edges
+  std::vector<EdgePoint2> pts;
+  std::vector<double> inner_r;
+  index_t valid_rays = 0;
+  for (int a = 0; a < n_rays; ++a) {
+    const auto [ro, ri] = edge[a];
+    if (std::isnan(ro)) continue;
+    ++valid_rays;
+    pts.push_back({outer.c + ro * rays[a].dir, 0});
+    if (!std::isnan(ri)) {
+      pts.push_back({outer.c + ri * rays[a].dir, 1});
+      inner_r.push_back(ri);
+    }
+  }
+  if (valid_rays < n_rays / 2 || inner_r.size() < std::size_t(valid_rays / 2)) return std::nullopt;
+  Rings init = outer;
+  init.r[1] = median(inner_r);
+  const Rings fit = robust_rings(init, pts, in, 2);
+  const auto res = ring_residuals(fit, pts);
+  std::array<index_t, 2> n_in{0, 0};
+  double ss = 0;
+  for (std::size_t i = 0; i < pts.size(); ++i)
+    if (in[i]) ss += res[i] * res[i], ++n_in[pts[i].set];
+  SliceRing out;
+  out.z_phys = z_phys;
+  out.rings = fit;
+  out.rms = std::sqrt(ss / double(std::max<index_t>(n_in[0] + n_in[1], 1)));
+  out.wall = wall;
+  out.background = bg;
+  const double need = o.min_ray_fraction * double(valid_rays);
+  if (double(n_in[0]) < need || double(n_in[1]) < need || out.rms > o.max_slice_rms_vox) return std::nullopt;
+  if (!(fit.r[1] >= o.min_inner_radius_vox) || !(fit.r[0] - fit.r[1] >= o.min_wall_vox)) return std::nullopt;
+  for (std::size_t i = 0; i < pts.size(); ++i)
+    if (in[i]) (pts[i].set == 0 ? out.outer : out.inner).push_back({pts[i].p.x(), pts[i].p.y(), z_phys});
+  return out;
+}
+
+// ---- coaxial cylinders in 3D (physical coordinates) -----------------------------------------------------------------
+struct Cylinders {
+  Vector3d a = Vector3d::Zero();   // point on the axis
+  Vector3d u = Vector3d::UnitZ();  // unit direction
+  std::array<double, 2> r{0, 0};   // outer, inner
+};
+struct EdgePoint3 {
+  Vector3d p;
+  int set;
+};
+
+void basis(const Vector3d &u, Vector3d &e1, Vector3d &e2) {
+  const Vector3d h = std::abs(u.x()) < 0.9 ? Vector3d::UnitX() : Vector3d::UnitY();
+  e1 = (h - h.dot(u) * u).normalized();
+  e2 = u.cross(e1);
+}
+
+double cylinder_residual(const Cylinders &c, const EdgePoint3 &e) {
+  const Vector3d d = e.p - c.a;
+  return (d - d.dot(c.u) * c.u).norm() - c.r[e.set];
+}
+
+Cylinders fit_cylinders(Cylinders start, const std::vector<EdgePoint3> &pts, const std::vector<char> &inlier) {
+  auto eval = [&](const Cylinders &c, Eigen::MatrixXd &A, Eigen::VectorXd &g) {
+    Vector3d e1, e2;
+    basis(c.u, e1, e2);
+    A.setZero();
+    g.setZero();
+    double cost = 0;
+    Eigen::Matrix<double, 6, 1> J;
+    Eigen::Matrix<double, 6, 6> AA = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> gg = Eigen::Matrix<double, 6, 1>::Zero();
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      if (!inlier[i]) continue;
+      const Vector3d d = pts[i].p - c.a;
+      const double t = d.dot(c.u);
+      const Vector3d w = d - t * c.u;
+      const double rho = w.norm();
+      if (rho == 0) continue;
+      const Vector3d wh = w / rho;
+      const double res = rho - c.r[pts[i].set];
+      J << -wh.dot(e1), -wh.dot(e2), -t * wh.dot(e1), -t * wh.dot(e2), pts[i].set == 0 ? -1.0 : 0.0,
+          pts[i].set == 1 ? -1.0 : 0.0;
+      AA.selfadjointView<Eigen::Lower>().rankUpdate(J);
+      gg += J * res;
+      cost += res * res;
+    }
+    A = AA.selfadjointView<Eigen::Lower>();
+    g = gg;
+    return cost;
+  };
+  auto apply = [&](Cylinders c, const Eigen::VectorXd &d) {
+    Vector3d e1, e2;
+    basis(c.u, e1, e2);
+    c.a += d(0) * e1 + d(1) * e2;
+    c.u = (c.u + d(2) * e1 + d(3) * e2).normalized();
+    c.r[0] += d(4);
+    c.r[1] += d(5);
+    return c;
+  };
+  return levenberg_marquardt(start, 6, eval, apply);
+}
+
+Cylinders robust_cylinders(Cylinders c, const std::vector<EdgePoint3>& pts, std::vector<char>& inlier) {
+  inlier.assign(pts.size(), 1);
+  for (int round = 0; round < 8; ++round) {
+    c = fit_cylinders(c, pts, inlier);
+    std::vector<double> r(pts.size());
+    for (std::size_t i = 0; i < pts.size(); ++i) r[i] = cylinder_residual(c, pts[i]);
+    if (!reselect_inliers(r, pts, inlier)) break;
+  }
+  return c;
+}
+
+Vector3d physical_scale(const Spacing &s) { return {1.0, s.y_mm / s.x_mm, s.z_mm / s.x_mm}; }
+
+}  // namespace
+
+std::optional<TubeFit> find_tube(io::SlabReader &reader, std::uint16_t threshold, const TubeOptions &o) {
+  o.validate();
+  const io::VolumeInfo &info = reader.info();
+  if (info.dtype != DType::u16 && info.dtype != DType::u8)
+    throw InputError(
+        fmt::format("'{}' holds {} voxels; tube detection takes "
+                    "8- or 16-bit integer CT data",
+                    info.source, dtype_name(info.dtype)));
+  const Shape sh = info.shape;
+  if (sh.empty() || sh.nx < 3 || sh.ny < 3) return std::nullopt;
+  const Vector3d k = physical_scale(info.spacing);
+  const index_t S = std::min(o.sample_slices, sh.nz);
+
+  std::vector<SliceRing> rings;
+  for (index_t s = 0; s < S; ++s) {
+    const index_t z = static_cast<index_t>(std::floor((double(s) + 0.5) * double(sh.nz) / double(S)));
+    Volume<std::uint16_t> slice;
+    if (info.dtype == DType::u16) {
+      slice = reader.read_slab<std::uint16_t>(z, 1);
+    } else {
+      slice = Volume<std::uint16_t>::copy_of(reader.read_slab<std::uint8_t>(z, 1).view());
+    }
+    const Slice sl{slice.data(), sh.ny, sh.nx, k.y()};
+    if (auto r = ring_in_slice(sl, double(z) * k.z(), threshold, o)) rings.push_back(std::move(*r));
+  }
+  const index_t need =
+      std::max<index_t>(o.min_ring_slices, static_cast<index_t>(std::ceil(o.min_ring_fraction * double(S))));
+  if (static_cast<index_t>(rings.size()) < need) return std::nullopt;
+
+  // 4. TLS line through the ring centres, then the coaxial-cylinder fit of all
+  // inlier edge points.
+  Vector3d mean = Vector3d::Zero();
+  for (const auto &r : rings) mean += Vector3d(r.rings.c.x(), r.rings.c.y(), r.z_phys);
+  mean /= double(rings.size());
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto &r : rings) {
+    const Vector3d d = Vector3d(r.rings.c.x(), r.rings.c.y(), r.z_phys) - mean;
+    cov += d * d.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
+  Cylinders c;
+  c.a = mean;
+  c.u = es.eigenvectors().col(2).normalized();
+  if (c.u.z() < 0) c.u = -c.u;
+  std::vector<EdgePoint3> pts;
+  std::vector<double> ro, ri, walls, bgs;
+  for (const auto &r : rings) {
+    for (const auto &p : r.outer) pts.push_back({p, 0});
+    for (const auto &p : r.inner) pts.push_back({p, 1});
+    ro.push_back(r.rings.r[0]);
+    ri.push_back(r.rings.r[1]);
+    walls.push_back(r.wall);
+    bgs.push_back(r.background);
+  }
+  c.r = {median(ro), median(ri)};
+  std::vector<char> in;
+  c = robust_cylinders(c, pts, in);
+
+  TubeFit fit;
+  double ss = 0;
+  index_t n = 0;
+  std::vector<index_t> per_slice(rings.size(), 0);
+  {
+    std::size_t i = 0;
+    for (std::size_t s = 0; s < rings.size(); ++s)
+      for (std::size_t q = 0; q < rings[s].outer.size() + rings[s].inner.size(); ++q, ++i)
+        if (in[i]) {
+          const double e = cylinder_residual(c, pts[i]);
+          ss += e * e;
+          ++n;
+          ++per_slice[s];
+        }
+  }
+  fit.rms_residual_vox = std::sqrt(ss / double(std::max<index_t>(n, 1)));
+  fit.edge_points = n;
+  fit.slices_used = std::count_if(per_slice.begin(), per_slice.end(), [](index_t m) { return m > 0; });
+  fit.slices_sampled = S;
+  fit.outer_radius_vox = c.r[0];
+  fit.inner_radius_vox = c.r[1];
+  if (!(fit.rms_residual_vox <= o.max_rms_vox) || !(fit.inner_radius_vox >= o.min_inner_radius_vox) ||
+      !(fit.outer_radius_vox - fit.inner_radius_vox >= o.min_wall_vox) || fit.slices_used < need || !c.u.allFinite() ||
+      !c.a.allFinite())
+    return std::nullopt;
+  if (c.u.z() < 0) c.u = -c.u;
+  // The axis point in the middle slice (or, for an axis ⟂ z, the one nearest
+  // the volume's centre).
+  const Vector3d centre(0.5 * double(sh.nx - 1), 0.5 * double(sh.ny - 1) * k.y(), 0.5 * double(sh.nz - 1) * k.z());
+  Vector3d a = std::abs(c.u.z()) > 1e-9 ? Vector3d(c.a + (centre.z() - c.a.z()) / c.u.z() * c.u)
+                                        : Vector3d(c.a + (centre - c.a).dot(c.u) * c.u);
+  fit.axis_point_vox = a.cwiseQuotient(k);
+  fit.axis_dir = c.u;
+  fit.inner_radius_mm = fit.inner_radius_vox * info.spacing.x_mm;
+  fit.outer_radius_mm = fit.outer_radius_vox * info.spacing.x_mm;
+  fit.wall_level = median(walls);
+  fit.background_level = median(bgs);
+  fit.spacing = info.spacing;
+  return fit;
+}
+
+TubeCoordinates tube_coordinates(const TubeFit &tube, const Eigen::Vector3d &p_vox) {
+  const Vector3d k = physical_scale(tube.spacing);
+  const Vector3d d = (p_vox - tube.axis_point_vox).cwiseProduct(k);
+  TubeCoordinates out;
+  out.axial_vox = d.dot(tube.axis_dir);
+  const Vector3d w = d - out.axial_vox * tube.axis_dir;
+  out.radial_vox = w.norm();
+  if (out.radial_vox > 0) {
+    out.outward = w / out.radial_vox;
+  } else {
+    Vector3d e2;
+    basis(tube.axis_dir, out.outward, e2);
+  }
+  return out;
+}
+
+double tube_radial_distance_vox(const TubeFit &tube, const Eigen::Vector3d &p_vox) {
+  const Vector3d k = physical_scale(tube.spacing);
+  const Vector3d d = (p_vox - tube.axis_point_vox).cwiseProduct(k);
+  return (d - d.dot(tube.axis_dir) * tube.axis_dir).norm();
+}
+
+void mask_tube(const TubeFit &tube, double margin_vox, VolumeView<std::uint8_t> slab, index_t z0) {
+  const double R = tube.inner_radius_vox - margin_vox;
+  if (!std::isfinite(margin_vox) || !(R > 0))
+    throw ParameterError(
+        fmt::format("tube mask margin_vox = {} must be finite "
+                    "and below the inner radius {:.4g}",
+                    margin_vox, tube.inner_radius_vox));
+  const Vector3d k = physical_scale(tube.spacing);
+  const Vector3d &u = tube.axis_dir;
+  // Along a row, w(x) = w0 + x·w1 (the component ⟂ u of the physical offset):
+  // |w|² = A x² + 2B x + C.
+  const Vector3d w1 = Vector3d::UnitX() - u.x() * u;
+  const double A = w1.squaredNorm();
+  const index_t nx = slab.nx();
+  auto inside = [&](index_t i, index_t j, index_t x) {
+    return tube_radial_distance_vox(tube, Vector3d(double(x), double(j), double(i + z0))) < R;
+  };
+#pragma omp parallel for schedule(static)
+  for (index_t r = 0; r < slab.nz() * slab.ny(); ++r) {
+    const index_t i = r / slab.ny(), j = r % slab.ny();
+    std::uint8_t *row = slab.row(i, j);
+    const Vector3d d0 = (Vector3d(0.0, double(j), double(i + z0)) - tube.axis_point_vox).cwiseProduct(k);
+    const Vector3d w0 = d0 - d0.dot(u) * u;
+    const double B = w0.dot(w1), C = w0.squaredNorm() - R * R;
+    index_t lo = 0, hi = -1;  // kept voxels [lo, hi]
+    if (A > 1e-12) {
+      const double disc = B * B - A * C;
+      if (disc >= 0) {
+        const double s = std::sqrt(disc);
+        lo = static_cast<index_t>(std::clamp(std::ceil((-B - s) / A), -1.0, double(nx)));
+        hi = static_cast<index_t>(std::clamp(std::floor((-B + s) / A), -1.0, double(nx)));
+        lo = std::clamp<index_t>(lo, 0, nx);
+        hi = std::clamp<index_t>(hi, -1, nx - 1);
+        // exact ends by the distance function itself (the kept set of a row is
+        // an interval)
+        while (lo > 0 && inside(i, j, lo - 1)) --lo;
+        while (lo <= hi && !inside(i, j, lo)) ++lo;
+        while (hi < nx - 1 && hi >= lo && inside(i, j, hi + 1)) ++hi;
+        while (hi >= lo && !inside(i, j, hi)) --hi;
+      }
+    } else if (C < 0) {  // axis along x: the whole row is in or out
+      lo = 0;
+      hi = nx - 1;
+      while (hi >= lo && !inside(i, j, hi)) --hi;
+    }
+    if (hi < lo) {
+      std::fill_n(row, nx, std::uint8_t{0});
+    } else {
+      std::fill_n(row, lo, std::uint8_t{0});
+      std::fill(row + hi + 1, row + nx, std::uint8_t{0});
+    }
+  }
+}
+
+}  // namespace ct
