@@ -1,0 +1,517 @@
+#include "ct/template_match.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "ct/error.hpp"
+
+namespace ct {
+
+namespace {
+
+constexpr double kTukey = 4.685;
+constexpr double kMadToSigma = 1.4826;
+
+double mean_spacing(const Spacing& s) { return (s.x_mm + s.y_mm + s.z_mm) / 3.0; }
+double edge_sigma_mm(const MatchOptions& o, const Spacing& s) {
+  return std::sqrt(o.psf_sigma_vox * o.psf_sigma_vox + 1.0 / 12.0) * mean_spacing(s);
+}
+double normal_pdf(double z) { return 0.3989422804014327 * std::exp(-0.5 * z * z); }
+double normal_cdf(double z) { return 0.5 * std::erfc(-z * 0.7071067811865476); }
+void append_flag(std::string& f, const char* s) {
+  if (!f.empty()) f += '|';
+  f += s;
+}
+void check_spacing(const Spacing& s, const char* who) {
+  if (!(s.x_mm > 0 && s.y_mm > 0 && s.z_mm > 0 && std::isfinite(s.x_mm + s.y_mm + s.z_mm)))
+    throw ParameterError(std::string(who) + ": spacing must be positive and finite");
+}
+
+// Closest arm segment of a straight star: (distance to its axis segment, arm
+// index, unit normal).
+struct Nearest {
+  double dist;
+  int arm;
+  Eigen::Vector3d n;
+};
+Nearest nearest_arm(const StarShape& s, const Eigen::Vector3d& p) {
+  const double h = s.arm_half_length_mm();
+  Nearest best{1e300, -1, Eigen::Vector3d::UnitX()};
+  for (int a = 0; a < s.n_arms(); ++a) {
+    const double t = std::clamp(p.dot(s.arms[a]), 0.0, h);
+    const Eigen::Vector3d v = p - t * s.arms[a];
+    const double d = v.norm();
+    if (d < best.dist) best = {d, a, d > 0 ? Eigen::Vector3d(v / d) : Eigen::Vector3d(s.arms[a])};
+  }
+  return best;
+}
+
+// Samples on shells of radii rho (with thickness drho) around arm `a`'s axis
+// segment [0, h]·e: the cylinder part and the hemispherical cap; emit(p,
+// weight) with weight = volume element. Arc spacing ≈ s.
+template <class Emit>
+void arm_shell_samples(const Eigen::Vector3d& e, double h, double rho, double drho, double s, int phase, Emit&& emit) {
+  Eigen::Vector3d u = std::abs(e.x()) < 0.9 ? e.cross(Eigen::Vector3d::UnitX()) : e.cross(Eigen::Vector3d::UnitY());
+  u.normalize();
+  const Eigen::Vector3d v = e.cross(u);
+  constexpr double kGolden = 0.6180339887498949;
+  if (h > 0) {
+    const int nt = std::max(1, int(std::ceil(h / s)));
+    const double dt = h / nt;
+    const int nphi = std::max(3, int(std::ceil(2 * M_PI * rho / s)));
+    const double dphi = 2 * M_PI / nphi;
+    for (int i = 0; i < nt; ++i) {
+      const double t = (i + 0.5) * dt;
+      const double off = std::fmod((i + phase) * kGolden, 1.0);
+      for (int m = 0; m < nphi; ++m) {
+        const double phi = (m + off) * dphi;
+        emit(Eigen::Vector3d(t * e + rho * (std::cos(phi) * u + std::sin(phi) * v)), dt * rho * dphi * drho);
+      }
+    }
+  }
+  const int nth = std::max(1, int(std::ceil(0.5 * M_PI * rho / s)));
+  const double dth = 0.5 * M_PI / nth;
+  for (int i = 0; i < nth; ++i) {
+    const double th = (i + 0.5) * dth;
+    const double ring = rho * std::sin(th);
+    const int nphi = std::max(1, int(std::ceil(2 * M_PI * ring / s)));
+    const double dphi = 2 * M_PI / nphi;
+    const double off = std::fmod((i + phase) * kGolden, 1.0);
+    for (int m = 0; m < nphi; ++m) {
+      const double phi = (m + off) * dphi;
+      const Eigen::Vector3d dir = std::cos(th) * e + std::sin(th) * (std::cos(phi) * u + std::sin(phi) * v);
+      emit(Eigen::Vector3d(h * e + rho * dir), rho * rho * std::sin(th) * dth * dphi * drho);
+    }
+  }
+}
+
+// The grey crop with its foreign mask, read in lab mm.
+struct Image {
+  VolumeView<const std::uint16_t> grey;
+  MaskView foreign;
+  Eigen::Vector3d inv_s;  // 1 / spacing (x, y, z)
+  Eigen::Vector3d lo;     // crop corner (x, y, z) in voxels
+  bool has_foreign;
+
+  Image(VolumeView<const std::uint16_t> g, Offset crop_lo, MaskView f, const Spacing& sp)
+      : grey(g),
+        foreign(f),
+        inv_s(1.0 / sp.x_mm, 1.0 / sp.y_mm, 1.0 / sp.z_mm),
+        lo(double(crop_lo.x), double(crop_lo.y), double(crop_lo.z)),
+        has_foreign(f.data() != nullptr) {
+    if (has_foreign && !(f.shape() == g.shape()))
+      throw ParameterError("match_template: the foreign mask's shape " + to_string(f.shape()) +
+                           " differs from the grey crop's " + to_string(g.shape()));
+  }
+  enum class At { ok, outside, foreign };
+  // Trilinear grey at lab position q (mm).
+  At sample(const Eigen::Vector3d& q_mm, double& value) const {
+    const double x = q_mm.x() * inv_s.x() - lo.x(), y = q_mm.y() * inv_s.y() - lo.y(),
+                 z = q_mm.z() * inv_s.z() - lo.z();
+    const double fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
+    const index_t k = index_t(fx), j = index_t(fy), i = index_t(fz);
+    if (k < 0 || j < 0 || i < 0 || k + 1 >= grey.nx() || j + 1 >= grey.ny() || i + 1 >= grey.nz()) return At::outside;
+    const double ax = x - fx, ay = y - fy, az = z - fz;
+    const std::uint16_t* r00 = grey.row(i, j) + k;
+    const std::uint16_t* r01 = r00 + grey.stride_y();
+    const std::uint16_t* r10 = r00 + grey.stride_z();
+    const std::uint16_t* r11 = r10 + grey.stride_y();
+    if (has_foreign) {
+      const std::uint8_t* m00 = foreign.row(i, j) + k;
+      const std::uint8_t* m01 = m00 + foreign.stride_y();
+      const std::uint8_t* m10 = m00 + foreign.stride_z();
+      const std::uint8_t* m11 = m10 + foreign.stride_y();
+      if (m00[0] | m00[1] | m01[0] | m01[1] | m10[0] | m10[1] | m11[0] | m11[1]) return At::foreign;
+    }
+    const double c00 = r00[0] + ax * (double(r00[1]) - r00[0]);
+    const double c01 = r01[0] + ax * (double(r01[1]) - r01[0]);
+    const double c10 = r10[0] + ax * (double(r10[1]) - r10[0]);
+    const double c11 = r11[0] + ax * (double(r11[1]) - r11[0]);
+    const double c0 = c00 + ay * (c01 - c00), c1 = c10 + ay * (c11 - c10);
+    value = c0 + az * (c1 - c0);
+    return At::ok;
+  }
+};
+
+// Weighted LS of v ≈ b + Δ f.
+bool solve_levels(double sw, double swf, double swff, double swv, double swfv, double& b, double& delta) {
+  const double det = sw * swff - swf * swf;
+  if (!(det > 1e-12 * sw * swff) || sw <= 0) return false;
+  delta = (sw * swfv - swf * swv) / det;
+  b = (swv - delta * swf) / sw;
+  return true;
+}
+
+// 1.4826 × the median of |e| over the first n entries (a scratch copy is sorted
+// partially).
+double robust_scale(std::vector<double>& abs_e) {
+  if (abs_e.empty()) return 0;
+  const auto mid = abs_e.begin() + abs_e.size() / 2;
+  std::nth_element(abs_e.begin(), mid, abs_e.end());
+  return kMadToSigma * *mid;
+}
+double tukey(double e, double c) {
+  if (c <= 0) return 1.0;
+  const double u = e / c;
+  return std::abs(u) < 1 ? (1 - u * u) * (1 - u * u) : 0.0;
+}
+
+Eigen::Matrix3d rotation_exp(const Eigen::Vector3d& w) {
+  const double a = w.norm();
+  if (a < 1e-15) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(a, w / a).toRotationMatrix();
+}
+
+}  // namespace
+
+void MatchOptions::validate() const {
+  auto bad = [](const char* name, double v, const char* what) {
+    throw ParameterError(std::string("match options: ") + name + " = " + std::to_string(v) + " " + what);
+  };
+  if (!(psf_sigma_vox >= 0 && std::isfinite(psf_sigma_vox))) bad("psf_sigma_vox", psf_sigma_vox, "must be ≥ 0");
+  if (!(band_sigmas > 0 && std::isfinite(band_sigmas))) bad("band_sigmas", band_sigmas, "must be > 0");
+  if (!std::isfinite(surface_spacing_vox)) bad("surface_spacing_vox", surface_spacing_vox, "must be finite");
+  if (radial_samples < 1) bad("radial_samples", radial_samples, "must be ≥ 1");
+  if (levels < 1 || levels > 6) bad("levels", levels, "must be in 1..6");
+  if (!(coarse_factor >= 1 && std::isfinite(coarse_factor))) bad("coarse_factor", coarse_factor, "must be ≥ 1");
+  if (max_iterations < 1) bad("max_iterations", max_iterations, "must be ≥ 1");
+  if (!(tol_centre_vox > 0)) bad("tol_centre_vox", tol_centre_vox, "must be > 0");
+  if (!(tol_angle_deg > 0)) bad("tol_angle_deg", tol_angle_deg, "must be > 0");
+  if (!std::isfinite(overlap_spacing_vox)) bad("overlap_spacing_vox", overlap_spacing_vox, "must be finite");
+}
+
+TemplateModel build_template(const StarShape& shape, const Spacing& spacing, const MatchOptions& opt) {
+  opt.validate();
+  check_spacing(spacing, "build_template");
+  if (shape.is_sphere()) throw ParameterError("build_template: the shape is a sphere (use fit_sphere)");
+  TemplateModel m;
+  m.shape = shape;
+  m.spacing = spacing;
+  m.options = opt;
+  const double vox = mean_spacing(spacing);
+  const double d_vox = shape.d_mm / vox;
+  const double s_fine = (opt.surface_spacing_vox > 0 ? opt.surface_spacing_vox : std::max(1.0, d_vox / 12.0)) * vox;
+  const double sigma_e = edge_sigma_mm(opt, spacing);
+  const double r = shape.radius_mm(), h = shape.arm_half_length_mm();
+  double reach = 0;
+  for (int k = opt.levels - 1; k >= 0; --k) {
+    TemplateLevel L;
+    L.sigma_mm = sigma_e * std::pow(opt.coarse_factor, k);
+    const double w = opt.band_sigmas * L.sigma_mm;
+    const double s = s_fine * std::sqrt(std::pow(opt.coarse_factor, k));
+    reach = std::max(reach, h + r + w);
+    const double drho = 2 * w / opt.radial_samples;
+    for (int a = 0; a < shape.n_arms(); ++a)
+      for (int j = 0; j < opt.radial_samples; ++j) {
+        const double rho = r - w + (j + 0.5) * drho;
+        if (rho <= 0.05 * r)
+          continue;  // a coarse band wider than the arm: its inner part is
+                     // dropped
+        arm_shell_samples(shape.arms[a], h, rho, drho, s, j, [&](const Eigen::Vector3d& p, double wt) {
+          const Nearest nr = nearest_arm(shape, p);
+          if (nr.arm != a) return;
+          const double sd = nr.dist - r;
+          if (std::abs(sd) >= w) return;
+          const double z = sd / L.sigma_mm;
+          const Eigen::Vector3d g = -normal_pdf(z) / L.sigma_mm * nr.n;  // ∇f, f = Φ(−sd/σ)
+          const Eigen::Vector3d pg = p.cross(g);
+          TemplateSample t;
+          for (int c = 0; c < 3; ++c) t.p[c] = float(p[c]), t.g[c] = float(g[c]), t.g[3 + c] = float(pg[c]);
+          t.f = float(normal_cdf(-z));
+          t.w = float(wt);
+          L.band.push_back(t);
+        });
+      }
+    m.levels.push_back(std::move(L));
+  }
+  m.reach_mm = reach;
+  // Interior samples for the overlap.
+  const double so = (opt.overlap_spacing_vox > 0 ? opt.overlap_spacing_vox : std::max(1.0, d_vox / 12.0)) * vox;
+  const int nr = std::max(1, int(std::ceil(r / so)));
+  const double dr = r / nr;
+  for (int a = 0; a < shape.n_arms(); ++a)
+    for (int j = 0; j < nr; ++j) {
+      const double rho = (j + 0.5) * dr;
+      arm_shell_samples(shape.arms[a], h, rho, dr, so, j, [&](const Eigen::Vector3d& p, double wt) {
+        const Nearest n = nearest_arm(shape, p);
+        if (n.arm != a || n.dist >= r) return;
+        m.interior.push_back({{float(p.x()), float(p.y()), float(p.z())}, float(wt)});
+      });
+    }
+  return m;
+}
+
+MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo, MaskView foreign, double threshold,
+                           const TemplateModel& model, const Pose& init) {
+  const Image img(grey, crop_lo, foreign, model.spacing);
+  const MatchOptions& opt = model.options;
+  const Eigen::Vector3d S(model.spacing.x_mm, model.spacing.y_mm, model.spacing.z_mm);
+  const double vox = mean_spacing(model.spacing);
+  Eigen::Vector3d c = init.centre_vox.cwiseProduct(S);
+  Eigen::Matrix3d R = nearest_rotation(init.R);
+  MatchResult res;
+  double b = 0, delta = 0;
+  bool have_levels = false;
+  std::vector<double> val, abs_e;
+  std::vector<float> rw;
+  double usable_fraction = 1.0;
+  bool failed = false;
+  for (std::size_t lev = 0; lev < model.levels.size() && !failed; ++lev) {
+    const TemplateLevel& L = model.levels[lev];
+    const auto& band = L.band;
+    const std::size_t n = band.size();
+    val.assign(n, 0.0);
+    rw.assign(n, 1.0f);
+    const bool fine = lev + 1 == model.levels.size();
+    const double scale = std::pow(opt.coarse_factor, double(model.levels.size() - 1 - lev));
+    const double tol_t = opt.tol_centre_vox * scale * vox, tol_w = opt.tol_angle_deg * scale * M_PI / 180.0;
+    const double w_band = opt.band_sigmas * L.sigma_mm;
+    bool conv = false;
+    for (int it = 0; it < opt.max_iterations; ++it) {
+      // 1. the image at the samples
+      double wsum_all = 0, wsum_ok = 0;
+      for (std::size_t s = 0; s < n; ++s) {
+        const TemplateSample& t = band[s];
+        const Eigen::Vector3d q = c + R * Eigen::Vector3d(t.p[0], t.p[1], t.p[2]);
+        wsum_all += t.w;
+        if (img.sample(q, val[s]) == Image::At::ok) {
+          wsum_ok += t.w;
+        } else {
+          val[s] = NAN;
+        }
+      }
+      ++res.evaluations;
+      usable_fraction = wsum_all > 0 ? wsum_ok / wsum_all : 0.0;
+      // 2. levels b, Δ (weighted by the previous robust weights)
+      double sw = 0, swf = 0, swff = 0, swv = 0, swfv = 0;
+      for (std::size_t s = 0; s < n; ++s) {
+        if (std::isnan(val[s])) continue;
+        const double w = double(band[s].w) * rw[s], f = band[s].f;
+        sw += w, swf += w * f, swff += w * f * f, swv += w * val[s], swfv += w * f * val[s];
+      }
+      if (!solve_levels(sw, swf, swff, swv, swfv, b, delta) || !(delta > 0)) {
+        failed = true;
+        break;
+      }
+      have_levels = true;
+      // 3. residuals, robust weights
+      abs_e.clear();
+      for (std::size_t s = 0; s < n; ++s)
+        if (!std::isnan(val[s])) abs_e.push_back(std::abs(val[s] - b - delta * band[s].f));
+      const double cut = opt.robust ? kTukey * robust_scale(abs_e) : 0.0;
+      // 4. Gauss–Newton step
+      Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+      Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+      double e2 = 0, wtot = 0;
+      for (std::size_t s = 0; s < n; ++s) {
+        if (std::isnan(val[s])) continue;
+        const TemplateSample& t = band[s];
+        const double e = val[s] - b - delta * t.f;
+        const double r_w = opt.robust ? tukey(e, cut) : 1.0;
+        rw[s] = float(r_w);
+        const double w = double(t.w) * r_w;
+        if (w == 0) continue;
+        Eigen::Matrix<double, 6, 1> J;
+        for (int k = 0; k < 6; ++k) J[k] = t.g[k];
+        H.selfadjointView<Eigen::Lower>().rankUpdate(J, w);
+        g += (w * e) * J;
+        e2 += w * e * e;
+        wtot += w;
+      }
+      res.rms_residual = wtot > 0 ? std::sqrt(e2 / wtot) : 0.0;
+      const Eigen::Matrix<double, 6, 6> Hf = H.selfadjointView<Eigen::Lower>();
+      Eigen::Matrix<double, 6, 1> d = Hf.ldlt().solve(g / delta);
+      if (!d.allFinite()) {
+        failed = true;
+        break;
+      }
+      // clamp the step to half the band
+      Eigen::Vector3d t = d.head<3>(), w = d.tail<3>();
+      const double lim = 0.5 * w_band;
+      const double st = std::max(t.norm() / lim, w.norm() * model.reach_mm / lim);
+      if (st > 1) t /= st, w /= st;
+      ++res.iterations;
+      R = nearest_rotation(R * rotation_exp(-w));
+      c -= R * t;
+      if (t.norm() < tol_t && w.norm() < tol_w) {
+        conv = true;
+        break;
+      }
+    }
+    if (fine) res.converged = conv && !failed;
+  }
+  res.pose.centre_vox = c.cwiseQuotient(S);
+  res.pose.R = R;
+  res.background_level = b;
+  res.particle_level = b + delta;
+  // Overlap with the (sub-voxel) binarized image.
+  double in_all = 0, in_ok = 0, in_fg = 0;
+  for (const InteriorSample& t : model.interior) {
+    const Eigen::Vector3d q = c + R * Eigen::Vector3d(t.p[0], t.p[1], t.p[2]);
+    double v = 0;
+    in_all += t.w;
+    if (img.sample(q, v) != Image::At::ok) continue;
+    in_ok += t.w;
+    if (v > threshold) in_fg += t.w;
+  }
+  res.overlap = in_ok > 0 ? in_fg / in_ok : 0.0;
+  if (failed || !have_levels)
+    append_flag(res.flags, "failed");
+  else if (res.overlap < opt.overlap_failed)
+    append_flag(res.flags, "failed");
+  if (res.overlap < opt.overlap_bent) append_flag(res.flags, "bent");
+  if (!res.converged) append_flag(res.flags, "not_converged");
+  if (in_all > 0 && in_ok < 0.98 * in_all) append_flag(res.flags, "truncated");
+  if (usable_fraction < 0.5) append_flag(res.flags, "few_samples");
+  return res;
+}
+
+MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo, MaskView foreign, double threshold,
+                           const StarShape& shape, const Spacing& spacing, const Pose& init, const MatchOptions& opt) {
+  return match_template(grey, crop_lo, foreign, threshold, build_template(shape, spacing, opt), init);
+}
+
+SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView foreign, double threshold,
+                     const StarShape& shape, const Spacing& sp, const Eigen::Vector3d& init_centre_vox,
+                     const MatchOptions& opt) {
+  opt.validate();
+  check_spacing(sp, "fit_sphere");
+  const bool has_foreign = foreign.data() != nullptr;
+  if (has_foreign && !(foreign.shape() == grey.shape()))
+    throw ParameterError("fit_sphere: the foreign mask's shape " + to_string(foreign.shape()) +
+                         " differs from the grey crop's " + to_string(grey.shape()));
+  const Eigen::Vector3d S(sp.x_mm, sp.y_mm, sp.z_mm);
+  const Eigen::Vector3d L(double(lo.x), double(lo.y), double(lo.z));
+  const double vox = mean_spacing(sp);
+  const double sigma = edge_sigma_mm(opt, sp);
+  const double wband = opt.band_sigmas * sigma;
+  Eigen::Vector3d c = init_centre_vox.cwiseProduct(S);
+  double r = shape.radius_mm(), b = 0, delta = 0;
+  SphereFit out;
+  // Voxel list of the box around the current sphere, rebuilt each iteration
+  // (the sphere moves little).
+  struct V {
+    Eigen::Vector3d x;
+    double v;
+  };
+  std::vector<V> vox_list;
+  std::vector<double> abs_e;
+  std::vector<double> rwv;
+  auto collect = [&]() {
+    vox_list.clear();
+    const double ext = r + wband + vox;
+    const Eigen::Vector3d a = (c - Eigen::Vector3d::Constant(ext)).cwiseQuotient(S) - L;
+    const Eigen::Vector3d z = (c + Eigen::Vector3d::Constant(ext)).cwiseQuotient(S) - L;
+    const index_t k0 = std::max<index_t>(0, index_t(std::floor(a.x()))),
+                  k1 = std::min(grey.nx() - 1, index_t(std::ceil(z.x())));
+    const index_t j0 = std::max<index_t>(0, index_t(std::floor(a.y()))),
+                  j1 = std::min(grey.ny() - 1, index_t(std::ceil(z.y())));
+    const index_t i0 = std::max<index_t>(0, index_t(std::floor(a.z()))),
+                  i1 = std::min(grey.nz() - 1, index_t(std::ceil(z.z())));
+    for (index_t i = i0; i <= i1; ++i)
+      for (index_t j = j0; j <= j1; ++j)
+        for (index_t k = k0; k <= k1; ++k) {
+          if (has_foreign && foreign(i, j, k)) continue;
+          const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + L).cwiseProduct(S);
+          if (std::abs((x - c).norm() - r) >= wband) continue;
+          vox_list.push_back({x, double(grey(i, j, k))});
+        }
+  };
+  bool conv = false, failed = false;
+  for (int it = 0; it < opt.max_iterations; ++it) {
+    collect();
+    if (vox_list.size() < 16) {
+      failed = true;
+      break;
+    }
+    // levels by LS at the current geometry (first pass; afterwards they are GN
+    // parameters)
+    rwv.assign(vox_list.size(), 1.0);
+    if (it == 0) {
+      double sw = 0, swf = 0, swff = 0, swv = 0, swfv = 0;
+      for (const V& p : vox_list) {
+        const double f = normal_cdf(-((p.x - c).norm() - r) / sigma);
+        sw += 1, swf += f, swff += f * f, swv += p.v, swfv += f * p.v;
+      }
+      if (!solve_levels(sw, swf, swff, swv, swfv, b, delta) || !(delta > 0)) {
+        failed = true;
+        break;
+      }
+    }
+    abs_e.clear();
+    for (const V& p : vox_list)
+      abs_e.push_back(std::abs(p.v - b - delta * normal_cdf(-((p.x - c).norm() - r) / sigma)));
+    const double cut = opt.robust ? kTukey * robust_scale(abs_e) : 0.0;
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+    double e2 = 0, wt = 0;
+    for (const V& p : vox_list) {
+      const Eigen::Vector3d dx = p.x - c;
+      const double rho = dx.norm();
+      const double z = (rho - r) / sigma;
+      const double f = normal_cdf(-z), dm = delta * normal_pdf(z) / sigma;
+      const double e = p.v - b - delta * f;
+      const double w = opt.robust ? tukey(e, cut) : 1.0;
+      if (w == 0) continue;
+      Eigen::Matrix<double, 6, 1> J;
+      const Eigen::Vector3d u = rho > 0 ? Eigen::Vector3d(dx / rho) : Eigen::Vector3d::Zero();
+      J << dm * u, dm, 1.0, f;  // ∂m/∂(c, r, b, Δ)
+      H.selfadjointView<Eigen::Lower>().rankUpdate(J, w);
+      g += (w * e) * J;
+      e2 += w * e * e;
+      wt += w;
+    }
+    out.rms_residual = wt > 0 ? std::sqrt(e2 / wt) : 0;
+    Eigen::Matrix<double, 6, 6> Hf = H.selfadjointView<Eigen::Lower>();
+    Hf.diagonal() *= 1.0 + 1e-9;
+    const Eigen::Matrix<double, 6, 1> d = Hf.ldlt().solve(g);
+    if (!d.allFinite()) {
+      failed = true;
+      break;
+    }
+    Eigen::Vector3d dc = d.head<3>();
+    double dr = d[3];
+    const double st = std::max(dc.norm(), std::abs(dr)) / (0.5 * wband);
+    if (st > 1) dc /= st, dr /= st;
+    c += dc, r += dr, b += d[4], delta += d[5];
+    ++out.iterations;
+    if (!(r > 0) || !(delta > 0)) {
+      failed = true;
+      break;
+    }
+    if (dc.norm() < opt.tol_centre_vox * vox && std::abs(dr) < opt.tol_centre_vox * vox) {
+      conv = true;
+      break;
+    }
+  }
+  out.centre_vox = c.cwiseQuotient(S);
+  out.radius_mm = r;
+  out.radius_vox = r / vox;
+  out.background_level = b;
+  out.particle_level = b + delta;
+  out.converged = conv && !failed;
+  // Overlap: voxel centres inside the fitted ball.
+  double n_in = 0, n_fg = 0;
+  {
+    const Eigen::Vector3d a = (c - Eigen::Vector3d::Constant(r)).cwiseQuotient(S) - L;
+    const Eigen::Vector3d z = (c + Eigen::Vector3d::Constant(r)).cwiseQuotient(S) - L;
+    for (index_t i = std::max<index_t>(0, index_t(std::ceil(a.z()))); i <= std::min(grey.nz() - 1, index_t(z.z())); ++i)
+      for (index_t j = std::max<index_t>(0, index_t(std::ceil(a.y()))); j <= std::min(grey.ny() - 1, index_t(z.y()));
+           ++j)
+        for (index_t k = std::max<index_t>(0, index_t(std::ceil(a.x()))); k <= std::min(grey.nx() - 1, index_t(z.x()));
+             ++k) {
+          const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + L).cwiseProduct(S);
+          if ((x - c).norm() >= r || (has_foreign && foreign(i, j, k))) continue;
+          n_in += 1;
+          if (double(grey(i, j, k)) > threshold) n_fg += 1;
+        }
+  }
+  out.overlap = n_in > 0 ? n_fg / n_in : 0;
+  if (failed || out.overlap < opt.overlap_failed) append_flag(out.flags, "failed");
+  if (!out.converged) append_flag(out.flags, "not_converged");
+  return out;
+}
+
+}  // namespace ct
