@@ -1,0 +1,147 @@
+// Arms and bend angles of a star particle (issue 4, point 6): the measured points of one particle (its skeleton,
+// eroded-core or grey-weighted voxels) are assigned to the arms by the particle's pose, the central junction and the
+// tip are dropped, one straight line per arm is fitted by total least squares, and the 12 bend angles of a hexapod
+// follow — the paper's method (hexapod-shear paper, Sec. "x-ray micro-CT", Fig. bendSch):
+//     θ_ab = 90° − ∠(u_a, u_b)   (= asin(u_a · u_b)),   u the OUTWARD unit line directions,
+// for the pairs of kHexapodArmPairs, so θ > 0 when arms a and b close towards each other; θ_sum = Σ |θ_ab|.
+// It is the definition of the synthetic truth (synth/truth.hpp), whose fit range is the default here.
+//
+// Method, per particle (centre c and rotation R from the pose stage; R's columns are the body axes in the lab
+// frame, arm a points along u⁰_a = R · shape.arms[a]: for a hexapod (−1)^a × column ⌊a/2⌋, particle.hpp):
+//   1. points → lab mm: p = (x·sx, y·sy, z·sz) − c, with the spacing (isotropic volumes: voxels × voxel size).
+//   2. assignment: a point goes to the arm whose pose direction makes the smallest angle with p (largest
+//      p · u⁰_a / |p|; ties: the lower arm index).
+//   3. range: only points whose projection t = p · u⁰_a on their arm's pose direction lies in [fit_from, fit_to]
+//      are kept (the largest projection also picks the arm). For a straight arm t is the truth's distance from the
+//      centre; for a bent one they differ by δ²/(2t), δ the arm's deviation from the pose axis (≤ 0.01 voxel for the
+//      tests' ±8° bends). A cut along t, unlike one in |p|, keeps the other arms out: a point of arm b with t_a > d/2
+//      is farther than d/2 from b's axis. Defaults (ArmOptions): fit_from = d/2 (the junction: inside it the arms
+//      overlap, and the erosion by d/3 and the skeleton's junction bend the points towards the other arms),
+//      fit_to = h = L/2 − d/2 (the cap centre: beyond it the eroded tip is a round cap and the skeleton's end
+//      is pulled back). An arm too short for that (h ≤ d/2, α ≤ 2) is fitted over [0, h] and flagged "short_arms".
+//   4. binning: the kept points of an arm are grouped in slabs of `bin_vox` along its pose direction
+//      (bin ⌊(t − fit_from) / bin⌋); each non-empty bin becomes one point, its (weighted) centroid, with weight =
+//      the bin's total point weight. For a core (a solid rod of voxels) the centroid of a cross-section lies on
+//      the centreline to sub-voxel precision (an oblique cut of a cylinder is centred on its axis, so a pose error
+//      does not bias it); for a skeleton (about one voxel per slab) it averages the staircase. bin_vox = 0 fits the
+//      raw points.
+//   5. line: weighted total least squares — the centroid m and the principal eigenvector u of the weighted scatter
+//      matrix of the bin points (Eigen::SelfAdjointEigenSolver, 3×3), oriented outward (u · m > 0).
+//      Outliers (skeleton spurs): points whose perpendicular distance exceeds max(trim_sigma × rms, trim_floor_vox)
+//      are dropped and the line refitted, up to trim_iterations times.
+//   6. uncertainty: residuals e_i ⟂ u of the n bin points; σ² = Σ |e_i|² / (2 (n − 2)) per perpendicular axis,
+//      and the direction's standard deviation per perpendicular axis σ_u = σ / sqrt(Σ (t_i − t̄)²) (radians; the
+//      slope variance of a line fit to n independent points, t_i = (q_i − m) · u; unweighted even when the fit is
+//      weighted). A bend angle's σ_θ = sqrt(σ_u,a² + σ_u,b²): with isotropic direction errors,
+//      dθ = (u_b·δu_a + u_a·δu_b)/cos θ and |P⟂(u_a) u_b| = cos θ, so the cos θ cancels.
+//   7. an arm with fewer than `min_bins` bins (or a degenerate scatter) is not fitted: ok = false, its direction is
+//      the pose direction u⁰_a (so every angle stays finite, never NaN), flag "arm<a>_unfitted"; the bend angles
+//      that involve it are computed with u⁰_a and get σ = kUnmeasuredSigmaDeg (90°, "unmeasured").
+// Shapes: a sphere (no arms) gives an empty result flagged "sphere"; a star shape with other than six arms is
+// fitted arm by arm but has no bend angles (all 0, σ = 90°) and is flagged "not_hexapod".
+//
+// Which points (measured, bench/results/arms.md; rendered hexapods, d = 10 voxels, blur σ = 1, noise 10 %, arms bent
+// ±8°, true pose; |bend error| median / p95): at α = 10 the grey-level points of particle_grey_points 0.05° / 0.12°,
+// the eroded-core voxels 0.15° / 0.43°, the skeleton voxels 0.32° / 0.94°; at α = 6.7 0.10° / 0.29°, 0.29° / 0.90°,
+// 0.83° / 2.4°. The grey points (partial-volume weights over the particle's core dilated to its blurred surface)
+// are the default choice for the pipeline; the skeleton (the paper's points) is a one-voxel staircase, the core's
+// cross-sections a few voxels. All take the same
+// options. Coordinates: points and centre in voxels ((x, y, z) = (k, j, i) of an (nz, ny, nx) array, crops carry
+// their offset), R and the fitted directions in the lab frame (the voxel axes), lengths in `_vox` are in units of the
+// x spacing (voxels for isotropic volumes). Deterministic, serial, no hidden state; O(points).
+#pragma once
+#include <Eigen/Dense>
+#include <array>
+#include <cstdint>
+#include <limits>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "ct/particle.hpp"
+#include "ct/volume.hpp"
+
+namespace ct {
+
+inline constexpr double kUnmeasuredSigmaDeg = 90.0;  // σ of a bend angle whose arm could not be fitted
+
+struct ArmOptions {
+  double fit_from_d = 0.5;      // fit range starts at this × d from the centre (the junction radius); truth: d/2
+  double fit_to_h = 1.0;        // and ends at this × h, h = L/2 − d/2 (cap centre); truth: h
+  double fit_from_mm = -1.0;    // ≥ 0: overrides fit_from_d (e.g. to match a truth computed on another range)
+  double fit_to_mm = -1.0;      // ≥ 0: overrides fit_to_h
+  double bin_vox = 1.0;         // slab width along the arm for the centroids (voxels of x spacing); 0: raw points
+  int min_bins = 4;             // fewer bins (or raw points) than this: the arm is not fitted
+  double trim_sigma = 3.0;      // outlier rejection: drop bins farther than max(trim_sigma·rms, trim_floor_vox)
+  double trim_floor_vox = 1.0;  //   from the line …
+  int trim_iterations = 2;      //   … and refit, at most this many times (0: no trimming)
+  void validate() const;        // ParameterError naming the field
+};
+
+struct ArmFit {
+  Eigen::Vector3d point_vox = Eigen::Vector3d::Zero();  // a point of the line (weighted centroid), voxel coords
+  Eigen::Vector3d dir = Eigen::Vector3d::Zero();        // unit, outward, lab frame (pose direction when !ok)
+  index_t n_points = 0;                                 // points (voxels) used, after range and trimming
+  index_t n_bins = 0;                                   // bin centroids used in the fit (= n_points when bin_vox = 0)
+  double rms_vox = 0.0;                                 // RMS perpendicular distance of the bin centroids from the line
+  double dir_sigma_rad = 0.0;      // σ_u per perpendicular axis (see the header comment); π/2 when !ok
+  double angle_to_pose_deg = 0.0;  // ∠(dir, pose direction): a large value means a wrong assignment or pose
+  bool ok = false;
+};
+
+struct BendResult {
+  std::vector<ArmFit> arms;                     // one per arm of the shape, in the shape's arm order
+  std::array<double, 12> bend_deg{};            // θ for kHexapodArmPairs (0 when not a hexapod)
+  std::array<double, 12> bend_sigma_deg{};      // their standard deviations (kUnmeasuredSigmaDeg when unmeasured)
+  double theta_sum_deg = 0.0;                   // Σ |θ|
+  double fit_from_mm = 0.0, fit_to_mm = 0.0;    // the radial fit range used
+  double fit_from_vox = 0.0, fit_to_vox = 0.0;  // the same in voxels (x spacing)
+  std::string flags;                            // '|'-separated: sphere, not_hexapod, short_arms, arm<a>_unfitted
+  bool ok() const;                              // every arm fitted
+};
+
+// The fit of one particle. `points_vox`: its skeleton or core voxels (any order; any other points, e.g. of a
+// neighbour, should be left out by the caller); `weights`: empty (all 1) or one non-negative weight per point (e.g.
+// a partial-volume fraction). `centre_vox`, `R`: the pose. Throws ParameterError for bad options, a weight count
+// that does not match, or a non-finite centre.
+BendResult fit_arms(const std::vector<Eigen::Vector3d>& points_vox, const Eigen::Vector3d& centre_vox,
+                    const Eigen::Matrix3d& R, const StarShape& shape, const Spacing& spacing,
+                    const ArmOptions& options = {}, std::span<const double> weights = {});
+
+// The radial fit range [from, to] (mm) that fit_arms uses for `shape`, and whether the arms are too short for the
+// default (the "short_arms" case, [0, h]).
+struct FitRange {
+  double from_mm = 0, to_mm = 0;
+  bool short_arms = false;
+};
+FitRange arm_fit_range(const StarShape& shape, const ArmOptions& options = {});
+
+// The foreground voxels of a mask or crop (value != 0) as voxel coordinates in the parent volume: (x, y, z) =
+// (k + offset.x, j + offset.y, i + offset.z), raster order. For a skeleton from ct::skeletonize (which keeps the
+// crop's offset) or an eroded-core crop.
+std::vector<Eigen::Vector3d> mask_points_vox(MaskView mask);
+// The voxels of a label volume (or crop) equal to `label`, likewise (the core of one particle).
+std::vector<Eigen::Vector3d> label_points_vox(VolumeView<const std::uint32_t> labels, std::uint32_t label);
+
+// The grey-level points of one particle, for fit_arms with weights: every voxel of the crop within `margin_vox`
+// (Euclidean, voxels) of the particle's eroded core (`core`: a 0/1 crop with the same shape and offset as `grey`,
+// only this particle's core voxels set), weighted by its partial-volume fraction
+//     w = clamp((v − background) / (particle − background), 0, 1),   voxels with w = 0 left out.
+// margin_vox ≈ erosion radius + 2 voxels reaches the blurred surface (a margin symmetric about the arm does not
+// bias the centroids). Levels: given, or (NaN) estimated from the crop — particle = mean grey of the core voxels,
+// background = median grey of the crop voxels farther than margin_vox + 2 from the core (ParameterError if the crop
+// has none). Other particles inside the margin (at contacts) add weight: mask them out of `grey` or give them 0 by
+// a crop that excludes them. Memory: one float distance map of the crop.
+struct WeightedPoints {
+  std::vector<Eigen::Vector3d> points_vox;
+  std::vector<double> weights;
+  double background = 0, particle = 0;  // the levels used
+};
+WeightedPoints particle_grey_points(VolumeView<const std::uint16_t> grey, MaskView core, double margin_vox,
+                                    double background = std::numeric_limits<double>::quiet_NaN(),
+                                    double particle = std::numeric_limits<double>::quiet_NaN());
+
+// θ = 90° − ∠(u, v) = asin(u·v) in degrees, for unit u, v (clamped; exact near 0).
+double bend_angle_deg(const Eigen::Vector3d& u, const Eigen::Vector3d& v);
+
+}  // namespace ct
