@@ -50,13 +50,6 @@ double expected_core_voxels(const SegmentParams& p, const Spacing& sp) {
 
 namespace {
 
-// One slab of the input as uint16 (8-bit data widened; other types refused before this is called).
-Volume<std::uint16_t> read_u16(io::SlabReader& r, index_t z0, index_t n) {
-  if (r.info().dtype == DType::u16) return r.read_slab<std::uint16_t>(z0, n);
-  auto v8 = r.read_slab<std::uint8_t>(z0, n);
-  return Volume<std::uint16_t>::copy_of(v8.view());
-}
-
 index_t count_foreground(VolumeView<const std::uint8_t> m) {
   index_t n = 0;
 #pragma omp parallel for reduction(+ : n) schedule(static)
@@ -92,7 +85,7 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
       Histogram h;
       std::vector<OtsuResult> slices;
       for (index_t z0 = 0; z0 < shape.nz; z0 += slab) {
-        const auto v = read_u16(reader, z0, std::min(slab, shape.nz - z0));
+        const auto v = io::read_slab_u16(reader, z0, std::min(slab, shape.nz - z0));
         h.add(histogram(v.view()));
         if (p.threshold_mode == ThresholdMode::otsu_per_slice) {
           auto s = otsu_slices(v.view());
@@ -135,7 +128,7 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
     };
     for (index_t z0 = 0; z0 < shape.nz; z0 += slab) {
       const index_t n = std::min(slab, shape.nz - z0);
-      const auto v = read_u16(reader, z0, n);
+      const auto v = io::read_slab_u16(reader, z0, n);
       if (bin.nz() != n) bin = Mask::uninitialized(v.shape(), info.spacing);
       if (p.threshold_mode == ThresholdMode::otsu_per_slice) {
         std::vector<std::uint16_t> t(out.slice_thresholds.begin() + z0, out.slice_thresholds.begin() + z0 + n);

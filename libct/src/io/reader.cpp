@@ -57,6 +57,13 @@ AnyVolume SlabReader::read_all() {
   throw InputError("'" + info_.source + "': unknown dtype");
 }
 
+Volume<std::uint16_t> read_slab_u16(SlabReader& r, index_t z0, index_t n) {
+  if (r.info().dtype == DType::u16) return r.read_slab<std::uint16_t>(z0, n);
+  if (r.info().dtype == DType::u8) return Volume<std::uint16_t>::copy_of(r.read_slab<std::uint8_t>(z0, n).view());
+  throw InputError(fmt::format("'{}' holds {} voxels; 8- or 16-bit integer CT data expected", r.info().source,
+                               dtype_name(r.info().dtype)));
+}
+
 void SlabReader::set_spacing(Spacing s) {
   if (!(s.z_mm > 0 && s.y_mm > 0 && s.x_mm > 0) || !std::isfinite(s.z_mm) || !std::isfinite(s.y_mm) ||
       !std::isfinite(s.x_mm))

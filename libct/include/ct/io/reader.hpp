@@ -107,6 +107,10 @@ class SlabReader {
   bool reject_nan_ = false;
 };
 
+// Slices [z0, z0 + n) as uint16: 16-bit files as they are, 8-bit files widened (value kept); InputError naming the
+// file for any other dtype. For the stages that take integer CT data of either width.
+Volume<std::uint16_t> read_slab_u16(SlabReader& r, index_t z0, index_t n);
+
 // The format of a path: a folder is a TIFF stack; otherwise the extension (.raw/.bin/.json -> raw, .tif/.tiff ->
 // tiff, .h5/.hdf5/.hdf -> hdf5, .vol/.xtekVolume/.vgi -> nikon), and for other extensions the magic bytes (TIFF,
 // HDF5), else raw. InputError when the path does not exist.
