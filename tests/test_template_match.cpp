@@ -1,10 +1,8 @@
-// Template matching (ct/template_match.hpp) on rendered scenes against the
-// scene's ground truth: hexapods at random orientations and sub-voxel offsets
-// (α = 3.3 and 10, d = 10 voxels), touching neighbours, bent arms (overlap
-// flags), spheres (centre and radius). Images from the synth renderer with blur
-// σ = 1 voxel and Gaussian noise σ = 10 % of the contrast; the chain before the
-// matcher is the library's: threshold at mid-level, erode by d/3, label,
-// initial_pose on each core.
+// Template matching (ct/template_match.hpp) on rendered scenes against the scene's ground truth: hexapods at random
+// orientations and sub-voxel offsets (α = 3.3 and 10, d = 10 voxels), touching neighbours, bent arms (overlap flags),
+// spheres (centre and radius). Images from the synth renderer with blur σ = 1 voxel and Gaussian noise σ = 10 % of the
+// contrast; the chain before the matcher is the library's: threshold at mid-level, erode by d/3, label, initial_pose on
+// each core.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -50,11 +48,10 @@ struct Measured {
   MatchResult fit;
 };
 
-// The chain up to the matcher on a whole rendered volume: threshold, erode,
-// label; per component its core crop, initial pose, grey crop (box grown by the
-// erosion radius + the band), foreign mask = other cores grown by the erosion
-// radius + 2 voxels (when `mask_others`), then match_template. Components are
-// paired with the truth by their centroid (nearest truth centre).
+// The chain up to the matcher on a whole rendered volume: threshold, erode, label; per component its core crop, initial
+// pose, grey crop (box grown by the erosion radius + the band), foreign mask = other cores grown by the erosion radius
+// + 2 voxels (when `mask_others`), then match_template. Components are paired with the truth by their centroid (nearest
+// truth centre).
 std::vector<Measured> measure(const synth::Scene& sc, const Volume<std::uint16_t>& grey, bool mask_others,
                               const MatchOptions& opt = {}) {
   const StarShape& shape = sc.shapes[0];
@@ -132,8 +129,7 @@ void print(const char* what, const Errors& e) {
       io.max);
 }
 
-// A scene of one hexapod shape at random orientations and sub-voxel positions
-// (random sequential packing).
+// A scene of one hexapod shape at random orientations and sub-voxel positions (random sequential packing).
 synth::Scene hexapod_scene(double d_vox, double alpha, int count, Shape vol, double min_gap_vox, std::uint64_t seed) {
   synth::RandomPackingParams p;
   p.volume_shape = vol;
@@ -157,8 +153,7 @@ TEST(TemplateMatch, OrientationErrorIsSymmetryInvariant) {
   const Eigen::Matrix3d Rz =
       Eigen::AngleAxisd(0.5 * M_PI / 180, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
   EXPECT_NEAR(orientation_error_deg(Rz * R * P, R), 0.5, 1e-6);
-  // 45° about a body axis is the largest error about that axis (90° is a
-  // symmetry).
+  // 45° about a body axis is the largest error about that axis (90° is a symmetry).
   const Eigen::Matrix3d R45 = R * Eigen::AngleAxisd(M_PI / 4, Eigen::Vector3d::UnitZ()).toRotationMatrix();
   EXPECT_NEAR(orientation_error_deg(R45, R), 45.0, 1e-6);
   const Eigen::Matrix3d R60 = R * Eigen::AngleAxisd(M_PI / 3, Eigen::Vector3d::UnitZ()).toRotationMatrix();
@@ -166,9 +161,8 @@ TEST(TemplateMatch, OrientationErrorIsSymmetryInvariant) {
 }
 
 TEST(TemplateMatch, TemplateSamplesIntegrateTheBandVolume) {
-  // Σ weights over the band = the volume of {|sd| < w} = V(r + w) − V(r − w) of
-  // the union, and Σ interior weights = the particle volume (volume_mm3), to
-  // the sampling's accuracy.
+  // Σ weights over the band = the volume of {|sd| < w} = V(r + w) − V(r − w) of the union, and Σ interior weights = the
+  // particle volume (volume_mm3), to the sampling's accuracy.
   const StarShape s = StarShape::hexapod(1.0, 3.3);
   MatchOptions o;
   o.levels = 1;
@@ -178,8 +172,8 @@ TEST(TemplateMatch, TemplateSamplesIntegrateTheBandVolume) {
   for (const auto& t : m.levels[0].band) band += t.w;
   for (const auto& t : m.interior) inside += t.w;
   const double w = o.band_sigmas * m.levels[0].sigma_mm;
-  // The band of the union {r − w < dist < r + w}: outer union minus inner union
-  // (both hexapod-shaped with the same h: diameters d ± 2w and spans L ± 2w).
+  // The band of the union {r − w < dist < r + w}: outer union minus inner union (both hexapod-shaped with the same h:
+  // diameters d ± 2w and spans L ± 2w).
   const double outer = volume_mm3(StarShape::hexapod(s.d_mm + 2 * w, s.L_mm + 2 * w));
   const double inner = volume_mm3(StarShape::hexapod(s.d_mm - 2 * w, s.L_mm - 2 * w));
   EXPECT_NEAR(band / (outer - inner), 1.0, 0.02);

@@ -65,15 +65,13 @@ Eigen::Matrix3d hexapod_axes(const std::vector<Dir>& dirs, int rounds) {
   return R;
 }
 
-// Other star shapes: cluster into n directions, then the best assignment to the
-// body arms.
+// Other star shapes: cluster into n directions, then the best assignment to the body arms.
 Eigen::Matrix3d star_axes(const std::vector<Dir>& dirs, const StarShape& s, int rounds) {
   const int n = s.n_arms();
   if (n > 8)
     throw ParameterError("initial_pose: star shapes with more than 8 arms (" + std::to_string(n) +
                          ") are not supported unless they are hexapods");
-  // Farthest-point seeds among the directions (angular), starting from the
-  // farthest voxel.
+  // Farthest-point seeds among the directions (angular), starting from the farthest voxel.
   std::vector<Eigen::Vector3d> c;
   std::size_t i1 = 0;
   for (std::size_t i = 1; i < dirs.size(); ++i)
@@ -177,8 +175,7 @@ Pose initial_pose(MaskView core, Offset lo, const StarShape& shape, const Spacin
 
 double rotation_angle_deg(const Eigen::Matrix3d& A, const Eigen::Matrix3d& B) {
   const Eigen::Matrix3d M = A * B.transpose();
-  // Robust angle: atan2(|axis·sin|, cos) from the antisymmetric and symmetric
-  // parts.
+  // Robust angle: atan2(|axis·sin|, cos) from the antisymmetric and symmetric parts.
   const Eigen::Vector3d v(M(2, 1) - M(1, 2), M(0, 2) - M(2, 0), M(1, 0) - M(0, 1));
   const double c = 0.5 * (M.trace() - 1.0);
   return std::atan2(0.5 * v.norm(), c) * 180.0 / M_PI;

@@ -29,8 +29,7 @@ void check_spacing(const Spacing& s, const char* who) {
     throw ParameterError(std::string(who) + ": spacing must be positive and finite");
 }
 
-// Closest arm segment of a straight star: (distance to its axis segment, arm
-// index, unit normal).
+// Closest arm segment of a straight star: (distance to its axis segment, arm index, unit normal).
 struct Nearest {
   double dist;
   int arm;
@@ -48,9 +47,8 @@ Nearest nearest_arm(const StarShape& s, const Eigen::Vector3d& p) {
   return best;
 }
 
-// Samples on shells of radii rho (with thickness drho) around arm `a`'s axis
-// segment [0, h]·e: the cylinder part and the hemispherical cap; emit(p,
-// weight) with weight = volume element. Arc spacing ≈ s.
+// Samples on shells of radii rho (with thickness drho) around arm `a`'s axis segment [0, h]·e: the cylinder part and
+// the hemispherical cap; emit(p, weight) with weight = volume element. Arc spacing ≈ s.
 template <class Emit>
 void arm_shell_samples(const Eigen::Vector3d& e, double h, double rho, double drho, double s, int phase, Emit&& emit) {
   Eigen::Vector3d u = std::abs(e.x()) < 0.9 ? e.cross(Eigen::Vector3d::UnitX()) : e.cross(Eigen::Vector3d::UnitY());
@@ -144,8 +142,7 @@ bool solve_levels(double sw, double swf, double swff, double swv, double swfv, d
   return true;
 }
 
-// 1.4826 × the median of |e| over the first n entries (a scratch copy is sorted
-// partially).
+// 1.4826 × the median of |e| over the first n entries (a scratch copy is sorted partially).
 double robust_scale(std::vector<double>& abs_e) {
   if (abs_e.empty()) return 0;
   const auto mid = abs_e.begin() + abs_e.size() / 2;
@@ -198,7 +195,8 @@ TemplateModel build_template(const StarShape& shape, const Spacing& spacing, con
   double reach = 0;
   for (int k = opt.levels - 1; k >= 0; --k) {
     TemplateLevel L;
-    L.sigma_mm = sigma_e * std::pow(opt.coarse_factor, k);
+    // Coarse widths are capped at half the arm radius (a wider edge model than the arm makes no sense).
+    L.sigma_mm = k == 0 ? sigma_e : std::max(sigma_e, std::min(sigma_e * std::pow(opt.coarse_factor, k), 0.5 * r));
     const double w = opt.band_sigmas * L.sigma_mm;
     const double s = s_fine * std::sqrt(std::pow(opt.coarse_factor, k));
     reach = std::max(reach, h + r + w);
@@ -206,9 +204,7 @@ TemplateModel build_template(const StarShape& shape, const Spacing& spacing, con
     for (int a = 0; a < shape.n_arms(); ++a)
       for (int j = 0; j < opt.radial_samples; ++j) {
         const double rho = r - w + (j + 0.5) * drho;
-        if (rho <= 0.05 * r)
-          continue;  // a coarse band wider than the arm: its inner part is
-                     // dropped
+        if (rho <= 0.05 * r) continue;  // a coarse band wider than the arm: its inner part is dropped
         arm_shell_samples(shape.arms[a], h, rho, drho, s, j, [&](const Eigen::Vector3d& p, double wt) {
           const Nearest nr = nearest_arm(shape, p);
           if (nr.arm != a) return;
@@ -390,8 +386,7 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
   Eigen::Vector3d c = init_centre_vox.cwiseProduct(S);
   double r = shape.radius_mm(), b = 0, delta = 0;
   SphereFit out;
-  // Voxel list of the box around the current sphere, rebuilt each iteration
-  // (the sphere moves little).
+  // Voxel list of the box around the current sphere, rebuilt each iteration (the sphere moves little).
   struct V {
     Eigen::Vector3d x;
     double v;
@@ -426,8 +421,7 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
       failed = true;
       break;
     }
-    // levels by LS at the current geometry (first pass; afterwards they are GN
-    // parameters)
+    // levels by LS at the current geometry (first pass; afterwards they are GN parameters)
     rwv.assign(vox_list.size(), 1.0);
     if (it == 0) {
       double sw = 0, swf = 0, swff = 0, swv = 0, swfv = 0;

@@ -1,63 +1,49 @@
-// Template matching of a star particle (hexapod) in the grey image (issue 4,
-// item 4), and the sphere fit (item 7).
+// Template matching of a star particle (hexapod) in the grey image (issue 4, item 4), and the sphere fit (item 7).
 //
-// Paper (sec. "CT analysis"): "a template-matching technique on the original
-// binarized image ... The template is taken to be an ideal hexapod with the
-// appropriate dimensions. We check that all template overlap values are greater
-// than 87 % ... Overlaps of less than 95 % are attributable to the bending of
-// hexapod arms". Here the template is matched to the GREY image (sub-voxel,
-// noise-averaging) and the overlap with the binarized image is reported as the
-// paper's quality figure.
+// Paper (sec. "CT analysis"): "a template-matching technique on the original binarized image ... The template is
+// taken to be an ideal hexapod with the appropriate dimensions. We check that all template overlap values are
+// greater than 87 % ... Overlaps of less than 95 % are attributable to the bending of hexapod arms".
+// Here the template is matched to the GREY image (sub-voxel, noise-averaging) and the overlap with the
+// binarized image is reported as the paper's quality figure.
 //
-// Model. The image near the particle is  I(x) ≈ b + Δ · Φ(−sd(x)/σ_e),  sd the
-// signed distance (mm, negative inside) of the straight particle at the trial
-// pose (ct::signed_distance_mm), Φ the normal CDF and σ_e² = σ_psf² + 1/12
-// voxel² (the scanner's Gaussian blur plus the unit-voxel box of partial
-// volume: a plane edge imaged by both has exactly this profile). The levels b
-// (background) and Δ (contrast) are solved for by linear least squares at every
-// iteration, so the grey scale need not be known.
+// Model. The image near the particle is  I(x) ≈ b + Δ · Φ(−sd(x)/σ_e),  sd the signed distance (mm, negative
+// inside) of the straight particle at the trial pose (ct::signed_distance_mm), Φ the normal CDF and
+// σ_e² = σ_psf² + 1/12 voxel² (the scanner's Gaussian blur plus the unit-voxel box of partial volume: a plane
+// edge imaged by both has exactly this profile). The levels b (background) and Δ (contrast) are solved for by
+// linear least squares at every iteration, so the grey scale need not be known.
 //
-// Template. Samples p_s in the body frame, in the band |sd| < band_sigmas ·
-// σ_level around the surface: per arm, rings on the cylinder (arc spacing
-// `surface_spacing_vox` along and around the arm, `radial_samples` offsets
-// across the band) and on the hemispherical cap, each sample kept only on the
-// arm whose axis segment is closest (no double counting where arms meet) and
-// weighted by its volume element, so sums are band-volume integrals. The image
-// is read at the samples by trilinear interpolation.
+// Template. Samples p_s in the body frame, in the band |sd| < band_sigmas · σ_level around the surface: per arm,
+// rings on the cylinder (arc spacing `surface_spacing_vox` along and around the arm, `radial_samples` offsets
+// across the band) and on the hemispherical cap, each sample kept only on the arm whose axis segment is closest
+// (no double counting where arms meet) and weighted by its volume element, so sums are band-volume integrals.
+// The image is read at the samples by trilinear interpolation.
 //
-// Optimiser. Inverse-compositional Gauss–Newton (Baker & Matthews, IJCV 56
-// (2004) 221) on the 6 rigid degrees of freedom: the Jacobian of the model
-// w.r.t. a body-frame motion (translation t, rotation ω) is constant per
-// sample, J_s = Δ · [∇f_s, p_s × ∇f_s]; each step solves (Σ w J Jᵀ) δ = Σ w J
-// e, e = I(pose(p_s)) − b − Δ f_s, and composes pose ← pose ∘ W(δ)⁻¹. Robust
-// weights (Tukey biweight, c = 4.685 × 1.4826 × median |e|) drop samples the
-// model cannot explain — a touching neighbour, a bent arm's deviation — so they
-// do not pull the fit; samples in `foreign` voxels (other particles, when the
-// caller has them) or outside the crop are left out. Coarse to fine: `levels`
-// model widths σ_k = σ_e · coarse_factor^k (k = levels−1 … 0), the band and the
-// sample spacing growing with σ_k, for a capture range of a few σ_k around the
-// initial pose. Converged when a step moves the centre by < tol_centre_vox and
-// turns by < tol_angle_deg.
+// Optimiser. Inverse-compositional Gauss–Newton (Baker & Matthews, IJCV 56 (2004) 221) on the 6 rigid degrees of
+// freedom: the Jacobian of the model w.r.t. a body-frame motion (translation t, rotation ω) is constant per
+// sample, J_s = Δ · [∇f_s, p_s × ∇f_s]; each step solves (Σ w J Jᵀ) δ = Σ w J e, e = I(pose(p_s)) − b − Δ f_s,
+// and composes pose ← pose ∘ W(δ)⁻¹. Robust weights (Tukey biweight, c = 4.685 × 1.4826 × median |e|) drop
+// samples the model cannot explain — a touching neighbour, a bent arm's deviation — so they do not pull the fit;
+// samples in `foreign` voxels (other particles, when the caller has them) or outside the crop are left out.
+// Coarse to fine: `levels` model widths σ_k = σ_e · coarse_factor^k (k = levels−1 … 0; the coarse ones capped at
+// d/4), the band and the sample spacing growing with σ_k, for a capture range of a few σ_k around the initial
+// pose. Converged when a step moves the centre by < tol_centre_vox and turns by < tol_angle_deg.
 //
-// Overlap = the fraction of the template's volume (uniform samples inside the
-// fitted straight particle, spacing `overlap_spacing_vox`) where the
-// trilinearly interpolated grey exceeds the threshold (the sub-voxel binarized
-// image), samples outside the crop or in foreign voxels not counted. Flags
-// ('|'-separated): "bent" (overlap < overlap_bent, 0.95), "failed" (overlap <
-// overlap_failed, 0.87), "not_converged", "truncated" (more than 2 % of the
-// template outside the crop), "few_samples" (under 50 % of the band usable).
+// Overlap = the fraction of the template's volume (uniform samples inside the fitted straight particle, spacing
+// `overlap_spacing_vox`) where the trilinearly interpolated grey exceeds the threshold (the sub-voxel binarized
+// image), samples outside the crop or in foreign voxels not counted. Flags ('|'-separated): "bent" (overlap <
+// overlap_bent, 0.95), "failed" (overlap < overlap_failed, 0.87, or no fit), "not_converged", "truncated" (more
+// than 2 % of the template outside the crop), "few_samples" (under 50 % of the band usable).
 //
-// Sphere (StarShape::is_sphere()): fit_sphere — Gauss–Newton on centre, radius
-// and the two levels directly over the voxels in the band ||x − c| − r| <
-// band_sigmas · σ_e, same robust weights and foreign mask; no orientation.
+// Sphere (StarShape::is_sphere()): fit_sphere — Gauss–Newton on centre, radius and the two levels directly over
+// the voxels in the band ||x − c| − r| < band_sigmas · σ_e, same robust weights and foreign mask; no orientation.
+// Its overlap counts the voxel centres inside the fitted ball.
 //
-// Conventions: positions (x, y, z) in voxels of the whole volume (voxel [i, j,
-// k] of a crop at (k + lo.x, j + lo.y, i + lo.z)); geometry in mm through the
-// spacing (anisotropic allowed; σ_e uses the mean spacing). Rotation columns =
-// body axes in the lab frame. foreign: uint8, the grey crop's shape, non-zero =
-// ignore; an empty view (data() == nullptr) = none. Memory: ~56 bytes per
-// template sample (tens of thousands per particle; the TemplateModel is built
-// once per shape and shared read-only by threads); no copy of the image.
+// Conventions: positions (x, y, z) in voxels of the whole volume (voxel [i, j, k] of a crop at (k + lo.x,
+// j + lo.y, i + lo.z)); geometry in mm through the spacing (anisotropic allowed; σ_e uses the mean spacing).
+// Rotation columns = body axes in the lab frame. foreign: uint8, the grey crop's shape, non-zero = ignore; an
+// empty view (data() == nullptr) = none. Memory: 44 bytes per band sample and 16 per interior sample (about 1 to
+// 3 MB for a paper-size α = 10 particle; the TemplateModel is built once per shape and shared read-only by
+// threads); no copy of the image. Single-threaded per call (the pipeline runs particles in parallel).
 #pragma once
 #include <Eigen/Dense>
 #include <cstdint>
@@ -71,11 +57,9 @@
 namespace ct {
 
 struct MatchOptions {
-  double psf_sigma_vox = 1.0;        // scanner blur (Gaussian σ, voxels); the edge
-                                     // model uses σ_e² = σ² + 1/12
+  double psf_sigma_vox = 1.0;        // scanner blur (Gaussian σ, voxels); the edge model uses σ_e² = σ² + 1/12
   double band_sigmas = 3.0;          // band half-width in model widths σ_k
-  double surface_spacing_vox = 0.0;  // sample spacing on the surface at the
-                                     // finest level; ≤ 0: max(1, d_vox / 12)
+  double surface_spacing_vox = 0.0;  // sample spacing on the surface at the finest level; ≤ 0: max(1, d_vox / 12)
   int radial_samples = 6;            // sample offsets across the band
   int levels = 2;                    // coarse-to-fine levels (1 = the fine level only)
   double coarse_factor = 3.0;        // σ_{k+1} / σ_k
@@ -104,8 +88,7 @@ struct TemplateLevel {
   double sigma_mm = 0;  // model edge width σ_k
   std::vector<TemplateSample> band;
 };
-// The template of one shape at one spacing: the band samples per level (coarse
-// first) and the interior samples.
+// The template of one shape at one spacing: the band samples per level (coarse first) and the interior samples.
 struct TemplateModel {
   StarShape shape;
   Spacing spacing;
@@ -114,8 +97,7 @@ struct TemplateModel {
   std::vector<InteriorSample> interior;  // interior samples (body mm) for the overlap
   double reach_mm = 0;                   // bounding radius + band: samples lie within this of the centre
 };
-// Throws ParameterError for a sphere (use fit_sphere), bad options or a
-// non-positive spacing.
+// Throws ParameterError for a sphere (use fit_sphere), bad options or a non-positive spacing.
 TemplateModel build_template(const StarShape& shape, const Spacing& spacing, const MatchOptions& opt = {});
 
 struct MatchResult {
@@ -130,12 +112,11 @@ struct MatchResult {
   std::string flags;            // see above
 };
 
-// Refines `init` against the grey crop (whose voxel [0,0,0] is volume voxel
-// crop_lo). `threshold`: foreground = grey > threshold, for the overlap only.
+// Refines `init` against the grey crop (whose voxel [0,0,0] is volume voxel crop_lo). `threshold`: foreground =
+// grey > threshold, for the overlap only.
 MatchResult match_template(VolumeView<const std::uint16_t> grey_crop, Offset crop_lo, MaskView foreign,
                            double threshold, const TemplateModel& model, const Pose& init);
-// Convenience: builds the template for this call (prefer building it once per
-// scan).
+// Convenience: builds the template for this call (prefer building it once per scan).
 MatchResult match_template(VolumeView<const std::uint16_t> grey_crop, Offset crop_lo, MaskView foreign,
                            double threshold, const StarShape& shape, const Spacing& spacing, const Pose& init,
                            const MatchOptions& opt = {});
@@ -150,8 +131,7 @@ struct SphereFit {
   bool converged = false;
   std::string flags;
 };
-// Fits centre and radius of a sphere; `shape` gives the nominal diameter (start
-// radius and the band).
+// Fits centre and radius of a sphere; `shape` gives the nominal diameter (start radius and the band).
 SphereFit fit_sphere(VolumeView<const std::uint16_t> grey_crop, Offset crop_lo, MaskView foreign, double threshold,
                      const StarShape& shape, const Spacing& spacing, const Eigen::Vector3d& init_centre_vox,
                      const MatchOptions& opt = {});
