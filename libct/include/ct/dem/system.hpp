@@ -23,9 +23,15 @@
 // Determinism: pair forces are computed in parallel into a per-pair array, then summed per particle in
 // increasing pair index (each particle keeps its ordered list of pairs) — identical for 1 or N OpenMP threads.
 // Neighbours, two levels: particle pairs whose bounding spheres are within the skin (cell list, ct/dem/neighbor.hpp),
-// and for each such pair the capsule pairs whose axes are within r_a + r_b + skin. Both are rebuilt when any capsule
-// end point has moved more than skin/2 since the last build (translation or rotation). Exact: every point of a
-// segment moves by at most the larger end-point displacement, so a capsule pair left out cannot touch before then.
+// and for each such pair the capsule pairs whose axes are within r_a + r_b + skin (only pairs with at least one are
+// kept). With D_p the largest displacement of particle p's centre and capsule end points since the last build, both
+// are rebuilt when the two largest D_p sum to more than the skin. Exact: every point of a segment moves by at most
+// its larger end-point displacement, so a pair left out (distance ≥ r_a + r_b + skin at the build) cannot touch
+// before then. So the forces do not depend on when the lists are rebuilt, nor on the skin: the skin is a speed
+// parameter only (test_dem_neighbor checks bit-identity across skins). Spring history moves to the new lists by a
+// merge of the (i, j)- and (a, b)-sorted old and new lists (no hashing). Within the lists, a capsule pair whose
+// clearance at the build exceeds D_i + D_j is skipped (it cannot touch); walls are skipped per particle when its
+// bounding sphere cannot reach them.
 #pragma once
 #include <cstdint>
 #include <vector>
@@ -63,18 +69,23 @@ struct Body {
   Eigen::Vector3d L_body{0, 0, 0};         // angular momentum in the principal frame, kg m²/s
 };
 
-// One capsule-pair contact's tangential spring, carried while the contact lasts.
-struct SpringRecord {
-  int a = 0, b = 0;                        // capsule indices on i and j
+// One capsule pair (capsule a of i, capsule b of j) within r_a + r_b + skin at the last neighbour build, with its
+// tangential spring; `touching` and xi_m are the state of the last force evaluation (xi_m = 0 when not touching).
+struct CapsulePair {
+  int a = 0, b = 0;
+  bool touching = false;
+  double clearance_m = 0.0;  // axis distance − (r_a + r_b) at the build (< skin)
   Eigen::Vector3d xi_m{0, 0, 0};
 };
+// A particle pair with at least one capsule pair within the skin: its capsule pairs are
+// System::capsule_pairs[begin, end), in (a, b) order.
 struct PairRecord {
   std::int64_t i = 0, j = 0;               // i < j
-  std::vector<std::pair<int, int>> candidates;  // capsule pairs (a, b) within r_a + r_b + skin at the last build
-  std::vector<SpringRecord> springs;       // active contacts, in (a, b) order
+  std::int64_t begin = 0, end = 0;
   Eigen::Vector3d f_i{0, 0, 0}, t_i{0, 0, 0}, t_j{0, 0, 0};  // this step's force on i (j gets −f_i), torques
   double max_overlap_m = 0.0;
 };
+// One wall contact's tangential spring (capsule end point `end` of `capsule` against `wall`).
 struct WallSpring {
   int wall = 0, capsule = 0, end = 0;
   Eigen::Vector3d xi_m{0, 0, 0};
@@ -111,10 +122,14 @@ struct System {
   double time_s = 0.0;
   // work data (derived; kept between steps)
   std::vector<Eigen::Vector3d> force_n, torque_nm;
-  std::vector<PairRecord> pairs;
-  std::vector<std::vector<std::int64_t>> pairs_of;  // per particle: pair indices, increasing (2k: as i, 2k+1: as j)
-  std::vector<std::vector<WallSpring>> wall_springs;
+  std::vector<PairRecord> pairs;                      // sorted by (i, j)
+  std::vector<CapsulePair> capsule_pairs;             // all pairs' capsule pairs, flat
+  // per particle p: pair_codes[pairs_of_begin[p], pairs_of_begin[p + 1]) = increasing 2k (p is pair k's i) or
+  // 2k + 1 (p is pair k's j)
+  std::vector<std::int64_t> pairs_of_begin, pair_codes;
+  std::vector<std::vector<WallSpring>> wall_springs;  // per particle, in (wall, capsule, end) order
   std::vector<Eigen::Vector3d> x_at_build;
+  std::vector<double> disp_m;  // D_p: displacement since the last build
   std::vector<std::vector<Segment>> segs_at_build;
   std::vector<std::vector<Segment>> segs_lab;
   std::vector<Eigen::Vector3d> omega_lab;
