@@ -49,9 +49,9 @@ inline void rotate_about(Eigen::Quaterniond& q, Eigen::Vector3d& L, const Eigen:
   Eigen::Quaterniond dq(c, 0, 0, 0);
   dq.vec()[k] = s;
   q = q * dq;
-  // L ← R_k(−φ) L
+  // L ← R_k(−φ) L, cos φ and sin φ from the half angle (one sincos per sub-flow)
   const int a = (k + 1) % 3, b = (k + 2) % 3;
-  const double cp = std::cos(phi), sp = std::sin(phi);
+  const double cp = (c - s) * (c + s), sp = 2.0 * s * c;
   const double La = L[a], Lb = L[b];
   L[a] = cp * La + sp * Lb;
   L[b] = -sp * La + cp * Lb;
