@@ -38,6 +38,7 @@ double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock:
 
 struct Config {
   double alpha = 10, d_vox = 10, blur = 1, noise = 0.1, max_bend = 8;
+  double pose_deg = 0, pose_vox = 0;  // error put on the pose given to fit_arms (random axis / direction)
   int n = 10;
   std::uint64_t seed = 1;
 };
@@ -47,6 +48,8 @@ struct Particle {
   std::vector<ct::synth::ArmBend> bends;
   Eigen::Vector3d centre_vox;
   Eigen::Matrix3d R;
+  Eigen::Vector3d centre_fit;
+  Eigen::Matrix3d R_fit;
   ct::Spacing spacing;
   std::vector<Eigen::Vector3d> core, skel, skel_thin, mask, grey;
   std::vector<double> grey_w;
@@ -84,6 +87,12 @@ Particle make_particle(const Config& c, std::uint64_t seed) {
                  Eigen::Vector3d(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5) * vox;
   s.particles = {sp};
   P.centre_vox = s.volume.to_vox(sp.centre_mm);
+  {  // the pose handed to fit_arms: the truth, off by pose_deg about a random axis and pose_vox in a random direction
+    const Eigen::Vector3d ax = Eigen::Vector3d(nd(rng), nd(rng), nd(rng)).normalized();
+    const Eigen::Vector3d dc = Eigen::Vector3d(nd(rng), nd(rng), nd(rng)).normalized();
+    P.R_fit = Eigen::AngleAxisd(c.pose_deg * std::numbers::pi / 180, ax).toRotationMatrix() * P.R;
+    P.centre_fit = P.centre_vox + c.pose_vox * dc;
+  }
   P.spacing = ct::Spacing::isotropic(vox);
   ct::synth::RenderParams rp;
   rp.blur_sigma_vox = c.blur;
@@ -151,7 +160,7 @@ Stats evaluate(const std::vector<Particle>& ps, int source, const ct::ArmOptions
                       : source == 3 ? P.mask
                                     : P.grey;
     const double t0 = now_s();
-    const ct::BendResult r = ct::fit_arms(pts, P.centre_vox, P.R, P.shape, P.spacing, o,
+    const ct::BendResult r = ct::fit_arms(pts, P.centre_fit, P.R_fit, P.shape, P.spacing, o,
                                           source == 4 ? std::span<const double>(P.grey_w) : std::span<const double>());
     tfit += now_s() - t0;
     const auto tr = ct::synth::true_bend_angles_deg(P.shape, P.bends, r.fit_from_mm, r.fit_to_mm, 4000);
@@ -192,9 +201,10 @@ std::vector<Particle> make_set(const Config& c) {
   }
   std::printf(
       "\nα = %.1f, d = %.0f vox, L = %.0f vox, blur σ = %.2f vox, noise %.0f %% of contrast, bends ±%.0f°, %d "
-      "particles (seed %llu); per particle: render %.0f ms, Otsu+erode %.0f ms, skeleton %.0f ms\n",
+      "particles (seed %llu), pose off by %.2f° and %.2f vox; per particle: render %.0f ms, Otsu+erode %.0f ms, "
+      "skeleton %.0f ms\n",
       c.alpha, c.d_vox, c.alpha * c.d_vox, c.blur, 100 * c.noise, c.max_bend, c.n, (unsigned long long)c.seed,
-      1e3 * tr / c.n, 1e3 * te / c.n, 1e3 * ts / c.n);
+      c.pose_deg, c.pose_vox, 1e3 * tr / c.n, 1e3 * te / c.n, 1e3 * ts / c.n);
   return ps;
 }
 
@@ -250,6 +260,10 @@ int main(int argc, char** argv) {
       c.noise = next();
     else if (s == "--max-bend")
       c.max_bend = next();
+    else if (s == "--pose-deg")
+      c.pose_deg = next();
+    else if (s == "--pose-vox")
+      c.pose_vox = next();
     else if (s == "--seed")
       c.seed = std::uint64_t(next());
     else if (s == "--sweep") {

@@ -12,6 +12,7 @@
 #include "ct/arms.hpp"
 #include "ct/distance.hpp"
 #include "ct/error.hpp"
+#include "ct/label.hpp"
 #include "ct/skeleton.hpp"
 #include "ct/synth/render.hpp"
 #include "ct/synth/truth.hpp"
@@ -392,26 +393,38 @@ struct Errors {
   int unfitted = 0;
 };
 
-Errors measure(double alpha, double d_vox, double max_bend, int n, Points which, std::uint64_t seed0) {
-  Errors E;
+// The errors of each kind of points in `which`, from the same renders. pose_deg, pose_vox: the pose handed to
+// fit_arms is off by this rotation (random axis) and shift (random direction), about what the pose stage leaves.
+std::vector<Errors> measure(double alpha, double d_vox, double max_bend, int n, const std::vector<Points>& which,
+                            std::uint64_t seed0, double pose_deg = 0, double pose_vox = 0) {
+  std::vector<Errors> E(which.size());
+  std::mt19937_64 rng(seed0 ^ 0x5eed);
+  std::normal_distribution<double> nd;
   for (int i = 0; i < n; ++i) {
-    const Rendered P = render_one(alpha, d_vox, max_bend, seed0 + std::uint64_t(i));
-    BendResult r;
-    if (which == Points::grey) {
-      const WeightedPoints g = particle_grey_points(P.grey.view(), P.core.view(), d_vox / 3.0 + 2.0);
-      r = fit_arms(g.points_vox, P.centre_vox, P.R, P.shape, P.spacing, {}, g.weights);
-    } else if (which == Points::core) {
-      r = fit_arms(mask_points_vox(P.core), P.centre_vox, P.R, P.shape, P.spacing);
-    } else {
-      r = fit_arms(mask_points_vox(skeletonize(P.core)), P.centre_vox, P.R, P.shape, P.spacing);
+    Rendered P = render_one(alpha, d_vox, max_bend, seed0 + std::uint64_t(i));
+    const Eigen::Vector3d ax = Eigen::Vector3d(nd(rng), nd(rng), nd(rng)).normalized();
+    const Eigen::Vector3d dc = Eigen::Vector3d(nd(rng), nd(rng), nd(rng)).normalized();
+    const Eigen::Matrix3d R_true = P.R;
+    P.R = Eigen::AngleAxisd(pose_deg * kDeg, ax).toRotationMatrix() * R_true;
+    P.centre_vox += pose_vox * dc;
+    for (std::size_t w = 0; w < which.size(); ++w) {
+      BendResult r;
+      if (which[w] == Points::grey) {
+        const WeightedPoints g = particle_grey_points(P.grey.view(), P.core.view(), d_vox / 3.0 + 2.0);
+        r = fit_arms(g.points_vox, P.centre_vox, P.R, P.shape, P.spacing, {}, g.weights);
+      } else if (which[w] == Points::core) {
+        r = fit_arms(mask_points_vox(P.core), P.centre_vox, P.R, P.shape, P.spacing);
+      } else {
+        r = fit_arms(mask_points_vox(skeletonize(P.core)), P.centre_vox, P.R, P.shape, P.spacing);
+      }
+      const auto truth = synth::true_bend_angles_deg(P.shape, P.bends, r.fit_from_mm, r.fit_to_mm, 4000);
+      for (int k = 0; k < 12; ++k) {
+        EXPECT_TRUE(std::isfinite(r.bend_deg[k]));
+        E[w].err.push_back(std::abs(r.bend_deg[k] - truth[k]));
+        E[w].max_abs_theta = std::max(E[w].max_abs_theta, std::abs(r.bend_deg[k]));
+      }
+      for (const auto& a : r.arms) E[w].unfitted += !a.ok;
     }
-    const auto truth = synth::true_bend_angles_deg(P.shape, P.bends, r.fit_from_mm, r.fit_to_mm, 4000);
-    for (int k = 0; k < 12; ++k) {
-      EXPECT_TRUE(std::isfinite(r.bend_deg[k]));
-      E.err.push_back(std::abs(r.bend_deg[k] - truth[k]));
-      E.max_abs_theta = std::max(E.max_abs_theta, std::abs(r.bend_deg[k]));
-    }
-    for (const auto& a : r.arms) E.unfitted += !a.ok;
   }
   return E;
 }
@@ -422,15 +435,23 @@ void report(const char* what, const Errors& E) {
 }
 
 TEST(ArmsRendered, BentAlpha10GreyMeetsTarget) {
-  const Errors E = measure(10.0, 10.0, 8.0, 10, Points::grey, 100);
-  report("α = 10, d = 10, bends ±8°, grey", E);
-  EXPECT_EQ(E.unfitted, 0);
-  EXPECT_LE(quantile(E.err, 0.5), 0.15);
-  EXPECT_LE(quantile(E.err, 0.95), 0.4);
+  const auto E = measure(10.0, 10.0, 8.0, 10, {Points::grey, Points::core, Points::skeleton}, 100);
+  report("α = 10, d = 10, bends ±8°, grey", E[0]);
+  EXPECT_EQ(E[0].unfitted, 0);
+  EXPECT_LE(quantile(E[0].err, 0.5), 0.15);
+  EXPECT_LE(quantile(E[0].err, 0.95), 0.4);
+  // The binary alternatives, measured worse (bench/results/arms.md); bounds guard against regressions.
+  report("α = 10, d = 10, bends ±8°, core", E[1]);
+  EXPECT_LE(quantile(E[1].err, 0.5), 0.25);
+  EXPECT_LE(quantile(E[1].err, 0.95), 0.7);
+  report("α = 10, d = 10, bends ±8°, skeleton", E[2]);
+  EXPECT_EQ(E[2].unfitted, 0);
+  EXPECT_LE(quantile(E[2].err, 0.5), 0.5);
+  EXPECT_LE(quantile(E[2].err, 0.95), 1.5);
 }
 
 TEST(ArmsRendered, StraightAlpha10GreyGivesSmallTheta) {
-  const Errors E = measure(10.0, 10.0, 0.0, 10, Points::grey, 200);
+  const Errors E = measure(10.0, 10.0, 0.0, 10, {Points::grey}, 200)[0];
   report("α = 10, d = 10, straight, grey", E);
   EXPECT_LE(quantile(E.err, 0.5), 0.15);
   EXPECT_LE(quantile(E.err, 0.95), 0.4);
@@ -438,22 +459,111 @@ TEST(ArmsRendered, StraightAlpha10GreyGivesSmallTheta) {
 }
 
 TEST(ArmsRendered, BentAlpha6p7GreyMeetsTarget) {
-  const Errors E = measure(6.7, 10.0, 8.0, 10, Points::grey, 300);
+  const Errors E = measure(6.7, 10.0, 8.0, 10, {Points::grey}, 300)[0];
   report("α = 6.7, d = 10, bends ±8°, grey", E);
   EXPECT_LE(quantile(E.err, 0.5), 0.15);
   EXPECT_LE(quantile(E.err, 0.95), 0.4);
 }
 
-TEST(ArmsRendered, CoreAndSkeletonAlpha10) {
-  // The binary alternatives, measured worse (bench/results/arms.md); bounds guard against regressions.
-  const Errors C = measure(10.0, 10.0, 8.0, 6, Points::core, 400);
-  report("α = 10, d = 10, bends ±8°, core", C);
-  EXPECT_LE(quantile(C.err, 0.5), 0.25);
-  EXPECT_LE(quantile(C.err, 0.95), 0.7);
-  const Errors S = measure(10.0, 10.0, 8.0, 6, Points::skeleton, 400);
-  report("α = 10, d = 10, bends ±8°, skeleton", S);
-  EXPECT_LE(quantile(S.err, 0.5), 0.5);
-  EXPECT_LE(quantile(S.err, 0.95), 1.5);
+TEST(ArmsRendered, BentAlpha3p3GreyMeetsTargetAtD30) {
+  // α = 3.3 fits only h − d/2 = 0.65 d of each arm: at d = 10 voxels that is 6.5 voxels (median error 0.8°,
+  // bench/results/arms.md); at d = 30 (20 voxels) the target holds.
+  const Errors E = measure(3.3, 30.0, 8.0, 10, {Points::grey}, 500)[0];
+  report("α = 3.3, d = 30, bends ±8°, grey", E);
+  EXPECT_LE(quantile(E.err, 0.5), 0.15);
+  EXPECT_LE(quantile(E.err, 0.95), 0.4);
+}
+
+TEST(ArmsRendered, PoseErrorOfThePoseStage) {
+  // The pose off by 0.3° and 0.5 voxel (the pose stage's 95th-percentile targets) still meets the bend target.
+  const Errors E = measure(10.0, 10.0, 8.0, 10, {Points::grey}, 600, 0.3, 0.5)[0];
+  report("α = 10, d = 10, bends ±8°, grey, pose off by 0.3° / 0.5 vox", E);
+  EXPECT_LE(quantile(E.err, 0.5), 0.15);
+  EXPECT_LE(quantile(E.err, 0.95), 0.4);
+}
+
+TEST(ArmsRendered, TouchingNeighbourIsExcluded) {
+  // Two bent α = 10 hexapods side by side: B beyond A's tip, its arm 1 running back along A's arm 0 one voxel away
+  // (axes d + 1 voxel apart over t ∈ [d, h] of A's arm; at gap 0 the blurred neck survives the erosion and the two
+  // are one component, the candidate stage's case). Rendered together, Otsu, eroded, labelled; each is fitted from
+  // its label (the other core excluded: particle_grey_points on the label crop) and compared with its truth.
+  // Without the exclusion the neighbour's grey pulls A's arm 0 and B's arm 1 towards each other.
+  const double vox = 0.3, d_vox = 10;
+  const StarShape shape = StarShape::hexapod(d_vox * vox, 10 * d_vox * vox);
+  const double h = shape.arm_half_length_mm(), d = shape.d_mm;
+  std::mt19937_64 rng(77);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> nd;
+  const Eigen::Matrix3d RA = random_rotation(rng);
+  const Eigen::Vector3d e0 = RA.col(0), n = RA.col(1);
+  synth::Scene s;
+  s.shapes = {shape};
+  s.volume.voxel_mm = vox;
+  synth::SceneParticle A, B;
+  A.id = 0;
+  B.id = 1;
+  A.R = RA;
+  B.R = RA;
+  A.centre_mm = Eigen::Vector3d::Zero();
+  B.centre_mm = (h + d + 2 * vox) * e0 + (d + vox) * n;
+  for (auto* p : {&A, &B})
+    for (int a = 0; a < 6; ++a) {
+      synth::ArmBend b;
+      b.tip_angle_deg = 4.0 * (2 * u(rng) - 1);
+      const Eigen::Vector3d arm = shape.arms[a];
+      const Eigen::Vector3d r(nd(rng), nd(rng), nd(rng));
+      b.bend_dir_body = (r - r.dot(arm) * arm).normalized();
+      b.tip_angle_deg = 2.0 * (2 * u(rng) - 1);
+      b.start_mm = 0.5 * h;
+      p->bends.push_back(b);
+    }
+  // the volume: both bounding balls + 5 voxels
+  Eigen::Vector3d lo = A.centre_mm.cwiseMin(B.centre_mm).array() - (0.5 * shape.L_mm + 5 * vox);
+  Eigen::Vector3d hi = A.centre_mm.cwiseMax(B.centre_mm).array() + (0.5 * shape.L_mm + 5 * vox);
+  s.volume.origin_mm = lo;
+  const Eigen::Vector3d ext = (hi - lo) / vox;
+  s.volume.shape = {index_t(std::ceil(ext.z())) + 1, index_t(std::ceil(ext.y())) + 1, index_t(std::ceil(ext.x())) + 1};
+  s.particles = {A, B};
+  const synth::Truth truth = synth::compute_truth(s);
+  ASSERT_FALSE(truth.pairs.empty());
+  EXPECT_LT(truth.pairs[0].gap_vox, 1.01);  // about one voxel apart (the bends bring them a little closer)
+  EXPECT_GT(truth.pairs[0].gap_vox, 0.5);
+  synth::RenderParams rp;
+  rp.blur_sigma_vox = 1.0;
+  rp.noise_sigma = 0.1 * (rp.particle_level - rp.background_level);
+  rp.seed = 5;
+  const auto grey = synth::render_slab(s, rp, 0, s.volume.shape.nz);
+  const Mask core = erode(binarize(grey.view(), otsu_threshold(grey.view())), Radius::vox(d_vox / 3));
+  const Labels L = label(core);
+  ASSERT_EQ(L.n_components, 2);  // the erosion separated them
+  double worst = 0, worst_plain = 0;
+  for (int q = 0; q < 2; ++q) {
+    const auto& t = truth.particles[q];
+    const Eigen::Vector3d c = t.centre_vox;
+    const std::uint32_t id =
+        L.labels(index_t(std::lround(c.z())), index_t(std::lround(c.y())), index_t(std::lround(c.x())));
+    ASSERT_NE(id, 0u);
+    const WeightedPoints g = particle_grey_points(grey.view(), L.labels.view(), id, d_vox / 3 + 2);
+    EXPECT_NEAR(g.background, rp.background_level, 0.03 * (rp.particle_level - rp.background_level));
+    EXPECT_NEAR(g.particle, rp.particle_level, 0.03 * (rp.particle_level - rp.background_level));
+    const BendResult r = fit_arms(g.points_vox, c, t.R, shape, Spacing::isotropic(vox), {}, g.weights);
+    ASSERT_TRUE(r.ok()) << r.flags;
+    EXPECT_DOUBLE_EQ(r.fit_from_mm, t.fit_from_mm);  // the truth's default range, d/2 .. h
+    EXPECT_DOUBLE_EQ(r.fit_to_mm, t.fit_to_mm);
+    // the same particle without the neighbour's exclusion: its core only
+    Mask own(core.shape());
+    for (index_t v = 0; v < own.size(); ++v) own[v] = L.labels[v] == id;
+    const WeightedPoints gp = particle_grey_points(grey.view(), own.view(), d_vox / 3 + 2);
+    const BendResult rp2 = fit_arms(gp.points_vox, c, t.R, shape, Spacing::isotropic(vox), {}, gp.weights);
+    for (int k = 0; k < 12; ++k) {
+      worst = std::max(worst, std::abs(r.bend_deg[k] - t.bend_deg[k]));
+      worst_plain = std::max(worst_plain, std::abs(rp2.bend_deg[k] - t.bend_deg[k]));
+    }
+  }
+  std::printf("side-by-side pair: max |bend error| %.3f° with the neighbour excluded, %.3f° without\n", worst,
+              worst_plain);
+  EXPECT_LE(worst, 0.4);
+  EXPECT_GT(worst_plain, 2 * worst);
 }
 
 }  // namespace

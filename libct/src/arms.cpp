@@ -285,15 +285,19 @@ std::vector<Eigen::Vector3d> label_points_vox(VolumeView<const std::uint32_t> m,
 }
 
 WeightedPoints particle_grey_points(VolumeView<const std::uint16_t> grey, MaskView core, double margin_vox,
-                                    double background, double particle) {
+                                    double background, double particle, MaskView others) {
   if (!(grey.shape() == core.shape()))
     throw ParameterError("particle_grey_points: grey crop " + to_string(grey.shape()) + " and core crop " +
+                         to_string(core.shape()) + " differ in shape");
+  const bool has_others = others.size() > 0;
+  if (has_others && !(others.shape() == core.shape()))
+    throw ParameterError("particle_grey_points: others crop " + to_string(others.shape()) + " and core crop " +
                          to_string(core.shape()) + " differ in shape");
   if (!(margin_vox >= 0) || !std::isfinite(margin_vox))
     throw ParameterError(fmt::format("particle_grey_points: margin_vox must be finite and >= 0, found {}", margin_vox));
   // distance (voxels) of every voxel to the nearest core voxel: the EDT of the complement of the core
-  Mask outside(core.shape());
-  index_t n_core = 0;
+  Mask outside(core.shape()), outside_others(has_others ? core.shape() : Shape{});
+  index_t n_core = 0, n_others = 0;
   double core_sum = 0;
   for (index_t i = 0; i < core.nz(); ++i)
     for (index_t j = 0; j < core.ny(); ++j)
@@ -304,10 +308,20 @@ WeightedPoints particle_grey_points(VolumeView<const std::uint16_t> grey, MaskVi
           ++n_core;
           core_sum += grey(i, j, k);
         }
+        if (has_others) {
+          const bool oc = others(i, j, k) != 0 && !c;
+          outside_others(i, j, k) = !oc;
+          n_others += oc;
+        }
       }
   WeightedPoints out;
   if (n_core == 0) return out;
   const Volume<float> dist = distance_transform(outside, Spacing{});
+  // with no other core the EDT is +inf everywhere: use none
+  const Volume<float> dist_o = n_others > 0 ? distance_transform(outside_others, Spacing{}) : Volume<float>();
+  auto mine = [&](index_t i, index_t j, index_t k) {
+    return dist(i, j, k) <= margin_vox && (n_others == 0 || dist(i, j, k) <= dist_o(i, j, k));
+  };
   if (std::isnan(particle)) particle = core_sum / double(n_core);
   if (std::isnan(background)) {
     std::vector<std::uint16_t> far;
@@ -315,10 +329,10 @@ WeightedPoints particle_grey_points(VolumeView<const std::uint16_t> grey, MaskVi
     for (index_t i = 0; i < core.nz(); ++i)
       for (index_t j = 0; j < core.ny(); ++j)
         for (index_t k = 0; k < core.nx(); ++k)
-          if (dist(i, j, k) > lim) far.push_back(grey(i, j, k));
+          if (dist(i, j, k) > lim && (n_others == 0 || dist_o(i, j, k) > lim)) far.push_back(grey(i, j, k));
     if (far.empty())
       throw ParameterError(fmt::format(
-          "particle_grey_points: no background in the crop (no voxel farther than {} voxels from the core); pad the "
+          "particle_grey_points: no background in the crop (no voxel farther than {} voxels from the cores); pad the "
           "crop or give the levels",
           lim));
     std::nth_element(far.begin(), far.begin() + static_cast<std::ptrdiff_t>(far.size() / 2), far.end());
@@ -334,13 +348,29 @@ WeightedPoints particle_grey_points(VolumeView<const std::uint16_t> grey, MaskVi
   for (index_t i = 0; i < core.nz(); ++i)
     for (index_t j = 0; j < core.ny(); ++j)
       for (index_t k = 0; k < core.nx(); ++k) {
-        if (dist(i, j, k) > margin_vox) continue;
+        if (!mine(i, j, k)) continue;
         const double w = std::clamp((grey(i, j, k) - background) * inv, 0.0, 1.0);
         if (!(w > 0)) continue;
         out.points_vox.emplace_back(double(k + o.x), double(j + o.y), double(i + o.z));
         out.weights.push_back(w);
       }
   return out;
+}
+
+WeightedPoints particle_grey_points(VolumeView<const std::uint16_t> grey, VolumeView<const std::uint32_t> labels,
+                                    std::uint32_t label, double margin_vox, double background, double particle) {
+  if (!(grey.shape() == labels.shape()))
+    throw ParameterError("particle_grey_points: grey crop " + to_string(grey.shape()) + " and label crop " +
+                         to_string(labels.shape()) + " differ in shape");
+  Mask core(labels.shape()), others(labels.shape());
+  for (index_t i = 0; i < labels.nz(); ++i)
+    for (index_t j = 0; j < labels.ny(); ++j)
+      for (index_t k = 0; k < labels.nx(); ++k) {
+        const std::uint32_t v = labels(i, j, k);
+        core(i, j, k) = v == label;
+        others(i, j, k) = v != 0 && v != label;
+      }
+  return particle_grey_points(grey, core.view(), margin_vox, background, particle, others.view());
 }
 
 }  // namespace ct

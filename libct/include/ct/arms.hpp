@@ -128,16 +128,23 @@ std::vector<Eigen::Vector3d> label_points_vox(VolumeView<const std::uint32_t> la
 // only this particle's core voxels set), weighted by its partial-volume fraction
 //     w = clamp((v − background) / (particle − background), 0, 1),   voxels with w = 0 left out.
 // margin_vox ≈ erosion radius + 2 voxels reaches the blurred surface (a margin symmetric about the arm does not
-// bias the centroids). Levels: given, or (NaN) estimated from the crop — particle = mean grey of the core voxels,
-// background = median grey of the crop voxels farther than margin_vox + 2 from the core (ParameterError if the crop
-// has none). Other particles inside the margin (at contacts) add weight: mask them out of `grey` or give them 0 by
-// a crop that excludes them. Memory: one float distance map of the crop.
+// bias the centroids). Neighbours: `others` (same shape, or empty) marks the eroded cores of the other particles in
+// the crop; a voxel nearer to another core than to this one is left out (a Voronoi split of the grey between the
+// cores: at a contact the split runs through the contact, since every core lies d/3 inside its surface).
+// Levels: given, or (NaN) estimated from the crop — particle = mean grey of the core voxels, background = median
+// grey of the crop voxels farther than margin_vox + 2 from every core (ParameterError if the crop has none: pad it
+// or give the levels). Memory: one or two float distance maps of the crop (4-8 B/voxel); O(crop voxels).
 struct WeightedPoints {
   std::vector<Eigen::Vector3d> points_vox;
   std::vector<double> weights;
   double background = 0, particle = 0;  // the levels used
 };
 WeightedPoints particle_grey_points(VolumeView<const std::uint16_t> grey, MaskView core, double margin_vox,
+                                    double background = std::numeric_limits<double>::quiet_NaN(),
+                                    double particle = std::numeric_limits<double>::quiet_NaN(), MaskView others = {});
+// The same from a crop of the labelled eroded volume: core = (labels == label), others = the other non-zero labels.
+WeightedPoints particle_grey_points(VolumeView<const std::uint16_t> grey, VolumeView<const std::uint32_t> labels,
+                                    std::uint32_t label, double margin_vox,
                                     double background = std::numeric_limits<double>::quiet_NaN(),
                                     double particle = std::numeric_limits<double>::quiet_NaN());
 
