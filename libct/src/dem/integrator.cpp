@@ -202,6 +202,16 @@ bool wall_out_of_reach(const Wall& w, const Eigen::Vector3d& x, double rb) {
   return (x.head<2>() - o.head<2>()).norm() + rb <= w.radius_m;
 }
 
+// The half kick of the free walls (the piston): v_z += h (F_applied + F_particles,z) / m.
+void kick_free_walls(System& sys, double h) {
+  for (size_t w = 0; w < sys.walls.list.size(); ++w) {
+    Wall& wall = sys.walls.list[w];
+    if (!wall.free_z()) continue;
+    const double fz = wall.applied_force_z_n + (w < sys.wall_force_n.size() ? sys.wall_force_n[w].z() : 0.0);
+    wall.velocity_m_s = Eigen::Vector3d(0, 0, wall.velocity_m_s.z() + h * fz / wall.mass_kg);
+  }
+}
+
 inline double reff(double ra, double rb) { return ra * rb / (ra + rb); }
 
 }  // namespace
@@ -321,6 +331,7 @@ void compute_forces(System& sys) {
   sys.torque_nm.resize(n);
   sys.wall_max_overlap_m.assign(n, 0.0);
   const int n_walls = static_cast<int>(sys.walls.list.size());
+  sys.wall_force_of_n.assign(n * n_walls, Eigen::Vector3d::Zero());
   for_each_index(n, [&](std::int64_t i) {
     const Body& bi = sys.bodies[i];
     const ParticleType& ti = sys.types[bi.type];
@@ -359,6 +370,7 @@ void compute_forces(System& sys) {
           const ContactForce f = hertz_mindlin_force(law, r, ti.mass_kg, h.overlap_m, h.normal, vrel, xi, dt);
           F += f.force_on_a;
           T += ra.cross(f.force_on_a);
+          sys.wall_force_of_n[i * n_walls + w] -= f.force_on_a;
           sys.wall_max_overlap_m[i] = std::max(sys.wall_max_overlap_m[i], h.overlap_m);
           if (law.mu > 0) next.push_back({w, c, e, xi});
         }
@@ -379,6 +391,9 @@ void compute_forces(System& sys) {
     sys.force_n[i] = F;
     sys.torque_nm[i] = T;
   });
+  sys.wall_force_n.assign(n_walls, Eigen::Vector3d::Zero());
+  for (std::int64_t i = 0; i < n; ++i)
+    for (int w = 0; w < n_walls; ++w) sys.wall_force_n[w] += sys.wall_force_of_n[i * n_walls + w];
   double max_ov = sys.stats.max_overlap_m;
   for (const PairRecord& pr : sys.pairs) max_ov = std::max(max_ov, pr.max_overlap_m);
   for (double v : sys.wall_max_overlap_m) max_ov = std::max(max_ov, v);
@@ -406,9 +421,11 @@ void advance(System& sys, std::int64_t n_steps) {
       rotate_about(b.q, b.L_body, I, 2, h);
       b.q.normalize();
     });
+    kick_free_walls(sys, h);
     for (Wall& w : sys.walls.list) w.offset_m += dt * w.velocity_m_s;
     sys.time_s += dt;
     compute_forces(sys);
+    kick_free_walls(sys, h);
     for_each_index(n, [&](std::int64_t i) {
       Body& b = sys.bodies[i];
       const ParticleType& t = sys.types[b.type];

@@ -16,6 +16,8 @@
 //      and L ← R_k(−φ) L (the body-frame momentum counter-rotates)               (symplectic, time-reversible)
 //   3. t ← t + dt; walls move; forces F, τ from the new positions and the half-step velocities v, ω
 //   4. v ← v + (dt/2) F/m,   L ← L + (dt/2) Rᵀ τ
+// A free wall (walls.hpp, the piston) gets the same kicks, v_z ← v_z + (dt/2) (F_applied + F_particles,z)/m, and
+// moves with the walls in 3; its particle force is summed in particle order (deterministic).
 // R(q) maps principal-frame vectors to the lab; the pose rotation (columns = the shape's body axes, particle.hpp)
 // is R(q) Pᵀ where P holds the principal axes in the shape's body frame (P = I for hexapods and spheres). The
 // quaternion is renormalised after each step (a 1e-16 correction; it does not break the energy behaviour).
@@ -134,6 +136,8 @@ struct System {
   std::vector<std::vector<Segment>> segs_lab;
   std::vector<Eigen::Vector3d> omega_lab;
   std::vector<double> wall_max_overlap_m;
+  std::vector<Eigen::Vector3d> wall_force_n;       // [wall]: force of all particles on the wall (last evaluation)
+  std::vector<Eigen::Vector3d> wall_force_of_n;    // [particle × wall]: the per-particle terms, summed in order
   bool forces_valid = false;
   SystemStats stats;
 };
