@@ -201,7 +201,7 @@ int main(int argc, char** argv) {
   const MatchOptions def;
   // α = 3.3, d = 10 voxels: the settings.
   {
-    const synth::Scene sc = scene(10, 3.3, 12, Shape{96, 96, 96}, 11);
+    const synth::Scene sc = scene(10, 3.3, 32, Shape{140, 140, 140}, 11);
     const auto grey = render(sc, 1.0, 0.1, 5);
     print(run("α 3.3, d 10", "default", sc, grey, def), csv);
     if (!quick) {

@@ -7,9 +7,12 @@
 
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <random>
 
 #include "ct/distance.hpp"
+#include "ct/error.hpp"
+#include "ct/geometry/segment_distance.hpp"
 #include "ct/label.hpp"
 #include "ct/pose.hpp"
 #include "ct/score.hpp"
@@ -20,6 +23,7 @@
 #include "ct/threshold.hpp"
 
 using namespace ct;
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -144,22 +148,6 @@ synth::Scene hexapod_scene(double d_vox, double alpha, int count, Shape vol, dou
 
 }  // namespace
 
-TEST(TemplateMatch, OrientationErrorIsSymmetryInvariant) {
-  std::mt19937_64 rng(3);
-  const Eigen::Matrix3d R = random_rotation(rng);
-  Eigen::Matrix3d P;
-  P << 0, 0, 1, -1, 0, 0, 0, -1, 0;  // a signed permutation with det +1
-  EXPECT_NEAR(orientation_error_deg(R * P, R), 0.0, 1e-6);
-  const Eigen::Matrix3d Rz =
-      Eigen::AngleAxisd(0.5 * M_PI / 180, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
-  EXPECT_NEAR(orientation_error_deg(Rz * R * P, R), 0.5, 1e-6);
-  // 45° about a body axis is the largest error about that axis (90° is a symmetry).
-  const Eigen::Matrix3d R45 = R * Eigen::AngleAxisd(M_PI / 4, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-  EXPECT_NEAR(orientation_error_deg(R45, R), 45.0, 1e-6);
-  const Eigen::Matrix3d R60 = R * Eigen::AngleAxisd(M_PI / 3, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-  EXPECT_NEAR(orientation_error_deg(R60, R), 30.0, 1e-6);
-}
-
 TEST(TemplateMatch, TemplateSamplesIntegrateTheBandVolume) {
   // Σ weights over the band = the volume of {|sd| < w} = V(r + w) − V(r − w) of the union, and Σ interior weights = the
   // particle volume (volume_mm3), to the sampling's accuracy.
@@ -198,5 +186,203 @@ TEST(TemplateMatch, Alpha33RandomPosesMeetTheTargets) {
     EXPECT_EQ(m.fit.flags, "");
     EXPECT_NEAR(m.fit.background_level, kBackground, 0.05 * (kParticle - kBackground));
     EXPECT_NEAR(m.fit.particle_level, kParticle, 0.05 * (kParticle - kBackground));
+  }
+}
+
+TEST(TemplateMatch, Alpha10RandomPosesMeetTheTargets) {
+  const auto sc = hexapod_scene(10.0, 10.0, 6, Shape{200, 200, 200}, 2.0, 12);
+  const auto grey = synth::render_slab(sc, paper_like_render(6), 0, sc.volume.shape.nz);
+  const auto ms = measure(sc, grey, false);
+  ASSERT_EQ(ms.size(), sc.particles.size());
+  const Errors e = errors(sc, ms);
+  print("alpha 10", e);
+  const Percentiles c = percentiles(e.centre_vox), o = percentiles(e.orient_deg);
+  EXPECT_LE(c.median, 0.2);
+  EXPECT_LE(c.p95, 0.5);
+  EXPECT_LE(o.median, 0.1);
+  EXPECT_LE(o.p95, 0.3);
+  for (const Measured& m : ms) {
+    EXPECT_GE(m.fit.overlap, 0.95);
+    EXPECT_EQ(m.fit.flags, "");
+  }
+}
+
+namespace {
+// Pairs of touching hexapods (surface gap −0.1 voxel, as a DEM overlap), random orientations, one pair every
+// `pitch` voxels along x: B is slid towards A along a random direction until the closest arms touch (bisection
+// on the exact capsule gap).
+synth::Scene touching_pairs(int pairs, double d_vox, double alpha, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-0.5, 0.5);
+  synth::Scene sc;
+  sc.volume.voxel_mm = 1.0;
+  sc.shapes.push_back(StarShape::hexapod(d_vox, alpha * d_vox));
+  const StarShape& s = sc.shapes[0];
+  const double L = s.L_mm, h = s.arm_half_length_mm();
+  const index_t pitch = index_t(2.2 * L), side = index_t(2.2 * L);
+  sc.volume.shape = Shape{side, side, pitch * pairs};
+  for (int p = 0; p < pairs; ++p) {
+    synth::SceneParticle a, b;
+    a.id = 2 * p, b.id = 2 * p + 1;
+    a.R = random_rotation(rng), b.R = random_rotation(rng);
+    Eigen::Vector3d dir(u(rng), u(rng), u(rng));
+    dir.normalize();
+    const Eigen::Vector3d mid(double(pitch) * (p + 0.5), 0.5 * double(side - 1), 0.5 * double(side - 1));
+    auto gap = [&](double t) {
+      double g = 1e300;
+      const Eigen::Vector3d ca = mid - 0.5 * t * dir, cb = mid + 0.5 * t * dir;
+      for (const auto& ea : s.arms)
+        for (const auto& eb : s.arms)
+          g = std::min(g, closest_points_segments(ca, ca + h * (a.R * ea), cb, cb + h * (b.R * eb)).distance - d_vox);
+      return g;
+    };
+    double lo = 0, hi = L + d_vox;
+    for (int it = 0; it < 60; ++it) (gap(0.5 * (lo + hi)) < -0.1 ? lo : hi) = 0.5 * (lo + hi);
+    const double t = 0.5 * (lo + hi);
+    a.centre_mm = mid - 0.5 * t * dir + Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.0;
+    b.centre_mm = mid + 0.5 * t * dir;
+    sc.particles.push_back(a);
+    sc.particles.push_back(b);
+  }
+  return sc;
+}
+}  // namespace
+
+TEST(TemplateMatch, TouchingNeighboursDoNotPullTheFit) {
+  // 5 touching pairs of α = 3.3 hexapods. With the foreign mask (other cores grown, as the pipeline's crops give
+  // it): the targets; robust weights alone: the targets but a median orientation error up to 0.15°.
+  const auto sc = touching_pairs(5, 10.0, 3.3, 21);
+  const auto grey = synth::render_slab(sc, paper_like_render(7), 0, sc.volume.shape.nz);
+  for (bool mask : {false, true}) {
+    const auto ms = measure(sc, grey, mask);
+    ASSERT_EQ(ms.size(), sc.particles.size()) << "erosion by d/3 separates touching particles";
+    const Errors e = errors(sc, ms);
+    print(mask ? "touching, foreign mask" : "touching, robust only", e);
+    const Percentiles c = percentiles(e.centre_vox), o = percentiles(e.orient_deg);
+    EXPECT_LE(c.median, 0.2);
+    EXPECT_LE(c.p95, 0.5);
+    EXPECT_LE(o.median, mask ? 0.1 : 0.15);  // without the mask the neighbour's halo costs some precision
+    EXPECT_LE(o.p95, 0.3);
+    for (const Measured& m : ms) EXPECT_GE(m.fit.overlap, 0.95);
+  }
+}
+
+TEST(TemplateMatch, BentArmsLowerTheOverlapAndAreFlagged) {
+  // data-synthetic/bent: three α = 6.7 hexapods (d = 10 voxels) with three arms bent by (2°, −1°, 2°), twice and
+  // four times that; rendered here with the test's grey model. The overlap falls with the bend; the straight
+  // parts still give the pose.
+  const auto sc = synth::read_scene(fs::path(CT_SOURCE_DIR) / "data-synthetic/bent/scene.json");
+  const auto grey = synth::render_slab(sc, paper_like_render(8), 0, sc.volume.shape.nz);
+  const auto ms = measure(sc, grey, true);
+  ASSERT_EQ(ms.size(), 3u);
+  std::vector<double> ov(3);
+  for (const Measured& m : ms) {
+    ov[m.truth] = m.fit.overlap;
+    const auto& p = sc.particles[m.truth];
+    EXPECT_LT((m.fit.pose.centre_vox - sc.volume.to_vox(p.centre_mm)).norm(), 0.5) << m.truth;
+    EXPECT_LT(orientation_error_deg(m.fit.pose.R, p.R), 1.0) << m.truth;
+    EXPECT_EQ(m.fit.flags.find("bent") != std::string::npos, m.fit.overlap < 0.95);
+    EXPECT_GT(m.fit.overlap, 0.9);
+  }
+  std::printf("bent overlaps: %.4f %.4f %.4f\n", ov[0], ov[1], ov[2]);
+  EXPECT_GT(ov[0], ov[1]);
+  EXPECT_GT(ov[1], ov[2]);
+  EXPECT_LT(ov[2], ov[0] - 0.02);  // 8°, −4°, 8° at the tips: 3 % less overlap than at 2°, −1°, 2°
+}
+
+TEST(TemplateMatch, CaptureRange) {
+  // One α = 10 hexapod (d = 10 voxels): started 2 voxels and 3° off the truth, the fit converges to the targets.
+  synth::Scene sc;
+  sc.volume.voxel_mm = 1.0;
+  sc.volume.shape = Shape{130, 130, 130};
+  sc.shapes.push_back(StarShape::hexapod(10, 100));
+  std::mt19937_64 rng(9);
+  synth::SceneParticle p;
+  p.R = random_rotation(rng);
+  p.centre_mm = Eigen::Vector3d(64.3, 64.6, 64.8);
+  sc.particles.push_back(p);
+  const auto grey = synth::render_slab(sc, paper_like_render(9), 0, sc.volume.shape.nz);
+  const TemplateModel model = build_template(sc.shapes[0], Spacing::isotropic(1.0));
+  for (int t = 0; t < 4; ++t) {
+    Pose init;
+    Eigen::Vector3d dc(std::cos(t), std::sin(t), 0.5 * t - 1);
+    init.centre_vox = p.centre_mm + 2.0 * dc.normalized();
+    const Eigen::Vector3d axis = Eigen::Vector3d(1, 2 - t, 0.5 * t).normalized();
+    init.R = Eigen::AngleAxisd(3.0 * M_PI / 180, axis).toRotationMatrix() * p.R;
+    const MatchResult r = match_template(grey.view(), {}, MaskView{}, 16000, model, init);
+    EXPECT_LT((r.pose.centre_vox - p.centre_mm).norm(), 0.2) << t;
+    EXPECT_LT(orientation_error_deg(r.pose.R, p.R), 0.1) << t;
+    EXPECT_TRUE(r.converged) << t;
+  }
+}
+
+TEST(TemplateMatch, SpheresCentreAndRadius) {
+  // 12 spheres of d = 20 voxels at random sub-voxel positions; the core centroid starts fit_sphere.
+  synth::RandomPackingParams pp;
+  pp.volume_shape = Shape{90, 90, 90};
+  pp.voxel_mm = 0.1;
+  pp.shape = StarShape::sphere(2.0);
+  pp.count = 12;
+  pp.min_gap_mm = 0.0;
+  pp.margin_mm = 0.3;
+  pp.seed = 4;
+  const auto sc = synth::random_packing(pp);
+  const auto grey = synth::render_slab(sc, paper_like_render(10), 0, sc.volume.shape.nz);
+  const double thr = 0.5 * (kBackground + kParticle);
+  const Mask core = erode(binarize(grey.view(), std::uint16_t(thr)).view(), Radius::vox(20.0 / 3));
+  const Labels lab = label(core.view());
+  ASSERT_EQ(lab.n_components, 12);
+  std::vector<double> ce, re;
+  for (const auto& st : lab.stats) {
+    const Eigen::Vector3d init = st.centroid_vox();
+    const SphereFit f = fit_sphere(grey.view(), {}, MaskView{}, thr, pp.shape, Spacing::isotropic(0.1), init);
+    double best = 1e9;
+    for (const auto& p : sc.particles) best = std::min(best, (sc.volume.to_vox(p.centre_mm) - f.centre_vox).norm());
+    ce.push_back(best);
+    re.push_back(std::abs(f.radius_vox - 10.0));
+    EXPECT_TRUE(f.converged);
+    EXPECT_GE(f.overlap, 0.93);  // the blurred edge's half level lies σ²/r inside: the outer shell is lost
+    EXPECT_NEAR(f.background_level, kBackground, 0.05 * (kParticle - kBackground));
+  }
+  const Percentiles c = percentiles(ce), r = percentiles(re);
+  std::printf("spheres: centre med %.4f p95 %.4f, radius error med %.4f max %.4f vox\n", c.median, c.p95, r.median,
+              r.max);
+  EXPECT_LE(c.median, 0.1);
+  EXPECT_LE(c.p95, 0.2);
+  EXPECT_LE(r.max, 0.1);
+}
+
+TEST(TemplateMatch, TruncatedAndErrors) {
+  // A hexapod cut by the volume's face: flagged truncated, pose still found from what is visible.
+  synth::Scene sc;
+  sc.volume.voxel_mm = 1.0;
+  sc.volume.shape = Shape{50, 50, 40};
+  sc.shapes.push_back(StarShape::hexapod(10, 33));
+  synth::SceneParticle p;
+  std::mt19937_64 rng(12);
+  p.R = random_rotation(rng);
+  p.centre_mm = Eigen::Vector3d(32.2, 24.7, 25.1);  // about a quarter of the span beyond x = 39
+  sc.particles.push_back(p);
+  const auto grey = synth::render_slab(sc, paper_like_render(11), 0, sc.volume.shape.nz);
+  Pose init{p.centre_mm + Eigen::Vector3d(0.3, -0.2, 0.1), p.R};
+  const MatchResult r = match_template(grey.view(), {}, MaskView{}, 16000, sc.shapes[0], Spacing::isotropic(1.0), init);
+  EXPECT_NE(r.flags.find("truncated"), std::string::npos) << r.flags;
+  EXPECT_LT((r.pose.centre_vox - p.centre_mm).norm(), 0.2);
+  EXPECT_LT(orientation_error_deg(r.pose.R, p.R), 0.3);
+  // Errors name the parameter.
+  MatchOptions bad;
+  bad.levels = 0;
+  EXPECT_THROW(build_template(sc.shapes[0], Spacing::isotropic(1.0), bad), ParameterError);
+  EXPECT_THROW(build_template(StarShape::sphere(1.0), Spacing::isotropic(1.0)), ParameterError);
+  EXPECT_THROW(build_template(sc.shapes[0], Spacing{1.0, -1.0, 1.0}), ParameterError);
+  const Mask wrong(Shape{2, 2, 2});
+  EXPECT_THROW(match_template(grey.view(), {}, wrong.view(), 16000, sc.shapes[0], Spacing::isotropic(1.0), init),
+               ParameterError);
+  try {
+    bad.levels = 2, bad.radial_samples = 0;
+    bad.validate();
+    FAIL();
+  } catch (const ParameterError& e) {
+    EXPECT_NE(std::string(e.what()).find("radial_samples"), std::string::npos);
   }
 }

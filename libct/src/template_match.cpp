@@ -161,6 +161,99 @@ Eigen::Matrix3d rotation_exp(const Eigen::Vector3d& w) {
   return Eigen::AngleAxisd(a, w / a).toRotationMatrix();
 }
 
+// The final stage: forward-additive Gauss–Newton over the band's VOXELS at the current pose (each voxel once, no
+// interpolation: the least-squares = maximum-likelihood estimate for white noise), on the 6 pose parameters and the
+// two levels. The voxel set: the 8 trilinear corners of every fine band sample, deduplicated, every k-th kept so
+// that at most `max_voxels` remain.
+struct VoxelRefine {
+  int iterations = 0;
+  bool converged = false;
+  double rms = 0;
+};
+VoxelRefine refine_on_voxels(const Image& img, const TemplateModel& m, Eigen::Vector3d& c, Eigen::Matrix3d& R,
+                             double& b, double& delta) {
+  const MatchOptions& opt = m.options;
+  const TemplateLevel& L = m.levels.back();
+  const Eigen::Vector3d S(m.spacing.x_mm, m.spacing.y_mm, m.spacing.z_mm);
+  const index_t nx = img.grey.nx(), ny = img.grey.ny(), nz = img.grey.nz();
+  std::vector<std::uint64_t> seen(std::size_t((nx * ny * nz + 63) / 64), 0);
+  std::vector<index_t> vox;  // linear crop index (i·ny + j)·nx + k
+  for (const TemplateSample& t : L.band) {
+    const Eigen::Vector3d q = (c + R * Eigen::Vector3d(t.p[0], t.p[1], t.p[2])).cwiseProduct(img.inv_s) - img.lo;
+    const index_t k0 = index_t(std::floor(q.x())), j0 = index_t(std::floor(q.y())), i0 = index_t(std::floor(q.z()));
+    for (index_t di = 0; di < 2; ++di)
+      for (index_t dj = 0; dj < 2; ++dj)
+        for (index_t dk = 0; dk < 2; ++dk) {
+          const index_t i = i0 + di, j = j0 + dj, k = k0 + dk;
+          if (i < 0 || j < 0 || k < 0 || i >= nz || j >= ny || k >= nx) continue;
+          const index_t lin = (i * ny + j) * nx + k;
+          std::uint64_t& word = seen[std::size_t(lin >> 6)];
+          const std::uint64_t bit = std::uint64_t(1) << (lin & 63);
+          if (word & bit) continue;
+          word |= bit;
+          if (img.has_foreign && img.foreign(i, j, k)) continue;
+          vox.push_back(lin);
+        }
+  }
+  const std::size_t stride = std::max<std::size_t>(1, (vox.size() + opt.refine_max_voxels - 1) / opt.refine_max_voxels);
+  const double sigma = L.sigma_mm, wband = opt.band_sigmas * sigma, vx = mean_spacing(m.spacing);
+  std::vector<double> abs_e;
+  VoxelRefine out;
+  for (int it = 0; it < opt.refine_iterations; ++it) {
+    // residuals first (for the robust scale), then the normal equations
+    abs_e.clear();
+    for (std::size_t n = 0; n < vox.size(); n += stride) {
+      const index_t lin = vox[n], k = lin % nx, j = (lin / nx) % ny, i = lin / (nx * ny);
+      const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + img.lo).cwiseProduct(S);
+      const Nearest nr = nearest_arm(m.shape, R.transpose() * (x - c));
+      const double sd = nr.dist - m.shape.radius_mm();
+      if (std::abs(sd) >= wband) continue;
+      abs_e.push_back(std::abs(double(img.grey(i, j, k)) - b - delta * normal_cdf(-sd / sigma)));
+    }
+    if (abs_e.size() < 64) break;
+    const double cut = opt.robust ? kTukey * robust_scale(abs_e) : 0.0;
+    Eigen::Matrix<double, 8, 8> H = Eigen::Matrix<double, 8, 8>::Zero();
+    Eigen::Matrix<double, 8, 1> g = Eigen::Matrix<double, 8, 1>::Zero();
+    double e2 = 0, wt = 0;
+    for (std::size_t n = 0; n < vox.size(); n += stride) {
+      const index_t lin = vox[n], k = lin % nx, j = (lin / nx) % ny, i = lin / (nx * ny);
+      const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + img.lo).cwiseProduct(S);
+      const Eigen::Vector3d q = x - c;
+      const Nearest nr = nearest_arm(m.shape, R.transpose() * q);
+      const double sd = nr.dist - m.shape.radius_mm();
+      if (std::abs(sd) >= wband) continue;
+      const double z = sd / sigma, f = normal_cdf(-z);
+      const double e = double(img.grey(i, j, k)) - b - delta * f;
+      const double w = opt.robust ? tukey(e, cut) : 1.0;
+      if (w == 0) continue;
+      const Eigen::Vector3d nl = R * nr.n;
+      const double dm = delta * normal_pdf(z) / sigma;  // ∂m/∂(−sd)
+      Eigen::Matrix<double, 8, 1> J;
+      J << dm * nl, dm * q.cross(nl), 1.0, f;
+      H.selfadjointView<Eigen::Lower>().rankUpdate(J, w);
+      g += (w * e) * J;
+      e2 += w * e * e;
+      wt += w;
+    }
+    out.rms = wt > 0 ? std::sqrt(e2 / wt) : 0;
+    const Eigen::Matrix<double, 8, 8> Hf = H.selfadjointView<Eigen::Lower>();
+    const Eigen::Matrix<double, 8, 1> d = Hf.ldlt().solve(g);
+    if (!d.allFinite()) break;
+    const Eigen::Vector3d t = d.head<3>(), w = d.segment<3>(3);
+    // a step beyond a quarter of the band means the start was not converged: stop, keep the pose
+    if (t.norm() > 0.25 * wband || w.norm() * m.reach_mm > 0.25 * wband) break;
+    c += t;
+    R = nearest_rotation(rotation_exp(w) * R);
+    b += d[6], delta += d[7];
+    ++out.iterations;
+    if (t.norm() < opt.tol_centre_vox * vx && w.norm() < opt.tol_angle_deg * M_PI / 180) {
+      out.converged = true;
+      break;
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 void MatchOptions::validate() const {
@@ -176,6 +269,8 @@ void MatchOptions::validate() const {
   if (max_iterations < 1) bad("max_iterations", max_iterations, "must be ≥ 1");
   if (!(tol_centre_vox > 0)) bad("tol_centre_vox", tol_centre_vox, "must be > 0");
   if (!(tol_angle_deg > 0)) bad("tol_angle_deg", tol_angle_deg, "must be > 0");
+  if (refine_iterations < 0) bad("refine_iterations", refine_iterations, "must be ≥ 0");
+  if (refine_max_voxels < 1000) bad("refine_max_voxels", double(refine_max_voxels), "must be ≥ 1000");
   if (!std::isfinite(overlap_spacing_vox)) bad("overlap_spacing_vox", overlap_spacing_vox, "must be finite");
 }
 
@@ -338,6 +433,12 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
     }
     if (fine) res.converged = conv && !failed;
   }
+  if (!failed && opt.refine_iterations > 0) {
+    const VoxelRefine vr = refine_on_voxels(img, model, c, R, b, delta);
+    res.iterations += vr.iterations;
+    if (vr.iterations > 0) res.rms_residual = vr.rms;
+    res.converged = res.converged && (vr.converged || vr.iterations == opt.refine_iterations);
+  }
   res.pose.centre_vox = c.cwiseQuotient(S);
   res.pose.R = R;
   res.background_level = b;
@@ -426,7 +527,7 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
     if (it == 0) {
       double sw = 0, swf = 0, swff = 0, swv = 0, swfv = 0;
       for (const V& p : vox_list) {
-        const double f = normal_cdf(-((p.x - c).norm() - r) / sigma);
+        const double f = normal_cdf(-((p.x - c).norm() - r + sigma * sigma / r) / sigma);
         sw += 1, swf += f, swff += f * f, swv += p.v, swfv += f * p.v;
       }
       if (!solve_levels(sw, swf, swff, swv, swfv, b, delta) || !(delta > 0)) {
@@ -436,7 +537,7 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
     }
     abs_e.clear();
     for (const V& p : vox_list)
-      abs_e.push_back(std::abs(p.v - b - delta * normal_cdf(-((p.x - c).norm() - r) / sigma)));
+      abs_e.push_back(std::abs(p.v - b - delta * normal_cdf(-((p.x - c).norm() - r + sigma * sigma / r) / sigma)));
     const double cut = opt.robust ? kTukey * robust_scale(abs_e) : 0.0;
     Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
     Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
@@ -444,14 +545,14 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
     for (const V& p : vox_list) {
       const Eigen::Vector3d dx = p.x - c;
       const double rho = dx.norm();
-      const double z = (rho - r) / sigma;
+      const double z = (rho - r + sigma * sigma / r) / sigma;  // blur moves a ball's half level in by σ²/r
       const double f = normal_cdf(-z), dm = delta * normal_pdf(z) / sigma;
       const double e = p.v - b - delta * f;
       const double w = opt.robust ? tukey(e, cut) : 1.0;
       if (w == 0) continue;
       Eigen::Matrix<double, 6, 1> J;
       const Eigen::Vector3d u = rho > 0 ? Eigen::Vector3d(dx / rho) : Eigen::Vector3d::Zero();
-      J << dm * u, dm, 1.0, f;  // ∂m/∂(c, r, b, Δ)
+      J << dm * u, dm * (1 + sigma * sigma / (r * r)), 1.0, f;  // ∂m/∂(c, r, b, Δ)
       H.selfadjointView<Eigen::Lower>().rankUpdate(J, w);
       g += (w * e) * J;
       e2 += w * e * e;

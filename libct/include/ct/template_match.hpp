@@ -36,6 +36,8 @@
 //
 // Sphere (StarShape::is_sphere()): fit_sphere — Gauss–Newton on centre, radius and the two levels directly over
 // the voxels in the band ||x − c| − r| < band_sigmas · σ_e, same robust weights and foreign mask; no orientation.
+// The profile is Φ((r − σ_e²/r − |x − c|)/σ_e): a blurred ball's half level lies σ²/r inside its surface (exact
+// to first order in σ/r; without it the radius comes out 0.11 voxel short for r = 10, σ = 1).
 // Its overlap counts the voxel centres inside the fitted ball.
 //
 // Conventions: positions (x, y, z) in voxels of the whole volume (voxel [i, j, k] of a crop at (k + lo.x,
@@ -67,10 +69,12 @@ struct MatchOptions {
   double tol_centre_vox = 2e-3;      // convergence: step below this (voxels) ...
   double tol_angle_deg = 2e-3;       // ... and below this (degrees)
   bool robust = true;                // Tukey biweight on the residuals
-  double overlap_spacing_vox = 0.0;  // interior sample spacing for the overlap; ≤ 0: max(1, d_vox / 12)
-  double overlap_bent = 0.95;        // flag "bent" below this overlap (paper: bending)
-  double overlap_failed = 0.87;      // flag "failed" below this overlap (paper: failure)
-  void validate() const;             // ParameterError naming the option
+  int refine_iterations = 5;         // final voxel-domain Gauss–Newton steps (0 skips)
+  std::size_t refine_max_voxels = 50000;  // band voxels used by that stage (every k-th beyond)
+  double overlap_spacing_vox = 0.0;       // interior sample spacing for the overlap; ≤ 0: max(1, d_vox / 12)
+  double overlap_bent = 0.95;             // flag "bent" below this overlap (paper: bending)
+  double overlap_failed = 0.87;           // flag "failed" below this overlap (paper: failure)
+  void validate() const;                  // ParameterError naming the option
 };
 
 // One template sample (body frame, mm).
