@@ -3,7 +3,8 @@
 //            RSS, the time step report, and the packing fraction by both definitions (ct/dem/pour.hpp);
 //   sweep  — restitution and Hertz overlap errors of the head-on sphere collision against the time-step fraction,
 //            and the collision time against the modulus softening (the "error against run time" table).
-// Usage: bench_dem pour L_mm n_target n_per_release [softening=1] [threads=1] [max_time_s=30] [seed=1] [skin_mm]
+// Usage: bench_dem pour L_mm n_target n_per_release [softening=1] [threads=1] [max_time_s=30] [seed=1] [skin_mm (0: d/2)]
+//                  [steps_per_collision=50] [rayleigh_fraction=0.2]
 //        bench_dem sweep
 // Prints one JSON line per run (the figures quoted in bench/RESULTS.md).
 #include <omp.h>
@@ -61,7 +62,9 @@ int run_pour(int argc, char** argv) {
   const int threads = argc > 6 ? std::atoi(argv[6]) : 1;
   o.max_time_s = argc > 7 ? std::atof(argv[7]) : 30.0;
   o.seed = argc > 8 ? std::strtoull(argv[8], nullptr, 10) : 1;
-  if (argc > 9) o.skin_m = std::atof(argv[9]) * 1e-3;
+  if (argc > 9 && std::atof(argv[9]) > 0) o.skin_m = std::atof(argv[9]) * 1e-3;
+  if (argc > 10) o.time_step.steps_per_collision = std::atof(argv[10]);
+  if (argc > 11) o.time_step.rayleigh_fraction = std::atof(argv[11]);
   omp_set_num_threads(threads);
   System sys;
   const PourResult r = pour(o, &sys);
@@ -71,12 +74,12 @@ int run_pour(int argc, char** argv) {
   std::fprintf(stderr, "final: %zu particle pairs, %lld capsule candidates, %lld touching, %lld neighbour builds\n",
                sys.pairs.size(), n_cand, n_spring, static_cast<long long>(sys.stats.neighbor_builds));
   std::printf(
-      "{\"bench\":\"pour\",\"alpha\":%.2f,\"n\":%d,\"per_release\":%d,\"softening\":%g,\"threads\":%d,"
+      "{\"bench\":\"pour\",\"alpha\":%.2f,\"steps_per_collision\":%g,\"n\":%d,\"per_release\":%d,\"softening\":%g,\"threads\":%d,"
       "\"dt_s\":%.4g,\"dt_over_T_R\":%.4f,\"dt_over_t_c\":%.4f,\"limited_by\":\"%s\",\"sim_time_s\":%.3f,"
       "\"steps\":%lld,\"particle_steps\":%lld,\"cpu_s\":%.2f,\"wall_s\":%.2f,\"particle_steps_per_cpu_s\":%.4g,"
       "\"settled\":%s,\"ke_per_particle_j\":%.3g,\"escaped\":%d,\"nan\":%s,\"max_overlap_over_d\":%.4f,"
       "\"phi_bulk\":%.4f,\"phi_to_top\":%.4f,\"height_mm\":%.2f,\"peak_rss_mb\":%.1f,\"state_hash\":\"%016llx\"}\n",
-      L / (L <= 3.0 ? L : 3.0), r.n_inserted, o.n_per_release, o.time_step.modulus_softening, threads,
+      L / (L <= 3.0 ? L : 3.0), o.time_step.steps_per_collision, r.n_inserted, o.n_per_release, o.time_step.modulus_softening, threads,
       r.time_step.dt_s, r.time_step.fraction_of_rayleigh, r.time_step.fraction_of_collision,
       r.time_step.limited_by.c_str(), r.time_s, static_cast<long long>(r.steps),
       static_cast<long long>(r.particle_steps), r.cpu_time_s, r.wall_time_s, r.particle_steps / r.cpu_time_s,

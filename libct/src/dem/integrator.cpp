@@ -4,6 +4,8 @@
 #include <cmath>
 #include <string>
 
+#include <omp.h>
+
 #include "ct/dem/system.hpp"
 #include "ct/error.hpp"
 #include "ct/geometry/segment_distance.hpp"
@@ -57,11 +59,12 @@ inline void rotate_about(Eigen::Quaterniond& q, Eigen::Vector3d& L, const Eigen:
   L[b] = -sp * La + cp * Lb;
 }
 
-// Runs body(i) for i in [0, n): in parallel (dynamic chunks) above kParallelMin items, plainly otherwise (an OpenMP
-// region, even with if(false), costs more than a few small items). body must not depend on the order.
+// Runs body(i) for i in [0, n): in parallel (dynamic chunks) above kParallelMin items with more than one thread,
+// plainly otherwise (an OpenMP region, even with if(false) or one thread, costs more than a few small items). body
+// must not depend on the order.
 template <class F>
 void for_each_index(std::int64_t n, F&& body) {
-  if (n > kParallelMin) {
+  if (n > kParallelMin && omp_get_max_threads() > 1) {
 #pragma omp parallel for schedule(dynamic, 8)
     for (std::int64_t i = 0; i < n; ++i) body(i);
   } else {
