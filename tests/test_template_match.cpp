@@ -133,6 +133,16 @@ void print(const char* what, const Errors& e) {
       io.max);
 }
 
+// The targets: centre median ≤ 0.2, p95 ≤ 0.5 voxel; orientation median ≤ 0.1°, p95 ≤ 0.3°.
+void expect_targets(const char* what, const Errors& e, double orient_median_deg = 0.1) {
+  print(what, e);
+  const Percentiles c = percentiles(e.centre_vox), o = percentiles(e.orient_deg);
+  EXPECT_LE(c.median, 0.2) << what;
+  EXPECT_LE(c.p95, 0.5) << what;
+  EXPECT_LE(o.median, orient_median_deg) << what;
+  EXPECT_LE(o.p95, 0.3) << what;
+}
+
 // A scene of one hexapod shape at random orientations and sub-voxel positions (random sequential packing).
 synth::Scene hexapod_scene(double d_vox, double alpha, int count, Shape vol, double min_gap_vox, std::uint64_t seed) {
   synth::RandomPackingParams p;
@@ -173,13 +183,7 @@ TEST(TemplateMatch, Alpha33RandomPosesMeetTheTargets) {
   const auto grey = synth::render_slab(sc, paper_like_render(5), 0, sc.volume.shape.nz);
   const auto ms = measure(sc, grey, true);
   ASSERT_EQ(ms.size(), sc.particles.size());
-  const Errors e = errors(sc, ms);
-  print("alpha 3.3", e);
-  const Percentiles c = percentiles(e.centre_vox), o = percentiles(e.orient_deg);
-  EXPECT_LE(c.median, 0.2);
-  EXPECT_LE(c.p95, 0.5);
-  EXPECT_LE(o.median, 0.1);
-  EXPECT_LE(o.p95, 0.3);
+  expect_targets("alpha 3.3", errors(sc, ms));
   for (const Measured& m : ms) {
     EXPECT_GE(m.fit.overlap, 0.95);
     EXPECT_TRUE(m.fit.converged);
@@ -194,13 +198,7 @@ TEST(TemplateMatch, Alpha10RandomPosesMeetTheTargets) {
   const auto grey = synth::render_slab(sc, paper_like_render(6), 0, sc.volume.shape.nz);
   const auto ms = measure(sc, grey, false);
   ASSERT_EQ(ms.size(), sc.particles.size());
-  const Errors e = errors(sc, ms);
-  print("alpha 10", e);
-  const Percentiles c = percentiles(e.centre_vox), o = percentiles(e.orient_deg);
-  EXPECT_LE(c.median, 0.2);
-  EXPECT_LE(c.p95, 0.5);
-  EXPECT_LE(o.median, 0.1);
-  EXPECT_LE(o.p95, 0.3);
+  expect_targets("alpha 10", errors(sc, ms));
   for (const Measured& m : ms) {
     EXPECT_GE(m.fit.overlap, 0.95);
     EXPECT_EQ(m.fit.flags, "");
@@ -256,13 +254,8 @@ TEST(TemplateMatch, TouchingNeighboursDoNotPullTheFit) {
   for (bool mask : {false, true}) {
     const auto ms = measure(sc, grey, mask);
     ASSERT_EQ(ms.size(), sc.particles.size()) << "erosion by d/3 separates touching particles";
-    const Errors e = errors(sc, ms);
-    print(mask ? "touching, foreign mask" : "touching, robust only", e);
-    const Percentiles c = percentiles(e.centre_vox), o = percentiles(e.orient_deg);
-    EXPECT_LE(c.median, 0.2);
-    EXPECT_LE(c.p95, 0.5);
-    EXPECT_LE(o.median, mask ? 0.1 : 0.15);  // without the mask the neighbour's halo costs some precision
-    EXPECT_LE(o.p95, 0.3);
+    // without the mask the neighbour's halo costs some precision
+    expect_targets(mask ? "touching, foreign mask" : "touching, robust only", errors(sc, ms), mask ? 0.1 : 0.15);
     for (const Measured& m : ms) EXPECT_GE(m.fit.overlap, 0.95);
   }
 }

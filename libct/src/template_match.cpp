@@ -155,6 +155,26 @@ double tukey(double e, double c) {
   return std::abs(u) < 1 ? (1 - u * u) * (1 - u * u) : 0.0;
 }
 
+// Weighted normal equations of a Gauss–Newton step: H = Σ w J Jᵀ, g = Σ w e J, and the weighted residual sums.
+template <int N>
+struct NormalEquations {
+  Eigen::Matrix<double, N, N> H = Eigen::Matrix<double, N, N>::Zero();  // lower triangle
+  Eigen::Matrix<double, N, 1> g = Eigen::Matrix<double, N, 1>::Zero();
+  double e2 = 0, wsum = 0;
+  void add(const Eigen::Matrix<double, N, 1>& J, double w, double e) {
+    H.template selfadjointView<Eigen::Lower>().rankUpdate(J, w);
+    g += (w * e) * J;
+    e2 += w * e * e;
+    wsum += w;
+  }
+  double rms() const { return wsum > 0 ? std::sqrt(e2 / wsum) : 0.0; }
+  Eigen::Matrix<double, N, 1> solve(double ridge = 0) const {
+    Eigen::Matrix<double, N, N> F = H.template selfadjointView<Eigen::Lower>();
+    F.diagonal() *= 1.0 + ridge;
+    return F.ldlt().solve(g);
+  }
+};
+
 Eigen::Matrix3d rotation_exp(const Eigen::Vector3d& w) {
   const double a = w.norm();
   if (a < 1e-15) return Eigen::Matrix3d::Identity();
@@ -212,9 +232,7 @@ VoxelRefine refine_on_voxels(const Image& img, const TemplateModel& m, Eigen::Ve
     }
     if (abs_e.size() < 64) break;
     const double cut = opt.robust ? kTukey * robust_scale(abs_e) : 0.0;
-    Eigen::Matrix<double, 8, 8> H = Eigen::Matrix<double, 8, 8>::Zero();
-    Eigen::Matrix<double, 8, 1> g = Eigen::Matrix<double, 8, 1>::Zero();
-    double e2 = 0, wt = 0;
+    NormalEquations<8> ne;
     for (std::size_t n = 0; n < vox.size(); n += stride) {
       const index_t lin = vox[n], k = lin % nx, j = (lin / nx) % ny, i = lin / (nx * ny);
       const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + img.lo).cwiseProduct(S);
@@ -230,14 +248,10 @@ VoxelRefine refine_on_voxels(const Image& img, const TemplateModel& m, Eigen::Ve
       const double dm = delta * normal_pdf(z) / sigma;  // ∂m/∂(−sd)
       Eigen::Matrix<double, 8, 1> J;
       J << dm * nl, dm * q.cross(nl), 1.0, f;
-      H.selfadjointView<Eigen::Lower>().rankUpdate(J, w);
-      g += (w * e) * J;
-      e2 += w * e * e;
-      wt += w;
+      ne.add(J, w, e);
     }
-    out.rms = wt > 0 ? std::sqrt(e2 / wt) : 0;
-    const Eigen::Matrix<double, 8, 8> Hf = H.selfadjointView<Eigen::Lower>();
-    const Eigen::Matrix<double, 8, 1> d = Hf.ldlt().solve(g);
+    out.rms = ne.rms();
+    const Eigen::Matrix<double, 8, 1> d = ne.solve();
     if (!d.allFinite()) break;
     const Eigen::Vector3d t = d.head<3>(), w = d.segment<3>(3);
     // a step beyond a quarter of the band means the start was not converged: stop, keep the pose
@@ -393,9 +407,7 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
         if (!std::isnan(val[s])) abs_e.push_back(std::abs(val[s] - b - delta * band[s].f));
       const double cut = opt.robust ? kTukey * robust_scale(abs_e) : 0.0;
       // 4. Gauss–Newton step
-      Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
-      Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
-      double e2 = 0, wtot = 0;
+      NormalEquations<6> ne;
       for (std::size_t s = 0; s < n; ++s) {
         if (std::isnan(val[s])) continue;
         const TemplateSample& t = band[s];
@@ -406,14 +418,10 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
         if (w == 0) continue;
         Eigen::Matrix<double, 6, 1> J;
         for (int k = 0; k < 6; ++k) J[k] = t.g[k];
-        H.selfadjointView<Eigen::Lower>().rankUpdate(J, w);
-        g += (w * e) * J;
-        e2 += w * e * e;
-        wtot += w;
+        ne.add(J, w, e);
       }
-      res.rms_residual = wtot > 0 ? std::sqrt(e2 / wtot) : 0.0;
-      const Eigen::Matrix<double, 6, 6> Hf = H.selfadjointView<Eigen::Lower>();
-      Eigen::Matrix<double, 6, 1> d = Hf.ldlt().solve(g / delta);
+      res.rms_residual = ne.rms();
+      const Eigen::Matrix<double, 6, 1> d = ne.solve() / delta;
       if (!d.allFinite()) {
         failed = true;
         break;
@@ -539,9 +547,7 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
     for (const V& p : vox_list)
       abs_e.push_back(std::abs(p.v - b - delta * normal_cdf(-((p.x - c).norm() - r + sigma * sigma / r) / sigma)));
     const double cut = opt.robust ? kTukey * robust_scale(abs_e) : 0.0;
-    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
-    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
-    double e2 = 0, wt = 0;
+    NormalEquations<6> ne;
     for (const V& p : vox_list) {
       const Eigen::Vector3d dx = p.x - c;
       const double rho = dx.norm();
@@ -553,15 +559,10 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
       Eigen::Matrix<double, 6, 1> J;
       const Eigen::Vector3d u = rho > 0 ? Eigen::Vector3d(dx / rho) : Eigen::Vector3d::Zero();
       J << dm * u, dm * (1 + sigma * sigma / (r * r)), 1.0, f;  // ∂m/∂(c, r, b, Δ)
-      H.selfadjointView<Eigen::Lower>().rankUpdate(J, w);
-      g += (w * e) * J;
-      e2 += w * e * e;
-      wt += w;
+      ne.add(J, w, e);
     }
-    out.rms_residual = wt > 0 ? std::sqrt(e2 / wt) : 0;
-    Eigen::Matrix<double, 6, 6> Hf = H.selfadjointView<Eigen::Lower>();
-    Hf.diagonal() *= 1.0 + 1e-9;
-    const Eigen::Matrix<double, 6, 1> d = Hf.ldlt().solve(g);
+    out.rms_residual = ne.rms();
+    const Eigen::Matrix<double, 6, 1> d = ne.solve(1e-9);
     if (!d.allFinite()) {
       failed = true;
       break;
