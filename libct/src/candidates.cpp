@@ -218,7 +218,7 @@ struct Flood {
   std::vector<index_t> size;         // per region (index 0 unused)
 };
 
-// Seeded watershed: markers (seed > 0) grow over the core (core != 0), highest D first, ties FIFO.
+// Seeded watershed: markers (seed > 0) grow over the body (body != 0), highest D first, ties FIFO.
 Flood flood(const Mask& core, const Volume<float>& D, const Volume<std::uint32_t>& seeds, index_t n_seeds) {
   const index_t nz = core.nz(), ny = core.ny(), nx = core.nx(), n = core.size();
   Flood f;
@@ -237,13 +237,17 @@ Flood flood(const Mask& core, const Volume<float>& D, const Volume<std::uint32_t
     f.region[v] = seeds[v] ? std::int32_t(seeds[v]) : -1;
     if (seeds[v]) ++f.size[seeds[v]];
   }
+  // Each voxel is queued once, by the first region to reach it, and takes that region's label when popped (the
+  // heap watershed of scikit-image's watershed does the same).
   auto push_neighbours = [&](index_t v) {
     const index_t z = v / (ny * nx), y = (v / nx) % ny, x = v % nx;
     for (const auto& d : kN26) {
       const index_t zz = z + d[0], yy = y + d[1], xx = x + d[2];
       if (zz < 0 || yy < 0 || xx < 0 || zz >= nz || yy >= ny || xx >= nx) continue;
       const index_t w = (zz * ny + yy) * nx + xx;
-      if (f.region[w] == -1) q.push({D[w], order++, w, f.region[v]});
+      if (f.region[w] != -1) continue;
+      f.region[w] = -2;  // queued
+      q.push({D[w], order++, w, f.region[v]});
     }
   };
   for (index_t v = 0; v < n; ++v)
@@ -251,7 +255,6 @@ Flood flood(const Mask& core, const Volume<float>& D, const Volume<std::uint32_t
   while (!q.empty()) {
     const Item it = q.top();
     q.pop();
-    if (f.region[it.v] != -1) continue;
     f.region[it.v] = it.label;
     ++f.size[it.label];
     push_neighbours(it.v);
@@ -344,6 +347,76 @@ Mask padded(const Mask& m, const RunLabels& rl, index_t pad) {
   return out;
 }
 
+// Markers for the watershed from the component tree of the level sets {D ≥ λ}: one sweep over the body voxels in
+// decreasing D (ties: raster order), union–find over 26-neighbours (union by size, no path compression, each link
+// stamped with its sweep step), each set counting its core voxels. When two sets of ≥ min_size core voxels meet,
+// each of them that has not met another such set before is a marker, as it was just before that step. Returns the
+// marker label (1..M, 0 = none) of every voxel and M.
+std::pair<Volume<std::uint32_t>, index_t> tree_markers(const Mask& body, const Mask& core, const Volume<float>& D,
+                                                       index_t min_size) {
+  const index_t nz = body.nz(), ny = body.ny(), nx = body.nx(), n = body.size();
+  std::vector<index_t> order;
+  for (index_t v = 0; v < n; ++v)
+    if (body[v]) order.push_back(v);
+  std::stable_sort(order.begin(), order.end(), [&](index_t a, index_t b) { return D[a] > D[b]; });
+  std::vector<index_t> parent(static_cast<std::size_t>(n), -1), stamp(static_cast<std::size_t>(n), 0);
+  std::vector<index_t> area(static_cast<std::size_t>(n), 0), size(static_cast<std::size_t>(n), 0);
+  std::vector<char> met(static_cast<std::size_t>(n), 0);
+  std::vector<std::int32_t> leaf_of(static_cast<std::size_t>(n), -1);
+  std::vector<index_t> leaf_step;
+  auto find = [&](index_t a) {
+    while (parent[a] != a) a = parent[a];
+    return a;
+  };
+  for (index_t t = 0; t < index_t(order.size()); ++t) {
+    const index_t v = order[t];
+    parent[v] = v;
+    area[v] = core[v] ? 1 : 0;
+    size[v] = 1;
+    const index_t z = v / (ny * nx), y = (v / nx) % ny, x = v % nx;
+    for (const auto& d : kN26) {
+      const index_t zz = z + d[0], yy = y + d[1], xx = x + d[2];
+      if (zz < 0 || yy < 0 || xx < 0 || zz >= nz || yy >= ny || xx >= nx) continue;
+      const index_t w = (zz * ny + yy) * nx + xx;
+      if (parent[w] < 0) continue;
+      index_t a = find(v), b = find(w);
+      if (a == b) continue;
+      const bool both = area[a] >= min_size && area[b] >= min_size;
+      if (both) {
+        for (const index_t r : {a, b})
+          if (!met[r]) {
+            leaf_of[r] = static_cast<std::int32_t>(leaf_step.size());
+            leaf_step.push_back(t);
+          }
+      }
+      if (size[a] < size[b] || (size[a] == size[b] && a > b)) std::swap(a, b);
+      parent[b] = a;
+      stamp[b] = t;
+      size[a] += size[b];
+      area[a] += area[b];
+      met[a] = met[a] || met[b] || both;
+    }
+  }
+  // A voxel belongs to the marker of an ancestor reached through links made before the marker's step.
+  Volume<std::uint32_t> markers(body.shape(), body.spacing(), body.offset());
+  std::vector<index_t> pos(static_cast<std::size_t>(n), -1);
+  for (index_t t = 0; t < index_t(order.size()); ++t) pos[order[t]] = t;
+  for (const index_t u : order) {
+    index_t x = u, latest = pos[u];
+    for (;;) {
+      const std::int32_t l = leaf_of[x];
+      if (l >= 0 && leaf_step[l] > latest) {
+        markers[u] = static_cast<std::uint32_t>(l + 1);
+        break;
+      }
+      if (parent[x] == x) break;
+      latest = std::max(latest, stamp[x]);
+      x = parent[x];
+    }
+  }
+  return {std::move(markers), index_t(leaf_step.size())};
+}
+
 // The pieces of one core crop (`core`, offset in volume coordinates, padded by ⌈r⌉ + 2 background voxels where the
 // volume allows).
 std::vector<Candidate> split_core(const Mask& core, const RunLabels& rl, std::uint32_t label, const CandidateParams& p,
@@ -367,24 +440,11 @@ std::vector<Candidate> split_core(const Mask& core, const RunLabels& rl, std::ui
         }
   }
   const Volume<float> D = distance_transform_sq(body.view(), unit);
-  std::vector<float> levels;
-  for (index_t v = 0; v < n; ++v)
-    if (core[v]) levels.push_back(D[v]);
-  std::sort(levels.begin(), levels.end());
-  levels.erase(std::unique(levels.begin(), levels.end()), levels.end());
-  const index_t min_seed = std::max<index_t>(4, static_cast<index_t>(std::ceil(0.02 * p.expected_core_voxels)));
   const index_t min_piece = static_cast<index_t>(std::ceil(p.min_piece_fraction * p.expected_core_voxels));
-  Mask strong(core.shape(), core.spacing(), core.offset());
-  for (std::size_t li = 1; li < levels.size(); ++li) {
-    const float lambda = levels[li];
-    for (index_t v = 0; v < n; ++v) strong[v] = body[v] && D[v] >= lambda;
-    const RunLabels seeds_rl = remove_small_components(label_runs(strong.view(), Connectivity::c26), min_seed);
-    if (seeds_rl.n_components < 2) {
-      if (seeds_rl.n_components == 0) break;
-      continue;
-    }
-    const Volume<std::uint32_t> seeds = label_volume<std::uint32_t>(seeds_rl);
-    Flood f = flood(body, D, seeds, seeds_rl.n_components);
+  const auto [markers, n_markers] = tree_markers(body, core, D, min_piece);
+  if (n_markers < 2) return {};
+  {
+    Flood f = flood(body, D, markers, n_markers);
     // Only the core is split: the regions restricted to it.
     std::fill(f.size.begin(), f.size.end(), 0);
     for (index_t v = 0; v < n; ++v) {
@@ -393,7 +453,7 @@ std::vector<Candidate> split_core(const Mask& core, const RunLabels& rl, std::ui
     }
     index_t big = 0;
     for (std::size_t a = 1; a < f.size.size(); ++a) big += f.size[a] >= min_piece;
-    if (big < 2) continue;
+    if (big < 2) return {};
     const std::vector<std::int32_t> owner = merge_small(f, D, min_piece);
     // Final regions, numbered in raster order of their first voxel.
     std::vector<std::int32_t> number(owner.size(), 0);
