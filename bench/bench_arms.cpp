@@ -53,7 +53,7 @@ struct Particle {
   ct::Spacing spacing;
   std::vector<Eigen::Vector3d> core, skel, skel_thin, mask, grey;
   std::vector<double> grey_w;
-  double t_render = 0, t_threshold_erode = 0, t_skel = 0;
+  double t_render = 0, t_threshold_erode = 0, t_skel = 0, t_grey = 0;
 };
 
 Particle make_particle(const Config& c, std::uint64_t seed) {
@@ -113,26 +113,23 @@ Particle make_particle(const Config& c, std::uint64_t seed) {
   P.t_threshold_erode = t2 - t1;
   P.t_skel = t3 - t2;
   P.core = ct::mask_points_vox(core);
-  {  // the binarized particle, and the grey levels around it: voxels within d/3 + 2 of the core
+  {  // the binarized particle's voxels within d/3 + 2 of the core (the "mask" points)
     ct::Mask notcore(core.shape());
     for (index_t q = 0; q < core.size(); ++q) notcore[q] = !core[q];
     const auto dist = ct::distance_transform(notcore, ct::Spacing{});
     const double lim = c.d_vox / 3.0 + 2.0;
     for (index_t i = 0; i < n; ++i)
       for (index_t j = 0; j < n; ++j)
-        for (index_t k = 0; k < n; ++k) {
-          if (dist(i, j, k) > lim) continue;
-          if (mask(i, j, k)) P.mask.emplace_back(double(k), double(j), double(i));
-          const double w =
-              std::clamp((vol(i, j, k) - rp.background_level) / (rp.particle_level - rp.background_level), 0.0, 1.0);
-          if (w > 0) {
-            P.grey.emplace_back(double(k), double(j), double(i));
-            P.grey_w.push_back(w);
-          }
-        }
+        for (index_t k = 0; k < n; ++k)
+          if (dist(i, j, k) <= lim && mask(i, j, k)) P.mask.emplace_back(double(k), double(j), double(i));
   }
+  const double t4 = now_s();
+  ct::WeightedPoints g = ct::particle_grey_points(vol.view(), core.view(), c.d_vox / 3.0 + 2.0);
+  P.t_grey = now_s() - t4;
   P.skel = ct::mask_points_vox(sk);
   P.skel_thin = ct::mask_points_vox(skt);
+  P.grey = std::move(g.points_vox);
+  P.grey_w = std::move(g.weights);
   return P;
 }
 
@@ -192,19 +189,21 @@ void header(const char* first) {
 
 std::vector<Particle> make_set(const Config& c) {
   std::vector<Particle> ps;
-  double tr = 0, te = 0, ts = 0;
+  double tr = 0, te = 0, ts = 0, tg = 0;
   for (int i = 0; i < c.n; ++i) {
     ps.push_back(make_particle(c, c.seed * 1000 + std::uint64_t(i)));
     tr += ps.back().t_render;
     te += ps.back().t_threshold_erode;
     ts += ps.back().t_skel;
+    tg += ps.back().t_grey;
   }
   std::printf(
       "\nα = %.1f, d = %.0f vox, L = %.0f vox, blur σ = %.2f vox, noise %.0f %% of contrast, bends ±%.0f°, %d "
       "particles (seed %llu), pose off by %.2f° and %.2f vox; per particle: render %.0f ms, Otsu+erode %.0f ms, "
-      "skeleton %.0f ms\n",
+      "skeleton %.0f ms, grey points %.0f ms (crop %lld³)\n",
       c.alpha, c.d_vox, c.alpha * c.d_vox, c.blur, 100 * c.noise, c.max_bend, c.n, (unsigned long long)c.seed,
-      c.pose_deg, c.pose_vox, 1e3 * tr / c.n, 1e3 * te / c.n, 1e3 * ts / c.n);
+      c.pose_deg, c.pose_vox, 1e3 * tr / c.n, 1e3 * te / c.n, 1e3 * ts / c.n, 1e3 * tg / c.n,
+      (long long)(std::ceil(c.alpha * c.d_vox) + 10));
   return ps;
 }
 

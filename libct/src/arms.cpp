@@ -6,7 +6,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <map>
 #include <numbers>
 
 #include "ct/distance.hpp"
@@ -152,7 +151,12 @@ BendResult fit_arms(const std::vector<Eigen::Vector3d>& points_vox, const Eigen:
   const Eigen::Vector3d c_mm = centre_vox.cwiseProduct(s);
   const double bin_mm = o.bin_vox * vox_mm;
   const double r0 = range.from_mm, r1 = range.to_mm;
-  std::vector<std::map<index_t, Bin>> bins(static_cast<std::size_t>(na));
+  // bins [r0 + k·bin, r0 + (k+1)·bin), k = 0 … nb − 1 (the last one may be partial; t = r1 falls in it)
+  const std::size_t nb = bin_mm > 0 ? static_cast<std::size_t>(std::floor((r1 - r0) / bin_mm)) + 1 : 0;
+  if (nb > 10'000'000)
+    throw ParameterError(
+        fmt::format("arm option bin_vox = {} gives {} bins over the fit range; use a wider bin", o.bin_vox, nb));
+  std::vector<std::vector<Bin>> bins(static_cast<std::size_t>(na), std::vector<Bin>(nb));
   std::vector<std::vector<Eigen::Vector3d>> raw(static_cast<std::size_t>(na));
   std::vector<std::vector<double>> raw_w(static_cast<std::size_t>(na));
   for (std::size_t i = 0; i < points_vox.size(); ++i) {
@@ -171,7 +175,8 @@ BendResult fit_arms(const std::vector<Eigen::Vector3d>& points_vox, const Eigen:
     if (bd < r0 || bd > r1) continue;  // t = p · u⁰ (the largest projection is the smallest angle)
     const auto A = static_cast<std::size_t>(best);
     if (bin_mm > 0) {
-      Bin& b = bins[A][static_cast<index_t>(std::floor((bd - r0) / bin_mm))];
+      const auto k = std::min(nb - 1, static_cast<std::size_t>((bd - r0) / bin_mm));
+      Bin& b = bins[A][k];
       b.sum += w * p;
       b.w += w;
       ++b.n;
@@ -189,7 +194,8 @@ BendResult fit_arms(const std::vector<Eigen::Vector3d>& points_vox, const Eigen:
     std::vector<double> w;
     std::vector<index_t> cnt;
     if (bin_mm > 0) {
-      for (const auto& [key, b] : bins[A]) {
+      for (const Bin& b : bins[A]) {
+        if (b.n == 0 || !(b.w > 0)) continue;
         q.push_back(b.sum / b.w);
         w.push_back(b.w);
         cnt.push_back(b.n);
