@@ -124,29 +124,30 @@ void collide(double E_pa, double softening, double e_set, double dt_fraction_of_
 }
 
 int run_sweep() {
+  constexpr int kReps = 200;  // time per collision: CPU time (std::clock) of kReps identical runs / kReps
   damping_ratio_from_restitution(0.6);  // cached: the ζ(e) inversion and τ_c are not part of any row's time
   hertz_collision_time_s(1e9, 1e-3, 1e-3, 1.0);
   for (double f : {0.2, 0.1, 0.05, 0.02, 0.01}) {
     double e, ov, tc;
-    const auto t0 = std::chrono::steady_clock::now();
-    collide(3e9, 1.0, 0.6, f, &e, &ov, &tc);
-    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const std::clock_t t0 = std::clock();
+    for (int rep = 0; rep < kReps; ++rep) collide(3e9, 1.0, 0.6, f, &e, &ov, &tc);
+    const double wall = static_cast<double>(std::clock() - t0) / CLOCKS_PER_SEC / kReps;
     double e1, ov1, tc1;
     collide(3e9, 1.0, 1.0, f, &e1, &ov1, &tc1);
     std::printf("{\"bench\":\"collision_dt\",\"dt_over_t_c\":%g,\"steps_per_collision\":%.0f,\"e_rel_err\":%.3e,"
-                "\"undamped_overlap_rel_err\":%.3e,\"wall_s\":%.3e}\n",
+                "\"undamped_overlap_rel_err\":%.3e,\"cpu_s\":%.3e}\n",
                 f, 1 / f, e / 0.6 - 1, ov1 - 1, wall);
   }
   // Softened modulus at the default dt = t_c/50 of the softened material: e and δ_max against the softened Hertz
   // solution (the integration error), and δ_max against the real modulus's (the model error, s^{-2/5}).
   for (double s : {1.0, 0.1, 0.01, 0.001}) {
     double e, ov, tc, e1, ov1, tc1;
-    const auto t0 = std::chrono::steady_clock::now();
-    collide(1.5e9, s, 0.6, 0.02, &e, &ov, &tc);
-    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const std::clock_t t0 = std::clock();
+    for (int rep = 0; rep < kReps; ++rep) collide(1.5e9, s, 0.6, 0.02, &e, &ov, &tc);
+    const double wall = static_cast<double>(std::clock() - t0) / CLOCKS_PER_SEC / kReps;
     collide(1.5e9, s, 1.0, 0.02, &e1, &ov1, &tc1);
     std::printf("{\"bench\":\"collision_softening\",\"softening\":%g,\"t_c_s\":%.4g,\"e_rel_err\":%.3e,"
-                "\"undamped_overlap_rel_err\":%.3e,\"overlap_vs_real_modulus\":%.4f,\"wall_s\":%.3e}\n",
+                "\"undamped_overlap_rel_err\":%.3e,\"overlap_vs_real_modulus\":%.4f,\"cpu_s\":%.3e}\n",
                 s, tc, e / 0.6 - 1, ov1 - 1, (1 + (ov1 - 1)) * std::pow(s, -0.4), wall);
   }
   return 0;
