@@ -232,6 +232,13 @@ int main(int argc, char** argv) {
       }
       {
         MatchOptions o;
+        o.refine_iterations = 0;
+        print(run("α 3.3, d 10", "no voxel refinement (template samples only)", sc, grey, o), csv);
+        o.surface_spacing_vox = 2.0;
+        print(run("α 3.3, d 10", "no voxel refinement, surface spacing 2 vox", sc, grey, o), csv);
+      }
+      {
+        MatchOptions o;
         o.robust = false;
         print(run("α 3.3, d 10", "least squares (no robust weights)", sc, grey, o), csv);
       }
@@ -264,18 +271,30 @@ int main(int argc, char** argv) {
       MatchOptions o;
       o.levels = 1;
       print(run("α 10, d 10", "levels 1", sc, grey, o), csv);
+      o.levels = 2;
+      o.refine_iterations = 0;
+      print(run("α 10, d 10", "no voxel refinement", sc, grey, o), csv);
     }
   }
   // Paper resolution: α = 10, d = 37 voxels (L = 370): one particle per volume (its rotated bounding box + 12 voxels),
   // random orientation and sub-voxel centre; the rows pool the particles.
   if (paper > 0) {
     std::vector<std::pair<std::string, MatchOptions>> settings{{"default", def}};
-    if (!quick)
+    if (!quick) {
       for (double s : {1.5, 6.0}) {
         MatchOptions o;
         o.surface_spacing_vox = s;
         settings.emplace_back("surface spacing " + std::to_string(s).substr(0, 3) + " vox", o);
       }
+      MatchOptions o;
+      o.refine_iterations = 0;
+      settings.emplace_back("no voxel refinement", o);
+      o.surface_spacing_vox = 6.0;
+      settings.emplace_back("no voxel refinement, surface spacing 6 vox", o);
+      o = def;
+      o.refine_max_voxels = 200000;
+      settings.emplace_back("voxel refinement on 200k voxels", o);
+    }
     std::vector<Row> acc(settings.size());
     std::vector<std::vector<double>> ce(settings.size()), oe(settings.size()), ov(settings.size()),
         ice(settings.size()), ioe(settings.size());

@@ -160,7 +160,7 @@ synth::Scene hexapod_scene(double d_vox, double alpha, int count, Shape vol, dou
 
 TEST(TemplateMatch, TemplateSamplesIntegrateTheBandVolume) {
   // Σ weights over the band = the volume of {|sd| < w} = V(r + w) − V(r − w) of the union, and Σ interior weights = the
-  // particle volume (volume_mm3), to the sampling's accuracy.
+  // volume (volume_mm3) of the solid shrunk by σ_e²/(2r), to the sampling's accuracy.
   const StarShape s = StarShape::hexapod(1.0, 3.3);
   MatchOptions o;
   o.levels = 1;
@@ -175,7 +175,9 @@ TEST(TemplateMatch, TemplateSamplesIntegrateTheBandVolume) {
   const double outer = volume_mm3(StarShape::hexapod(s.d_mm + 2 * w, s.L_mm + 2 * w));
   const double inner = volume_mm3(StarShape::hexapod(s.d_mm - 2 * w, s.L_mm - 2 * w));
   EXPECT_NEAR(band / (outer - inner), 1.0, 0.02);
-  EXPECT_NEAR(inside / volume_mm3(s), 1.0, 0.01);
+  // the interior: the solid shrunk by the blur's half-level shift σ_e²/(2r)
+  const double sig = m.levels[0].sigma_mm, shrink = sig * sig / s.d_mm;
+  EXPECT_NEAR(inside / volume_mm3(StarShape::hexapod(s.d_mm - 2 * shrink, s.L_mm - 2 * shrink)), 1.0, 0.01);
 }
 
 TEST(TemplateMatch, Alpha33RandomPosesMeetTheTargets) {
@@ -203,6 +205,25 @@ TEST(TemplateMatch, Alpha10RandomPosesMeetTheTargets) {
     EXPECT_GE(m.fit.overlap, 0.95);
     EXPECT_EQ(m.fit.flags, "");
   }
+}
+
+TEST(TemplateMatch, BlurDoesNotLowerTheOverlapOfStraightParticles) {
+  // Blur σ = 1.5 voxels (model told so): straight particles still score ≥ 0.95 (the template is shrunk by the
+  // blur's half-level shift), and the pose stays within the targets' p95.
+  const auto sc = hexapod_scene(10.0, 3.3, 12, Shape{96, 96, 96}, 2.0, 11);
+  const auto grey = synth::render_slab(sc, paper_like_render(5, 1.5), 0, sc.volume.shape.nz);
+  MatchOptions o;
+  o.psf_sigma_vox = 1.5;
+  const auto ms = measure(sc, grey, true, o);
+  ASSERT_EQ(ms.size(), sc.particles.size());
+  for (const Measured& m : ms) {
+    EXPECT_GE(m.fit.overlap, 0.95);
+    EXPECT_EQ(m.fit.flags, "");
+  }
+  const Errors e = errors(sc, ms);
+  print("blur 1.5", e);
+  EXPECT_LE(percentiles(e.centre_vox).p95, 0.5);
+  EXPECT_LE(percentiles(e.orient_deg).p95, 0.3);
 }
 
 namespace {
@@ -334,7 +355,7 @@ TEST(TemplateMatch, SpheresCentreAndRadius) {
     ce.push_back(best);
     re.push_back(std::abs(f.radius_vox - 10.0));
     EXPECT_TRUE(f.converged);
-    EXPECT_GE(f.overlap, 0.93);  // the blurred edge's half level lies σ²/r inside: the outer shell is lost
+    EXPECT_GE(f.overlap, 0.95);
     EXPECT_NEAR(f.background_level, kBackground, 0.05 * (kParticle - kBackground));
   }
   const Percentiles c = percentiles(ce), r = percentiles(re);

@@ -332,16 +332,17 @@ TemplateModel build_template(const StarShape& shape, const Spacing& spacing, con
     m.levels.push_back(std::move(L));
   }
   m.reach_mm = reach;
-  // Interior samples for the overlap.
+  // Interior samples for the overlap: the solid shrunk by the blur's half-level shift σ_e²/(2r) of a cylinder.
+  const double r_bin = r - sigma_e * sigma_e / (2 * r);
   const double so = (opt.overlap_spacing_vox > 0 ? opt.overlap_spacing_vox : std::max(1.0, d_vox / 12.0)) * vox;
-  const int nr = std::max(1, int(std::ceil(r / so)));
-  const double dr = r / nr;
+  const int nr = std::max(1, int(std::ceil(r_bin / so)));
+  const double dr = r_bin / nr;
   for (int a = 0; a < shape.n_arms(); ++a)
     for (int j = 0; j < nr; ++j) {
       const double rho = (j + 0.5) * dr;
       arm_shell_samples(shape.arms[a], h, rho, dr, so, j, [&](const Eigen::Vector3d& p, double wt) {
         const Nearest n = nearest_arm(shape, p);
-        if (n.arm != a || n.dist >= r) return;
+        if (n.arm != a || n.dist >= r_bin) return;
         m.interior.push_back({{float(p.x()), float(p.y()), float(p.z())}, float(wt)});
       });
     }
@@ -588,7 +589,8 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
   out.background_level = b;
   out.particle_level = b + delta;
   out.converged = conv && !failed;
-  // Overlap: voxel centres inside the fitted ball.
+  // Overlap: voxel centres inside the fitted ball shrunk by the blur's half-level shift σ²/r.
+  const double r_bin = r - sigma * sigma / r;
   double n_in = 0, n_fg = 0;
   {
     const Eigen::Vector3d a = (c - Eigen::Vector3d::Constant(r)).cwiseQuotient(S) - L;
@@ -599,7 +601,7 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
         for (index_t k = std::max<index_t>(0, index_t(std::ceil(a.x()))); k <= std::min(grey.nx() - 1, index_t(z.x()));
              ++k) {
           const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + L).cwiseProduct(S);
-          if ((x - c).norm() >= r || (has_foreign && foreign(i, j, k))) continue;
+          if ((x - c).norm() >= r_bin || (has_foreign && foreign(i, j, k))) continue;
           n_in += 1;
           if (double(grey(i, j, k)) > threshold) n_fg += 1;
         }

@@ -30,7 +30,10 @@
 //
 // Overlap = the fraction of the template's volume (uniform samples inside the fitted straight particle, spacing
 // `overlap_spacing_vox`) where the trilinearly interpolated grey exceeds the threshold (the sub-voxel binarized
-// image), samples outside the crop or in foreign voxels not counted. Flags ('|'-separated): "bent" (overlap <
+// image), samples outside the crop or in foreign voxels not counted. The template's solid is first shrunk by the
+// blur's half-level shift σ_e²/(2r) (a blurred cylinder of radius r crosses the mid level that far inside its
+// surface; without it a straight d = 10 voxel arm scores 0.91 at σ = 1.5 and 0.81 at σ = 2), so a straight
+// particle scores ≈ 1 whatever the blur and bends or failures lower it. Flags ('|'-separated): "bent" (overlap <
 // overlap_bent, 0.95), "failed" (overlap < overlap_failed, 0.87, or no fit), "not_converged", "truncated" (more
 // than 2 % of the template outside the crop), "few_samples" (under 50 % of the band usable).
 //
@@ -38,7 +41,7 @@
 // the voxels in the band ||x − c| − r| < band_sigmas · σ_e, same robust weights and foreign mask; no orientation.
 // The profile is Φ((r − σ_e²/r − |x − c|)/σ_e): a blurred ball's half level lies σ²/r inside its surface (exact
 // to first order in σ/r; without it the radius comes out 0.11 voxel short for r = 10, σ = 1).
-// Its overlap counts the voxel centres inside the fitted ball.
+// Its overlap counts the voxel centres inside the fitted ball shrunk by σ_e²/r.
 //
 // Conventions: positions (x, y, z) in voxels of the whole volume (voxel [i, j, k] of a crop at (k + lo.x,
 // j + lo.y, i + lo.z)); geometry in mm through the spacing (anisotropic allowed; σ_e uses the mean spacing).
