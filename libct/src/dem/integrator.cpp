@@ -44,10 +44,25 @@ ParticleType finish_type(const StarShape& shape, const Material& material, doubl
   return t;
 }
 
+// sin x and cos x; for |x| < 0.05 (every rotation sub-flow of a stable step) by their Taylor series to x^11 / x^12,
+// whose truncation (< 1e-25 relative) is far below double rounding, at a third of a libm sincos.
+inline void sin_cos(double x, double& s, double& c) {
+  if (std::abs(x) < 0.05) {
+    const double x2 = x * x;
+    s = x * (1 + x2 * (-1.0 / 6 + x2 * (1.0 / 120 + x2 * (-1.0 / 5040 + x2 * (1.0 / 362880 + x2 * (-1.0 / 39916800))))));
+    c = 1 + x2 * (-0.5 + x2 * (1.0 / 24 + x2 * (-1.0 / 720 + x2 * (1.0 / 40320 + x2 * (-1.0 / 3628800 +
+                                                                                       x2 * (1.0 / 479001600))))));
+  } else {
+    s = std::sin(x);
+    c = std::cos(x);
+  }
+}
+
 // Exact sub-flow of the free rotor about principal axis k over h (NO_SQUISH).
 inline void rotate_about(Eigen::Quaterniond& q, Eigen::Vector3d& L, const Eigen::Vector3d& I, int k, double h) {
   const double phi = h * L[k] / I[k];
-  const double c = std::cos(0.5 * phi), s = std::sin(0.5 * phi);
+  double c, s;
+  sin_cos(0.5 * phi, s, c);
   Eigen::Quaterniond dq(c, 0, 0, 0);
   dq.vec()[k] = s;
   q = q * dq;
