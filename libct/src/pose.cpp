@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 #include <string>
 #include <vector>
@@ -144,8 +145,18 @@ Pose initial_pose(MaskView core, Offset lo, const StarShape& shape, const Spacin
   for (index_t i = 0; i < core.nz(); ++i)
     for (index_t j = 0; j < core.ny(); ++j) {
       const std::uint8_t* r = core.row(i, j);
-      for (index_t k = 0; k < core.nx(); ++k)
+      index_t k = 0;
+      for (; k < core.nx(); ++k) {
+        if (k + 8 <= core.nx()) {  // skip empty 8-byte words (a core fills a few % of its box)
+          std::uint64_t word;
+          std::memcpy(&word, r + k, 8);
+          if (word == 0) {
+            k += 7;
+            continue;
+          }
+        }
         if (r[k]) pts.emplace_back(double(k), double(j), double(i));
+      }
     }
   if (pts.empty()) throw ParameterError("initial_pose: the core crop holds no foreground voxel");
   Eigen::Vector3d c_local = Eigen::Vector3d::Zero();

@@ -298,7 +298,7 @@ TemplateModel build_template(const StarShape& shape, const Spacing& spacing, con
   m.options = opt;
   const double vox = mean_spacing(spacing);
   const double d_vox = shape.d_mm / vox;
-  const double s_fine = (opt.surface_spacing_vox > 0 ? opt.surface_spacing_vox : std::max(1.0, d_vox / 12.0)) * vox;
+  const double s_fine = (opt.surface_spacing_vox > 0 ? opt.surface_spacing_vox : std::max(1.0, d_vox / 6.0)) * vox;
   const double sigma_e = edge_sigma_mm(opt, spacing);
   const double r = shape.radius_mm(), h = shape.arm_half_length_mm();
   double reach = 0;

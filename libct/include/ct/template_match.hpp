@@ -64,7 +64,7 @@ namespace ct {
 struct MatchOptions {
   double psf_sigma_vox = 1.0;        // scanner blur (Gaussian σ, voxels); the edge model uses σ_e² = σ² + 1/12
   double band_sigmas = 3.0;          // band half-width in model widths σ_k
-  double surface_spacing_vox = 0.0;  // sample spacing on the surface at the finest level; ≤ 0: max(1, d_vox / 12)
+  double surface_spacing_vox = 0.0;  // sample spacing on the surface at the finest level; ≤ 0: max(1, d_vox / 6)
   int radial_samples = 6;            // sample offsets across the band
   int levels = 2;                    // coarse-to-fine levels (1 = the fine level only)
   double coarse_factor = 3.0;        // σ_{k+1} / σ_k
