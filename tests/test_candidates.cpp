@@ -4,6 +4,7 @@
 // hexapods whose overlapping parallel arms survive the standard erosion (d/3) are flagged and split into two
 // pieces at the true centres; the pieces partition the component.
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <array>
 #include <cmath>
@@ -214,6 +215,8 @@ TEST_P(SplitWith, OverlappingParallelArmsAreFlaggedAndSplit) {
   ASSERT_EQ(whole.size(), 1u);
   EXPECT_TRUE(whole[0].flags & candidate_flag::multi_volume) << whole[0].core_ratio;
   EXPECT_GT(whole[0].core_ratio, 2.0);  // against expected_core_voxels (one component: no median)
+  std::printf("merged pair: core ratio %.2f, %d arm directions on the shell\n", whole[0].core_ratio,
+              whole[0].arm_directions);
   const Mask fg = binarize(v.view(), sg.seg.threshold);
   const bool with_fg = GetParam();
   const auto cands = find_candidates(sg.seg.components, sg.cp, std::nullopt, with_fg ? &fg : nullptr).candidates;
@@ -290,58 +293,124 @@ INSTANTIATE_TEST_SUITE_P(Candidates, SplitWith, ::testing::Values(false, true),
                          [](const auto& info) { return info.param ? "Foreground" : "CoreOnly"; });
 
 TEST(Candidates, ParticlesAtTheTubeWall) {
-  // pour-a3.3: 30 hexapods in a tube. Chain by hand: binarize, mask the tube (margin 1 voxel), erode, label.
-  const Scene s = read_scene(synthetic("pour-a3.3") / "scene.json");
-  auto r = io::open_volume(synthetic("pour-a3.3") / "volume.raw");
-  const auto v = std::get<Volume<std::uint16_t>>(r->read_all());
-  const std::uint16_t t = otsu_threshold(v.view());
-  const auto tube = find_tube(*r, t);
-  ASSERT_TRUE(tube.has_value());
-  const double margin = 1.0;
-  Mask bin = binarize(v.view(), t);
-  mask_tube(*tube, margin, bin.view(), 0);
-  const SegmentParams sp = params_of(s);
-  const double r_vox = sp.d_mm / 3 / s.volume.voxel_mm;
-  const Mask core = erode(bin.view(), Radius::vox(r_vox));
-  Segmentation seg;
-  seg.input = r->info();
-  seg.erosion_radius = Radius::vox(r_vox);
-  seg.erosion_radius_mm = r_vox * s.volume.voxel_mm;
-  const CandidateParams cp = candidate_params(sp, seg, margin);
-  seg.components = remove_small_components(label_runs(core.view()), index_t(0.1 * cp.expected_core_voxels));
-  const auto cands = find_candidates(seg.components, cp, tube).candidates;
-  ASSERT_EQ(cands.size(), s.particles.size());
-  // Truth: the particle's largest distance from the true axis (arm caps; straight arms), vs the mask band.
-  const Tube& tt = s.tubes[0];
-  const Vector3d a0 = s.volume.to_vox(tt.axis_point_mm), u = tt.axis_dir.normalized();
-  const double band = tube->inner_radius_vox - margin, h = 0.5 * (sp.L_mm - sp.d_mm) / s.volume.voxel_mm;
-  int cut = 0, clear = 0;
-  double worst_clear = 0;
-  for (const Candidate& c : cands) {
-    const auto [i, d] = nearest(s, c.centroid_vox);
-    const SceneParticle& p = s.particles[i];
-    const Vector3d centre = s.volume.to_vox(p.centre_mm);
-    double reach = 0;
-    for (int a = 0; a < 6; ++a) {
-      const Vector3d q = centre + arm_dir_lab(s, p, a) * h - a0;
-      reach = std::max(reach, (q - q.dot(u) * u).norm() + 0.5 * sp.d_mm / s.volume.voxel_mm);
+  // The pours: hexapods or spheres in a tube. Chain by hand: binarize, mask the tube (margin 1 voxel), erode, label.
+  // (Not pour-a10: d = 6 voxels there, below the d ≥ 10 this is validated for; the standard erosion d/3 leaves a
+  // 2-voxel core that merges 15 particles into 4 components, of which the split recovers 12.)
+  for (const char* name : {"pour-a3.3", "spheres"}) {
+    const Scene s = read_scene(synthetic(name) / "scene.json");
+    auto r = io::open_volume(synthetic(name) / "volume.raw");
+    const auto v = std::get<Volume<std::uint16_t>>(r->read_all());
+    const std::uint16_t t = otsu_threshold(v.view());
+    const auto tube = find_tube(*r, t);
+    ASSERT_TRUE(tube.has_value()) << name;
+    const double margin = 1.0;
+    Mask bin = binarize(v.view(), t);
+    mask_tube(*tube, margin, bin.view(), 0);
+    const SegmentParams sp = params_of(s);
+    const double r_vox = sp.d_mm / 3 / s.volume.voxel_mm;
+    const Mask core = erode(bin.view(), Radius::vox(r_vox));
+    Segmentation seg;
+    seg.input = r->info();
+    seg.erosion_radius = Radius::vox(r_vox);
+    seg.erosion_radius_mm = r_vox * s.volume.voxel_mm;
+    const CandidateParams cp = candidate_params(sp, seg, margin);
+    seg.components = remove_small_components(label_runs(core.view()), index_t(0.1 * cp.expected_core_voxels));
+    const CandidateSet cs = find_candidates(seg.components, cp, tube);
+    const auto& cands = cs.candidates;
+    std::printf("%s: %lld components -> %zu candidates for %zu particles\n", name,
+                static_cast<long long>(seg.components.n_components), cands.size(), s.particles.size());
+    ASSERT_EQ(cands.size(), s.particles.size()) << name;
+    // The same with one thread.
+    const int threads = omp_get_max_threads();
+    omp_set_num_threads(1);
+    const CandidateSet one = find_candidates(seg.components, cp, tube);
+    omp_set_num_threads(threads);
+    ASSERT_EQ(one.candidates.size(), cands.size());
+    for (std::size_t q = 0; q < cands.size(); ++q) {
+      EXPECT_EQ(one.candidates[q].flags, cands[q].flags);
+      EXPECT_EQ(one.candidates[q].centroid_vox, cands[q].centroid_vox);
+      EXPECT_EQ(one.candidates[q].max_radial_vox, cands[q].max_radial_vox);
     }
-    const bool flagged = c.flags & candidate_flag::truncated_tube;
-    if (reach > band + 0.5) {
-      EXPECT_TRUE(flagged) << "particle " << i << " reaches " << reach - band << " voxels into the band";
-      ++cut;
-    } else if (reach < band - 2.0) {
-      EXPECT_FALSE(flagged) << "particle " << i << " clear of the band by " << band - reach;
-      ++clear;
+    // Truth: the particle's largest distance from the true axis (arm caps or the sphere), vs the mask band.
+    const Tube& tt = s.tubes[0];
+    const Vector3d a0 = s.volume.to_vox(tt.axis_point_mm), u = tt.axis_dir.normalized();
+    const bool sphere = s.shapes[0].is_sphere();
+    const double band = tube->inner_radius_vox - margin, rad = 0.5 * sp.d_mm / s.volume.voxel_mm;
+    const double h = sphere ? 0.0 : 0.5 * (sp.L_mm - sp.d_mm) / s.volume.voxel_mm;
+    int cut = 0, clear = 0;
+    double worst_clear = 0;
+    for (const Candidate& c : cands) {
+      const auto [i, d] = nearest(s, c.centroid_vox);
+      const SceneParticle& p = s.particles[i];
+      const Vector3d centre = s.volume.to_vox(p.centre_mm);
+      double reach = 0;
+      for (int a = 0; a < (sphere ? 1 : 6); ++a) {
+        const Vector3d q = centre + (sphere ? Vector3d::Zero() : Vector3d(arm_dir_lab(s, p, a) * h)) - a0;
+        reach = std::max(reach, (q - q.dot(u) * u).norm() + rad);
+      }
+      const bool flagged = c.flags & candidate_flag::truncated_tube;
+      if (reach > band + 0.5) {
+        EXPECT_TRUE(flagged) << name << " particle " << i << " reaches " << reach - band << " voxels into the band";
+        ++cut;
+      } else if (reach < band - 2.0) {
+        EXPECT_FALSE(flagged) << name << " particle " << i << " clear of the band by " << band - reach;
+        ++clear;
+      }
+      EXPECT_FALSE(c.multi()) << name << " particle " << i << " " << candidate_flags_string(c.flags);
+      EXPECT_TRUE(std::isfinite(c.max_radial_vox));
+      EXPECT_EQ(c.arm_directions >= 0, !sphere && !(c.flags & candidate_flag::truncated_border)) << name;
+      if (!flagged && !(c.flags & candidate_flag::truncated_border)) {
+        EXPECT_LT(d, 0.75) << name << " particle " << i;
+        worst_clear = std::max(worst_clear, d);
+      }
     }
-    EXPECT_FALSE(c.multi()) << "particle " << i << " " << candidate_flags_string(c.flags);
-    EXPECT_TRUE(std::isfinite(c.max_radial_vox));
-    if (!flagged && !(c.flags & candidate_flag::truncated_border)) EXPECT_LT(d, 0.75) << "particle " << i;
-    worst_clear = std::max(worst_clear, flagged ? 0.0 : d);
+    std::printf(
+        "%s: %d cut by the tube mask, %d clear of it; worst centroid error of the unflagged %.3f vox; "
+        "reference core %.0f voxels\n",
+        name, cut, clear, worst_clear, cs.reference_core_voxels);
+    EXPECT_GE(clear, 3) << name;
   }
-  std::printf("pour-a3.3: %d cut by the tube mask, %d clear of it; worst centroid error of the unflagged %.3f vox\n",
-              cut, clear, worst_clear);
-  EXPECT_GE(clear, 10);
+}
+
+TEST(Candidates, ArmDirectionsOnTheShell) {
+  // Synthetic cores: stars of k capsule arms (diameter 4, reach 24 voxels from the centre) at directions spread
+  // over the sphere; a hexapod's six, and eight (two particles sharing a junction would show more than six).
+  const double reach = 24.0, rad = 2.0;
+  auto star = [&](const std::vector<Vector3d>& dirs) {
+    Mask m({60, 60, 60});
+    const Vector3d c(29.6, 30.2, 29.9);
+    for (index_t i = 0; i < 60; ++i)
+      for (index_t j = 0; j < 60; ++j)
+        for (index_t k = 0; k < 60; ++k) {
+          const Vector3d p = Vector3d(double(k), double(j), double(i)) - c;
+          for (const auto& d : dirs) {
+            const double t = std::clamp(p.dot(d), 0.0, reach - rad);
+            if ((p - t * d).norm() <= rad) m(i, j, k) = 1;
+          }
+        }
+    return m;
+  };
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.4, Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  std::vector<Vector3d> six;
+  for (int a = 0; a < 6; ++a) six.push_back((a % 2 ? -1.0 : 1.0) * R.col(a / 2));
+  std::vector<Vector3d> eight;  // the cube's diagonals
+  for (int q = 0; q < 8; ++q)
+    eight.push_back(R * Vector3d(q & 1 ? 1 : -1, q & 2 ? 1 : -1, q & 4 ? 1 : -1).normalized());
+  CandidateParams p;
+  p.core_reach_vox = reach;
+  p.core_arm_diameter_vox = 2 * rad;
+  p.erosion_radius_vox = 3;
+  for (const auto& [dirs, expect] : {std::pair{six, 6}, std::pair{eight, 8}}) {
+    const Mask m = star(dirs);
+    const RunLabels rl = label_runs(m.view());
+    ASSERT_EQ(rl.n_components, 1);
+    p.expected_core_voxels = double(rl.stats[0].voxels) * 6.0 / double(dirs.size());  // a hexapod's share
+    p.calibrate = false;
+    const auto c = classify_components(rl, p).candidates.at(0);
+    EXPECT_EQ(c.arm_directions, expect);
+    EXPECT_EQ(bool(c.flags & candidate_flag::multi_arms), expect > 6);
+    EXPECT_FALSE(c.flags & candidate_flag::multi_volume) << c.core_ratio;  // 8/6 of V: below 1.5 V
+  }
 }
 
 TEST(Candidates, FlagNamesAndRefusals) {

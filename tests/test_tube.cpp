@@ -197,6 +197,15 @@ TEST(Tube, AnisotropicVoxels) {
   EXPECT_NEAR(tube_radial_distance_vox(*f, Vector3d(p_phys.x(), p_phys.y(), p_phys.z() / 2)), t.r_in, 0.15);
 }
 
+TEST(Tube, OuterWallCutByTheVolumeFaces) {
+  // The axis off-centre: the outer wall leaves the volume on two sides (its extreme points there are on the faces
+  // and ignored; those rays have no outer edge); the inner wall stays inside.
+  const Scene s = tube_scene(32, 100, {40.2, 44.0, 0.0}, Vector3d::UnitZ(), 38.4, 46.5, true);
+  const auto f = find_in(render(s, noisy()));
+  ASSERT_TRUE(f.has_value());
+  expect_fit(*f, truth_of(s, 15.5), 0.1, 0.1, 0.15, "cut_by_faces");
+}
+
 TEST(Tube, DataSyntheticPours) {
   for (const char *name : {"pour-a3.3", "pour-a10", "spheres"}) {
     const Scene s = read_scene(synthetic(name) / "scene.json");

@@ -26,25 +26,27 @@
 // Split (split_component), on the component alone: its core crop (padded by ⌈r⌉ + 3 voxels where the volume
 // allows) and its BODY, the core dilated by r (the opening of the binarized particle), or, when the binarized
 // foreground is given, the foreground within r + 1.5 of the core. D = the exact squared EDT of the body
-// (ct::distance_transform_sq, physical x-voxel units). For each level λ among D's distinct values on the core, in
-// increasing order (a stronger erosion: keep D ≥ λ), the 26-connected pieces of {D ≥ λ} of at least
-// max(4, 0.02 V) voxels are markers; every body voxel is given to a marker by a seeded watershed on D (priority
-// flood, highest D first, ties first-in first-out; 26-connected), so each region grows back along its own ridges
-// before it crosses a thin neck; the regions are then restricted to the core. The first level whose core regions
-// include at least two of ≥ min_piece_fraction · V voxels is taken. Smaller regions (arm fragments cut off by
-// the stronger erosion, where an arm's ridge dips) are merged, highest saddle first, into the neighbour they
-// join at the highest level (saddle = the largest min(D(u), D(w)) over their 26-adjacent voxel pairs): a
-// fragment rejoins its own particle across the dip rather than a neighbour across a lower neck. Pieces are
-// numbered in raster order of their first voxel. Recursion: a piece still above multi_volume_ratio · V is split
-// again (depth ≤ 3). Measured (test_candidates): two α = 6 hexapods at d = 10 voxels whose parallel arms
-// overlap (axes 7 voxels apart over 14 voxels) are split with 98.9–100 % of each piece's voxels its own
+// (ct::distance_transform_sq, physical x-voxel units): a stronger erosion keeps D ≥ λ. Markers come from the
+// component tree of those level sets, in one sweep over the body in decreasing D (ties: raster order) with
+// union–find over 26-neighbours, each set counting its core voxels: when two sets of ≥ min_piece_fraction · V core
+// voxels meet, each of them that has not met such a set before becomes a marker, as it was just before (so a
+// cluster of k particles gives k markers at once, each at the level where it joins the rest). Every body voxel is
+// then given to a marker by a seeded watershed on D (priority flood, highest D first, ties first-in first-out,
+// each voxel queued once by the first region to reach it; 26-connected), so each region grows back along its own
+// ridges before it crosses a thin neck; the regions are restricted to the core. Regions below min_piece_fraction ·
+// V (none in practice, kept for safety) are merged, highest saddle first, into the neighbour they join at the
+// highest level (saddle = the largest min(D(u), D(w)) over their 26-adjacent voxel pairs). Pieces are numbered in
+// raster order of their first voxel; a piece still above multi_volume_ratio · V is split again (depth ≤ 3).
+// No marker pair: split_failed. Measured (test_candidates): two α = 6 hexapods at d = 10 voxels whose parallel
+// arms overlap (axes 7 voxels apart over 14 voxels) are split with 98.5–100 % of each piece's voxels its own
 // particle's; the pieces' centroids are then as far from the true centres as the true per-particle cores'
-// (~1.1 voxel: the union of the overlapping arms is fatter than either arm).
+// (~1.1 voxel: the union of the overlapping arms is fatter than either arm). Cost (bench_tube, loaded 2-core
+// machine): 65 ms for that pair (box 0.3 M voxels), 2.2 s for a 23-particle cluster (box 1.4 M voxels).
 //
 // Conventions: coordinates (x, y, z) in voxels of the volume (the RunLabels' origin added), voxel [i, j, k] at
 // (x, y, z) = (k, j, i); boxes [box_lo, box_hi) in (z, y, x). Results do not depend on the thread count.
-// Memory: classification O(shell voxels) per component; a split ~20 bytes per voxel of the component's padded box
-// (two float distance maps, the marker and region labels, three masks) plus its priority queue.
+// Memory: classification O(shell voxels) per component; a split ~70 bytes per voxel of the component's padded box
+// (two float distance maps, marker and region labels, five 8-byte sweep arrays, masks) plus its priority queue.
 #pragma once
 #include <Eigen/Core>
 #include <cmath>
