@@ -3,12 +3,15 @@
 bench/dem_error_vs_time.png.
 
 Usage: python3 bench/plot_dem.py SWEEP.jsonl POURS.jsonl [-o bench/dem_error_vs_time.png]
+  (any file works whose JSON lines start with "{": bench/results/dem.md carries the measured lines, so
+   `python3 bench/plot_dem.py bench/results/dem.md bench/results/dem.md` redraws the committed plot)
   SWEEP.jsonl: `bench_dem sweep` (head-on collision: restitution and Hertz overlap errors, rows collision_dt and
                collision_softening);
-  POURS.jsonl: `bench_dem pour 30 100 5 <softening> 1 10 1 0 <steps_per_collision> [<rayleigh_fraction>]` lines
-               (α = 10, 100 particles): packing fraction against CPU time. The pour has no exact answer: the
-               reference is the run at the real modulus (softening 1) and the default step, and the error bar of
-               the reference is its run-to-run spread, which the plot states rather than hides.
+  POURS.jsonl: the α = 10, 100-particle pours,
+               `bench_dem pour 30 100 5 <softening> 1 10 1 0 <steps_per_collision> [<rayleigh_fraction>]`:
+               packing fraction against CPU time. The pour has no exact answer: the dotted reference is the run at
+               the real modulus (softening 1) and the default step; the scatter of the runs that differ only in
+               the step is the run-to-run variation of one pour.
 """
 import argparse
 import json
@@ -30,7 +33,8 @@ def main():
     ap.add_argument("pours")
     ap.add_argument("-o", default="bench/dem_error_vs_time.png")
     a = ap.parse_args()
-    sweep, pours = read(a.sweep), read(a.pours)
+    sweep = read(a.sweep)
+    pours = [r for r in read(a.pours) if r["bench"] == "pour" and r["n"] == 100 and abs(r["alpha"] - 10) < 0.01]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.8))
 
     dt_rows = [r for r in sweep if r["bench"] == "collision_dt"]

@@ -122,11 +122,12 @@ TEST(DemShear, PistonBalancedByPacking) {
   const double z0 = wall_height_m(sys.walls.list[piston]);
   advance(sys, static_cast<std::int64_t>(0.6 / sys.dt_s));
   const Wall& pw = sys.walls.list[piston];
-  std::printf("piston: %.4f mm below its start, contact force %.5f N (P = %.3f N), floor %.5f N (weight + P = %.5f N)\n",
-              (z0 - wall_height_m(pw)) * 1e3, sys.wall_force_n[piston].z(), P, floor_force_z(sys, 0), weight + P);
-  EXPECT_LT(wall_height_m(pw), z0);                          // it came down onto the spheres
-  EXPECT_GT(wall_height_m(pw), 3 * r);                       // and rests on them
-  EXPECT_NEAR(sys.wall_force_n[piston].z(), P, 0.01 * P);   // force sum on the piston ≈ 0
+  std::printf(
+      "piston: %.4f mm below its start, contact force %.5f N (P = %.3f N), floor %.5f N (weight + P = %.5f N)\n",
+      (z0 - wall_height_m(pw)) * 1e3, sys.wall_force_n[piston].z(), P, floor_force_z(sys, 0), weight + P);
+  EXPECT_LT(wall_height_m(pw), z0);                        // it came down onto the spheres
+  EXPECT_GT(wall_height_m(pw), 3 * r);                     // and rests on them
+  EXPECT_NEAR(sys.wall_force_n[piston].z(), P, 0.01 * P);  // force sum on the piston ≈ 0
   EXPECT_NEAR(floor_force_z(sys, 0), weight + P, 0.01 * (weight + P));
   EXPECT_NEAR(pw.velocity_m_s.z(), 0.0, 1e-4);
   for (const Body& b : sys.bodies) EXPECT_LT(b.x_m.z(), wall_height_m(pw));

@@ -49,9 +49,10 @@ ParticleType finish_type(const StarShape& shape, const Material& material, doubl
 inline void sin_cos(double x, double& s, double& c) {
   if (std::abs(x) < 0.05) {
     const double x2 = x * x;
-    s = x * (1 + x2 * (-1.0 / 6 + x2 * (1.0 / 120 + x2 * (-1.0 / 5040 + x2 * (1.0 / 362880 + x2 * (-1.0 / 39916800))))));
-    c = 1 + x2 * (-0.5 + x2 * (1.0 / 24 + x2 * (-1.0 / 720 + x2 * (1.0 / 40320 + x2 * (-1.0 / 3628800 +
-                                                                                       x2 * (1.0 / 479001600))))));
+    s = x *
+        (1 + x2 * (-1.0 / 6 + x2 * (1.0 / 120 + x2 * (-1.0 / 5040 + x2 * (1.0 / 362880 + x2 * (-1.0 / 39916800))))));
+    c = 1 + x2 * (-0.5 + x2 * (1.0 / 24 + x2 * (-1.0 / 720 +
+                                                x2 * (1.0 / 40320 + x2 * (-1.0 / 3628800 + x2 * (1.0 / 479001600))))));
   } else {
     s = std::sin(x);
     c = std::cos(x);
@@ -137,7 +138,8 @@ void rebuild_neighbors(System& sys) {
   // Axis gaps of every capsule pair of every particle pair (needs the lab segments of this step), then compaction.
   std::vector<std::int64_t> off(m + 1, 0);
   for (std::int64_t k = 0; k < m; ++k)
-    off[k + 1] = off[k] + static_cast<std::int64_t>(sys.segs_lab[np[k].first].size() * sys.segs_lab[np[k].second].size());
+    off[k + 1] =
+        off[k] + static_cast<std::int64_t>(sys.segs_lab[np[k].first].size() * sys.segs_lab[np[k].second].size());
   std::vector<double> gap(off[m]);  // axis distance − (r_a + r_b + skin)
   for_each_index(m, [&](std::int64_t k) {
     const auto& si = sys.segs_lab[np[k].first];
