@@ -8,5 +8,6 @@ void add_segment(CLI::App& app);
 void add_demo(CLI::App& app);
 void add_synth(CLI::App& app);
 void add_dem(CLI::App& app);
+void add_analyze(CLI::App& app);
 
 }  // namespace ct::app

@@ -59,6 +59,13 @@ void add_segment_options(CLI::App& cmd, SegmentArgs& a) {
       ->group("Segmentation");
   cmd.add_option("--min-voxels", a.min_voxels, "components below this many voxels are dropped (overrides --min-fraction)")
       ->group("Segmentation");
+  cmd.add_option("--tube", a.tube, "tube detection: auto (find it if there is one), none (skip), required")
+      ->check(CLI::IsMember({"auto", "none", "required"}))
+      ->capture_default_str()
+      ->group("Segmentation");
+  cmd.add_option("--tube-margin-vox", a.tube_margin_vox, "voxels this close to the tube's inner wall are dropped too")
+      ->capture_default_str()
+      ->group("Segmentation");
   cmd.add_option("--slab", a.slab, "slices per slab when streaming")->capture_default_str()->group("Segmentation");
 }
 
@@ -77,6 +84,8 @@ SegmentParams SegmentArgs::params() const {
   p.min_component_fraction = min_fraction;
   p.min_component_voxels = min_voxels;
   p.slab_slices = slab;
+  p.tube = parse_tube_mode(tube);
+  p.tube_margin_vox = tube_margin_vox;
   return p;
 }
 
@@ -102,6 +111,8 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
                      {"threshold_mode", std::string(threshold_mode_name(p.threshold_mode))},
                      {"erosion_fraction", p.erosion_fraction},
                      {"connectivity", static_cast<int>(p.connectivity)},
+                     {"tube", std::string(tube_mode_name(p.tube))},
+                     {"tube_margin_vox", p.tube_margin_vox},
                      {"slab_slices", p.slab_slices}};
   j["segmentation"] = {{"threshold", s.threshold},
                        {"slice_thresholds", s.slice_thresholds},
@@ -111,6 +122,17 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
                        {"min_component_voxels", s.min_component_voxels},
                        {"specks_removed", s.specks_removed},
                        {"components", s.components.n_components}};
+  if (s.tube)
+    j["tube"] = {{"axis_point_vox", {s.tube->axis_point_vox.x(), s.tube->axis_point_vox.y(), s.tube->axis_point_vox.z()}},
+                 {"axis_dir", {s.tube->axis_dir.x(), s.tube->axis_dir.y(), s.tube->axis_dir.z()}},
+                 {"inner_radius_vox", s.tube->inner_radius_vox},
+                 {"outer_radius_vox", s.tube->outer_radius_vox},
+                 {"inner_radius_mm", s.tube->inner_radius_mm},
+                 {"outer_radius_mm", s.tube->outer_radius_mm},
+                 {"rms_residual_vox", s.tube->rms_residual_vox},
+                 {"slices_used", s.tube->slices_used}};
+  else
+    j["tube"] = nullptr;
   return j;
 }
 

@@ -4,7 +4,9 @@
 
 #include <fmt/core.h>
 
+#include "ct/crops.hpp"
 #include "ct/particle.hpp"
+#include "ct/pose.hpp"
 
 namespace ct {
 
@@ -24,6 +26,22 @@ ThresholdMode parse_threshold_mode(std::string_view s) {
   throw ParameterError(fmt::format("unknown threshold mode '{}' (expected otsu, otsu-per-slice or manual)", s));
 }
 
+std::string_view tube_mode_name(TubeMode m) {
+  switch (m) {
+    case TubeMode::none: return "none";
+    case TubeMode::auto_detect: return "auto";
+    case TubeMode::required: return "required";
+  }
+  return "?";
+}
+
+TubeMode parse_tube_mode(std::string_view s) {
+  if (s == "none") return TubeMode::none;
+  if (s == "auto") return TubeMode::auto_detect;
+  if (s == "required") return TubeMode::required;
+  throw ParameterError(fmt::format("unknown tube mode '{}' (expected none, auto or required)", s));
+}
+
 void SegmentParams::validate() const {
   auto bad = [](const std::string& m) { throw ParameterError(m); };
   if (!(std::isfinite(d_mm) && d_mm > 0)) bad(fmt::format("d_mm = {} must be a finite length > 0", d_mm));
@@ -36,6 +54,9 @@ void SegmentParams::validate() const {
     bad(fmt::format("min_component_fraction = {} must be in [0, 1]", min_component_fraction));
   if (min_component_voxels && *min_component_voxels < 0)
     bad(fmt::format("min_component_voxels = {} must be ≥ 0", *min_component_voxels));
+  if (!(std::isfinite(tube_margin_vox) && tube_margin_vox >= 0))
+    bad(fmt::format("tube_margin_vox = {} must be finite and ≥ 0", tube_margin_vox));
+  tube_options.validate();
   if (slab_slices < 1) bad(fmt::format("slab_slices = {} must be ≥ 1", slab_slices));
 }
 
@@ -117,6 +138,27 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
     out.erosion_radius = Radius::mm(out.erosion_radius_mm);
   }
 
+  // Tube: found from a sample of slices at the threshold.
+  if (p.tube == TubeMode::none) {
+    report.skip("tube", "tube mode none");
+  } else {
+    report.run("tube", [&] {
+      out.tube = find_tube(reader, out.threshold, p.tube_options);
+      if (!out.tube && p.tube == TubeMode::required)
+        throw InputError(fmt::format("'{}': no tube found (tube mode required; {} slices sampled)", info.source,
+                                     std::min(p.tube_options.sample_slices, shape.nz)));
+      report.note("tube", out.tube ? fmt::format("axis through ({:.2f}, {:.2f}, {:.2f}) vox along ({:.4f}, {:.4f}, "
+                                                 "{:.4f}), r_in {:.2f} vox, r_out {:.2f} vox, rms {:.3f} vox, "
+                                                 "{} ring slices",
+                                                 out.tube->axis_point_vox.x(), out.tube->axis_point_vox.y(),
+                                                 out.tube->axis_point_vox.z(), out.tube->axis_dir.x(),
+                                                 out.tube->axis_dir.y(), out.tube->axis_dir.z(),
+                                                 out.tube->inner_radius_vox, out.tube->outer_radius_vox,
+                                                 out.tube->rms_residual_vox, out.tube->slices_used)
+                                   : std::string("no tube found: nothing masked"));
+    });
+  }
+
   // Pass 2: binarize and erode slab by slab.
   out.core.emplace(Mask::uninitialized(shape, info.spacing));
   report.run("binarize+erode", [&] {
@@ -136,6 +178,7 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
       } else {
         binarize_into(v.view(), out.threshold, bin.view());
       }
+      if (out.tube) mask_tube(*out.tube, p.tube_margin_vox, bin.view(), z0);
       out.foreground_voxels += count_foreground(bin.view());
       store(er.push(bin.view()));
     }
@@ -161,6 +204,235 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
   });
   if (!p.keep_core) out.core.reset();
   return out;
+}
+
+}  // namespace ct
+
+// ------------------------------------------------------------------------------------------------ analyze
+
+namespace ct {
+
+std::string_view arm_points_name(ArmPoints a) {
+  switch (a) {
+    case ArmPoints::grey: return "grey";
+    case ArmPoints::core: return "core";
+    case ArmPoints::skeleton: return "skeleton";
+  }
+  return "?";
+}
+
+ArmPoints parse_arm_points(std::string_view s) {
+  if (s == "grey") return ArmPoints::grey;
+  if (s == "core") return ArmPoints::core;
+  if (s == "skeleton") return ArmPoints::skeleton;
+  throw ParameterError(fmt::format("unknown arm points '{}' (expected grey, core or skeleton)", s));
+}
+
+void AnalyzeParams::validate() const {
+  segment.validate();
+  if (!(std::isfinite(multi_volume_ratio) && multi_volume_ratio > 1))
+    throw ParameterError(fmt::format("multi_volume_ratio = {} must be > 1", multi_volume_ratio));
+  match.validate();
+  arms.validate();
+}
+
+namespace {
+
+void add_flag(std::string& flags, std::string_view f) {
+  if (f.empty()) return;
+  if (!flags.empty()) flags += '|';
+  flags += f;
+}
+
+// Everything one particle needs from its crop, and what it gives back.
+struct ParticleJob {
+  const Candidate* candidate = nullptr;
+  ParticleResult result;
+};
+
+// The candidate's core on the crop's box: the component's own mask, or the split piece's mask placed into it.
+Mask piece_on_crop(const ParticleCrop& crop, const Candidate& c) {
+  if (!c.mask) return crop.own;
+  Mask m(crop.own.shape(), crop.own.spacing(), crop.own.offset());
+  const Offset lo = crop.own.offset(), plo = c.mask->offset();
+  for (index_t i = 0; i < c.mask->nz(); ++i)
+    for (index_t j = 0; j < c.mask->ny(); ++j)
+      for (index_t k = 0; k < c.mask->nx(); ++k)
+        if (c.mask->view()(i, j, k)) m.view()(plo.z - lo.z + i, plo.y - lo.y + j, plo.x - lo.x + k) = 1;
+  return m;
+}
+
+// The tube wall and what lies beyond it (radial distance ≥ inner − margin, as mask_tube drops it) marked in a
+// crop's foreign mask, so that the bright wall does not pull a fit. The bore is convex: a box whose eight corners
+// are inside needs no per-voxel test.
+void mark_tube(const TubeFit& tube, double margin_vox, Mask& foreign) {
+  const Offset lo = foreign.offset();
+  const double limit = tube.inner_radius_vox - margin_vox;
+  bool all_inside = true;
+  for (int c = 0; c < 8 && all_inside; ++c) {
+    const Eigen::Vector3d q(double(lo.x + (c & 1 ? foreign.nx() - 1 : 0)), double(lo.y + (c & 2 ? foreign.ny() - 1 : 0)),
+                            double(lo.z + (c & 4 ? foreign.nz() - 1 : 0)));
+    all_inside = tube_radial_distance_vox(tube, q) < limit - 1.0;
+  }
+  if (all_inside) return;
+  for (index_t i = 0; i < foreign.nz(); ++i)
+    for (index_t j = 0; j < foreign.ny(); ++j)
+      for (index_t k = 0; k < foreign.nx(); ++k)
+        if (tube_radial_distance_vox(tube, Eigen::Vector3d(double(lo.x + k), double(lo.y + j), double(lo.z + i))) >=
+            limit)
+          foreign.view()(i, j, k) = 1;
+}
+
+void measure(const ParticleCrop& crop, const Candidate& cand, const AnalyzeParams& p, const Segmentation& seg,
+             const StarShape& shape, const TemplateModel* model, index_t reach_vox, ParticleResult& r) {
+  const Spacing sp = crop.grey.spacing();
+  const Offset lo = crop.grey.offset();
+  Mask own = piece_on_crop(crop, cand);
+  Mask foreign = crop.foreign;
+  if (cand.mask) {  // the other pieces of the same component are neighbours too
+    Mask others(own.shape(), sp, lo);
+    for (index_t i = 0; i < own.size(); ++i) others.data()[i] = crop.own.data()[i] && !own.data()[i];
+    dilate_cube(others.view(), reach_vox);
+    for (index_t i = 0; i < own.size(); ++i) foreign.data()[i] |= others.data()[i];
+  }
+  if (seg.tube) mark_tube(*seg.tube, p.segment.tube_margin_vox, foreign);
+  const double t = seg.threshold;
+  if (shape.is_sphere()) {
+    const Eigen::Vector3d c0 = cand.centroid_vox;
+    const SphereFit f = fit_sphere(crop.grey.view(), lo, foreign.view(), t, shape, sp, c0, p.match);
+    r.pose.centre_vox = f.centre_vox;
+    r.radius_vox = f.radius_vox;
+    r.overlap = f.overlap;
+    add_flag(r.flags, f.flags);
+    return;
+  }
+  const Pose init = initial_pose(own.view(), lo, shape, sp);
+  r.match = match_template(crop.grey.view(), lo, foreign.view(), t, *model, init);
+  r.pose = r.match.pose;
+  r.overlap = r.match.overlap;
+  add_flag(r.flags, r.match.flags);
+  if (!p.bends) return;
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<double> w;
+  switch (p.arm_points) {
+    case ArmPoints::grey: {
+      // Neighbours' voxels are set to the fitted background so that they add no weight.
+      Volume<std::uint16_t> g = crop.grey;
+      const auto bg = static_cast<std::uint16_t>(std::clamp(r.match.background_level, 0.0, 65535.0));
+      for (index_t i = 0; i < g.size(); ++i)
+        if (foreign.data()[i]) g.data()[i] = bg;
+      WeightedPoints wp = particle_grey_points(g.view(), own.view(), seg.erosion_radius_mm / sp.x_mm + 2.0,
+                                               r.match.background_level, r.match.particle_level);
+      pts = std::move(wp.points_vox);
+      w = std::move(wp.weights);
+      break;
+    }
+    case ArmPoints::core: pts = mask_points_vox(own.view()); break;
+    case ArmPoints::skeleton: pts = mask_points_vox(skeletonize(own.view(), p.skeleton).view()); break;
+  }
+  r.bends = fit_arms(pts, r.pose.centre_vox, r.pose.R, shape, sp, p.arms, w);
+  add_flag(r.flags, r.bends->flags);
+}
+
+}  // namespace
+
+Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& report) {
+  p.validate();
+  Analysis a;
+  a.segmentation = segment(reader, p.segment, report);
+  const Segmentation& seg = a.segmentation;
+  const Spacing sp = seg.input.spacing;
+  const bool sphere = p.segment.L_mm <= p.segment.d_mm;
+  const StarShape shape = sphere ? StarShape::sphere(p.segment.d_mm) : StarShape::hexapod(p.segment.d_mm, p.segment.L_mm);
+
+  report.run("candidates", [&] {
+    CandidateParams cp = candidate_params(p.segment, seg, seg.tube ? p.segment.tube_margin_vox : 0.0);
+    cp.multi_volume_ratio = p.multi_volume_ratio;
+    cp.split = p.split;
+    a.candidates = find_candidates(seg.components, cp, seg.tube);
+    index_t multi = 0, pieces = 0, truncated = 0;
+    for (const Candidate& c : a.candidates.candidates) {
+      multi += c.multi() && c.piece <= 0;
+      pieces += c.piece >= 0;
+      truncated += c.truncated();
+    }
+    report.note("candidates", fmt::format("{} candidates from {} components: {} split pieces, {} truncated "
+                                          "(reference core {:.0f} voxels)",
+                                          a.candidates.candidates.size(), seg.components.n_components, pieces,
+                                          truncated, a.candidates.reference_core_voxels));
+  });
+
+  // Per-particle stages on crops from one more pass.
+  std::optional<TemplateModel> model;
+  if (!sphere) model = report.run("template", [&] { return build_template(shape, sp, p.match); });
+  else report.skip("template", "spheres: centre and radius fit, no orientation");
+  if (sphere) report.skip("bends", "spheres have no arms");
+  else if (!p.bends) report.skip("bends", "not asked for");
+  if (sphere || !p.bends || p.arm_points != ArmPoints::skeleton)
+    report.skip("skeleton", sphere || !p.bends ? "no bends measured" : fmt::format("arm points from {}",
+                                                                                      arm_points_name(p.arm_points)));
+
+  std::vector<std::vector<std::size_t>> by_label(static_cast<std::size_t>(seg.components.n_components) + 1);
+  for (std::size_t i = 0; i < a.candidates.candidates.size(); ++i)
+    by_label[a.candidates.candidates[i].label].push_back(i);
+  a.particles.resize(a.candidates.candidates.size());
+  const index_t reach = static_cast<index_t>(std::ceil(seg.erosion_radius_mm / sp.x_mm)) + 1;
+  std::string stage = sphere ? "pose (sphere fit)" : (p.bends ? "pose+bends" : "pose");
+  report.run(stage, [&] {
+    CropOptions co;
+    co.pad_vox = reach + 4 + static_cast<index_t>(std::ceil(3 * p.match.psf_sigma_vox));
+    co.foreign_reach_vox = reach;
+    co.slab_slices = p.segment.slab_slices;
+    for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
+      std::vector<std::pair<const ParticleCrop*, std::size_t>> jobs;
+      for (const ParticleCrop& c : batch)
+        for (std::size_t i : by_label[c.label]) jobs.emplace_back(&c, i);
+#pragma omp parallel for schedule(dynamic)
+      for (std::size_t j = 0; j < jobs.size(); ++j) {
+        const std::size_t i = jobs[j].second;
+        ParticleResult& r = a.particles[i];
+        r.candidate = a.candidates.candidates[i];
+        add_flag(r.flags, candidate_flags_string(r.candidate.flags));
+        measure(*jobs[j].first, a.candidates.candidates[i], p, seg, shape, model ? &*model : nullptr, reach, r);
+        r.candidate.mask.reset();
+      }
+    });
+    for (std::size_t i = 0; i < a.particles.size(); ++i) a.particles[i].id = static_cast<int>(i);
+    index_t low = 0;
+    for (const auto& r : a.particles) low += r.overlap < p.match.overlap_bent;
+    report.note(stage, fmt::format("{} particles, {} with overlap < {:.2f}", a.particles.size(), low,
+                                   p.match.overlap_bent));
+  });
+  return a;
+}
+
+std::string particles_csv(const Analysis& a) {
+  std::string s = "id,x,y,z,r00,r01,r02,r10,r11,r12,r20,r21,r22,overlap";
+  for (int q = 0; q < 12; ++q) s += fmt::format(",bend_{}", q);
+  s += ",theta_sum,flags,radius_vox,core_voxels,label";
+  for (int q = 0; q < 12; ++q) s += fmt::format(",bend_sigma_{}", q);
+  s += '\n';
+  for (const ParticleResult& r : a.particles) {
+    const auto& c = r.pose.centre_vox;
+    const auto& R = r.pose.R;
+    s += fmt::format("{},{:.17g},{:.17g},{:.17g}", r.id, c.x(), c.y(), c.z());
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) s += fmt::format(",{:.17g}", R(i, j));
+    s += fmt::format(",{:.6f}", r.overlap);
+    if (r.bends) {
+      for (double b : r.bends->bend_deg) s += fmt::format(",{:.6f}", b);
+      s += fmt::format(",{:.6f}", r.bends->theta_sum_deg);
+    } else {
+      s += std::string(13, ',');
+    }
+    s += fmt::format(",{},{:.6f},{},{}", r.flags, r.radius_vox, r.candidate.voxels, r.candidate.label);
+    if (r.bends)
+      for (double b : r.bends->bend_sigma_deg) s += fmt::format(",{:.6f}", b);
+    else
+      s += std::string(12, ',');
+    s += '\n';
+  }
+  return s;
 }
 
 }  // namespace ct

@@ -2,7 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <tuple>
+
+#include "ct/particle.hpp"
 
 namespace ct {
 
@@ -50,6 +53,34 @@ CentreMatch match_centres(const std::vector<Eigen::Vector3d>& truth, const std::
     if (!fu[f]) m.spurious.push_back(f);
   m.error_stats = percentiles(m.error);
   return m;
+}
+
+std::array<int, 6> hexapod_arm_map(const Eigen::Matrix3d& R_found, const Eigen::Matrix3d& R_true) {
+  std::array<int, 6> map{};
+  for (int a = 0; a < 6; ++a) {
+    const Eigen::Vector3d ut = (a % 2 ? -1.0 : 1.0) * R_true.col(a / 2);
+    int best = 0;
+    double best_dot = -2;
+    for (int b = 0; b < 6; ++b) {
+      const double d = ut.dot((b % 2 ? -1.0 : 1.0) * R_found.col(b / 2));
+      if (d > best_dot) best_dot = d, best = b;
+    }
+    map[a] = best;
+  }
+  return map;
+}
+
+std::array<double, 12> bends_in_true_order(const std::array<double, 12>& found, const std::array<int, 6>& map) {
+  std::array<double, 12> out{};
+  for (int q = 0; q < 12; ++q) {
+    const int a = map[kHexapodArmPairs[q].first], b = map[kHexapodArmPairs[q].second];
+    out[q] = std::numeric_limits<double>::quiet_NaN();  // the map was not a symmetry: no pair
+    for (int r = 0; r < 12; ++r) {
+      const auto [x, y] = kHexapodArmPairs[r];
+      if ((x == a && y == b) || (x == b && y == a)) out[q] = found[r];
+    }
+  }
+  return out;
 }
 
 }  // namespace ct

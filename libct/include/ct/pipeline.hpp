@@ -2,10 +2,12 @@
 // asked, runs the stages slab by slab where they allow it, and records in a RunReport what ran, what was skipped
 // and why, with wall time and peak memory.
 //
-// segment(): read → threshold (Otsu global / per slice, or manual) → binarize → erode (r = fraction × d) → label
-// → drop specks, streamed so that the 16-bit input is never whole in memory:
+// segment(): read → threshold (Otsu global / per slice, or manual) → [tube] → binarize → [mask the tube] → erode
+// (r = fraction × d) → label → drop specks, streamed so that the 16-bit input is never whole in memory:
 //   pass 1 (Otsu only): slab by slab, the 65 536-bin histogram (and per-slice Otsu);
-//   pass 2: slab by slab, binarize and feed the streaming Eroder; eroded slices go into the core mask;
+//   tube (TubeMode auto / required): find_tube on a sample of slices (tube.hpp); TubeMode::none skips it;
+//   pass 2: slab by slab, binarize, drop the tube wall and beyond (mask_tube, with margin tube_margin_vox), and
+//   feed the streaming Eroder; eroded slices go into the core mask;
 //   then label the core into runs (RunLabels) and drop components below the speck size.
 // Memory: the core mask (1 byte/voxel) + one input slab + the eroder's window + the runs; no label volume (paint one
 // per particle box from the runs, or label_volume() when a whole one is wanted).
@@ -15,16 +17,26 @@
 #include <string>
 #include <vector>
 
+#include "ct/arms.hpp"
+#include "ct/candidates.hpp"
 #include "ct/distance.hpp"
 #include "ct/io/reader.hpp"
 #include "ct/label.hpp"
 #include "ct/report.hpp"
+#include "ct/skeleton.hpp"
+#include "ct/template_match.hpp"
 #include "ct/threshold.hpp"
+#include "ct/tube.hpp"
 #include "ct/volume.hpp"
 
 namespace ct {
 
 enum class ThresholdMode { otsu_global, otsu_per_slice, manual };
+// none: no tube detection (a scene without a tube); auto_detect: find it, go on without one if none is found;
+// required: InputError naming the file when none is found.
+enum class TubeMode { none, auto_detect, required };
+std::string_view tube_mode_name(TubeMode m);  // "none", "auto", "required"
+TubeMode parse_tube_mode(std::string_view s);  // ParameterError for an unknown name
 std::string_view threshold_mode_name(ThresholdMode m);  // "otsu", "otsu-per-slice", "manual"
 ThresholdMode parse_threshold_mode(std::string_view s);  // ParameterError for an unknown name
 
@@ -40,6 +52,10 @@ struct SegmentParams {
   // erosion_radius_vox is given (then in voxels, spacing ignored).
   double erosion_fraction = 1.0 / 3.0;
   std::optional<double> erosion_radius_vox;
+  // Tube.
+  TubeMode tube = TubeMode::none;
+  TubeOptions tube_options{};
+  double tube_margin_vox = 1.0;  // voxels this close to the inner wall are dropped with it
   // Labelling.
   Connectivity connectivity = Connectivity::c26;
   // Components smaller than this fraction of one particle's expected eroded core are specks, dropped.
@@ -58,7 +74,8 @@ struct Segmentation {
   std::vector<std::uint16_t> slice_thresholds; // per-slice mode: one per z-slice
   Radius erosion_radius{};                     // as used
   double erosion_radius_mm = 0.0;              // the same in mm (x spacing for a voxel radius)
-  index_t foreground_voxels = 0;               // after binarization
+  std::optional<TubeFit> tube;                 // found (TubeMode auto / required)
+  index_t foreground_voxels = 0;               // after binarization (and tube masking)
   index_t core_voxels = 0;                     // after erosion
   index_t min_component_voxels = 0;            // speck size used
   index_t specks_removed = 0;
@@ -73,5 +90,56 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& params, RunRep
 
 // The expected eroded core of one particle, in voxels (the speck size is a fraction of it).
 double expected_core_voxels(const SegmentParams& p, const Spacing& spacing);
+
+// analyze(): segment() → candidates (flag / split merged components, truncation) → one more streamed pass cutting
+// each particle's crop (crops.hpp) → per particle, in parallel: initial pose from the core (pose.hpp), template
+// matching on the grey crop with the neighbours masked (template_match.hpp; spheres: fit_sphere) → for hexapods,
+// the arm points (grey-level by default; the Lee skeleton only when asked for) → arm line fits and the 12 bend
+// angles (arms.hpp). Stages nobody asked for do not run (bends = false: no arm points, no fits; spheres: no arms),
+// and the report says so. Results are in candidate order (label order, split pieces in place of their component)
+// and do not depend on the thread count.
+enum class ArmPoints { grey, core, skeleton };
+std::string_view arm_points_name(ArmPoints a);  // "grey", "core", "skeleton"
+ArmPoints parse_arm_points(std::string_view s);  // ParameterError for an unknown name
+
+struct AnalyzeParams {
+  SegmentParams segment = [] {
+    SegmentParams s;
+    s.tube = TubeMode::auto_detect;  // a scan without a tube costs a few slice reads
+    return s;
+  }();
+  double multi_volume_ratio = 1.5;  // candidates: a core this many times a particle's is several particles
+  bool split = true;                // split such components
+  MatchOptions match{};
+  bool bends = true;                // hexapods: fit the arms and give the bend angles
+  ArmPoints arm_points = ArmPoints::grey;
+  ArmOptions arms{};
+  SkeletonOptions skeleton{};       // with ArmPoints::skeleton
+  void validate() const;
+};
+
+struct ParticleResult {
+  int id = 0;                       // 0..n−1 in result order
+  Candidate candidate;              // its component (or split piece), flags, core size (mask dropped)
+  Pose pose;                        // centre (voxels) and rotation (columns = arm axes, lab frame)
+  double radius_vox = 0;            // spheres: the fitted radius
+  double overlap = 0;               // template (or ball) overlap with the binarized image
+  MatchResult match;                // hexapods (pose = match.pose)
+  std::optional<BendResult> bends;  // hexapods with bends
+  std::string flags;                // '|'-separated, from every stage
+};
+
+struct Analysis {
+  Segmentation segmentation;
+  CandidateSet candidates;
+  std::vector<ParticleResult> particles;
+};
+
+Analysis analyze(io::SlabReader& reader, const AnalyzeParams& params, RunReport& report);
+
+// particles.csv: id,x,y,z,r00,r01,r02,r10,r11,r12,r20,r21,r22,overlap,bend_0..bend_11,theta_sum,flags, then
+// radius_vox,core_voxels,label,bend_sigma_0..bend_sigma_11 (see README). Bends are empty for spheres and when
+// bends were not asked for.
+std::string particles_csv(const Analysis& a);
 
 }  // namespace ct

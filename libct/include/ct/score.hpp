@@ -1,5 +1,6 @@
 // Scoring a measurement against ground truth: the numbers quoted in the issues' targets.
 #pragma once
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -26,5 +27,13 @@ struct CentreMatch {
 // broken by truth index, then found index), so the result is deterministic and optimal when matches are unambiguous.
 CentreMatch match_centres(const std::vector<Eigen::Vector3d>& truth, const std::vector<Eigen::Vector3d>& found,
                           double max_dist);
+
+// Hexapod arm correspondence between a found pose and a true one: for each true arm a (direction (−1)^a × column
+// ⌊a/2⌋ of R_true) the found arm whose direction (from R_found) is closest to it. A found rotation is defined only up
+// to the hexapod's symmetry, so arm numbers differ; with this map, found bend angles can be compared pair by pair.
+std::array<int, 6> hexapod_arm_map(const Eigen::Matrix3d& R_found, const Eigen::Matrix3d& R_true);
+// The found bend angles (kHexapodArmPairs order of the found arms) re-ordered into the true arms' pair order with
+// hexapod_arm_map's map (θ is symmetric in its two arms; orthogonal pairs map to orthogonal pairs).
+std::array<double, 12> bends_in_true_order(const std::array<double, 12>& found_bend_deg, const std::array<int, 6>& map);
 
 }  // namespace ct

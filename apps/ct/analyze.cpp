@@ -1,0 +1,75 @@
+// ct analyze VOLUME --out DIR: the per-particle measurement — segmentation (with the tube), candidates, pose by
+// template matching, arm fits and bend angles — written as particles.csv and report.json.
+#include <filesystem>
+
+#include <fmt/core.h>
+
+#include "commands.hpp"
+#include "ct/io/reader.hpp"
+#include "ct/pipeline.hpp"
+#include "ct/tables.hpp"
+#include "options.hpp"
+
+namespace ct::app {
+
+void add_analyze(CLI::App& app) {
+  auto* cmd = app.add_subcommand("analyze", "measure every particle of a CT volume: centre, orientation, bend angles");
+  struct Args {
+    std::string volume, out, arm_points = "grey";
+    VolumeArgs vol;
+    SegmentArgs seg;
+    bool no_bends = false, no_split = false;
+    double psf_sigma_vox = 1.0, multi_ratio = 1.5;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("volume", a->volume, "volume file: .raw (+ .json sidecar), .tif/.tiff, TIFF folder, .h5, Nikon .vol")
+      ->required();
+  cmd->add_option("--out", a->out, "output folder (created): particles.csv, report.json")->required();
+  add_volume_options(*cmd, a->vol);
+  add_segment_options(*cmd, a->seg);
+  cmd->add_option("--psf-sigma-vox", a->psf_sigma_vox, "scanner blur σ (voxels) in the template's edge model")
+      ->capture_default_str()->group("Measurement");
+  cmd->add_option("--multi-ratio", a->multi_ratio, "a core this many times one particle's holds several particles")
+      ->capture_default_str()->group("Measurement");
+  cmd->add_flag("--no-split", a->no_split, "do not split components that hold several particles")->group("Measurement");
+  cmd->add_flag("--no-bends", a->no_bends, "pose only: no arm fits, no bend angles")->group("Measurement");
+  cmd->add_option("--arm-points", a->arm_points, "points the arm lines are fitted to: grey, core or skeleton")
+      ->check(CLI::IsMember({"grey", "core", "skeleton"}))->capture_default_str()->group("Measurement");
+  cmd->callback([a] {
+    AnalyzeParams p;
+    p.segment = a->seg.params();
+    p.match.psf_sigma_vox = a->psf_sigma_vox;
+    p.multi_volume_ratio = a->multi_ratio;
+    p.split = !a->no_split;
+    p.bends = !a->no_bends;
+    p.arm_points = parse_arm_points(a->arm_points);
+    p.skeleton.preserve_thin = true;
+    p.validate();
+    auto reader = io::open_volume(a->volume, a->vol.open_options());
+    const std::filesystem::path out = a->out;
+    make_output_dir(out);
+    RunReport report;
+    const Analysis an = analyze(*reader, p, report);
+    write_text_file(out / "particles.csv", particles_csv(an));
+    nlohmann::json j = segmentation_json(an.segmentation, p.segment);
+    j["parameters"]["arm_points"] = std::string(arm_points_name(p.arm_points));
+    j["parameters"]["bends"] = p.bends;
+    j["parameters"]["split"] = p.split;
+    j["parameters"]["psf_sigma_vox"] = p.match.psf_sigma_vox;
+    const StarShape shape = p.segment.L_mm <= p.segment.d_mm ? StarShape::sphere(p.segment.d_mm)
+                                                             : StarShape::hexapod(p.segment.d_mm, p.segment.L_mm);
+    if (!shape.is_sphere() && p.bends) {
+      const FitRange fr = arm_fit_range(shape, p.arms);
+      j["arm_fit_range_mm"] = {fr.from_mm, fr.to_mm};
+      j["arm_fit_range_vox"] = {fr.from_mm / an.segmentation.input.spacing.x_mm,
+                                fr.to_mm / an.segmentation.input.spacing.x_mm};
+    }
+    j["particles"] = an.particles.size();
+    j["report"] = report.to_json();
+    write_text_file(out / "report.json", j.dump(2) + "\n");
+    fmt::print("{}", report.table());
+    fmt::print("{} particles → {}\n", an.particles.size(), (out / "particles.csv").string());
+  });
+}
+
+}  // namespace ct::app
