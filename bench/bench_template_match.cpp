@@ -170,7 +170,7 @@ void print(const Row& r, std::FILE* csv) {
       r.template_ms);
   std::fflush(stdout);
   if (csv)
-    std::fprintf(csv, "%s,%s,%d,%g,%g,%g,%g,%g,%g,%g,%g,%g,%g\n", r.scene.c_str(), r.setting.c_str(), r.n,
+    std::fprintf(csv, "\"%s\",\"%s\",%d,%g,%g,%g,%g,%g,%g,%g,%g,%g,%g\n", r.scene.c_str(), r.setting.c_str(), r.n,
                  r.centre.median, r.centre.p95, r.centre.max, r.orient.median, r.orient.p95, r.orient.max,
                  r.overlap_all.median, r.init_ms, r.match_ms, r.template_ms);
 }

@@ -17,11 +17,19 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 
 def main(src, out):
-    rows = list(csv.DictReader(open(src, encoding="utf-8")))
-    for r in rows:
-        for k in r:
-            if k not in ("scene", "setting"):
-                r[k] = float(r[k])
+    lines = list(csv.reader(open(src, encoding="utf-8")))
+    head, rows = lines[0], []
+    for f in lines[1:]:
+        # unquoted files: the scene names hold one comma ("α 3.3, d 10"), the settings may hold more
+        if len(f) > len(head):
+            extra = len(f) - len(head)
+            f = [",".join(f[:2]), ",".join(f[2:3 + extra - 1])] + f[3 + extra - 1:]
+        if len(f) != len(head):
+            continue  # a truncated last line (the benchmark still running)
+        r = dict(zip(head, f))
+        for k in head[2:]:
+            r[k] = float(r[k])
+        rows.append(r)
     fig, (a, b) = plt.subplots(1, 2, figsize=(13, 5))
     colours = {}
     for r in rows:
