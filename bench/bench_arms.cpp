@@ -52,8 +52,9 @@ struct Particle {
   Eigen::Matrix3d R_fit;
   ct::Spacing spacing;
   std::vector<Eigen::Vector3d> core, skel, skel_thin, mask, grey;
-  std::vector<double> grey_w;
-  double t_render = 0, t_threshold_erode = 0, t_skel = 0, t_grey = 0;
+  std::vector<double> grey_w, sparse_w;
+  std::vector<Eigen::Vector3d> sparse;
+  double t_render = 0, t_threshold_erode = 0, t_skel = 0, t_grey = 0, t_sparse = 0;
 };
 
 Particle make_particle(const Config& c, std::uint64_t seed) {
@@ -128,6 +129,12 @@ Particle make_particle(const Config& c, std::uint64_t seed) {
   P.t_grey = now_s() - t4;
   P.skel = ct::mask_points_vox(sk);
   P.skel_thin = ct::mask_points_vox(skt);
+  const double t5 = now_s();
+  ct::WeightedPoints g2 =
+      ct::arm_grey_points(vol.view(), P.core, P.centre_fit, P.R_fit, P.shape, P.spacing, c.d_vox / 2 + 2.0);
+  P.t_sparse = now_s() - t5;
+  P.sparse = std::move(g2.points_vox);
+  P.sparse_w = std::move(g2.weights);
   P.grey = std::move(g.points_vox);
   P.grey_w = std::move(g.weights);
   return P;
@@ -155,10 +162,13 @@ Stats evaluate(const std::vector<Particle>& ps, int source, const ct::ArmOptions
                       : source == 1 ? P.skel
                       : source == 2 ? P.skel_thin
                       : source == 3 ? P.mask
-                                    : P.grey;
+                      : source == 4 ? P.grey
+                                    : P.sparse;
     const double t0 = now_s();
     const ct::BendResult r = ct::fit_arms(pts, P.centre_fit, P.R_fit, P.shape, P.spacing, o,
-                                          source == 4 ? std::span<const double>(P.grey_w) : std::span<const double>());
+                                          source == 4   ? std::span<const double>(P.grey_w)
+                                          : source == 5 ? std::span<const double>(P.sparse_w)
+                                                        : std::span<const double>());
     tfit += now_s() - t0;
     const auto tr = ct::synth::true_bend_angles_deg(P.shape, P.bends, r.fit_from_mm, r.fit_to_mm, 4000);
     for (int k = 0; k < 12; ++k) {
@@ -176,8 +186,8 @@ Stats evaluate(const std::vector<Particle>& ps, int source, const ct::ArmOptions
           unf};
 }
 
-const char* kSource[] = {"core", "skeleton", "skeleton(thin)", "mask", "grey"};
-constexpr int kSources = 5;
+const char* kSource[] = {"core", "skeleton", "skeleton(thin)", "mask", "grey", "grey (sparse)"};
+constexpr int kSources = 6;
 
 void row(const char* label, const Stats& s) {
   std::printf("| %-34s | %6.3f | %6.3f | %6.3f | %5.2f | %3d | %6.2f |\n", label, s.med, s.p95, s.max, s.within2s,
@@ -189,20 +199,21 @@ void header(const char* first) {
 
 std::vector<Particle> make_set(const Config& c) {
   std::vector<Particle> ps;
-  double tr = 0, te = 0, ts = 0, tg = 0;
+  double tr = 0, te = 0, ts = 0, tg = 0, tsp = 0;
   for (int i = 0; i < c.n; ++i) {
     ps.push_back(make_particle(c, c.seed * 1000 + std::uint64_t(i)));
     tr += ps.back().t_render;
     te += ps.back().t_threshold_erode;
     ts += ps.back().t_skel;
     tg += ps.back().t_grey;
+    tsp += ps.back().t_sparse;
   }
   std::printf(
       "\nα = %.1f, d = %.0f vox, L = %.0f vox, blur σ = %.2f vox, noise %.0f %% of contrast, bends ±%.0f°, %d "
       "particles (seed %llu), pose off by %.2f° and %.2f vox; per particle: render %.0f ms, Otsu+erode %.0f ms, "
-      "skeleton %.0f ms, grey points %.0f ms (crop %lld³)\n",
+      "skeleton %.0f ms, grey points %.0f ms (sparse %.1f ms) (crop %lld³)\n",
       c.alpha, c.d_vox, c.alpha * c.d_vox, c.blur, 100 * c.noise, c.max_bend, c.n, (unsigned long long)c.seed,
-      c.pose_deg, c.pose_vox, 1e3 * tr / c.n, 1e3 * te / c.n, 1e3 * ts / c.n, 1e3 * tg / c.n,
+      c.pose_deg, c.pose_vox, 1e3 * tr / c.n, 1e3 * te / c.n, 1e3 * ts / c.n, 1e3 * tg / c.n, 1e3 * tsp / c.n,
       (long long)(std::ceil(c.alpha * c.d_vox) + 10));
   return ps;
 }

@@ -309,6 +309,38 @@ TEST(Arms, BadParametersThrow) {
   }
 }
 
+TEST(Arms, ArmGreyPointsSelection) {
+  // A uniform grey crop (every voxel at the particle level) and a straight core along +x only: the sparse selection
+  // is exactly the voxels with t = x − c in [d/2, h] within the radius of the axis (and none for the other arms,
+  // which have no core); the label crop drops voxels of another label; bad radii throw.
+  const Shape sh{21, 21, 80};
+  Volume<std::uint16_t> g(sh, std::uint16_t(1000), Spacing{}, Offset{0, 0, 0});
+  const Eigen::Vector3d c(10, 10, 10);
+  std::vector<Eigen::Vector3d> core;
+  for (int x = 10; x < 60; ++x) core.emplace_back(x, 10, 10);
+  const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
+  const WeightedPoints w = arm_grey_points(g.view(), core, c, I, kHex, kUnit, 3.0, 0.0, 1000.0);
+  index_t want = 0;
+  for (int x = 0; x < 80; ++x)
+    for (int y = 0; y < 21; ++y)
+      for (int z = 0; z < 21; ++z) {
+        const double t = x - 10.0, r2 = (y - 10.0) * (y - 10.0) + (z - 10.0) * (z - 10.0);
+        want += t >= 5 && t <= 45 && r2 <= 9 && t > std::sqrt(r2);  // the last: assigned to arm 0 (largest projection)
+      }
+  EXPECT_EQ(index_t(w.points_vox.size()), want);
+  for (double x : w.weights) EXPECT_EQ(x, 1.0);
+  const BendResult r = fit_arms(w.points_vox, c, I, kHex, kUnit, {}, w.weights);
+  EXPECT_TRUE(r.arms[0].ok);
+  EXPECT_NEAR((r.arms[0].dir - Eigen::Vector3d::UnitX()).norm(), 0.0, 1e-12);
+  Volume<std::uint32_t> L(sh, Spacing{}, Offset{});
+  L(10, 10, 30) = 2;  // another particle's core voxel on the axis
+  L(10, 11, 30) = 1;  // our own label: kept
+  const WeightedPoints wl = arm_grey_points(g.view(), core, c, I, kHex, kUnit, 3.0, 0.0, 1000.0, {}, L.view(), 1);
+  EXPECT_EQ(wl.points_vox.size() + 1, w.points_vox.size());
+  EXPECT_THROW(arm_grey_points(g.view(), core, c, I, kHex, kUnit, 0.0), ParameterError);
+  EXPECT_THROW(arm_grey_points(g.view(), core, c, I, kHex, kUnit, NAN), ParameterError);
+}
+
 TEST(Arms, PointsOfMasksAndLabels) {
   Mask m(Shape{3, 4, 5});
   m(1, 2, 3) = 1;
@@ -385,7 +417,7 @@ Rendered render_one(double alpha, double d_vox, double max_bend, std::uint64_t s
   return P;
 }
 
-enum class Points { grey, core, skeleton };
+enum class Points { grey, core, skeleton, grey_sparse };
 
 struct Errors {
   std::vector<double> err;  // |θ − θ_true| over particles × 12
@@ -412,6 +444,10 @@ std::vector<Errors> measure(double alpha, double d_vox, double max_bend, int n, 
       if (which[w] == Points::grey) {
         const WeightedPoints g = particle_grey_points(P.grey.view(), P.core.view(), d_vox / 3.0 + 2.0);
         r = fit_arms(g.points_vox, P.centre_vox, P.R, P.shape, P.spacing, {}, g.weights);
+      } else if (which[w] == Points::grey_sparse) {
+        const WeightedPoints g = arm_grey_points(P.grey.view(), mask_points_vox(P.core), P.centre_vox, P.R, P.shape,
+                                                 P.spacing, d_vox / 2 + 2.0);
+        r = fit_arms(g.points_vox, P.centre_vox, P.R, P.shape, P.spacing, {}, g.weights);
       } else if (which[w] == Points::core) {
         r = fit_arms(mask_points_vox(P.core), P.centre_vox, P.R, P.shape, P.spacing);
       } else {
@@ -435,7 +471,7 @@ void report(const char* what, const Errors& E) {
 }
 
 TEST(ArmsRendered, BentAlpha10GreyMeetsTarget) {
-  const auto E = measure(10.0, 10.0, 8.0, 10, {Points::grey, Points::core, Points::skeleton}, 100);
+  const auto E = measure(10.0, 10.0, 8.0, 10, {Points::grey, Points::core, Points::skeleton, Points::grey_sparse}, 100);
   report("α = 10, d = 10, bends ±8°, grey", E[0]);
   EXPECT_EQ(E[0].unfitted, 0);
   EXPECT_LE(quantile(E[0].err, 0.5), 0.15);
@@ -448,6 +484,11 @@ TEST(ArmsRendered, BentAlpha10GreyMeetsTarget) {
   EXPECT_EQ(E[2].unfitted, 0);
   EXPECT_LE(quantile(E[2].err, 0.5), 0.5);
   EXPECT_LE(quantile(E[2].err, 0.95), 1.5);
+  // the sparse grey selection (no distance map) meets the target too
+  report("α = 10, d = 10, bends ±8°, grey (sparse)", E[3]);
+  EXPECT_EQ(E[3].unfitted, 0);
+  EXPECT_LE(quantile(E[3].err, 0.5), 0.15);
+  EXPECT_LE(quantile(E[3].err, 0.95), 0.4);
 }
 
 TEST(ArmsRendered, StraightAlpha10GreyGivesSmallTheta) {
@@ -459,10 +500,12 @@ TEST(ArmsRendered, StraightAlpha10GreyGivesSmallTheta) {
 }
 
 TEST(ArmsRendered, BentAlpha6p7GreyMeetsTarget) {
-  const Errors E = measure(6.7, 10.0, 8.0, 10, {Points::grey}, 300)[0];
-  report("α = 6.7, d = 10, bends ±8°, grey", E);
-  EXPECT_LE(quantile(E.err, 0.5), 0.15);
-  EXPECT_LE(quantile(E.err, 0.95), 0.4);
+  const auto E2 = measure(6.7, 10.0, 8.0, 10, {Points::grey, Points::grey_sparse}, 300);
+  for (const Errors& E : E2) {
+    report(&E == &E2[0] ? "α = 6.7, d = 10, bends ±8°, grey" : "α = 6.7, d = 10, bends ±8°, grey (sparse)", E);
+    EXPECT_LE(quantile(E.err, 0.5), 0.15);
+    EXPECT_LE(quantile(E.err, 0.95), 0.4);
+  }
 }
 
 TEST(ArmsRendered, BentAlpha3p3GreyMeetsTargetAtD30) {

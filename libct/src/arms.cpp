@@ -379,4 +379,164 @@ WeightedPoints particle_grey_points(VolumeView<const std::uint16_t> grey, Volume
   return particle_grey_points(grey, core.view(), margin_vox, background, particle, others.view());
 }
 
+WeightedPoints arm_grey_points(VolumeView<const std::uint16_t> grey,
+                               const std::vector<Eigen::Vector3d>& core_points_vox, const Eigen::Vector3d& centre_vox,
+                               const Eigen::Matrix3d& R, const StarShape& shape, const Spacing& sp, double radius_vox,
+                               double background, double particle, const ArmOptions& o,
+                               VolumeView<const std::uint32_t> labels, std::uint32_t label) {
+  o.validate();
+  if (!(radius_vox > 0) || !std::isfinite(radius_vox))
+    throw ParameterError(fmt::format("arm_grey_points: radius_vox must be finite and > 0, found {}", radius_vox));
+  if (!centre_vox.allFinite() || !R.allFinite()) throw ParameterError("arm_grey_points: pose is not finite");
+  const bool use_labels = labels.size() > 0;
+  if (use_labels && !(labels.shape() == grey.shape() && labels.offset() == grey.offset()))
+    throw ParameterError("arm_grey_points: label crop " + to_string(labels.shape()) +
+                         " must have the grey crop's shape and offset");
+  WeightedPoints out;
+  if (shape.is_sphere() || core_points_vox.empty() || grey.size() == 0) return out;
+  const Eigen::Vector3d s(sp.x_mm, sp.y_mm, sp.z_mm);
+  const double vox_mm = sp.x_mm, bin_mm = (o.bin_vox > 0 ? o.bin_vox : 1.0) * vox_mm, rad = radius_vox * vox_mm;
+  const FitRange range = arm_fit_range(shape, o);
+  const double r0 = range.from_mm, r1 = range.to_mm;
+  const auto nb = static_cast<std::size_t>(std::floor((r1 - r0) / bin_mm)) + 1;
+  if (nb > 10'000'000) throw ParameterError("arm_grey_points: too many bins over the fit range");
+  const int na = shape.n_arms();
+  std::vector<Eigen::Vector3d> u0(static_cast<std::size_t>(na));
+  for (int a = 0; a < na; ++a)
+    u0[static_cast<std::size_t>(a)] = (R * shape.arms[static_cast<std::size_t>(a)]).normalized();
+  const Eigen::Vector3d c_mm = centre_vox.cwiseProduct(s);
+  auto assign = [&](const Eigen::Vector3d& p, double& t) {
+    int best = 0;
+    t = -std::numeric_limits<double>::infinity();
+    for (int a = 0; a < na; ++a) {
+      const double dd = p.dot(u0[static_cast<std::size_t>(a)]);
+      if (dd > t) {
+        t = dd;
+        best = a;
+      }
+    }
+    return best;
+  };
+  // the core's centreline: bin centroids of the core points, smoothed over ±2 bins, empty bins interpolated
+  std::vector<std::vector<Bin>> bins(static_cast<std::size_t>(na), std::vector<Bin>(nb));
+  const Offset& off = grey.offset();
+  double core_sum = 0;
+  index_t core_n = 0;
+  for (const auto& q : core_points_vox) {
+    const Eigen::Vector3d p = q.cwiseProduct(s) - c_mm;
+    const index_t i = std::llround(q.z()) - off.z, j = std::llround(q.y()) - off.y, k = std::llround(q.x()) - off.x;
+    if (grey.in_bounds(i, j, k)) {
+      core_sum += grey(i, j, k);
+      ++core_n;
+    }
+    double t;
+    const auto A = static_cast<std::size_t>(assign(p, t));
+    if (t < r0 || t > r1) continue;
+    Bin& b = bins[A][std::min(nb - 1, static_cast<std::size_t>((t - r0) / bin_mm))];
+    b.sum += p;
+    b.w += 1;
+    ++b.n;
+  }
+  if (std::isnan(particle)) {
+    if (core_n == 0) throw ParameterError("arm_grey_points: no core point inside the grey crop");
+    particle = core_sum / double(core_n);
+  }
+  if (std::isnan(background)) {  // the median of a stride-3 sample of the crop: mostly background in a star's box
+    std::vector<std::uint16_t> v;
+    for (index_t i = 0; i < grey.nz(); i += 3)
+      for (index_t j = 0; j < grey.ny(); j += 3)
+        for (index_t k = 0; k < grey.nx(); k += 3) v.push_back(grey(i, j, k));
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    background = v[v.size() / 2];
+  }
+  if (!(particle != background) || !std::isfinite(particle) || !std::isfinite(background))
+    throw ParameterError(
+        fmt::format("arm_grey_points: levels particle {} and background {} must differ", particle, background));
+  out.background = background;
+  out.particle = particle;
+  const double inv = 1.0 / (particle - background);
+  for (int a = 0; a < na; ++a) {
+    const auto A = static_cast<std::size_t>(a);
+    const Eigen::Vector3d& u = u0[A];
+    std::vector<Eigen::Vector3d> cen(nb);
+    std::vector<char> have(nb, 0);
+    for (std::size_t k = 0; k < nb; ++k) {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      double w = 0;
+      for (std::size_t m = k >= 2 ? k - 2 : 0; m <= std::min(nb - 1, k + 2); ++m) {
+        sum += bins[A][m].sum;
+        w += bins[A][m].w;
+      }
+      if (w > 0) {
+        cen[k] = sum / w;
+        have[k] = 1;
+      }
+    }
+    for (std::size_t k = 0; k < nb; ++k) {
+      if (!have[k]) continue;  // no core near this bin: the arm is missing there
+      // bin slab [tlo, thi) along u, disc of radius rad around the centreline point, ⟂ u
+      const double tlo = r0 + double(k) * bin_mm, thi = std::min(r1, tlo + bin_mm);
+      const Eigen::Vector3d ck = cen[k] + (0.5 * (tlo + thi) - cen[k].dot(u)) * u;  // on the slab's mid-plane
+      Eigen::Vector3d lo_mm, hi_mm;
+      for (int d = 0; d < 3; ++d) {
+        const double e = rad * std::sqrt(std::max(0.0, 1 - u[d] * u[d])) + 0.5 * (thi - tlo) * std::abs(u[d]) + 1e-9;
+        lo_mm[d] = ck[d] - e;
+        hi_mm[d] = ck[d] + e;
+      }
+      const Eigen::Vector3d lo_v = (lo_mm + c_mm).cwiseQuotient(s), hi_v = (hi_mm + c_mm).cwiseQuotient(s);
+      const index_t i0 = std::max<index_t>(0, index_t(std::ceil(lo_v.z())) - off.z),
+                    i1 = std::min<index_t>(grey.nz() - 1, index_t(std::floor(hi_v.z())) - off.z);
+      const index_t j0 = std::max<index_t>(0, index_t(std::ceil(lo_v.y())) - off.y),
+                    j1 = std::min<index_t>(grey.ny() - 1, index_t(std::floor(hi_v.y())) - off.y);
+      for (index_t i = i0; i <= i1; ++i)
+        for (index_t j = j0; j <= j1; ++j) {
+          // p(x) = p0 + x·sx·e_x (x = crop column index); solve t(x) ∈ [tlo, thi) and perp²(x) ≤ rad² for x
+          const Eigen::Vector3d p0 =
+              Eigen::Vector3d(double(off.x), double(j + off.y), double(i + off.z)).cwiseProduct(s) - c_mm;
+          const double sx = s.x();
+          double xlo = 0, xhi = double(grey.nx() - 1);
+          const double t0 = p0.dot(u), dt = sx * u.x();
+          if (std::abs(dt) > 0) {
+            const double a1 = (tlo - t0) / dt, a2 = (thi - t0) / dt;
+            xlo = std::max(xlo, std::min(a1, a2));
+            xhi = std::min(xhi, std::max(a1, a2));
+          } else if (t0 < tlo || t0 >= thi) {
+            continue;
+          }
+          const Eigen::Vector3d q0 = p0 - ck;
+          const Eigen::Vector3d q0p = q0 - q0.dot(u) * u, ep = sx * (Eigen::Vector3d::UnitX() - u.x() * u);
+          const double qa = ep.squaredNorm(), qb = 2 * q0p.dot(ep), qc = q0p.squaredNorm() - rad * rad;
+          if (qa > 0) {
+            const double disc = qb * qb - 4 * qa * qc;
+            if (disc < 0) continue;
+            const double sq = std::sqrt(disc);
+            xlo = std::max(xlo, (-qb - sq) / (2 * qa));
+            xhi = std::min(xhi, (-qb + sq) / (2 * qa));
+          } else if (qc > 0) {
+            continue;
+          }
+          const index_t k0 = std::max<index_t>(0, index_t(std::ceil(xlo - 1e-9))),
+                        k1 = std::min<index_t>(grey.nx() - 1, index_t(std::floor(xhi + 1e-9)));
+          for (index_t kx = k0; kx <= k1; ++kx) {
+            const Eigen::Vector3d p = p0 + double(kx) * sx * Eigen::Vector3d::UnitX();
+            const double t = p.dot(u);
+            if (t < tlo || t >= thi + (k + 1 == nb ? 1e-12 : 0.0)) continue;  // exact slab test (rounding at ends)
+            double tb;
+            if (assign(p, tb) != a) continue;  // the same arm assignment as fit_arms: no voxel counted twice
+            if ((p - ck - (p - ck).dot(u) * u).squaredNorm() > rad * rad) continue;
+            if (use_labels) {
+              const std::uint32_t l = labels(i, j, kx);
+              if (l != 0 && l != label) continue;
+            }
+            const double w = std::clamp((grey(i, j, kx) - background) * inv, 0.0, 1.0);
+            if (!(w > 0)) continue;
+            out.points_vox.emplace_back(double(kx + off.x), double(j + off.y), double(i + off.z));
+            out.weights.push_back(w);
+          }
+        }
+    }
+  }
+  return out;
+}
+
 }  // namespace ct

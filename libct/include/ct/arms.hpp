@@ -41,11 +41,13 @@
 // fitted arm by arm but has no bend angles (all 0, σ = 90°) and is flagged "not_hexapod".
 //
 // Which points (measured, bench/results/arms.md; rendered hexapods, d = 10 voxels, blur σ = 1, noise 10 %, arms bent
-// ±8°, true pose; |bend error| median / p95): at α = 10 the grey-level points of particle_grey_points 0.05° / 0.12°,
-// the eroded-core voxels 0.15° / 0.43°, the skeleton voxels 0.32° / 0.94°; at α = 6.7 0.10° / 0.29°, 0.29° / 0.90°,
-// 0.83° / 2.4°. The grey points (partial-volume weights over the particle's core dilated to its blurred surface)
-// are the default choice for the pipeline; the skeleton (the paper's points) is a one-voxel staircase, the core's
-// cross-sections a few voxels. All take the same
+// ±8°, true pose; |bend error| median / p95): at α = 10 the grey-level points (particle_grey_points or
+// arm_grey_points) 0.05° / 0.12°, the eroded-core voxels 0.15° / 0.43°, the skeleton voxels 0.32° / 0.94°; at
+// α = 6.7 0.10° / 0.29°, 0.29° / 0.90°, 0.83° / 2.4°; at the paper's d = 37 (α = 10) 0.005°, 0.028°, 0.046° median.
+// The grey points (partial-volume weights over the particle's core dilated to its blurred surface) are the choice
+// for the pipeline; the skeleton (the paper's points) is a one-voxel staircase, the core's cross-sections a few
+// voxels. For large crops use arm_grey_points (no distance map; 12× faster than particle_grey_points at 380³). All
+// take the same
 // options. Coordinates: points and centre in voxels ((x, y, z) = (k, j, i) of an (nz, ny, nx) array, crops carry
 // their offset), R and the fitted directions in the lab frame (the voxel axes), lengths in `_vox` are in units of the
 // x spacing (voxels for isotropic volumes). Deterministic, serial, no hidden state; O(points).
@@ -147,6 +149,25 @@ WeightedPoints particle_grey_points(VolumeView<const std::uint16_t> grey, Volume
                                     std::uint32_t label, double margin_vox,
                                     double background = std::numeric_limits<double>::quiet_NaN(),
                                     double particle = std::numeric_limits<double>::quiet_NaN());
+
+// The grey-level points of one particle without a distance map of the crop (for large crops: particle_grey_points
+// costs an EDT of the whole crop, 7.7 s at the paper's 380³; this is O(selected voxels)). Around each arm's core
+// centreline — the centroids of the core points in the same bins as fit_arms (same range, `options.bin_vox`, 1 if
+// 0), averaged over ±2 bins — every voxel of the bin's slab along the pose direction within `radius_vox` of that
+// centreline point (perpendicular to the pose direction) and assigned to that arm by fit_arms' rule, weighted as in
+// particle_grey_points. radius_vox ≈ d/2 + 2 voxels (the blurred surface). Bins with no core point within ±2 bins
+// are skipped. Only points that fit_arms with the same options would keep are produced. Levels: given, or (NaN)
+// particle = mean grey at the core points, background = median of a stride-3 sample of the crop (mostly background
+// for a star's bounding box). Neighbours: with `labels` (the labelled eroded crop, same shape and offset) voxels of
+// another label are left out — only their cores, not their surfaces within the radius: where another core is within
+// radius_vox + d/3 of this arm, use particle_grey_points with the labels (exact Voronoi split) instead.
+WeightedPoints arm_grey_points(VolumeView<const std::uint16_t> grey,
+                               const std::vector<Eigen::Vector3d>& core_points_vox, const Eigen::Vector3d& centre_vox,
+                               const Eigen::Matrix3d& R, const StarShape& shape, const Spacing& spacing,
+                               double radius_vox, double background = std::numeric_limits<double>::quiet_NaN(),
+                               double particle = std::numeric_limits<double>::quiet_NaN(),
+                               const ArmOptions& options = {}, VolumeView<const std::uint32_t> labels = {},
+                               std::uint32_t label = 0);
 
 // θ = 90° − ∠(u, v) = asin(u·v) in degrees, for unit u, v (clamped; exact near 0).
 double bend_angle_deg(const Eigen::Vector3d& u, const Eigen::Vector3d& v);
