@@ -321,8 +321,11 @@ void measure(const ParticleCrop& crop, const Candidate& cand, const AnalyzeParam
       const auto bg = static_cast<std::uint16_t>(std::clamp(r.match.background_level, 0.0, 65535.0));
       for (index_t i = 0; i < g.size(); ++i)
         if (foreign.data()[i]) g.data()[i] = bg;
-      WeightedPoints wp = particle_grey_points(g.view(), own.view(), seg.erosion_radius_mm / sp.x_mm + 2.0,
-                                               r.match.background_level, r.match.particle_level);
+      // Voxels within d/2 + 2 of each arm's core centreline, selected row by row (no distance map of the crop:
+      // 12× faster than particle_grey_points at a paper-size crop, the same accuracy; bench/results/arms.md).
+      WeightedPoints wp = arm_grey_points(g.view(), mask_points_vox(own.view()), r.pose.centre_vox, r.pose.R, shape,
+                                          sp, 0.5 * shape.d_mm / sp.x_mm + 2.0, r.match.background_level,
+                                          r.match.particle_level, p.arms);
       pts = std::move(wp.points_vox);
       w = std::move(wp.weights);
       break;
@@ -377,7 +380,10 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
     by_label[a.candidates.candidates[i].label].push_back(i);
   a.particles.resize(a.candidates.candidates.size());
   const index_t reach = static_cast<index_t>(std::ceil(seg.erosion_radius_mm / sp.x_mm)) + 1;
-  std::string stage = sphere ? "pose (sphere fit)" : (p.bends ? "pose+bends" : "pose");
+  const std::string stage = sphere    ? "pose (sphere fit)"
+                           : !p.bends ? "pose"
+                           : p.arm_points == ArmPoints::skeleton ? "pose+skeleton+bends"
+                                                                 : "pose+bends";
   report.run(stage, [&] {
     CropOptions co;
     co.pad_vox = reach + 4 + static_cast<index_t>(std::ceil(3 * p.match.psf_sigma_vox));
