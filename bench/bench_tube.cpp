@@ -10,6 +10,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <random>
 
 #include "bench_common.hpp"
@@ -30,14 +31,20 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+double cpu_seconds() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
+}
 
+// The machine is shared: the figures are process CPU seconds (all threads), the best of `reps`.
 template <class F>
 double best_of(int reps, F&& f) {
   double best = 1e300;
   for (int r = 0; r < reps; ++r) {
-    const auto t0 = Clock::now();
+    const double c0 = cpu_seconds();
     f();
-    best = std::min(best, seconds_since(t0));
+    best = std::min(best, cpu_seconds() - c0);
   }
   return best;
 }
@@ -99,7 +106,8 @@ synth::Scene parallel_pair() {
 int main(int argc, char** argv) {
   const index_t nz = argc > 1 ? std::atoll(argv[1]) : 48;
   const index_t n = argc > 2 ? std::atoll(argv[2]) : 1024;
-  std::printf("bench_tube: %lld slices of %lld², %d threads\n", (long long)nz, (long long)n, omp_get_max_threads());
+  std::printf("bench_tube: %lld slices of %lld², %d threads; times are process CPU seconds\n", (long long)nz,
+              (long long)n, omp_get_max_threads());
 
   // ---- find_tube
   Vector3d a, u;
