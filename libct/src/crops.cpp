@@ -76,16 +76,20 @@ ParticleCrop cut(const std::deque<Slab>& window, const RunLabels& rl, std::uint3
       for (index_t j = 0; j < sh.ny; ++j)
         std::copy_n(s.v.view().row(z - s.z0, lo.y + j) + lo.x, sh.nx, c.grey.view().row(z - lo.z, j));
   }
-  const Volume<std::uint32_t> labels = label_volume<std::uint32_t>(rl, lo, sh);
-  c.own = Mask::uninitialized(sh, spacing, lo);
-  c.foreign = Mask::uninitialized(sh, spacing, lo);
-  const std::uint32_t* l = labels.data();
-  std::uint8_t* own = c.own.data();
-  std::uint8_t* foreign = c.foreign.data();
-  for (index_t i = 0; i < labels.size(); ++i) {
-    own[i] = l[i] == label;
-    foreign[i] = l[i] != 0 && l[i] != label;
-  }
+  // own / foreign painted straight from the runs (no label volume of the box: 4 bytes per voxel less).
+  c.own = Mask(sh, spacing, lo);
+  c.foreign = Mask(sh, spacing, lo);
+  for (index_t i = 0; i < sh.nz; ++i)
+    for (index_t j = 0; j < sh.ny; ++j) {
+      std::uint8_t* own = c.own.view().row(i, j);
+      std::uint8_t* foreign = c.foreign.view().row(i, j);
+      for (const LabelRun& run : rl.row_runs(lo.z + i, lo.y + j)) {
+        const index_t b = std::max<index_t>(run.x_begin, lo.x), e = std::min<index_t>(run.x_end, lo.x + sh.nx);
+        if (b >= e) continue;
+        std::fill(run.label == label ? own + (b - lo.x) : foreign + (b - lo.x),
+                  run.label == label ? own + (e - lo.x) : foreign + (e - lo.x), std::uint8_t{1});
+      }
+    }
   dilate_cube(c.foreign.view(), o.foreign_reach_vox);
   return c;
 }

@@ -283,12 +283,17 @@ void mark_tube(const TubeFit& tube, double margin_vox, Mask& foreign) {
           foreign.view()(i, j, k) = 1;
 }
 
-void measure(const ParticleCrop& crop, const Candidate& cand, const AnalyzeParams& p, const Segmentation& seg,
-             const StarShape& shape, const TemplateModel* model, index_t reach_vox, ParticleResult& r) {
+void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
+             const Segmentation& seg, const StarShape& shape, const TemplateModel* model, index_t reach_vox,
+             ParticleResult& r) {
   const Spacing sp = crop.grey.spacing();
   const Offset lo = crop.grey.offset();
-  Mask own = piece_on_crop(crop, cand);
-  Mask foreign = crop.foreign;
+  // A crop with one candidate is used in place; the pieces of a split component get their own masks.
+  std::optional<Mask> own_piece, foreign_copy;
+  if (cand.mask) own_piece = piece_on_crop(crop, cand);
+  const Mask& own = own_piece ? *own_piece : crop.own;
+  if (cand.mask || (seg.tube && crop_shared)) foreign_copy = crop.foreign;
+  Mask& foreign = foreign_copy ? *foreign_copy : crop.foreign;
   if (cand.mask) {  // the other pieces of the same component are neighbours too
     Mask others(own.shape(), sp, lo);
     for (index_t i = 0; i < own.size(); ++i) others.data()[i] = crop.own.data()[i] && !own.data()[i];
@@ -317,7 +322,9 @@ void measure(const ParticleCrop& crop, const Candidate& cand, const AnalyzeParam
   switch (p.arm_points) {
     case ArmPoints::grey: {
       // Neighbours' voxels are set to the fitted background so that they add no weight.
-      Volume<std::uint16_t> g = crop.grey;
+      std::optional<Volume<std::uint16_t>> grey_copy;
+      if (crop_shared) grey_copy = crop.grey;
+      Volume<std::uint16_t>& g = grey_copy ? *grey_copy : crop.grey;
       const auto bg = static_cast<std::uint16_t>(std::clamp(r.match.background_level, 0.0, 65535.0));
       for (index_t i = 0; i < g.size(); ++i)
         if (foreign.data()[i]) g.data()[i] = bg;
@@ -390,8 +397,8 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
     co.foreign_reach_vox = reach;
     co.slab_slices = p.segment.slab_slices;
     for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
-      std::vector<std::pair<const ParticleCrop*, std::size_t>> jobs;
-      for (const ParticleCrop& c : batch)
+      std::vector<std::pair<ParticleCrop*, std::size_t>> jobs;
+      for (ParticleCrop& c : batch)
         for (std::size_t i : by_label[c.label]) jobs.emplace_back(&c, i);
 #pragma omp parallel for schedule(dynamic)
       for (std::size_t j = 0; j < jobs.size(); ++j) {
@@ -399,7 +406,9 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
         ParticleResult& r = a.particles[i];
         r.candidate = a.candidates.candidates[i];
         add_flag(r.flags, candidate_flags_string(r.candidate.flags));
-        measure(*jobs[j].first, a.candidates.candidates[i], p, seg, shape, model ? &*model : nullptr, reach, r);
+        const bool shared = by_label[jobs[j].first->label].size() > 1;
+        measure(*jobs[j].first, a.candidates.candidates[i], shared, p, seg, shape, model ? &*model : nullptr, reach,
+                r);
         r.candidate.mask.reset();
       }
     });
