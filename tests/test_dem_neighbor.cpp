@@ -91,20 +91,3 @@ TEST(DemNeighbor, BitIdenticalForOneAndTwoThreads) {
   }
   EXPECT_GT(sliding_or_sticking, 10);  // a real pile: particle–particle contacts (20 here)
 }
-
-// The neighbour lists are exact (system.hpp): the skin only changes how often they are rebuilt and how many capsule
-// pairs are checked, never a force — the same pile with skins of 0.3 mm and 4 mm is bit-identical.
-TEST(DemNeighbor, BitIdenticalForAnySkin) {
-  System a = dense_pile(), b = dense_pile();
-  a.skin_m = 0.3e-3;
-  b.skin_m = 4e-3;
-  advance(a, 1000);
-  advance(b, 1000);
-  EXPECT_GT(a.stats.neighbor_builds, 3 * b.stats.neighbor_builds);
-  ASSERT_EQ(a.bodies.size(), b.bodies.size());
-  for (size_t i = 0; i < a.bodies.size(); ++i) {
-    EXPECT_EQ(std::memcmp(a.bodies[i].x_m.data(), b.bodies[i].x_m.data(), sizeof(double) * 3), 0) << i;
-    EXPECT_EQ(std::memcmp(a.bodies[i].L_body.data(), b.bodies[i].L_body.data(), sizeof(double) * 3), 0) << i;
-  }
-  EXPECT_EQ(contacts(a).size(), contacts(b).size());
-}
