@@ -33,7 +33,10 @@ fi
 
 build=${BUILD_DIR:-build}
 jobs=${JOBS:-$(nproc)}
-cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release
+# The test run needs no benchmarks (they are run by hand, see bench/RESULTS.md): leaving them out keeps CI short.
+bench=ON
+[ "$mode" = test ] && bench=OFF
+cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCT_BUILD_BENCH=$bench
 cmake --build "$build" -j "$jobs"
 
 case "$mode" in
