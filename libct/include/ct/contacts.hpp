@@ -1,0 +1,236 @@
+// Contacts between star particles (and with the tube wall) by a local connectivity test in the grey image
+// (issue 5, "Contacts" 1–5): the method of the hexapod-shear paper (Sec. "x-ray micro-CT", after Barés et al.,
+// Phys. Rev. E 2017 / Papers in Physics 2017): "If the shortest distance between a pair of arm skeletons is smaller
+// than 1.1 d, the midpoint of the shortest line segment connecting them is stored as a possible contact. We then zoom
+// into a box of edge length 21 px [≈ 0.6 d] centered at each possible contact in the original 16-bit density image
+// and binarize the image using the threshold [of the binarization step]. If this produces two disconnected domains,
+// we conclude that there is no contact." — plus the threshold sensitivity (median, maximum, symmetric minimum).
+//
+// Model of a particle (ContactBody): the union of capsules of radius r = d/2 around arm segments p0 → p1 (voxel
+// coordinates). From a pose (body_from_pose): p0 = centre, p1 = centre + h·u_a, h = L/2 − d/2 the cap centre, u_a
+// the arm direction ((−1)^a × column ⌊a/2⌋ of R for a hexapod, R·shape.arms[a] in general) — the exact solid of the
+// straight particle (its tips at L/2). From the arm fits (body_from_fit): p1 = the point of the fitted line whose
+// projection on it lies h from the centre (so a bent arm's tip is where the fitted line puts it), p0 = centre.
+// A sphere has no segment: p0 = p1 = centre. Signed distance: min over arms of |x − segment| − r (< 0 inside).
+//
+// 1. Candidates (find_contact_candidates): every pair of arms of two different bodies whose axis segments come
+//    closer than max_axis_distance_d × d (default 1.1; d = 2r of the thinner body), found with a uniform grid over
+//    the segments' bounding boxes (cell = the longest segment's box side, at least the reach; each pair tested once,
+//    in the cell holding the low corner of the two boxes' intersection), not all pairs. Closest points by
+//    ct::closest_points_segments (robust for parallel arms: the midpoint of the overlap). Candidate point = the
+//    midpoint of the shortest connecting segment; normal = unit (q_b − q_a) (from a to b; a pair whose axes
+//    intersect, distance < 1e-9, takes the cross product of the arm directions, or any unit vector ⟂ arm a);
+//    gap_vox = axis distance − r_a − r_b. Per pair of bodies the arm pairs are taken in increasing distance (ties:
+//    arm_a, then arm_b), and one is kept only when its point lies farther than d from every point already kept
+//    (distinct contacts — the rule of synth::compute_truth, so arms meeting at a junction give one candidate).
+//    Ordered by (a, b), then distance. Wall candidates (find_wall_candidates, a ct::TubeFit): per arm the largest
+//    radial distance of its segment (an endpoint: the distance from a line is convex along a segment; ties: p1),
+//    clearance = inner radius − (that + r); a candidate when clearance < (max_axis_distance_d − 1) × d, point =
+//    halfway between the arm surface and the wall along the outward normal, normal = outward (into the wall).
+//    Per body, distinct points as above.
+// 2. Local test (merge_level): the box of side n = the odd integer nearest box_d × d (voxels, at least 3) centred
+//    on the voxel nearest the candidate point, clipped to the grey view (so it works at the volume border: the box
+//    just holds fewer voxels). Each box voxel is OWNED by the nearest body (smallest signed distance, ties: the lower
+//    index in the list a, b, then the neighbours in the order given) among the two bodies of the candidate and the
+//    neighbours (every other body whose capsules reach the box; contact_neighbours finds them); voxels owned by a
+//    neighbour, or farther than max_unowned_vox from every body (an object the analysis does not know), are left
+//    out. So a third particle can neither bridge the two (its voxels are removed) nor hide their contact (only its
+//    own Voronoi cell is removed; the neck between a and b is nearer to them). SEEDS of a body: its owned voxels at
+//    least seed_depth_vox inside it (sd ≤ −seed_depth). At threshold t the foreground is {owned voxels with
+//    grey > t} (foreground = value > t, as everywhere); the contact holds iff one connected domain (26-connected by
+//    default, `connectivity`) holds a seed of a and a seed of b. Instead of binarizing once per threshold, the test
+//    returns the MERGE LEVEL m: the voxels are added in decreasing grey (ties: raster order) with union–find, and m
+//    is the grey of the voxel whose addition first joins a seed of a to a seed of b (the maximin path value). The
+//    contact holds at t iff t < m (m = −1: never, e.g. no seed of a body in the box). test_contact_at does the plain
+//    binarize-and-label at one t (the reference the tests hold merge_level to).
+//    The wall in a box: body sd = inner radius − radial distance (negative in the wall and beyond).
+// 3. Threshold sensitivity: the verdict of every contact at every threshold is m > t. Median = the segmentation's
+//    (Otsu) threshold. Maximum, automatic (max_threshold_by_support), the paper's "increasing the median threshold to
+//    a point where clearly identifiable contacts are missed, such as the contacts that support particles on top of
+//    the packing" made explicit: a contact SUPPORTS body i when its point lies below i's centre (along `down`, by at
+//    least support_margin_vox); body i's support level s_i = the largest merge level of its supporting contacts
+//    (particle or wall); ELIGIBLE bodies have at least one supporting candidate and their lowest point more than d
+//    above `floor_z_vox` (the volume bottom by default: particles resting on what the volume does not show are
+//    skipped). t_max = the largest integer t with s_i > t for a fraction `support_fraction` (default 1: all) of the
+//    eligible bodies, i.e. the ⌈(1 − f)·n⌉-th smallest s_i minus 1, never below the median. Minimum = 2·median − max
+//    (clamped to ≥ 0). sweep_thresholds reports contacts, wall contacts and mean Z at each.
+//    Global-threshold mode (global_merge_level): the same union–find without the box and without seeds — every voxel
+//    owned by a or b within the region where both bodies can meet (the parts of the two arm segments within 2·(r +
+//    max_unowned_vox) of each other, their boxes grown by r + max_unowned_vox) counts, i.e. "a and b touch in the
+//    binarized volume labelled by the particles" — the usual global approach, shown side by side (it is fooled by
+//    noise voxels in the gap, which the seeds rule out).
+// 4. Wall contacts: the same local test between a body and the wall body.
+// 5. Output: Contact (ids, arms, point, normal, gap from the model, merge level), contacts_csv / write_contacts_csv.
+//
+// Conventions: positions (x, y, z) in voxels of the whole volume, voxel [i, j, k] centred at (x, y, z) = (k, j, i);
+// a grey view carries its offset (a slab or crop of the volume). Lengths in voxels (index units: isotropic voxels;
+// with anisotropic spacing the tube geometry is physical, the rest index units). Ids are the caller's (≥ 0);
+// id_b = kContactWall (−1) for the tube. Memory: the grid (16 bytes per segment and cell it touches); a box test
+// ~40 bytes per box voxel; the streamed pass holds (slab + box) × ny × nx × 2 bytes of grey. Deterministic for any
+// thread count (OpenMP over candidates, results in candidate order).
+#pragma once
+#include <Eigen/Dense>
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "ct/label.hpp"
+#include "ct/particle.hpp"
+#include "ct/pose.hpp"
+#include "ct/tube.hpp"
+#include "ct/volume.hpp"
+
+namespace ct {
+
+namespace io {
+class SlabReader;
+}
+struct BendResult;
+
+inline constexpr std::int64_t kContactWall = -1;  // id_b of a contact with the tube wall (= synth::kWallId)
+
+struct ArmSegment {
+  Eigen::Vector3d p0 = Eigen::Vector3d::Zero(), p1 = Eigen::Vector3d::Zero();  // axis, voxels
+};
+struct ContactBody {
+  std::int64_t id = 0;
+  Eigen::Vector3d centre_vox = Eigen::Vector3d::Zero();
+  double radius_vox = 0;         // d/2
+  std::vector<ArmSegment> arms;  // in the shape's arm order; a sphere: one point segment at the centre
+};
+// The straight particle at a pose (see the header comment). voxel_mm converts the shape's mm (isotropic voxels).
+ContactBody body_from_pose(std::int64_t id, const Pose& pose, const StarShape& shape, double voxel_mm);
+// The same with each arm's tip on its fitted line (BendResult of fit_arms); an arm not fitted keeps its pose tip.
+ContactBody body_from_fit(std::int64_t id, const Pose& pose, const BendResult& fit, const StarShape& shape,
+                          double voxel_mm);
+double body_signed_distance_vox(const ContactBody& b, const Eigen::Vector3d& p_vox);
+
+struct ContactCandidate {
+  index_t a = 0, b = 0;    // indices into the body list; b = kContactWall for the wall
+  int arm_a = -1, arm_b = -1;  // arm indices; wall: arm_b = 0
+  Eigen::Vector3d point_vox = Eigen::Vector3d::Zero();
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitX();  // unit, from a towards b (into the wall)
+  double gap_vox = 0;                                 // model surface gap (axis distance − r_a − r_b; wall: clearance)
+};
+
+struct CandidateSearchOptions {
+  double max_axis_distance_d = 1.1;  // arm pairs with axes closer than this × d
+  void validate() const;             // ParameterError naming the option
+};
+std::vector<ContactCandidate> find_contact_candidates(std::span<const ContactBody> bodies,
+                                                      const CandidateSearchOptions& opt = {});
+std::vector<ContactCandidate> find_wall_candidates(std::span<const ContactBody> bodies, const TubeFit& tube,
+                                                   const CandidateSearchOptions& opt = {});
+
+struct LocalTestOptions {
+  double box_d = 0.6;                               // box side in units of d (paper: 21 px ≈ 0.6 d)
+  Connectivity connectivity = Connectivity::c26;    // of the foreground domains
+  double seed_depth_vox = 1.0;                      // seeds: owned voxels at least this deep inside their body
+  double max_unowned_vox = 3.0;                     // voxels farther than this from every body are ignored
+  void validate() const;
+};
+struct MergeLevel {
+  std::int64_t level = -1;  // contact at threshold t iff t < level; −1: never
+  index_t box_voxels = 0;   // voxels in the (clipped) box / region
+  index_t seeds_a = 0, seeds_b = 0;
+  bool clipped = false;     // the box was cut by the view's faces
+};
+// Bodies other than a and b (indices) whose capsules reach the candidate's box grown by max_unowned_vox.
+std::vector<index_t> contact_neighbours(std::span<const ContactBody> bodies, const ContactCandidate& c,
+                                        double d_vox, const LocalTestOptions& opt = {});
+// The local test of one candidate. `grey` is the volume or a part of it (its offset says where). `neighbours`:
+// indices of the other bodies to own voxels (contact_neighbours). `tube` is needed for wall candidates.
+MergeLevel merge_level(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
+                       const ContactCandidate& c, std::span<const index_t> neighbours, double d_vox,
+                       const LocalTestOptions& opt = {}, const TubeFit* tube = nullptr);
+// Plain reference: binarize the box at t, label it (same ownership and seeds), one domain with both seeds?
+bool test_contact_at(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
+                     const ContactCandidate& c, std::span<const index_t> neighbours, double d_vox, std::uint16_t t,
+                     const LocalTestOptions& opt = {}, const TubeFit* tube = nullptr);
+// The global-threshold mode (see the header comment): no box, no seeds.
+MergeLevel global_merge_level(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
+                              const ContactCandidate& c, std::span<const index_t> neighbours, double d_vox,
+                              const LocalTestOptions& opt = {}, const TubeFit* tube = nullptr);
+
+struct Contact {
+  std::int64_t id_a = 0, id_b = 0;  // body ids; id_b = kContactWall for the tube
+  index_t a = 0, b = 0;             // body indices (b = kContactWall)
+  int arm_a = -1, arm_b = -1;
+  Eigen::Vector3d point_vox = Eigen::Vector3d::Zero();
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitX();
+  double gap_vox = 0;               // from the model (the poses)
+  std::int64_t level = -1;          // merge level: holds at threshold t iff t < level
+  std::int64_t global_level = -1;   // the global-threshold mode's merge level (−1 when not computed)
+  bool holds(std::int64_t t) const { return level > t; }
+};
+
+struct ContactOptions {
+  CandidateSearchOptions search{};
+  LocalTestOptions local{};
+  bool walls = true;          // with a tube: particle–wall candidates too
+  bool global_mode = false;   // also compute global_level
+  void validate() const;
+};
+// Candidates (and wall candidates) and the merge level of each, on a grey volume in memory (or the part of it the
+// view holds). d_vox: the particle diameter in voxels (the box size). Every candidate is returned, with its level.
+std::vector<Contact> detect_contacts(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
+                                     double d_vox, const std::optional<TubeFit>& tube = std::nullopt,
+                                     const ContactOptions& opt = {});
+// The same streamed from a volume file: slabs of `slab_slices` plus the box height; each candidate is tested in the
+// window holding its box (same results as the in-memory call).
+std::vector<Contact> detect_contacts(io::SlabReader& reader, std::span<const ContactBody> bodies, double d_vox,
+                                     const std::optional<TubeFit>& tube = std::nullopt, const ContactOptions& opt = {},
+                                     index_t slab_slices = 32);
+
+struct SupportRule {
+  Eigen::Vector3d down = -Eigen::Vector3d::UnitZ();  // gravity (voxel frame; z up in the scans)
+  double support_margin_vox = 0.0;                   // a supporting point lies at least this far below the centre
+  double floor_z_vox = 0.0;                          // bodies reaching within d of this height are not eligible
+  double support_fraction = 1.0;                     // of the eligible bodies that must keep a supporting contact
+  void validate() const;
+};
+struct ThresholdRange {
+  std::int64_t min = 0, median = 0, max = 0;
+  index_t eligible = 0;        // bodies the max rule looked at
+  std::string rule;            // how max was set (human-readable)
+};
+// The paper's three thresholds (see the header comment). `median`: the segmentation's threshold.
+ThresholdRange contact_threshold_range(std::span<const Contact> contacts, std::span<const ContactBody> bodies,
+                                       double d_vox, std::int64_t median, const SupportRule& rule = {});
+
+// The contact threshold by the local contrast: background + fraction × (particle − background), rounded down. The
+// merge level of touching arms is ≥ 0.87 of the contrast at blur σ ≤ 1.5 voxel on rendered pairs and ≥ 0.79 on the
+// DEM packing data-synthetic/pour-a3.3 (blur 1, noise 10 %), that of arms 1 voxel apart ≤ 0.71 at σ ≤ 1 (10 %
+// noise; 0.57–0.67 without) — measured in test_contacts / bench_contacts, d = 10 voxels — so kContactFraction = 0.75
+// separates them, where the median (Otsu ≈ 0.5 of the contrast) calls arms up to ~1.5 voxels apart in contact. The levels: the scan's (e.g. the medians of the template matcher's fitted background and
+// particle levels). ParameterError unless particle > background and 0 < fraction < 1.
+inline constexpr double kContactFraction = 0.75;
+std::int64_t contrast_threshold(double background, double particle, double fraction = kContactFraction);
+
+struct ThresholdStats {
+  std::int64_t threshold = 0;
+  index_t contacts = 0;       // particle–particle contacts holding at this threshold
+  index_t wall_contacts = 0;  // particle–wall
+  double mean_z = 0;          // 2 · contacts / bodies (particle–particle; a pair counts once per body)
+  double mean_z_with_walls = 0;
+};
+std::vector<ThresholdStats> sweep_thresholds(std::span<const Contact> contacts, index_t n_bodies,
+                                             std::span<const std::int64_t> thresholds);
+// Per-body contact numbers at threshold t (particle–particle and wall).
+std::vector<int> contact_numbers(std::span<const Contact> contacts, index_t n_bodies, std::int64_t t,
+                                 bool with_walls = true);
+
+// contacts.csv: id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at — one row per contact that holds at
+// `thresholds[primary]` (all of them with all_candidates); id_b = "wall"; holds_at = the thresholds of the list at
+// which it holds, '|'-separated; x..nz with 4 decimals.
+std::string contacts_csv(std::span<const Contact> contacts, std::span<const std::int64_t> thresholds,
+                         std::size_t primary = 0, bool all_candidates = false);
+// Written atomically (io::AtomicFile); ResourceError when it cannot.
+void write_contacts_csv(const std::filesystem::path& path, std::span<const Contact> contacts,
+                        std::span<const std::int64_t> thresholds, std::size_t primary = 0,
+                        bool all_candidates = false);
+
+}  // namespace ct
