@@ -3,6 +3,7 @@
 // the box; the box at the volume border; parallel arms; a particle at a tube wall; the merge level against the plain
 // binarize-and-label reference; threshold range, sweep and contacts.csv.
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <algorithm>
 #include <cmath>
@@ -273,8 +274,9 @@ TEST(Contacts, CandidatesHoldEveryTrueNearPairOfAPacking) {
 
 // ------------------------------------------------------------------------------------------ verdicts vs truth ----
 // Gap 0, 0.5, 1, 2, 3 voxels; crossing at 90°, 50° and side by side (parallel); blur 0.5, 1, 1.5; noise 0 and 10 %.
-// At the contrast threshold (0.75): no contact at gap ≥ 1 for blur ≤ 1, every touching pair found; the median
-// (mid-level, Otsu's place) calls gap 1 a contact — the over-detection the contrast rule removes.
+// At the contrast threshold (0.75, smoothed box): no contact at gap ≥ 1 for blur ≤ 1 (and 1.5), every touching pair
+// found; the median (mid-level, Otsu's place) calls gap 1 a contact — the over-detection the contrast rule removes;
+// without the smoothing 10 % noise lifts some 1-voxel gaps above 0.75.
 TEST(Contacts, VerdictsAgainstTruthOnRenderedPairs) {
   int checked = 0, median_gap1_contacts = 0, gap1_blur_le1 = 0;
   for (double angle : {90.0, 0.0, 45.0, 20.0})  // hexapods at 90° and side by side; rods at 45° and 20°
@@ -302,7 +304,7 @@ TEST(Contacts, VerdictsAgainstTruthOnRenderedPairs) {
           const std::int64_t tc = contrast_threshold(rp.background_level, rp.particle_level);
           const bool contact = m.level > tc;
           if (gap == 0.0) EXPECT_TRUE(contact) << "touching, angle " << angle << " blur " << blur << " noise " << noise;
-          if (gap >= 1.0 && blur <= 1.0)
+          if (gap >= 1.0)
             EXPECT_FALSE(contact) << "gap " << gap << " angle " << angle << " blur " << blur << " noise " << noise;
           if (gap == 1.0 && blur <= 1.0) ++gap1_blur_le1, median_gap1_contacts += m.level > mid_level(rp);
           ++checked;
@@ -603,7 +605,8 @@ TEST(Contacts, ThresholdRangeBySupportSweepAndCsv) {
 
 // ----------------------------------------------------------------------------------------- a poured packing ----
 // data-synthetic/pour-a3.3 (30 DEM hexapods in a tube, blur 1, noise 10 %), the TRUE poses: every contact of the
-// truth found at the contrast threshold, no false contact at gap ≥ 1 voxel; the streamed pass equals the in-memory.
+// truth found at the contrast threshold, no false contact at gap ≥ 1 voxel; the streamed pass equals the in-memory,
+// one thread equals several.
 TEST(Contacts, PouredPackingAgainstItsTruth) {
   const std::filesystem::path dir = std::filesystem::path(CT_SOURCE_DIR) / "data-synthetic" / "pour-a3.3";
   const synth::Scene s = synth::read_scene(dir / "scene.json");
@@ -622,6 +625,12 @@ TEST(Contacts, PouredPackingAgainstItsTruth) {
   opt.global_mode = true;
   const auto contacts = detect_contacts(grey.view(), bodies, d_vox, tf, opt);
   const auto streamed = detect_contacts(*reader, bodies, d_vox, tf, opt, 8);
+  const int threads = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const auto serial = detect_contacts(grey.view(), bodies, d_vox, tf);
+  omp_set_num_threads(threads);
+  ASSERT_EQ(serial.size(), contacts.size());
+  for (std::size_t i = 0; i < contacts.size(); ++i) EXPECT_EQ(serial[i].level, contacts[i].level) << i;
   ASSERT_EQ(streamed.size(), contacts.size());
   for (std::size_t i = 0; i < contacts.size(); ++i) {
     EXPECT_EQ(streamed[i].level, contacts[i].level) << i;

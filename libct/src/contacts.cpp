@@ -39,11 +39,11 @@ struct Box {  // voxel index ranges [lo, hi) in volume coordinates, (z, y, x)
   index_t size() const { return n(0) * n(1) * n(2); }
 };
 // The local box: side n (odd) around the voxel nearest p, clipped to the view.
-Box local_box(const Eigen::Vector3d& p, double d_vox, double box_d, VolumeView<const std::uint16_t> v,
-              bool* clipped) {
+Box local_box(const Eigen::Vector3d& p, double d_vox, double box_d, double seed_depth,
+              VolumeView<const std::uint16_t> v, bool* clipped) {
   index_t n = static_cast<index_t>(std::llround(box_d * d_vox));
   if (n % 2 == 0) n += (box_d * d_vox >= double(n)) ? 1 : -1;
-  n = std::max<index_t>(n, 3);
+  n = std::max<index_t>(n, 2 * static_cast<index_t>(std::ceil(seed_depth)) + 5);
   const index_t half = n / 2;
   const index_t c[3] = {std::llround(p.z()), std::llround(p.y()), std::llround(p.x())};
   const index_t o[3] = {v.offset().z, v.offset().y, v.offset().x};
@@ -163,25 +163,48 @@ index_t find_root(std::vector<index_t>& parent, index_t i) {
   return i;
 }
 
+// The grey of the box voxels (raster order), or with `smooth` the 3×3×3 binomial average (weights 1-2-1 per axis,
+// σ ≈ 0.7 voxel; neighbours outside the view left out and the weights renormalised), rounded to the nearest integer.
+std::vector<std::uint16_t> box_values(VolumeView<const std::uint16_t> grey, const Box& bx, bool smooth) {
+  std::vector<std::uint16_t> v(static_cast<std::size_t>(bx.size()));
+  const Offset& o = grey.offset();
+  std::size_t n = 0;
+  for (index_t z = bx.lo[0]; z < bx.hi[0]; ++z)
+    for (index_t y = bx.lo[1]; y < bx.hi[1]; ++y)
+      for (index_t x = bx.lo[2]; x < bx.hi[2]; ++x, ++n) {
+        const index_t i = z - o.z, j = y - o.y, k = x - o.x;
+        if (!smooth) {
+          v[n] = grey(i, j, k);
+          continue;
+        }
+        double sum = 0, wsum = 0;
+        for (int dz = -1; dz <= 1; ++dz)
+          for (int dy = -1; dy <= 1; ++dy)
+            for (int dx = -1; dx <= 1; ++dx) {
+              if (!grey.in_bounds(i + dz, j + dy, k + dx)) continue;
+              const double w = double((2 - std::abs(dz)) * (2 - std::abs(dy)) * (2 - std::abs(dx)));
+              sum += w * grey(i + dz, j + dy, k + dx);
+              wsum += w;
+            }
+        v[n] = static_cast<std::uint16_t>(std::lround(sum / wsum));
+      }
+  return v;
+}
+
 // The maximin sweep over the classified box (see the header comment).
 MergeLevel sweep_box(VolumeView<const std::uint16_t> grey, const Box& bx, const std::vector<std::uint8_t>& cls,
-                     Connectivity conn) {
+                     Connectivity conn, bool smooth) {
   MergeLevel out;
   out.box_voxels = bx.size();
   const index_t ny = bx.n(1), nx = bx.n(2);
-  const Offset& o = grey.offset();
+  const auto val = box_values(grey, bx, smooth);
   std::vector<std::pair<std::uint16_t, index_t>> order;
   order.reserve(cls.size());
-  std::size_t n = 0;
-  for (index_t z = bx.lo[0]; z < bx.hi[0]; ++z)
-    for (index_t y = bx.lo[1]; y < bx.hi[1]; ++y) {
-      const std::uint16_t* row = grey.row(z - o.z, y - o.y);
-      for (index_t x = bx.lo[2]; x < bx.hi[2]; ++x, ++n) {
-        if (!cls[n]) continue;
-        if (cls[n] & 4) ((cls[n] & 3) == 1 ? out.seeds_a : out.seeds_b)++;
-        order.emplace_back(row[x - o.x], static_cast<index_t>(n));
-      }
-    }
+  for (std::size_t n = 0; n < cls.size(); ++n) {
+    if (!cls[n]) continue;
+    if (cls[n] & 4) ((cls[n] & 3) == 1 ? out.seeds_a : out.seeds_b)++;
+    order.emplace_back(val[n], static_cast<index_t>(n));
+  }
   if (out.seeds_a == 0 || out.seeds_b == 0) return out;
   std::sort(order.begin(), order.end(), [](const auto& p, const auto& q) {
     return p.first != q.first ? p.first > q.first : p.second < q.second;
@@ -216,7 +239,8 @@ MergeLevel sweep_box(VolumeView<const std::uint16_t> grey, const Box& bx, const 
 }
 
 double reach_of(const LocalTestOptions& opt, double d_vox) {
-  return 0.5 * std::sqrt(3.0) * (std::max(3.0, opt.box_d * d_vox) + 1.0) + opt.max_unowned_vox + 1.0;
+  const double side = std::max(2.0 * std::ceil(opt.seed_depth_vox) + 5.0, opt.box_d * d_vox + 1.0);
+  return 0.5 * std::sqrt(3.0) * side + opt.max_unowned_vox + 1.0;
 }
 
 void check_candidate(std::span<const ContactBody> bodies, const ContactCandidate& c) {
@@ -256,7 +280,7 @@ Box global_region(std::span<const ContactBody> bodies, const ContactCandidate& c
     cover(sb, B.radius_vox + m, [&](const Eigen::Vector3d& p) { return point_segment_distance(p, sa) <= D; });
   }
   if (!(lo.x() <= hi.x())) {  // nothing near (should not happen for a candidate): the local box
-    return local_box(c.point_vox, 2 * ra, 1.0, v, clipped);
+    return local_box(c.point_vox, 2 * ra, 1.0, opt.seed_depth_vox, v, clipped);
   }
   return clip_box(lo.x(), lo.y(), lo.z(), hi.x(), hi.y(), hi.z(), v, clipped);
 }
@@ -311,8 +335,7 @@ ContactBody body_from_fit(std::int64_t id, const Pose& pose, const BendResult& f
   for (std::size_t a = 0; a < b.arms.size() && a < fit.arms.size(); ++a) {
     const ArmFit& f = fit.arms[a];
     if (!f.ok || !f.dir.allFinite() || !f.point_vox.allFinite()) continue;
-    const double tm = (f.point_vox - pose.centre_vox).dot(f.dir);
-    b.arms[a].p1 = f.point_vox + (h - tm) * f.dir;
+    b.arms[a].p1 = pose.centre_vox + h * f.dir.normalized();
   }
   return b;
 }
@@ -477,13 +500,13 @@ MergeLevel merge_level(VolumeView<const std::uint16_t> grey, std::span<const Con
   opt.validate();
   check_candidate(bodies, c);
   bool clipped = false;
-  const Box bx = local_box(c.point_vox, d_vox, opt.box_d, grey, &clipped);
+  const Box bx = local_box(c.point_vox, d_vox, opt.box_d, opt.seed_depth_vox, grey, &clipped);
   MergeLevel out;
   out.clipped = clipped;
   if (bx.size() == 0) return out;
   const auto own = owners_for(bodies, c, neighbours, tube, c.point_vox, reach_of(opt, d_vox));
   const auto cls = classify_box(bx, own, opt.seed_depth_vox, opt.max_unowned_vox);
-  out = sweep_box(grey, bx, cls, opt.connectivity);
+  out = sweep_box(grey, bx, cls, opt.connectivity, opt.smooth);
   out.clipped = clipped;
   return out;
 }
@@ -505,7 +528,7 @@ MergeLevel global_merge_level(VolumeView<const std::uint16_t> grey, std::span<co
       0.5 * Eigen::Vector3d(double(bx.n(2)), double(bx.n(1)), double(bx.n(0))).norm() + opt.max_unowned_vox + 1.0;
   const auto own = owners_for(bodies, c, neighbours, tube, centre, reach);
   const auto cls = classify_box(bx, own, -kInf, opt.max_unowned_vox);  // every owned voxel is a seed
-  out = sweep_box(grey, bx, cls, opt.connectivity);
+  out = sweep_box(grey, bx, cls, opt.connectivity, opt.smooth);
   out.clipped = clipped;
   return out;
 }
@@ -515,20 +538,15 @@ bool test_contact_at(VolumeView<const std::uint16_t> grey, std::span<const Conta
                      const LocalTestOptions& opt, const TubeFit* tube) {
   opt.validate();
   check_candidate(bodies, c);
-  const Box bx = local_box(c.point_vox, d_vox, opt.box_d, grey, nullptr);
+  const Box bx = local_box(c.point_vox, d_vox, opt.box_d, opt.seed_depth_vox, grey, nullptr);
   if (bx.size() == 0) return false;
   const auto own = owners_for(bodies, c, neighbours, tube, c.point_vox, reach_of(opt, d_vox));
   const auto cls = classify_box(bx, own, opt.seed_depth_vox, opt.max_unowned_vox);
   // Binarize, then flood every domain from its first voxel (raster order) and look at its seeds.
   const index_t nz = bx.n(0), ny = bx.n(1), nx = bx.n(2);
-  const Offset& o = grey.offset();
+  const auto val = box_values(grey, bx, opt.smooth);
   std::vector<std::uint8_t> fg(cls.size(), 0), seen(cls.size(), 0);
-  for (index_t z = 0; z < nz; ++z)
-    for (index_t y = 0; y < ny; ++y)
-      for (index_t x = 0; x < nx; ++x) {
-        const std::size_t n = static_cast<std::size_t>((z * ny + y) * nx + x);
-        fg[n] = cls[n] && grey(bx.lo[0] + z - o.z, bx.lo[1] + y - o.y, bx.lo[2] + x - o.x) > t;
-      }
+  for (std::size_t n = 0; n < cls.size(); ++n) fg[n] = cls[n] && val[n] > t;
   const auto off = neighbour_offsets(opt.connectivity);
   std::vector<index_t> stack;
   for (std::size_t s = 0; s < fg.size(); ++s) {
@@ -635,7 +653,7 @@ std::vector<Contact> detect_contacts(io::SlabReader& reader, std::span<const Con
   const VolumeView<const std::uint16_t> whole(nullptr, sh, sh.nx, sh.nx * sh.ny);
   std::vector<std::pair<index_t, index_t>> zr(cand.size());
   for (std::size_t i = 0; i < cand.size(); ++i) {
-    const Box b = local_box(cand[i].point_vox, d_vox, opt.local.box_d, whole, nullptr);
+    const Box b = local_box(cand[i].point_vox, d_vox, opt.local.box_d, opt.local.seed_depth_vox, whole, nullptr);
     zr[i] = {b.lo[0], b.hi[0]};
     if (opt.global_mode) {
       const Box g = global_region(bodies, cand[i], tube ? &*tube : nullptr, opt.local, whole, nullptr);

@@ -9,8 +9,10 @@
 // Model of a particle (ContactBody): the union of capsules of radius r = d/2 around arm segments p0 → p1 (voxel
 // coordinates). From a pose (body_from_pose): p0 = centre, p1 = centre + h·u_a, h = L/2 − d/2 the cap centre, u_a
 // the arm direction ((−1)^a × column ⌊a/2⌋ of R for a hexapod, R·shape.arms[a] in general) — the exact solid of the
-// straight particle (its tips at L/2). From the arm fits (body_from_fit): p1 = the point of the fitted line whose
-// projection on it lies h from the centre (so a bent arm's tip is where the fitted line puts it), p0 = centre.
+// straight particle (its tips at L/2). From the arm fits (body_from_fit): p1 = centre + h × the fitted direction
+// (a bent arm's mean direction). Measured (bench_contacts, data-synthetic pours): use body_from_pose in the pipeline —
+// the template-matched pose gives recall 0.99 on pour-a3.3, the fitted directions 0.60–0.68, because ct::analyze
+// fits each arm with its neighbours' voxels blanked, which pulls the fitted arm away from exactly its contacts.
 // A sphere has no segment: p0 = p1 = centre. Signed distance: min over arms of |x − segment| − r (< 0 inside).
 //
 // 1. Candidates (find_contact_candidates): every pair of arms of two different bodies whose axis segments come
@@ -28,7 +30,10 @@
 //    clearance = inner radius − (that + r); a candidate when clearance < (max_axis_distance_d − 1) × d, point =
 //    halfway between the arm surface and the wall along the outward normal, normal = outward (into the wall).
 //    Per body, distinct points as above.
-// 2. Local test (merge_level): the box of side n = the odd integer nearest box_d × d (voxels, at least 3) centred
+// 2. Local test (merge_level): the grey is first averaged over 3×3×3 voxels (binomial weights 1-2-1, σ ≈ 0.7
+//    voxel; `smooth`, default on: without it the maximin path of item 2 follows the noise — 10 % noise lifts the
+//    merge level of a 1-voxel gap from 0.65 to 0.85 of the contrast). The box of side n = the odd integer nearest box_d × d (voxels; at least
+//    2⌈seed_depth_vox⌉ + 5, so that at low resolution — d = 6 voxels, a 3-voxel box — it still holds seeds) centred
 //    on the voxel nearest the candidate point, clipped to the grey view (so it works at the volume border: the box
 //    just holds fewer voxels). Each box voxel is OWNED by the nearest body (smallest signed distance, ties: the lower
 //    index in the list a, b, then the neighbours in the order given) among the two bodies of the candidate and the
@@ -130,6 +135,7 @@ struct LocalTestOptions {
   Connectivity connectivity = Connectivity::c26;    // of the foreground domains
   double seed_depth_vox = 1.0;                      // seeds: owned voxels at least this deep inside their body
   double max_unowned_vox = 3.0;                     // voxels farther than this from every body are ignored
+  bool smooth = true;                               // 3×3×3 binomial average of the grey before the test
   void validate() const;
 };
 struct MergeLevel {
@@ -201,11 +207,14 @@ struct ThresholdRange {
 ThresholdRange contact_threshold_range(std::span<const Contact> contacts, std::span<const ContactBody> bodies,
                                        double d_vox, std::int64_t median, const SupportRule& rule = {});
 
-// The contact threshold by the local contrast: background + fraction × (particle − background), rounded down. The
-// merge level of touching arms is ≥ 0.87 of the contrast at blur σ ≤ 1.5 voxel on rendered pairs and ≥ 0.79 on the
-// DEM packing data-synthetic/pour-a3.3 (blur 1, noise 10 %), that of arms 1 voxel apart ≤ 0.71 at σ ≤ 1 (10 %
-// noise; 0.57–0.67 without) — measured in test_contacts / bench_contacts, d = 10 voxels — so kContactFraction = 0.75
-// separates them, where the median (Otsu ≈ 0.5 of the contrast) calls arms up to ~1.5 voxels apart in contact. The levels: the scan's (e.g. the medians of the template matcher's fitted background and
+// The contact threshold by the local contrast: background + fraction × (particle − background), rounded down.
+// Measured (test_contacts, bench_contacts; d = 10 voxels, rendered pairs crossing at 90°, 45°, 20° and side by side,
+// blur σ 0.5–1.5 voxel, noise 0–10 % of the contrast), merge levels as fractions of the contrast, with the default
+// smoothing: touching arms 0.83–0.95, a 1-voxel gap 0.58–0.70, 2 voxels 0.37–0.52 — so kContactFraction = 0.75
+// separates touching from ≥ 1 voxel apart at every blur and noise level tried, where the median (Otsu ≈ 0.5 of the
+// contrast) calls every 1-voxel gap and a quarter of the 2-voxel gaps contacts. Without the smoothing noise lifts
+// the 1-voxel levels up to 0.85 (the maximin path picks the noise). Gaps below 1 voxel are not resolved: 0.5 voxel
+// gives 0.74–0.80. The levels: the scan's (e.g. the medians of the template matcher's fitted background and
 // particle levels). ParameterError unless particle > background and 0 < fraction < 1.
 inline constexpr double kContactFraction = 0.75;
 std::int64_t contrast_threshold(double background, double particle, double fraction = kContactFraction);
