@@ -654,10 +654,10 @@ std::vector<Contact> detect_contacts(io::SlabReader& reader, std::span<const Con
   std::vector<std::pair<index_t, index_t>> zr(cand.size());
   for (std::size_t i = 0; i < cand.size(); ++i) {
     const Box b = local_box(cand[i].point_vox, d_vox, opt.local.box_d, opt.local.seed_depth_vox, whole, nullptr);
-    zr[i] = {b.lo[0], b.hi[0]};
+    zr[i] = {b.lo[0] - 1, b.hi[0] + 1};  // + the smoothing's neighbours
     if (opt.global_mode) {
       const Box g = global_region(bodies, cand[i], tube ? &*tube : nullptr, opt.local, whole, nullptr);
-      zr[i] = {std::min(zr[i].first, g.lo[0]), std::max(zr[i].second, g.hi[0])};
+      zr[i] = {std::min(zr[i].first, g.lo[0] - 1), std::max(zr[i].second, g.hi[0] + 1)};
     }
   }
   std::vector<std::size_t> order(cand.size());
@@ -674,6 +674,7 @@ std::vector<Contact> detect_contacts(io::SlabReader& reader, std::span<const Con
       ++q1;
     }
     w1 = std::min(std::max(w1, w0 + 1), sh.nz);
+    if (w0 >= sh.nz) break;  // boxes wholly above the volume: nothing to read (their level stays −1)
     const Volume<std::uint16_t> slab = read_slab_u16(reader, w0, w1 - w0);
     test_range(slab.view(), bodies, cand, batch, d_vox, tube ? &*tube : nullptr, opt, out);
     q0 = q1;
