@@ -175,17 +175,17 @@ void pairs_sweep(int seeds, FILE* csv) {
     double box = 0.6;  // which rows (−0.6: the smoothed box)
   };
   const std::int64_t tc_s = contrast_threshold(bg, pk, g_smooth_fraction);
-  const std::vector<Rule> rules{{"local box, contrast 0.75", [&](const PairRow& r) { return r.local > tc; }},
-                                {"local box, median", [&](const PairRow& r) { return r.local > median; }},
-                                {"global, contrast 0.75", [&](const PairRow& r) { return r.global > tc; }},
-                                {"global, median", [&](const PairRow& r) { return r.global > median; }},
-                                {"local box smoothed, contrast 0.75", [&](const PairRow& r) { return r.local > tc_s; },
-                                 -0.6},
-                                {"local box smoothed, median", [&](const PairRow& r) { return r.local > median; },
-                                 -0.6}};
-  std::printf("\n### Rendered pairs (d = 10 voxels; %d seeds × 4 angles × 3 blurs × 3 noise levels per gap; box 0.6 d; "
-              "\"local box\" raw grey, \"smoothed\" the default 3×3×3 binomial; \"global\" raw grey)\n\n",
-              seeds);
+  const std::vector<Rule> rules{
+      {"local box, contrast 0.75", [&](const PairRow& r) { return r.local > tc; }},
+      {"local box, median", [&](const PairRow& r) { return r.local > median; }},
+      {"global, contrast 0.75", [&](const PairRow& r) { return r.global > tc; }},
+      {"global, median", [&](const PairRow& r) { return r.global > median; }},
+      {"local box smoothed, contrast 0.75", [&](const PairRow& r) { return r.local > tc_s; }, -0.6},
+      {"local box smoothed, median", [&](const PairRow& r) { return r.local > median; }, -0.6}};
+  std::printf(
+      "\n### Rendered pairs (d = 10 voxels; %d seeds × 4 angles × 3 blurs × 3 noise levels per gap; box 0.6 d; "
+      "\"local box\" raw grey, \"smoothed\" the default 3×3×3 binomial; \"global\" raw grey)\n\n",
+      seeds);
   std::printf("Fraction of pairs called in contact, per gap (truth: contact iff gap ≤ 0):\n\n| rule |");
   for (double g : gaps) std::printf(" gap %.2f |", g);
   std::printf(" F1 (gaps 0, 1, 2, 3) | F1 (all gaps) |\n|---|");
@@ -197,16 +197,17 @@ void pairs_sweep(int seeds, FILE* csv) {
       const Counts c = verdicts([&](const PairRow& r) { return r.box_d == rule.box && r.gap == g; }, rule.f);
       std::printf(" %.3f |", double(c.tp + c.fp) / double(c.tp + c.fp + c.tn + c.fn));
     }
-    const Counts dec = verdicts(
-        [&](const PairRow& r) { return r.box_d == rule.box && (r.gap == 0 || r.gap >= 1); }, rule.f);
+    const Counts dec =
+        verdicts([&](const PairRow& r) { return r.box_d == rule.box && (r.gap == 0 || r.gap >= 1); }, rule.f);
     const Counts all = verdicts([&](const PairRow& r) { return r.box_d == rule.box; }, rule.f);
     std::printf(" %.3f | %.3f |\n", dec.f1(), all.f1());
   }
   for (int q : {0, 4}) {
-    std::printf("\n%s, per blur and noise (P / R / F1 over gaps 0, 1, 2, 3; false contacts at gap ≥ 1; missed "
-                "touching pairs):\n\n| blur σ | noise | precision | recall | F1 | false at gap ≥ 1 | missed at gap 0 |\n"
-                "|---|---|---|---|---|---|---|\n",
-                rules[std::size_t(q)].name);
+    std::printf(
+        "\n%s, per blur and noise (P / R / F1 over gaps 0, 1, 2, 3; false contacts at gap ≥ 1; missed "
+        "touching pairs):\n\n| blur σ | noise | precision | recall | F1 | false at gap ≥ 1 | missed at gap 0 |\n"
+        "|---|---|---|---|---|---|---|\n",
+        rules[std::size_t(q)].name);
     for (double blur : {0.5, 1.0, 1.5})
       for (double noise : {0.0, 0.05, 0.1}) {
         const Counts c = verdicts(
@@ -215,12 +216,13 @@ void pairs_sweep(int seeds, FILE* csv) {
                      (r.gap == 0 || r.gap >= 1);
             },
             rules[std::size_t(q)].f);
-        std::printf("| %.1f | %.2f | %.3f | %.3f | %.3f | %d | %d |\n", blur, noise, c.precision(), c.recall(),
-                    c.f1(), c.fp, c.fn);
+        std::printf("| %.1f | %.2f | %.3f | %.3f | %.3f | %d | %d |\n", blur, noise, c.precision(), c.recall(), c.f1(),
+                    c.fp, c.fn);
       }
   }
-  std::printf("\nThe contrast fraction (F1 over gaps 0, 1, 2, 3 / false at gap ≥ 1 with blur ≤ 1 / missed at gap 0):\n\n"
-              "| fraction | raw box | smoothed box |\n|---|---|---|\n");
+  std::printf(
+      "\nThe contrast fraction (F1 over gaps 0, 1, 2, 3 / false at gap ≥ 1 with blur ≤ 1 / missed at gap 0):\n\n"
+      "| fraction | raw box | smoothed box |\n|---|---|---|\n");
   for (double f : {0.65, 0.7, 0.75, 0.8, 0.85}) {
     const std::int64_t t = contrast_threshold(bg, pk, f);
     std::printf("| %.2f |", f);
@@ -233,13 +235,16 @@ void pairs_sweep(int seeds, FILE* csv) {
     }
     std::printf("\n");
   }
-  std::printf("\nBox size (smoothed; blur 1, noise 10 %%, contrast 0.75; time per candidate, this machine under load):\n\n"
-              "| box side / d | F1 (gaps 0, 1, 2, 3) | false at gap ≥ 1 | missed at gap 0 | median time per candidate |\n"
-              "|---|---|---|---|---|\n");
+  std::printf(
+      "\nBox size (smoothed; blur 1, noise 10 %%, contrast 0.75; time per candidate, this machine under load):\n\n"
+      "| box side / d | F1 (gaps 0, 1, 2, 3) | false at gap ≥ 1 | missed at gap 0 | median time per candidate |\n"
+      "|---|---|---|---|---|\n");
   for (double box : {-0.3, -0.6, -1.0, -1.5}) {
-    const Counts c = verdicts([&](const PairRow& r) { return r.box_d == box && r.blur == 1.0 && r.noise == 0.1 &&
-                                                           (r.gap == 0 || r.gap >= 1); },
-                              rules[4].f);
+    const Counts c = verdicts(
+        [&](const PairRow& r) {
+          return r.box_d == box && r.blur == 1.0 && r.noise == 0.1 && (r.gap == 0 || r.gap >= 1);
+        },
+        rules[4].f);
     std::vector<double> t;
     for (const auto& r : rows)
       if (r.box_d == box && r.blur == 1.0 && r.noise == 0.1) t.push_back(r.t_local);
@@ -250,9 +255,10 @@ void pairs_sweep(int seeds, FILE* csv) {
     if (r.box_d == 0.6) tl.push_back(r.t_local), tg.push_back(r.t_global);
     if (r.box_d == -0.6) ts.push_back(r.t_local);
   }
-  std::printf("\nTime per candidate (box 0.6 d = 7³ voxels at d = 10, one thread): local %.0f µs median (smoothed %.0f µs), "
-              "global mode %.0f µs median.\n",
-              1e6 * percentiles(tl).median, 1e6 * percentiles(ts).median, 1e6 * percentiles(tg).median);
+  std::printf(
+      "\nTime per candidate (box 0.6 d = 7³ voxels at d = 10, one thread): local %.0f µs median (smoothed %.0f µs), "
+      "global mode %.0f µs median.\n",
+      1e6 * percentiles(tl).median, 1e6 * percentiles(ts).median, 1e6 * percentiles(tg).median);
 }
 
 // ---- the DEM packings -------------------------------------------------------------------------------------------
@@ -310,11 +316,13 @@ void packing(const std::string& name) {
     fb.push_back(r.bends ? body_from_fit(tb[std::size_t(ti)].id, r.pose, *r.bends, shape, s.volume.voxel_mm)
                          : fp.back());
   }
-  std::printf("\n### %s (%zu hexapods, α = %.1f, d = %.1f voxels, blur 1, noise 10 %%; Otsu %ld, contrast 0.75 → %ld)\n\n",
-              name.c_str(), s.particles.size(), shape.aspect_ratio(), d_vox, long(median), long(tc));
-  std::printf("ct::analyze found %zu of %zu (%.1f s); contacts below use the true poses, then the found ones (arm "
-              "tips from the fits).\n\n",
-              cm.pairs.size(), s.particles.size(), t_analyze);
+  std::printf(
+      "\n### %s (%zu hexapods, α = %.1f, d = %.1f voxels, blur 1, noise 10 %%; Otsu %ld, contrast 0.75 → %ld)\n\n",
+      name.c_str(), s.particles.size(), shape.aspect_ratio(), d_vox, long(median), long(tc));
+  std::printf(
+      "ct::analyze found %zu of %zu (%.1f s); contacts below use the true poses, then the found ones (arm "
+      "tips from the fits).\n\n",
+      cm.pairs.size(), s.particles.size(), t_analyze);
   const TubeFit tf = tube_of(s);
   for (int which = 0; which < 3; ++which) {
     const auto& bodies = which == 0 ? tb : which == 1 ? fp : fb;
@@ -327,14 +335,19 @@ void packing(const std::string& name) {
     const auto contacts = detect_contacts(grey.view(), bodies, d_vox, tf, opt);
     const double dt_global = now_s() - t0 - dt;
     const ThresholdRange range = contact_threshold_range(contacts, bodies, d_vox, median);
-    if (which == 0 && shape.aspect_ratio() > 9) g_candidates_per_particle = double(contacts.size()) / double(bodies.size());
-    std::printf("%s poses: %zu candidates, all contacts in %.3f s (%.0f µs per candidate, 2 threads; the global mode "
-                "%.0f µs more). Support rule: %s (%ld eligible).\n\n",
-                which == 0 ? "True" : which == 1 ? "Found (straight at the pose)" : "Found (arm tips on the fitted lines)",
-                n_local, dt, 1e6 * dt / double(std::max<std::size_t>(1, n_local)),
-                1e6 * dt_global / double(std::max<std::size_t>(1, n_local)), range.rule.c_str(), long(range.eligible));
-    std::printf("| rule | threshold | contacts (+ wall) | ⟨Z⟩ | P | R | F1 | F1 without 0 < gap < 1 | false at gap ≥ 1 "
-                "| called at 0 < gap < 1 |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    if (which == 0 && shape.aspect_ratio() > 9)
+      g_candidates_per_particle = double(contacts.size()) / double(bodies.size());
+    std::printf(
+        "%s poses: %zu candidates, all contacts in %.3f s (%.0f µs per candidate, 2 threads; the global mode "
+        "%.0f µs more). Support rule: %s (%ld eligible).\n\n",
+        which == 0   ? "True"
+        : which == 1 ? "Found (straight at the pose)"
+                     : "Found (arm tips on the fitted lines)",
+        n_local, dt, 1e6 * dt / double(std::max<std::size_t>(1, n_local)),
+        1e6 * dt_global / double(std::max<std::size_t>(1, n_local)), range.rule.c_str(), long(range.eligible));
+    std::printf(
+        "| rule | threshold | contacts (+ wall) | ⟨Z⟩ | P | R | F1 | F1 without 0 < gap < 1 | false at gap ≥ 1 "
+        "| called at 0 < gap < 1 |\n|---|---|---|---|---|---|---|---|---|---|\n");
     struct R {
       const char* name;
       std::int64_t t;
@@ -384,11 +397,13 @@ void packing(const std::string& name) {
     int t_pp = 0, t_w = 0, t_near = 0;
     for (const auto& k : truth.pairs) {
       if (k.b == synth::kFloorId) continue;
-      if (k.gap_vox <= 0) ++(k.b < 0 ? t_w : t_pp);
-      else if (k.gap_vox < 1) ++t_near;
+      if (k.gap_vox <= 0)
+        ++(k.b < 0 ? t_w : t_pp);
+      else if (k.gap_vox < 1)
+        ++t_near;
     }
-    std::printf("\nTruth: %d particle contacts + %d wall contacts (⟨Z⟩ = %.2f), %d pairs at 0 < gap < 1 voxel.\n\n", t_pp,
-                t_w, 2.0 * t_pp / double(s.particles.size()), t_near);
+    std::printf("\nTruth: %d particle contacts + %d wall contacts (⟨Z⟩ = %.2f), %d pairs at 0 < gap < 1 voxel.\n\n",
+                t_pp, t_w, 2.0 * t_pp / double(s.particles.size()), t_near);
   }
 }
 
@@ -408,11 +423,13 @@ void paper_scale_timing() {
     total += (now_s() - t0) / 20;
     ++n;
   }
-  std::printf("\n### Paper scale\n\nd = 37 voxels (box 21³ = 9261 voxels): %.2f ms per candidate (single thread, "
-              "under load); a 250-particle α = 10 scan with %.0f candidates (%.2f per particle as in pour-a10, true poses) → %.1f s "
-              "on one core.\n",
-              1e3 * total / n, 250 * g_candidates_per_particle, g_candidates_per_particle,
-              total / n * 250 * g_candidates_per_particle);
+  std::printf(
+      "\n### Paper scale\n\nd = 37 voxels (box 21³ = 9261 voxels): %.2f ms per candidate (single thread, "
+      "under load); a 250-particle α = 10 scan with %.0f candidates (%.2f per particle as in pour-a10, true poses) → "
+      "%.1f s "
+      "on one core.\n",
+      1e3 * total / n, 250 * g_candidates_per_particle, g_candidates_per_particle,
+      total / n * 250 * g_candidates_per_particle);
 }
 
 }  // namespace
@@ -421,8 +438,10 @@ int main(int argc, char** argv) {
   int seeds = 4;
   FILE* csv = nullptr;
   for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--quick")) seeds = 1;
-    else if (!std::strcmp(argv[i], "--data") && i + 1 < argc) g_data = argv[++i];
+    if (!std::strcmp(argv[i], "--quick"))
+      seeds = 1;
+    else if (!std::strcmp(argv[i], "--data") && i + 1 < argc)
+      g_data = argv[++i];
     else if (!std::strcmp(argv[i], "--pairs-csv") && i + 1 < argc) {
       csv = std::fopen(argv[++i], "w");
       if (csv) std::fprintf(csv, "angle,gap,blur,noise,box_d,local_fraction,global_fraction,t_local_s,t_global_s\n");

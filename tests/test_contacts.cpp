@@ -70,14 +70,14 @@ PairScene pair_scene(double angle_deg, double gap_vox, std::uint64_t seed, index
     synth::SceneParticle A, B;
     A.id = 0;
     B.id = 1;
-    A.R = rotation_with_axis(u, 0, rng);            // arm 0 = +col 0 = u
-    B.R = rotation_with_axis(-v, 0, rng);           // arm 1 = −col 0 = v
+    A.R = rotation_with_axis(u, 0, rng);   // arm 0 = +col 0 = u
+    B.R = rotation_with_axis(-v, 0, rng);  // arm 1 = −col 0 = v
     A.centre_mm = Eigen::Vector3d(U(rng), U(rng), U(rng)) * kVox;
     const double sa = 0.8 * h, sb = 0.8 * h;
     const Eigen::Vector3d P0 = A.centre_mm + sa * u, Qb = P0 + (d + g) * n;
     B.centre_mm = Qb - sb * v;
     if (angle_deg == 0) B.centre_mm = P0 + (d + g) * n + sb * u;  // antiparallel: B's arm 1 points back along −u
-    if (angle_deg == 0) B.R = rotation_with_axis(u, 0, rng);       // arm 1 = −u
+    if (angle_deg == 0) B.R = rotation_with_axis(u, 0, rng);      // arm 1 = −u
     synth::Scene s;
     s.shapes = {kShape};
     s.volume.voxel_mm = kVox;
@@ -187,7 +187,8 @@ std::vector<ContactCandidate> brute_force_candidates(const std::vector<ContactBo
       for (const auto& k : g) {
         bool distinct = true;
         for (std::size_t q = first; q < out.size(); ++q)
-          distinct = distinct && (out[q].point_vox - k.point_vox).norm() > 2 * std::min(B[i].radius_vox, B[j].radius_vox);
+          distinct =
+              distinct && (out[q].point_vox - k.point_vox).norm() > 2 * std::min(B[i].radius_vox, B[j].radius_vox);
         if (distinct) out.push_back(k);
       }
     }
@@ -436,8 +437,10 @@ TEST(Contacts, BoxAtTheVolumeBorderIsClippedNotAnError) {
       for (int side = 0; side < 2; ++side) {
         const index_t c = std::llround(p[axis]);
         index_t lo[3] = {0, 0, 0}, len[3] = {n, n, n};  // (x, y, z)
-        if (side == 0) lo[axis] = c - 1, len[axis] = n - (c - 1);
-        else len[axis] = c + 2;
+        if (side == 0)
+          lo[axis] = c - 1, len[axis] = n - (c - 1);
+        else
+          len[axis] = c + 2;
         const auto view = grey.view().crop({lo[2], lo[1], lo[0]}, {len[2], len[1], len[0]});
         const MergeLevel m = merge_level(view, bodies, cand[0], {}, kDvox);
         EXPECT_TRUE(m.clipped);
@@ -503,8 +506,8 @@ TEST(Contacts, ParticleAtTheTubeWallTouchingOrOneVoxelAway) {
       const std::int64_t tc = contrast_threshold(rp.background_level, rp.particle_level);
       const MergeLevel m = merge_level(grey.view(), bodies, wc[0], {}, kDvox, {}, &tf);
       EXPECT_GT(m.seeds_b, 0);
-      EXPECT_EQ(m.level > tc, gap == 0.0) << "gap " << gap << " blur " << blur << " tilted " << tilted << " level "
-                                          << fraction_of(m.level, rp);
+      EXPECT_EQ(m.level > tc, gap == 0.0)
+          << "gap " << gap << " blur " << blur << " tilted " << tilted << " level " << fraction_of(m.level, rp);
       ContactOptions co;
       co.search = so;
       const auto all = detect_contacts(grey.view(), bodies, kDvox, tf, co);
@@ -584,8 +587,8 @@ TEST(Contacts, ThresholdRangeBySupportSweepAndCsv) {
   std::vector<std::string> rows;
   while (std::getline(in, line)) rows.push_back(line);
   ASSERT_EQ(rows.size(), 4u);
-  EXPECT_EQ(rows[0], "10,11,50.0000,50.0000,41.0000,0.0000,0.0000,1.0000,-1,-1,0.0000,24000," +
-                         std::to_string(r.min) + "|16000|21999");
+  EXPECT_EQ(rows[0], "10,11,50.0000,50.0000,41.0000,0.0000,0.0000,1.0000,-1,-1,0.0000,24000," + std::to_string(r.min) +
+                         "|16000|21999");
   EXPECT_EQ(rows[3].substr(0, 8), "10,wall,");
   const std::string every = contacts_csv(C, ts, 3, true);  // every candidate, whatever the primary
   EXPECT_EQ(std::count(every.begin(), every.end(), '\n'), 6);
@@ -660,9 +663,10 @@ TEST(Contacts, PouredPackingAgainstItsTruth) {
       found_global_median += it->global_level > median;
     }
   }
-  std::printf("pour-a3.3: %d true contacts found, %d missed; false: %d at gap >= 1, %d at 0 < gap < 1; Otsu %ld: "
-              "gap >= 1 called contacts locally %d, globally %d\n",
-              tp, fn, fp_far, fp_near, long(median), found_local_median, found_global_median);
+  std::printf(
+      "pour-a3.3: %d true contacts found, %d missed; false: %d at gap >= 1, %d at 0 < gap < 1; Otsu %ld: "
+      "gap >= 1 called contacts locally %d, globally %d\n",
+      tp, fn, fp_far, fp_near, long(median), found_local_median, found_global_median);
   EXPECT_GE(tp, 75);
   EXPECT_EQ(fn, 0);
   EXPECT_EQ(fp_far, 0);

@@ -206,9 +206,8 @@ MergeLevel sweep_box(VolumeView<const std::uint16_t> grey, const Box& bx, const 
     order.emplace_back(val[n], static_cast<index_t>(n));
   }
   if (out.seeds_a == 0 || out.seeds_b == 0) return out;
-  std::sort(order.begin(), order.end(), [](const auto& p, const auto& q) {
-    return p.first != q.first ? p.first > q.first : p.second < q.second;
-  });
+  std::sort(order.begin(), order.end(),
+            [](const auto& p, const auto& q) { return p.first != q.first ? p.first > q.first : p.second < q.second; });
   std::vector<index_t> parent(cls.size(), -1);
   std::vector<std::uint8_t> flags(cls.size(), 0);  // per root: 1 = holds a seed of a, 2 = of b
   const auto off = neighbour_offsets(conn);
@@ -304,7 +303,8 @@ void keep_distinct(std::vector<ContactCandidate>& group, std::vector<ContactCand
   const std::size_t first = out.size();
   for (const auto& k : group) {
     bool distinct = true;
-    for (std::size_t q = first; q < out.size(); ++q) distinct = distinct && (out[q].point_vox - k.point_vox).norm() > dmin;
+    for (std::size_t q = first; q < out.size(); ++q)
+      distinct = distinct && (out[q].point_vox - k.point_vox).norm() > dmin;
     if (distinct) out.push_back(k);
   }
 }
@@ -616,7 +616,8 @@ void test_range(VolumeView<const std::uint16_t> grey, std::span<const ContactBod
     if (opt.global_mode) {
       // The global mode's region may reach farther than the local box: its own neighbour list.
       LocalTestOptions wide = opt.local;
-      const ArmSegment& s = bodies[static_cast<std::size_t>(cand[i].a)].arms.at(static_cast<std::size_t>(std::max(0, cand[i].arm_a)));
+      const ArmSegment& s =
+          bodies[static_cast<std::size_t>(cand[i].a)].arms.at(static_cast<std::size_t>(std::max(0, cand[i].arm_a)));
       wide.box_d = std::max(opt.local.box_d, (2.0 * (s.p1 - s.p0).norm() + 4.0 * d_vox) / d_vox);
       const auto nbw = contact_neighbours(bodies, cand[i], d_vox, wide);
       out[i].global_level = global_merge_level(grey, bodies, cand[i], nbw, d_vox, opt.local, tube).level;
@@ -684,7 +685,8 @@ std::vector<Contact> detect_contacts(io::SlabReader& reader, std::span<const Con
 
 // ---- thresholds -------------------------------------------------------------------------------------------------
 void SupportRule::validate() const {
-  if (!down.allFinite() || down.norm() < 1e-12) throw ParameterError("contacts: SupportRule::down must be a non-zero vector");
+  if (!down.allFinite() || down.norm() < 1e-12)
+    throw ParameterError("contacts: SupportRule::down must be a non-zero vector");
   if (!(support_fraction > 0 && support_fraction <= 1))
     throw ParameterError(fmt::format("contacts: support_fraction = {} must be in (0, 1]", support_fraction));
   if (!std::isfinite(support_margin_vox) || !std::isfinite(floor_z_vox))
@@ -712,8 +714,7 @@ ThresholdRange contact_threshold_range(std::span<const Contact> contacts, std::s
   for (std::size_t i = 0; i < n; ++i) {
     if (!has_below[i]) continue;
     double lowest = kInf;  // height = −down · x
-    for (const auto& a : bodies[i].arms)
-      lowest = std::min({lowest, -down.dot(a.p0), -down.dot(a.p1)});
+    for (const auto& a : bodies[i].arms) lowest = std::min({lowest, -down.dot(a.p0), -down.dot(a.p1)});
     if (bodies[i].arms.empty()) lowest = -down.dot(bodies[i].centre_vox);
     lowest -= bodies[i].radius_vox;
     if (lowest <= rule.floor_z_vox + d_vox) continue;
@@ -730,10 +731,11 @@ ThresholdRange contact_threshold_range(std::span<const Contact> contacts, std::s
     const std::size_t m = static_cast<std::size_t>(std::ceil(rule.support_fraction * double(s.size()) - 1e-9));
     const std::int64_t t = s[s.size() - std::max<std::size_t>(m, 1)] - 1;
     r.max = std::max(t, median);
-    r.rule = fmt::format("max = {}: the highest threshold at which {} of {} eligible bodies keep a contact below their "
-                         "centre{}",
-                         r.max, std::max<std::size_t>(m, 1), s.size(),
-                         t < median ? fmt::format(" (the rule gave {}, below the median: clamped)", t) : "");
+    r.rule = fmt::format(
+        "max = {}: the highest threshold at which {} of {} eligible bodies keep a contact below their "
+        "centre{}",
+        r.max, std::max<std::size_t>(m, 1), s.size(),
+        t < median ? fmt::format(" (the rule gave {}, below the median: clamped)", t) : "");
   }
   r.min = std::max<std::int64_t>(0, 2 * median - r.max);
   return r;
@@ -741,8 +743,8 @@ ThresholdRange contact_threshold_range(std::span<const Contact> contacts, std::s
 
 std::int64_t contrast_threshold(double background, double particle, double fraction) {
   if (!(particle > background) || !std::isfinite(particle) || !std::isfinite(background))
-    throw ParameterError(fmt::format("contacts: particle level {} must be finite and above the background {}", particle,
-                                     background));
+    throw ParameterError(
+        fmt::format("contacts: particle level {} must be finite and above the background {}", particle, background));
   if (!(fraction > 0 && fraction < 1))
     throw ParameterError(fmt::format("contacts: contrast fraction = {} must be in (0, 1)", fraction));
   return static_cast<std::int64_t>(std::floor(background + fraction * (particle - background)));
@@ -780,13 +782,17 @@ std::vector<ThresholdStats> sweep_thresholds(std::span<const Contact> contacts, 
 std::string contacts_csv(std::span<const Contact> contacts, std::span<const std::int64_t> thresholds,
                          std::size_t primary, bool all_candidates) {
   if (!thresholds.empty() && primary >= thresholds.size())
-    throw ParameterError(fmt::format("contacts_csv: primary = {} outside the {} thresholds", primary, thresholds.size()));
+    throw ParameterError(
+        fmt::format("contacts_csv: primary = {} outside the {} thresholds", primary, thresholds.size()));
   std::string s = "id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at\n";
   for (const auto& c : contacts) {
     if (!all_candidates && (thresholds.empty() || !c.holds(thresholds[primary]))) continue;
     std::string at;
     for (std::int64_t t : thresholds)
-      if (c.holds(t)) at += (at.empty() ? "" : "|") + std::to_string(t);
+      if (c.holds(t)) {
+        if (!at.empty()) at += '|';
+        at += std::to_string(t);
+      }
     s += fmt::format("{},{},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{},{},{:.4f},{},{}\n", c.id_a,
                      c.id_b == kContactWall ? std::string("wall") : std::to_string(c.id_b), c.point_vox.x(),
                      c.point_vox.y(), c.point_vox.z(), c.normal.x(), c.normal.y(), c.normal.z(), c.arm_a, c.arm_b,

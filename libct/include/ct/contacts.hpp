@@ -11,7 +11,7 @@
 // the arm direction ((−1)^a × column ⌊a/2⌋ of R for a hexapod, R·shape.arms[a] in general) — the exact solid of the
 // straight particle (its tips at L/2). From the arm fits (body_from_fit): p1 = centre + h × the fitted direction
 // (a bent arm's mean direction). Measured (bench_contacts, data-synthetic pours): use body_from_pose in the pipeline —
-// the template-matched pose gives recall 0.99 on pour-a3.3, the fitted directions 0.60–0.68, because ct::analyze
+// the template-matched pose gives recall 0.99 on pour-a3.3, the fitted directions 0.58–0.68, because ct::analyze
 // fits each arm with its neighbours' voxels blanked, which pulls the fitted arm away from exactly its contacts.
 // A sphere has no segment: p0 = p1 = centre. Signed distance: min over arms of |x − segment| − r (< 0 inside).
 //
@@ -31,9 +31,10 @@
 //    halfway between the arm surface and the wall along the outward normal, normal = outward (into the wall).
 //    Per body, distinct points as above.
 // 2. Local test (merge_level): the grey is first averaged over 3×3×3 voxels (binomial weights 1-2-1, σ ≈ 0.7
-//    voxel; `smooth`, default on: without it the maximin path of item 2 follows the noise — 10 % noise lifts the
-//    merge level of a 1-voxel gap from 0.65 to 0.85 of the contrast). The box of side n = the odd integer nearest box_d × d (voxels; at least
-//    2⌈seed_depth_vox⌉ + 5, so that at low resolution — d = 6 voxels, a 3-voxel box — it still holds seeds) centred
+//    voxel; `smooth`, default on: without it the maximin path below follows the noise — 10 % noise lifts the merge
+//    level of a 1-voxel gap from 0.65 to 0.85 of the contrast). The box of side n = the odd integer nearest
+//    box_d × d (voxels; at least 2⌈seed_depth_vox⌉ + 5, so that at low resolution — d = 6 voxels, a 3-voxel box — it
+//    still holds seeds) centred
 //    on the voxel nearest the candidate point, clipped to the grey view (so it works at the volume border: the box
 //    just holds fewer voxels). Each box voxel is OWNED by the nearest body (smallest signed distance, ties: the lower
 //    index in the list a, b, then the neighbours in the order given) among the two bodies of the candidate and the
@@ -50,20 +51,20 @@
 //    binarize-and-label at one t (the reference the tests hold merge_level to).
 //    The wall in a box: body sd = inner radius − radial distance (negative in the wall and beyond).
 // 3. Threshold sensitivity: the verdict of every contact at every threshold is m > t. Median = the segmentation's
-//    (Otsu) threshold. Maximum, automatic (max_threshold_by_support), the paper's "increasing the median threshold to
+//    (Otsu) threshold. Maximum, automatic (contact_threshold_range), the paper's "increasing the median threshold to
 //    a point where clearly identifiable contacts are missed, such as the contacts that support particles on top of
 //    the packing" made explicit: a contact SUPPORTS body i when its point lies below i's centre (along `down`, by at
 //    least support_margin_vox); body i's support level s_i = the largest merge level of its supporting contacts
 //    (particle or wall); ELIGIBLE bodies have at least one supporting candidate and their lowest point more than d
 //    above `floor_z_vox` (the volume bottom by default: particles resting on what the volume does not show are
 //    skipped). t_max = the largest integer t with s_i > t for a fraction `support_fraction` (default 1: all) of the
-//    eligible bodies, i.e. the ⌈(1 − f)·n⌉-th smallest s_i minus 1, never below the median. Minimum = 2·median − max
-//    (clamped to ≥ 0). sweep_thresholds reports contacts, wall contacts and mean Z at each.
+//    eligible bodies, i.e. the (n − ⌈f·n⌉ + 1)-th smallest s_i minus 1, never below the median. Minimum =
+//    2·median − max (clamped to ≥ 0). sweep_thresholds reports contacts, wall contacts and mean Z at each.
 //    Global-threshold mode (global_merge_level): the same union–find without the box and without seeds — every voxel
 //    owned by a or b within the region where both bodies can meet (the parts of the two arm segments within 2·(r +
 //    max_unowned_vox) of each other, their boxes grown by r + max_unowned_vox) counts, i.e. "a and b touch in the
-//    binarized volume labelled by the particles" — the usual global approach, shown side by side (it is fooled by
-//    noise voxels in the gap, which the seeds rule out).
+//    binarized volume labelled by the particles" — the usual global approach, shown side by side (same `smooth`
+//    option; bench_contacts runs it on the raw grey).
 // 4. Wall contacts: the same local test between a body and the wall body.
 // 5. Output: Contact (ids, arms, point, normal, gap from the model, merge level), contacts_csv / write_contacts_csv.
 //
