@@ -624,8 +624,7 @@ TEST(Contacts, PouredPackingAgainstItsTruth) {
   tf.inner_radius_vox = s.tubes[0].inner_radius_mm / s.volume.voxel_mm;
   tf.outer_radius_vox = s.tubes[0].outer_radius_mm / s.volume.voxel_mm;
   tf.spacing = Spacing::isotropic(s.volume.voxel_mm);
-  ContactOptions opt;
-  opt.global_mode = true;
+  const ContactOptions opt;  // the global mode (100× the time of the local test) is compared in bench_contacts
   const auto contacts = detect_contacts(grey.view(), bodies, d_vox, tf, opt);
   const auto streamed = detect_contacts(*reader, bodies, d_vox, tf, opt, 8);
   const int threads = omp_get_max_threads();
@@ -637,12 +636,11 @@ TEST(Contacts, PouredPackingAgainstItsTruth) {
   ASSERT_EQ(streamed.size(), contacts.size());
   for (std::size_t i = 0; i < contacts.size(); ++i) {
     EXPECT_EQ(streamed[i].level, contacts[i].level) << i;
-    EXPECT_EQ(streamed[i].global_level, contacts[i].global_level) << i;
   }
   const synth::RenderParams rp;  // the default levels, as data-synthetic renders
   const std::int64_t tc = contrast_threshold(rp.background_level, rp.particle_level);
   const std::int64_t median = otsu_threshold(grey.view());
-  int tp = 0, fn = 0, fp_far = 0, fp_near = 0, found_local_median = 0, found_global_median = 0;
+  int tp = 0, fn = 0, fp_far = 0, fp_near = 0, near_median = 0;
   for (const auto& k : truth.pairs) {
     const bool wall = k.b < 0;
     if (k.b == synth::kFloorId) continue;
@@ -658,15 +656,12 @@ TEST(Contacts, PouredPackingAgainstItsTruth) {
       (k.gap_vox >= 1.0 ? fp_far : fp_near)++;
       if (k.gap_vox >= 1.0) std::printf("false %ld-%ld gap %.3f\n", long(k.a), long(k.b), k.gap_vox);
     }
-    if (it != contacts.end() && k.gap_vox >= 1.0) {
-      found_local_median += it->holds(median);
-      found_global_median += it->global_level > median;
-    }
+    if (it != contacts.end() && k.gap_vox > 0 && k.gap_vox < 1.0) near_median += it->holds(median);
   }
-  std::printf(
-      "pour-a3.3: %d true contacts found, %d missed; false: %d at gap >= 1, %d at 0 < gap < 1; Otsu %ld: "
-      "gap >= 1 called contacts locally %d, globally %d\n",
-      tp, fn, fp_far, fp_near, long(median), found_local_median, found_global_median);
+  std::printf("pour-a3.3: %d true contacts found, %d missed; false: %d at gap >= 1, %d at 0 < gap < 1 (%d at the "
+              "median, Otsu %ld)\n",
+              tp, fn, fp_far, fp_near, near_median, long(median));
+  EXPECT_GT(near_median, fp_near);  // the median calls more of the sub-voxel near misses contacts
   EXPECT_GE(tp, 75);
   EXPECT_EQ(fn, 0);
   EXPECT_EQ(fp_far, 0);
