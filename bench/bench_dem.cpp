@@ -3,7 +3,8 @@
 //            RSS, the time step report, and the packing fraction by both definitions (ct/dem/pour.hpp);
 //   sweep  — restitution and Hertz overlap errors of the head-on sphere collision against the time-step fraction,
 //            and the collision time against the modulus softening (the "error against run time" table).
-// Usage: bench_dem pour L_mm n_target n_per_release [softening=1] [threads=1] [max_time_s=30] [seed=1]
+// Usage: bench_dem pour L_mm n_target n_per_release [softening=1] [threads=1] [max_time_s=30] [seed=1] [skin_mm (0: d/2)]
+//                  [steps_per_collision=50] [rayleigh_fraction=0.2]
 //        bench_dem sweep
 // Prints one JSON line per run (the figures quoted in bench/RESULTS.md).
 #include <omp.h>
@@ -23,6 +24,22 @@
 using namespace ct::dem;
 
 namespace {
+
+// FNV-1a over the bytes of every body's state: equal hashes = bit-identical runs (speed work must keep it).
+unsigned long long state_hash(const System& sys) {
+  unsigned long long h = 1469598103934665603ull;
+  auto mix = [&h](const double* p, int n) {
+    const unsigned char* c = reinterpret_cast<const unsigned char*>(p);
+    for (int k = 0; k < n * 8; ++k) h = (h ^ c[k]) * 1099511628211ull;
+  };
+  for (const Body& b : sys.bodies) {
+    mix(b.x_m.data(), 3);
+    mix(b.v_m_s.data(), 3);
+    mix(b.q.coeffs().data(), 4);
+    mix(b.L_body.data(), 3);
+  }
+  return h;
+}
 
 long peak_rss_kb() {
   rusage ru{};
@@ -45,22 +62,29 @@ int run_pour(int argc, char** argv) {
   const int threads = argc > 6 ? std::atoi(argv[6]) : 1;
   o.max_time_s = argc > 7 ? std::atof(argv[7]) : 30.0;
   o.seed = argc > 8 ? std::strtoull(argv[8], nullptr, 10) : 1;
+  if (argc > 9 && std::atof(argv[9]) > 0) o.skin_m = std::atof(argv[9]) * 1e-3;
+  if (argc > 10) o.time_step.steps_per_collision = std::atof(argv[10]);
+  if (argc > 11) o.time_step.rayleigh_fraction = std::atof(argv[11]);
   omp_set_num_threads(threads);
   System sys;
   const PourResult r = pour(o, &sys);
   const PackingFraction pf = packing_fraction(sys, o.tube_radius_m);
+  long long n_cand = 0, n_spring = 0;
+  for (const CapsulePair& c : sys.capsule_pairs) ++n_cand, n_spring += c.touching;
+  std::fprintf(stderr, "final: %zu particle pairs, %lld capsule candidates, %lld touching, %lld neighbour builds\n",
+               sys.pairs.size(), n_cand, n_spring, static_cast<long long>(sys.stats.neighbor_builds));
   std::printf(
-      "{\"bench\":\"pour\",\"alpha\":%.2f,\"n\":%d,\"per_release\":%d,\"softening\":%g,\"threads\":%d,"
+      "{\"bench\":\"pour\",\"alpha\":%.2f,\"steps_per_collision\":%g,\"n\":%d,\"per_release\":%d,\"softening\":%g,\"threads\":%d,"
       "\"dt_s\":%.4g,\"dt_over_T_R\":%.4f,\"dt_over_t_c\":%.4f,\"limited_by\":\"%s\",\"sim_time_s\":%.3f,"
       "\"steps\":%lld,\"particle_steps\":%lld,\"cpu_s\":%.2f,\"wall_s\":%.2f,\"particle_steps_per_cpu_s\":%.4g,"
       "\"settled\":%s,\"ke_per_particle_j\":%.3g,\"escaped\":%d,\"nan\":%s,\"max_overlap_over_d\":%.4f,"
-      "\"phi_bulk\":%.4f,\"phi_to_top\":%.4f,\"height_mm\":%.2f,\"peak_rss_mb\":%.1f}\n",
-      L / (L <= 3.0 ? L : 3.0), r.n_inserted, o.n_per_release, o.time_step.modulus_softening, threads,
+      "\"phi_bulk\":%.4f,\"phi_to_top\":%.4f,\"height_mm\":%.2f,\"peak_rss_mb\":%.1f,\"state_hash\":\"%016llx\"}\n",
+      L / (L <= 3.0 ? L : 3.0), o.time_step.steps_per_collision, r.n_inserted, o.n_per_release, o.time_step.modulus_softening, threads,
       r.time_step.dt_s, r.time_step.fraction_of_rayleigh, r.time_step.fraction_of_collision,
       r.time_step.limited_by.c_str(), r.time_s, static_cast<long long>(r.steps),
       static_cast<long long>(r.particle_steps), r.cpu_time_s, r.wall_time_s, r.particle_steps / r.cpu_time_s,
       r.settled ? "true" : "false", r.ke_per_particle_j, r.n_escaped, r.nan_found ? "true" : "false",
-      r.max_overlap_m / (o.shape.d_mm * 1e-3), pf.bulk, pf.to_top, pf.height_m * 1e3, peak_rss_kb() / 1024.0);
+      r.max_overlap_m / (o.shape.d_mm * 1e-3), pf.bulk, pf.to_top, pf.height_m * 1e3, peak_rss_kb() / 1024.0, state_hash(sys));
   return 0;
 }
 
@@ -100,23 +124,31 @@ void collide(double E_pa, double softening, double e_set, double dt_fraction_of_
 }
 
 int run_sweep() {
+  constexpr int kReps = 200;  // time per collision: CPU time (std::clock) of kReps identical runs / kReps
+  damping_ratio_from_restitution(0.6);  // cached: the ζ(e) inversion and τ_c are not part of any row's time
+  hertz_collision_time_s(1e9, 1e-3, 1e-3, 1.0);
   for (double f : {0.2, 0.1, 0.05, 0.02, 0.01}) {
     double e, ov, tc;
-    const auto t0 = std::chrono::steady_clock::now();
-    collide(3e9, 1.0, 0.6, f, &e, &ov, &tc);
-    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const std::clock_t t0 = std::clock();
+    for (int rep = 0; rep < kReps; ++rep) collide(3e9, 1.0, 0.6, f, &e, &ov, &tc);
+    const double wall = static_cast<double>(std::clock() - t0) / CLOCKS_PER_SEC / kReps;
     double e1, ov1, tc1;
     collide(3e9, 1.0, 1.0, f, &e1, &ov1, &tc1);
     std::printf("{\"bench\":\"collision_dt\",\"dt_over_t_c\":%g,\"steps_per_collision\":%.0f,\"e_rel_err\":%.3e,"
-                "\"undamped_overlap_rel_err\":%.3e,\"wall_s\":%.4f}\n",
+                "\"undamped_overlap_rel_err\":%.3e,\"cpu_s\":%.3e}\n",
                 f, 1 / f, e / 0.6 - 1, ov1 - 1, wall);
   }
+  // Softened modulus at the default dt = t_c/50 of the softened material: e and δ_max against the softened Hertz
+  // solution (the integration error), and δ_max against the real modulus's (the model error, s^{-2/5}).
   for (double s : {1.0, 0.1, 0.01, 0.001}) {
-    double e, ov, tc;
-    collide(1.5e9, s, 0.6, 0.02, &e, &ov, &tc);
+    double e, ov, tc, e1, ov1, tc1;
+    const std::clock_t t0 = std::clock();
+    for (int rep = 0; rep < kReps; ++rep) collide(1.5e9, s, 0.6, 0.02, &e, &ov, &tc);
+    const double wall = static_cast<double>(std::clock() - t0) / CLOCKS_PER_SEC / kReps;
+    collide(1.5e9, s, 1.0, 0.02, &e1, &ov1, &tc1);
     std::printf("{\"bench\":\"collision_softening\",\"softening\":%g,\"t_c_s\":%.4g,\"e_rel_err\":%.3e,"
-                "\"overlap_vs_real_modulus\":%.4f}\n",
-                s, tc, e / 0.6 - 1, std::pow(s, -0.4));
+                "\"undamped_overlap_rel_err\":%.3e,\"overlap_vs_real_modulus\":%.4f,\"cpu_s\":%.3e}\n",
+                s, tc, e / 0.6 - 1, ov1 - 1, (1 + (ov1 - 1)) * std::pow(s, -0.4), wall);
   }
   return 0;
 }

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <algorithm>
 #include <cstring>
 #include <random>
 
@@ -90,4 +91,102 @@ TEST(DemNeighbor, BitIdenticalForOneAndTwoThreads) {
     if (ca[k].j >= 0) ++sliding_or_sticking;
   }
   EXPECT_GT(sliding_or_sticking, 10);  // a real pile: particle–particle contacts (20 here)
+}
+
+// The neighbour lists are exact (system.hpp): the skin only changes how often they are rebuilt and how many capsule
+// pairs are checked, never a force — the same pile with skins of 0.3 mm and 4 mm is bit-identical.
+TEST(DemNeighbor, BitIdenticalForAnySkin) {
+  System a = dense_pile(), b = dense_pile();
+  a.skin_m = 0.3e-3;
+  b.skin_m = 4e-3;
+  advance(a, 1000);
+  advance(b, 1000);
+  EXPECT_GT(a.stats.neighbor_builds, 3 * b.stats.neighbor_builds);
+  ASSERT_EQ(a.bodies.size(), b.bodies.size());
+  for (size_t i = 0; i < a.bodies.size(); ++i) {
+    EXPECT_EQ(std::memcmp(a.bodies[i].x_m.data(), b.bodies[i].x_m.data(), sizeof(double) * 3), 0) << i;
+    EXPECT_EQ(std::memcmp(a.bodies[i].L_body.data(), b.bodies[i].L_body.data(), sizeof(double) * 3), 0) << i;
+  }
+  EXPECT_EQ(contacts(a).size(), contacts(b).size());
+}
+
+namespace {
+
+// The list invariants of system.hpp, and exactness against brute force at the current positions: every capsule
+// pair of every particle pair that touches now is in the lists and marked touching (a stale or wrongly skipped
+// capsule pair, or an index past a list's end, fails here). Returns the number of touching capsule pairs.
+int check_lists_against_brute_force(const System& sys) {
+  const std::int64_t n = static_cast<std::int64_t>(sys.bodies.size());
+  const std::int64_t ncp = static_cast<std::int64_t>(sys.capsule_pairs.size());
+  std::int64_t prev_end = 0;
+  for (size_t k = 0; k < sys.pairs.size(); ++k) {
+    const PairRecord& p = sys.pairs[k];
+    EXPECT_TRUE(0 <= p.i && p.i < p.j && p.j < n) << k;
+    if (k > 0) EXPECT_TRUE(sys.pairs[k - 1].i < p.i || (sys.pairs[k - 1].i == p.i && sys.pairs[k - 1].j < p.j)) << k;
+    EXPECT_EQ(p.begin, prev_end) << k;
+    EXPECT_LT(p.begin, p.end) << k;
+    EXPECT_LE(p.end, ncp) << k;
+    prev_end = p.end;
+  }
+  EXPECT_EQ(prev_end, ncp);
+  EXPECT_EQ(sys.pairs_of_begin.size(), static_cast<size_t>(n + 1));
+  EXPECT_EQ(sys.pair_codes.size(), 2 * sys.pairs.size());
+  int touching = 0;
+  for (std::int64_t i = 0; i < n; ++i)
+    for (std::int64_t j = i + 1; j < n; ++j) {
+      const double ri = sys.types[sys.bodies[i].type].capsules.radius_m;
+      const double rj = sys.types[sys.bodies[j].type].capsules.radius_m;
+      const auto& si = sys.segs_lab[i];
+      const auto& sj = sys.segs_lab[j];
+      auto it = std::lower_bound(sys.pairs.begin(), sys.pairs.end(), std::make_pair(i, j),
+                                 [](const PairRecord& p, const std::pair<std::int64_t, std::int64_t>& key) {
+                                   return p.i < key.first || (p.i == key.first && p.j < key.second);
+                                 });
+      const bool listed = it != sys.pairs.end() && it->i == i && it->j == j;
+      for (int a = 0; a < static_cast<int>(si.size()); ++a)
+        for (int b = 0; b < static_cast<int>(sj.size()); ++b) {
+          if (!capsule_contact(si[a], ri, sj[b], rj).touching) continue;
+          ++touching;
+          if (!listed) {
+            ADD_FAILURE() << "pair " << i << "-" << j << " touches but is not listed";
+            return -1;
+          }
+          bool found = false;
+          for (std::int64_t c = it->begin; c < it->end; ++c)
+            if (sys.capsule_pairs[c].a == a && sys.capsule_pairs[c].b == b) found = sys.capsule_pairs[c].touching;
+          EXPECT_TRUE(found) << "capsules " << i << ":" << a << " - " << j << ":" << b << " touch, not in the list";
+        }
+    }
+  return touching;
+}
+
+}  // namespace
+
+// Regression: the rework's pair/spring lists on data-synthetic/regenerate.sh's first pour (30 α = 3.3 hexapods, a
+// 30 mm tube, softening 0.01, seed 3) — reported to crash advance() in Release. Poured 0.8 s (the releases so far,
+// the first ones landed), then stepped on in chunks with the lists checked against brute force after each
+// (rebuilds, contacts made and lost between the checks).
+TEST(DemNeighbor, ListsExactOnTheDataSyntheticPour) {
+  PourOptions o;
+  o.shape = ct::StarShape::hexapod(3.0, 9.9);
+  o.n_target = 30;
+  o.n_per_release = 5;
+  o.tube_radius_m = 0.015;
+  o.time_step.modulus_softening = 0.01;
+  o.max_time_s = 0.8;
+  o.seed = 3;
+  System sys;
+  const PourResult r = pour(o, &sys);
+  ASSERT_FALSE(r.nan_found);
+  int max_touching = 0;
+  const std::int64_t builds0 = sys.stats.neighbor_builds;
+  for (int chunk = 0; chunk < 40; ++chunk) {
+    advance(sys, 500);
+    max_touching = std::max(max_touching, check_lists_against_brute_force(sys));
+    if (HasFailure()) return;
+  }
+  std::printf("%zu bodies, %lld neighbour builds in 2e4 steps, up to %d touching capsule pairs\n", sys.bodies.size(),
+              static_cast<long long>(sys.stats.neighbor_builds - builds0), max_touching);
+  EXPECT_GT(max_touching, 10);                      // a pile with contacts, not free fall
+  EXPECT_GT(sys.stats.neighbor_builds - builds0, 5);  // the lists were rebuilt in between
 }

@@ -80,6 +80,55 @@ TEST(DemShear, SupportedSpherePushedByTopTube) {
   for (size_t k = res.shear_force_n.size() / 2; k < res.shear_force_n.size(); ++k) mean += res.shear_force_n[k];
   EXPECT_GE(mean, 0.0);
   EXPECT_TRUE(std::isfinite(res.inertial_number));
-  o.piston_force_n = 1.0;
+  o.piston_force_n = -1.0;
   EXPECT_THROW(shear(sys, o), ct::ParameterError);
+}
+
+namespace {
+
+double floor_force_z(const System& sys, int floor_wall) {
+  double f = 0;
+  for (const ContactRecord& c : contacts(sys))
+    if (c.j == -1 - floor_wall) f += c.force_on_i_n.z();
+  return f;
+}
+
+}  // namespace
+
+// Static balance with a piston: nine spheres in a frictionless tube (friction between the spheres) under a piston
+// pressing with P. At rest the piston's contact force equals P (its force sum vanishes) and the floor carries the
+// whole weight plus P (frictionless walls take no vertical load) — each within 1 %.
+TEST(DemShear, PistonBalancedByPacking) {
+  Material m = Material::acrylic();
+  const double r = 4.75e-3, mass = m.rho_kg_m3 * 4.0 / 3.0 * M_PI * r * r * r;
+  System sys;
+  add_type(sys, make_particle_type(ct::StarShape::sphere(9.5), m, mass, Eigen::Matrix3d::Identity() * 0.4 * mass * r * r),
+           0.6, m, 0.6, 0.0, 0.01);
+  sys.walls = tube_with_floor(0.0125, 0.3, true);
+  TimeStepOptions to;
+  to.modulus_softening = 0.01;
+  to.v_max_m_s = 0.5;
+  sys.dt_s = choose_time_step(m, r, 0.5 * r, 0.5 * mass, to).dt_s;
+  for (int k = 0; k < 9; ++k) {
+    Body b;
+    const double th = 2 * M_PI * (k % 3) / 3.0 + 0.3 * (k / 3);
+    b.x_m = Vector3d(6e-3 * std::cos(th), 6e-3 * std::sin(th), r + 1e-4 + 0.0101 * (k / 3));
+    add_body(sys, b);
+  }
+  advance(sys, static_cast<std::int64_t>(0.3 / sys.dt_s));
+  const double P = 0.2, weight = 9 * mass * 9.81;  // P ≈ 4.3 × the spheres' weight
+  const int piston = install_piston(sys, P, 0.01);
+  EXPECT_EQ(piston, 2);
+  const double z0 = wall_height_m(sys.walls.list[piston]);
+  advance(sys, static_cast<std::int64_t>(0.6 / sys.dt_s));
+  const Wall& pw = sys.walls.list[piston];
+  std::printf(
+      "piston: %.4f mm below its start, contact force %.5f N (P = %.3f N), floor %.5f N (weight + P = %.5f N)\n",
+      (z0 - wall_height_m(pw)) * 1e3, sys.wall_force_n[piston].z(), P, floor_force_z(sys, 0), weight + P);
+  EXPECT_LT(wall_height_m(pw), z0);                        // it came down onto the spheres
+  EXPECT_GT(wall_height_m(pw), 3 * r);                     // and rests on them
+  EXPECT_NEAR(sys.wall_force_n[piston].z(), P, 0.01 * P);  // force sum on the piston ≈ 0
+  EXPECT_NEAR(floor_force_z(sys, 0), weight + P, 0.01 * (weight + P));
+  EXPECT_NEAR(pw.velocity_m_s.z(), 0.0, 1e-4);
+  for (const Body& b : sys.bodies) EXPECT_LT(b.x_m.z(), wall_height_m(pw));
 }

@@ -17,8 +17,8 @@ CapsuleContact capsule_contact(const Segment& a, double r_a, const Segment& b, d
   out.overlap = r_a + r_b - c.distance;
   out.touching = out.overlap > 0.0;
   Eigen::Vector3d d = c.point_a - c.point_b;
-  const double len_scale = std::max({(a.p1 - a.p0).norm(), (b.p1 - b.p0).norm(), r_a + r_b});
-  if (c.distance > 1e-14 * len_scale) {
+  const double len2 = std::max({(a.p1 - a.p0).squaredNorm(), (b.p1 - b.p0).squaredNorm(), (r_a + r_b) * (r_a + r_b)});
+  if (c.distance * c.distance > 1e-28 * len2) {  // distance > 1e-14 × the length scale
     out.normal = d / c.distance;
   } else {
     // Axes intersect: the normal is a convention (see header).

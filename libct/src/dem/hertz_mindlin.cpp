@@ -119,10 +119,12 @@ ContactForce hertz_mindlin_force(const ContactLaw& law, double R_eff_m, double m
     return out;
   }
   // Tangential spring: rotate into the current tangent plane keeping its length, then increment.
-  const double xi_len = xi.norm();
-  Eigen::Vector3d xt = xi - xi.dot(n) * n;
-  const double xt_len = xt.norm();
-  xi = (xt_len > 0.0) ? Eigen::Vector3d(xt * (xi_len / xt_len)) : Eigen::Vector3d::Zero();
+  const double xi2 = xi.squaredNorm();
+  if (xi2 > 0.0) {  // (a new contact's spring is zero: nothing to rotate)
+    const Eigen::Vector3d xt = xi - xi.dot(n) * n;
+    const double xt2 = xt.squaredNorm();
+    xi = (xt2 > 0.0) ? Eigen::Vector3d(xt * std::sqrt(xi2 / xt2)) : Eigen::Vector3d::Zero();
+  }
   const Eigen::Vector3d vt = v_rel - vn * n;
   xi += vt * dt_s;
   const double St = 8.0 * law.G_eff_pa * sqrt_Rd;

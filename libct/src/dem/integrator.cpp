@@ -3,7 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
-#include <unordered_map>
+
+#include <omp.h>
 
 #include "ct/dem/system.hpp"
 #include "ct/error.hpp"
@@ -43,35 +44,48 @@ ParticleType finish_type(const StarShape& shape, const Material& material, doubl
   return t;
 }
 
+// sin x and cos x; for |x| < 0.05 (every rotation sub-flow of a stable step) by their Taylor series to x^11 / x^12,
+// whose truncation (< 1e-25 relative) is far below double rounding, at a third of a libm sincos.
+inline void sin_cos(double x, double& s, double& c) {
+  if (std::abs(x) < 0.05) {
+    const double x2 = x * x;
+    s = x *
+        (1 + x2 * (-1.0 / 6 + x2 * (1.0 / 120 + x2 * (-1.0 / 5040 + x2 * (1.0 / 362880 + x2 * (-1.0 / 39916800))))));
+    c = 1 + x2 * (-0.5 + x2 * (1.0 / 24 + x2 * (-1.0 / 720 +
+                                                x2 * (1.0 / 40320 + x2 * (-1.0 / 3628800 + x2 * (1.0 / 479001600))))));
+  } else {
+    s = std::sin(x);
+    c = std::cos(x);
+  }
+}
+
 // Exact sub-flow of the free rotor about principal axis k over h (NO_SQUISH).
 inline void rotate_about(Eigen::Quaterniond& q, Eigen::Vector3d& L, const Eigen::Vector3d& I, int k, double h) {
   const double phi = h * L[k] / I[k];
-  const double c = std::cos(0.5 * phi), s = std::sin(0.5 * phi);
+  double c, s;
+  sin_cos(0.5 * phi, s, c);
   Eigen::Quaterniond dq(c, 0, 0, 0);
   dq.vec()[k] = s;
   q = q * dq;
-  // L ← R_k(−φ) L
+  // L ← R_k(−φ) L, cos φ and sin φ from the half angle (one sincos per sub-flow)
   const int a = (k + 1) % 3, b = (k + 2) % 3;
-  const double cp = std::cos(phi), sp = std::sin(phi);
+  const double cp = (c - s) * (c + s), sp = 2.0 * s * c;
   const double La = L[a], Lb = L[b];
   L[a] = cp * La + sp * Lb;
   L[b] = -sp * La + cp * Lb;
 }
 
-// Runs body(i) for i in [0, n): in parallel (dynamic chunks) above kParallelMin items, plainly otherwise (an OpenMP
-// region, even with if(false), costs more than a few small items). body must not depend on the order.
+// Runs body(i) for i in [0, n): in parallel (dynamic chunks) above kParallelMin items with more than one thread,
+// plainly otherwise (an OpenMP region, even with if(false) or one thread, costs more than a few small items). body
+// must not depend on the order.
 template <class F>
 void for_each_index(std::int64_t n, F&& body) {
-  if (n > kParallelMin) {
+  if (n > kParallelMin && omp_get_max_threads() > 1) {
 #pragma omp parallel for schedule(dynamic, 8)
     for (std::int64_t i = 0; i < n; ++i) body(i);
   } else {
     for (std::int64_t i = 0; i < n; ++i) body(i);
   }
-}
-
-inline std::uint64_t pair_key(std::int64_t i, std::int64_t j) {
-  return (static_cast<std::uint64_t>(i) << 32) ^ static_cast<std::uint64_t>(j);
 }
 
 void update_lab_segments(System& sys) {
@@ -90,6 +104,27 @@ void update_lab_segments(System& sys) {
   });
 }
 
+// Moves the tangential springs of touching capsule pairs from the old lists to the new ones: both pair lists are
+// sorted by (i, j) and each pair's capsule pairs by (a, b), so one merge pass finds every match.
+void carry_springs(const std::vector<PairRecord>& old_pairs, const std::vector<CapsulePair>& old_cps,
+                   const std::vector<PairRecord>& new_pairs, std::vector<CapsulePair>& new_cps) {
+  size_t o = 0;
+  for (const PairRecord& np : new_pairs) {
+    while (o < old_pairs.size() && (old_pairs[o].i < np.i || (old_pairs[o].i == np.i && old_pairs[o].j < np.j))) ++o;
+    if (o == old_pairs.size()) return;
+    if (old_pairs[o].i != np.i || old_pairs[o].j != np.j) continue;
+    std::int64_t q = old_pairs[o].begin;
+    for (std::int64_t k = np.begin; k < np.end && q < old_pairs[o].end; ++k) {
+      CapsulePair& c = new_cps[k];
+      while (q < old_pairs[o].end && (old_cps[q].a < c.a || (old_cps[q].a == c.a && old_cps[q].b < c.b))) ++q;
+      if (q < old_pairs[o].end && old_cps[q].a == c.a && old_cps[q].b == c.b && old_cps[q].touching) {
+        c.touching = true;
+        c.xi_m = old_cps[q].xi_m;
+      }
+    }
+  }
+}
+
 void rebuild_neighbors(System& sys) {
   const std::int64_t n = static_cast<std::int64_t>(sys.bodies.size());
   std::vector<Eigen::Vector3d> x(n);
@@ -99,52 +134,102 @@ void rebuild_neighbors(System& sys) {
     rb[i] = sys.types[sys.bodies[i].type].capsules.bounding_radius_m;
   }
   const auto np = neighbor_pairs(x, rb, sys.skin_m);
-  std::unordered_map<std::uint64_t, std::int64_t> old;
-  old.reserve(sys.pairs.size() * 2);
-  for (std::int64_t k = 0; k < static_cast<std::int64_t>(sys.pairs.size()); ++k)
-    if (!sys.pairs[k].springs.empty()) old.emplace(pair_key(sys.pairs[k].i, sys.pairs[k].j), k);
-  std::vector<PairRecord> fresh(np.size());
-  for (size_t k = 0; k < np.size(); ++k) {
-    fresh[k].i = np[k].first;
-    fresh[k].j = np[k].second;
-    auto it = old.find(pair_key(np[k].first, np[k].second));
-    if (it != old.end()) fresh[k].springs = std::move(sys.pairs[it->second].springs);
-  }
-  // Capsule-pair candidates (needs the lab segments of this step).
-  for_each_index(static_cast<std::int64_t>(fresh.size()), [&](std::int64_t k) {
-    PairRecord& pr = fresh[k];
-    const auto& si = sys.segs_lab[pr.i];
-    const auto& sj = sys.segs_lab[pr.j];
-    const double lim = sys.types[sys.bodies[pr.i].type].capsules.radius_m +
-                       sys.types[sys.bodies[pr.j].type].capsules.radius_m + sys.skin_m;
-    pr.candidates.clear();
-    for (int a = 0; a < static_cast<int>(si.size()); ++a)
-      for (int b = 0; b < static_cast<int>(sj.size()); ++b)
-        if (closest_points_segments(si[a].p0, si[a].p1, sj[b].p0, sj[b].p1).distance < lim) pr.candidates.emplace_back(a, b);
+  const std::int64_t m = static_cast<std::int64_t>(np.size());
+  // Axis gaps of every capsule pair of every particle pair (needs the lab segments of this step), then compaction.
+  std::vector<std::int64_t> off(m + 1, 0);
+  for (std::int64_t k = 0; k < m; ++k)
+    off[k + 1] =
+        off[k] + static_cast<std::int64_t>(sys.segs_lab[np[k].first].size() * sys.segs_lab[np[k].second].size());
+  std::vector<double> gap(off[m]);  // axis distance − (r_a + r_b + skin)
+  for_each_index(m, [&](std::int64_t k) {
+    const auto& si = sys.segs_lab[np[k].first];
+    const auto& sj = sys.segs_lab[np[k].second];
+    const double lim = sys.types[sys.bodies[np[k].first].type].capsules.radius_m +
+                       sys.types[sys.bodies[np[k].second].type].capsules.radius_m + sys.skin_m;
+    std::int64_t f = off[k];
+    for (size_t a = 0; a < si.size(); ++a)
+      for (size_t b = 0; b < sj.size(); ++b, ++f)
+        gap[f] = closest_points_segments(si[a].p0, si[a].p1, sj[b].p0, sj[b].p1).distance - lim;
   });
-  sys.pairs = std::move(fresh);
-  sys.pairs_of.assign(n, {});
-  for (std::int64_t k = 0; k < static_cast<std::int64_t>(sys.pairs.size()); ++k) {
-    sys.pairs_of[sys.pairs[k].i].push_back(2 * k);
-    sys.pairs_of[sys.pairs[k].j].push_back(2 * k + 1);
+  std::vector<PairRecord> pairs;
+  std::vector<CapsulePair> cps;
+  for (std::int64_t k = 0; k < m; ++k) {
+    PairRecord pr;
+    pr.i = np[k].first;
+    pr.j = np[k].second;
+    pr.begin = static_cast<std::int64_t>(cps.size());
+    const int nb = static_cast<int>(sys.segs_lab[pr.j].size());
+    for (std::int64_t f = off[k]; f < off[k + 1]; ++f)
+      if (gap[f] < 0) {
+        CapsulePair c;
+        c.a = static_cast<int>((f - off[k]) / nb);
+        c.b = static_cast<int>((f - off[k]) % nb);
+        c.clearance_m = gap[f] + sys.skin_m;
+        cps.push_back(c);
+      }
+    pr.end = static_cast<std::int64_t>(cps.size());
+    if (pr.end > pr.begin) pairs.push_back(pr);
+  }
+  carry_springs(sys.pairs, sys.capsule_pairs, pairs, cps);
+  sys.pairs = std::move(pairs);
+  sys.capsule_pairs = std::move(cps);
+  // Per particle pair codes (CSR), increasing pair index.
+  const std::int64_t npairs = static_cast<std::int64_t>(sys.pairs.size());
+  sys.pairs_of_begin.assign(n + 1, 0);
+  for (const PairRecord& pr : sys.pairs) ++sys.pairs_of_begin[pr.i + 1], ++sys.pairs_of_begin[pr.j + 1];
+  for (std::int64_t i = 0; i < n; ++i) sys.pairs_of_begin[i + 1] += sys.pairs_of_begin[i];
+  sys.pair_codes.resize(2 * npairs);
+  std::vector<std::int64_t> fill(sys.pairs_of_begin.begin(), sys.pairs_of_begin.end() - 1);
+  for (std::int64_t k = 0; k < npairs; ++k) {
+    sys.pair_codes[fill[sys.pairs[k].i]++] = 2 * k;
+    sys.pair_codes[fill[sys.pairs[k].j]++] = 2 * k + 1;
   }
   sys.x_at_build = x;
   sys.segs_at_build = sys.segs_lab;
+  sys.disp_m.assign(n, 0.0);
   ++sys.stats.neighbor_builds;
 }
 
-bool needs_rebuild(const System& sys) {
-  if (sys.x_at_build.size() != sys.bodies.size() || sys.segs_at_build.size() != sys.bodies.size()) return true;
-  const double lim2 = 0.25 * sys.skin_m * sys.skin_m;
-  for (size_t i = 0; i < sys.bodies.size(); ++i) {
-    if ((sys.bodies[i].x_m - sys.x_at_build[i]).squaredNorm() > lim2) return true;
+// D_p (system.hpp) of every particle into sys.disp_m; true when the two largest sum to more than the skin (rebuild).
+bool needs_rebuild(System& sys) {
+  const size_t n = sys.bodies.size();
+  if (sys.x_at_build.size() != n || sys.segs_at_build.size() != n) return true;
+  sys.disp_m.resize(n);
+  double d1 = 0, d2 = 0;  // the two largest
+  for (size_t i = 0; i < n; ++i) {
+    double d = (sys.bodies[i].x_m - sys.x_at_build[i]).squaredNorm();
     const auto& now = sys.segs_lab[i];
     const auto& then = sys.segs_at_build[i];
     if (now.size() != then.size()) return true;
     for (size_t c = 0; c < now.size(); ++c)
-      if ((now[c].p0 - then[c].p0).squaredNorm() > lim2 || (now[c].p1 - then[c].p1).squaredNorm() > lim2) return true;
+      d = std::max({d, (now[c].p0 - then[c].p0).squaredNorm(), (now[c].p1 - then[c].p1).squaredNorm()});
+    d = std::sqrt(d);
+    sys.disp_m[i] = d;
+    if (d > d1) {
+      d2 = d1;
+      d1 = d;
+    } else if (d > d2) {
+      d2 = d;
+    }
   }
-  return false;
+  return d1 + d2 > sys.skin_m;
+}
+
+// A wall cannot touch any capsule end point of a particle whose centre is beyond its bounding radius from it.
+bool wall_out_of_reach(const Wall& w, const Eigen::Vector3d& x, double rb) {
+  const Eigen::Vector3d o = w.point_m + w.offset_m;
+  if (w.kind == Wall::Kind::Plane) return (x - o).dot(w.normal) >= rb;
+  return (x.head<2>() - o.head<2>()).norm() + rb <= w.radius_m;
+}
+
+// The half kick of the free walls (the piston): v_z += h (F_applied + F_particles,z) / m.
+void kick_free_walls(System& sys, double h) {
+  for (size_t w = 0; w < sys.walls.list.size(); ++w) {
+    Wall& wall = sys.walls.list[w];
+    if (!wall.free_z()) continue;
+    const double fz = wall.applied_force_z_n + (w < sys.wall_force_n.size() ? sys.wall_force_n[w].z() : 0.0);
+    wall.velocity_m_s = Eigen::Vector3d(0, 0, wall.velocity_m_s.z() + h * fz / wall.mass_kg);
+  }
 }
 
 inline double reff(double ra, double rb) { return ra * rb / (ra + rb); }
@@ -218,66 +303,81 @@ void compute_forces(System& sys) {
     pr.f_i.setZero();
     pr.t_i.setZero();
     pr.t_j.setZero();
+    CapsulePair* cps = sys.capsule_pairs.data();
     const Body& bi = sys.bodies[pr.i];
     const Body& bj = sys.bodies[pr.j];
     const ParticleType& ti = sys.types[bi.type];
     const ParticleType& tj = sys.types[bj.type];
     const double lim = ti.capsules.bounding_radius_m + tj.capsules.bounding_radius_m;
     if ((bi.x_m - bj.x_m).squaredNorm() >= lim * lim) {
-      pr.springs.clear();
+      for (std::int64_t c = pr.begin; c < pr.end; ++c) cps[c].touching = false, cps[c].xi_m.setZero();
       return;
     }
     const ContactLaw& law = sys.laws[bi.type][bj.type];
     const double ri = ti.capsules.radius_m, rj = tj.capsules.radius_m;
     const double R = reff(ri, rj);
     const double m = ti.mass_kg * tj.mass_kg / (ti.mass_kg + tj.mass_kg);
-    std::vector<SpringRecord> next;
     const auto& si = sys.segs_lab[pr.i];
     const auto& sj = sys.segs_lab[pr.j];
-    size_t old_k = 0;
-    for (const auto& [a, b] : pr.candidates) {
-        const CapsuleContact cc = capsule_contact(si[a], ri, sj[b], rj);
-        // Advance the cursor in the (a, b)-sorted old springs.
-        while (old_k < pr.springs.size() &&
-               (pr.springs[old_k].a < a || (pr.springs[old_k].a == a && pr.springs[old_k].b < b)))
-          ++old_k;
-        if (!cc.touching) continue;
-        Eigen::Vector3d xi = Eigen::Vector3d::Zero();
-        if (old_k < pr.springs.size() && pr.springs[old_k].a == a && pr.springs[old_k].b == b)
-          xi = pr.springs[old_k].xi_m;
-        const Eigen::Vector3d ra = cc.point - bi.x_m, rbv = cc.point - bj.x_m;
-        const Eigen::Vector3d vrel = (bi.v_m_s + omega[pr.i].cross(ra)) - (bj.v_m_s + omega[pr.j].cross(rbv));
-        const ContactForce f = hertz_mindlin_force(law, R, m, cc.overlap, cc.normal, vrel, xi, dt);
-        pr.f_i += f.force_on_a;
-        pr.t_i += ra.cross(f.force_on_a);
-        pr.t_j -= rbv.cross(f.force_on_a);
-        pr.max_overlap_m = std::max(pr.max_overlap_m, cc.overlap);
-        next.push_back({a, b, xi});
+    // A capsule pair whose build clearance exceeds the two particles' displacements since cannot touch (exact; a
+    // 1e-9 relative margin for rounding): its geometry is skipped.
+    const double moved = sys.disp_m[pr.i] + sys.disp_m[pr.j] + 1e-9 * (ri + rj);
+    for (std::int64_t c = pr.begin; c < pr.end; ++c) {
+      CapsulePair& cp = cps[c];
+      if (cp.clearance_m > moved) {
+        cp.touching = false;
+        cp.xi_m.setZero();
+        continue;
       }
-    pr.springs = std::move(next);
+      const CapsuleContact cc = capsule_contact(si[cp.a], ri, sj[cp.b], rj);
+      if (!cc.touching) {
+        cp.touching = false;
+        cp.xi_m.setZero();
+        continue;
+      }
+      if (!cp.touching) cp.xi_m.setZero();
+      const Eigen::Vector3d ra = cc.point - bi.x_m, rbv = cc.point - bj.x_m;
+      const Eigen::Vector3d vrel = (bi.v_m_s + omega[pr.i].cross(ra)) - (bj.v_m_s + omega[pr.j].cross(rbv));
+      const ContactForce f = hertz_mindlin_force(law, R, m, cc.overlap, cc.normal, vrel, cp.xi_m, dt);
+      cp.touching = true;
+      pr.f_i += f.force_on_a;
+      pr.t_i += ra.cross(f.force_on_a);
+      pr.t_j -= rbv.cross(f.force_on_a);
+      pr.max_overlap_m = std::max(pr.max_overlap_m, cc.overlap);
+    }
   });
   // 2. Per particle: gravity, walls, then the pair contributions in increasing pair index.
   sys.force_n.resize(n);
   sys.torque_nm.resize(n);
   sys.wall_max_overlap_m.assign(n, 0.0);
+  const int n_walls = static_cast<int>(sys.walls.list.size());
+  sys.wall_force_of_n.assign(n * n_walls, Eigen::Vector3d::Zero());
   for_each_index(n, [&](std::int64_t i) {
     const Body& bi = sys.bodies[i];
     const ParticleType& ti = sys.types[bi.type];
     Eigen::Vector3d F = ti.mass_kg * sys.gravity_m_s2, T = Eigen::Vector3d::Zero();
     const double r = ti.capsules.radius_m;
-    std::vector<WallSpring>& old = sys.wall_springs[i];
-    std::vector<WallSpring> next;
+    std::vector<WallSpring>& springs = sys.wall_springs[i];
+    thread_local std::vector<WallSpring> next;  // scratch (no allocation per step once grown)
+    next.clear();
+    size_t old_k = 0;
+    const size_t n_old = springs.size();
     const auto& segs = sys.segs_lab[i];
-    for (int w = 0; w < static_cast<int>(sys.walls.list.size()); ++w) {
+    for (int w = 0; w < n_walls; ++w) {
       const Wall& wall = sys.walls.list[w];
+      if (wall_out_of_reach(wall, bi.x_m, ti.capsules.bounding_radius_m)) continue;
       for (int c = 0; c < static_cast<int>(segs.size()); ++c) {
         const bool point = (segs[c].p1 - segs[c].p0).squaredNorm() == 0.0;
         for (int e = 0; e < (point ? 1 : 2); ++e) {
           const WallHit h = wall_contact(wall, e == 0 ? segs[c].p0 : segs[c].p1, r);
           if (!h.touching) continue;
+          auto before = [&](const WallSpring& s) {
+            return s.wall < w || (s.wall == w && (s.capsule < c || (s.capsule == c && s.end < e)));
+          };
+          while (old_k < n_old && before(springs[old_k])) ++old_k;
           Eigen::Vector3d xi = Eigen::Vector3d::Zero();
-          for (const WallSpring& s : old)
-            if (s.wall == w && s.capsule == c && s.end == e) xi = s.xi_m;
+          if (old_k < n_old && springs[old_k].wall == w && springs[old_k].capsule == c && springs[old_k].end == e)
+            xi = springs[old_k].xi_m;
           ContactLaw law = sys.wall_laws[bi.type];
           if (wall.frictionless) law.mu = 0.0;
           if (wall.linear) {
@@ -290,13 +390,15 @@ void compute_forces(System& sys) {
           const ContactForce f = hertz_mindlin_force(law, r, ti.mass_kg, h.overlap_m, h.normal, vrel, xi, dt);
           F += f.force_on_a;
           T += ra.cross(f.force_on_a);
+          sys.wall_force_of_n[i * n_walls + w] -= f.force_on_a;
           sys.wall_max_overlap_m[i] = std::max(sys.wall_max_overlap_m[i], h.overlap_m);
           if (law.mu > 0) next.push_back({w, c, e, xi});
         }
       }
     }
-    old = std::move(next);
-    for (std::int64_t code : sys.pairs_of[i]) {
+    springs.assign(next.begin(), next.end());
+    for (std::int64_t q = sys.pairs_of_begin[i]; q < sys.pairs_of_begin[i + 1]; ++q) {
+      const std::int64_t code = sys.pair_codes[q];
       const PairRecord& pr = sys.pairs[code >> 1];
       if ((code & 1) == 0) {
         F += pr.f_i;
@@ -309,6 +411,9 @@ void compute_forces(System& sys) {
     sys.force_n[i] = F;
     sys.torque_nm[i] = T;
   });
+  sys.wall_force_n.assign(n_walls, Eigen::Vector3d::Zero());
+  for (std::int64_t i = 0; i < n; ++i)
+    for (int w = 0; w < n_walls; ++w) sys.wall_force_n[w] += sys.wall_force_of_n[i * n_walls + w];
   double max_ov = sys.stats.max_overlap_m;
   for (const PairRecord& pr : sys.pairs) max_ov = std::max(max_ov, pr.max_overlap_m);
   for (double v : sys.wall_max_overlap_m) max_ov = std::max(max_ov, v);
@@ -336,9 +441,11 @@ void advance(System& sys, std::int64_t n_steps) {
       rotate_about(b.q, b.L_body, I, 2, h);
       b.q.normalize();
     });
+    kick_free_walls(sys, h);
     for (Wall& w : sys.walls.list) w.offset_m += dt * w.velocity_m_s;
     sys.time_s += dt;
     compute_forces(sys);
+    kick_free_walls(sys, h);
     for_each_index(n, [&](std::int64_t i) {
       Body& b = sys.bodies[i];
       const ParticleType& t = sys.types[b.type];
@@ -410,7 +517,9 @@ std::vector<ContactRecord> contacts(const System& sys) {
     const ContactLaw& law = sys.laws[bi.type][bj.type];
     const Eigen::Vector3d wi = angular_velocity_lab(sys, bi), wj = angular_velocity_lab(sys, bj);
     const double m = ti.mass_kg * tj.mass_kg / (ti.mass_kg + tj.mass_kg);
-    for (const SpringRecord& s : pr.springs) {
+    for (std::int64_t k = pr.begin; k < pr.end; ++k) {
+      const CapsulePair& s = sys.capsule_pairs[k];
+      if (!s.touching) continue;
       const CapsuleContact cc = capsule_contact(sys.segs_lab[pr.i][s.a], ri, sys.segs_lab[pr.j][s.b], rj);
       if (!cc.touching) continue;
       ContactRecord r;

@@ -22,15 +22,43 @@ double top_tube_shear_force_n(const std::vector<ContactRecord>& contacts) {
   return f;
 }
 
+int install_piston(System& sys, double force_n, double mass_kg, double gap_m) {
+  if (!(force_n > 0)) throw ParameterError("install_piston: force_n must be > 0, found " + std::to_string(force_n));
+  double top = 0, total = 0;
+  for (const Body& b : sys.bodies) {
+    const ParticleType& t = sys.types[b.type];
+    const Eigen::Matrix3d R = pose_rotation(sys, b);
+    for (const Segment& s : t.capsules.axes_m)
+      top = std::max({top, (b.x_m + R * s.p0).z() + t.capsules.radius_m, (b.x_m + R * s.p1).z() + t.capsules.radius_m});
+    total += t.mass_kg;
+  }
+  Wall p = Wall::plane({0, 0, top + gap_m}, {0, 0, -1}, true);
+  p.mass_kg = mass_kg > 0 ? mass_kg : total;
+  if (!(p.mass_kg > 0)) throw ParameterError("install_piston: no particles and no piston mass");
+  p.applied_force_z_n = -force_n;
+  sys.walls.list.push_back(p);
+  sys.forces_valid = false;
+  return static_cast<int>(sys.walls.list.size()) - 1;
+}
+
+double wall_height_m(const Wall& w) { return w.point_m.z() + w.offset_m.z(); }
+
 ShearResult shear(System& sys, const ShearOptions& opt) {
-  if (opt.piston_force_n != 0.0)
-    throw ParameterError("shear: piston_force_n is not implemented yet (must be 0), found " +
-                         std::to_string(opt.piston_force_n));
+  if (!(opt.piston_force_n >= 0))
+    throw ParameterError("shear: piston_force_n must be >= 0, found " + std::to_string(opt.piston_force_n));
   if (opt.speed_m_s == 0.0 || !(opt.displacement_m > 0) || !(opt.record_every_m > 0))
     throw ParameterError("shear: need speed_m_s != 0, displacement_m > 0 and record_every_m > 0");
-  if (sys.walls.list.size() != 4 || sys.walls.list[kShearTopTube].kind != Wall::Kind::Tube)
+  if (sys.walls.list.size() < 4 || sys.walls.list[kShearTopTube].kind != Wall::Kind::Tube)
     install_shear_cell(sys, opt.cell);
   ShearResult res;
+  if (opt.piston_force_n > 0) {
+    for (size_t w = 0; w < sys.walls.list.size(); ++w)
+      if (sys.walls.list[w].free_z()) res.piston_wall = static_cast<int>(w);
+    if (res.piston_wall < 0) {
+      res.piston_wall = install_piston(sys, opt.piston_force_n, opt.piston_mass_kg);
+      advance(sys, static_cast<std::int64_t>(std::ceil(opt.piston_settle_s / sys.dt_s)));
+    }
+  }
   // Inertial number from the weight above the shear plane.
   double G = 0, L = 0, rho = 0;
   for (const Body& b : sys.bodies) {
@@ -40,7 +68,7 @@ ShearResult shear(System& sys, const ShearOptions& opt) {
     if (b.x_m.z() > opt.cell.bottom_height_m) G += t.mass_kg * sys.gravity_m_s2.norm();
   }
   const double A = M_PI * opt.cell.radius_m * opt.cell.radius_m;
-  const double P = G / A;
+  const double P = (G + opt.piston_force_n) / A;
   res.inertial_number = P > 0 ? std::abs(opt.speed_m_s) / L * L * std::sqrt(rho / P) : INFINITY;
   res.quasi_static = res.inertial_number <= opt.quasi_static_inertial_number;
   const Eigen::Vector3d v(opt.speed_m_s, 0, 0);
@@ -63,6 +91,7 @@ ShearResult shear(System& sys, const ShearOptions& opt) {
       if (want_record) {
         res.displacement_m.push_back(s);
         res.shear_force_n.push_back(f);
+        if (res.piston_wall >= 0) res.piston_z_m.push_back(wall_height_m(sys.walls.list[res.piston_wall]));
         next_record += opt.record_every_m;
       }
       while (next_snap < snaps.size() && s >= snaps[next_snap] - 1e-12) {

@@ -10,7 +10,12 @@
 //     l = L the grain size, P = G / A the weight of the particles above the shear plane (z > bottom height)
 //     over the tube section A = π R²; the run is quasi-static when I ≤ quasi_static_inertial_number (1e-3) —
 //     checked and reported, so a faster rate than the paper's 0.1 mm/s can be justified.
-// Not implemented yet: the piston (a constant normal force on top) — piston_force_n must be 0.
+// Piston (optional, piston_force_n > 0): a frictionless horizontal lid (walls.hpp free wall, normal −z) placed 1 mm
+// above the highest particle point, free to move vertically under the constant downward force piston_force_n (its
+// weight included) and the particles' reaction; mass piston_mass_kg (≤ 0: the particles' total mass). It rests for
+// piston_settle_s before the top tube moves, and its height is recorded with the force curve. With a piston,
+// P = (G + piston force) / A in the inertial number. In to_scene the piston is a plane like the floor (its contacts
+// are reported with b = kFloorId).
 #pragma once
 #include <vector>
 
@@ -28,6 +33,8 @@ struct ShearOptions {
   std::vector<double> snapshot_displacements_m;
   double quasi_static_inertial_number = 1e-3;
   double piston_force_n = 0.0;
+  double piston_mass_kg = -1.0;
+  double piston_settle_s = 0.2;
 };
 
 struct ShearSnapshot {
@@ -40,6 +47,8 @@ struct ShearSnapshot {
 
 struct ShearResult {
   std::vector<double> displacement_m, shear_force_n;  // the force curve
+  std::vector<double> piston_z_m;                     // piston height at each record (with a piston)
+  int piston_wall = -1;                               // its index in sys.walls.list
   std::vector<ShearSnapshot> snapshots;
   double inertial_number = 0.0;
   bool quasi_static = false;
@@ -49,6 +58,10 @@ struct ShearResult {
 
 void install_shear_cell(System& sys, const ShearCell& cell);
 double top_tube_shear_force_n(const std::vector<ContactRecord>& contacts);
+// Adds the piston (see above) and returns its wall index; mass_kg ≤ 0: the particles' total mass.
+int install_piston(System& sys, double force_n, double mass_kg, double gap_m = 1e-3);
+// The piston's height (its plane's z).
+double wall_height_m(const Wall& w);
 ShearResult shear(System& sys, const ShearOptions& opt);
 
 }  // namespace ct::dem

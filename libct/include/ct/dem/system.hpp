@@ -16,6 +16,8 @@
 //      and L ← R_k(−φ) L (the body-frame momentum counter-rotates)               (symplectic, time-reversible)
 //   3. t ← t + dt; walls move; forces F, τ from the new positions and the half-step velocities v, ω
 //   4. v ← v + (dt/2) F/m,   L ← L + (dt/2) Rᵀ τ
+// A free wall (walls.hpp, the piston) gets the same kicks, v_z ← v_z + (dt/2) (F_applied + F_particles,z)/m, and
+// moves with the walls in 3; its particle force is summed in particle order (deterministic).
 // R(q) maps principal-frame vectors to the lab; the pose rotation (columns = the shape's body axes, particle.hpp)
 // is R(q) Pᵀ where P holds the principal axes in the shape's body frame (P = I for hexapods and spheres). The
 // quaternion is renormalised after each step (a 1e-16 correction; it does not break the energy behaviour).
@@ -23,9 +25,15 @@
 // Determinism: pair forces are computed in parallel into a per-pair array, then summed per particle in
 // increasing pair index (each particle keeps its ordered list of pairs) — identical for 1 or N OpenMP threads.
 // Neighbours, two levels: particle pairs whose bounding spheres are within the skin (cell list, ct/dem/neighbor.hpp),
-// and for each such pair the capsule pairs whose axes are within r_a + r_b + skin. Both are rebuilt when any capsule
-// end point has moved more than skin/2 since the last build (translation or rotation). Exact: every point of a
-// segment moves by at most the larger end-point displacement, so a capsule pair left out cannot touch before then.
+// and for each such pair the capsule pairs whose axes are within r_a + r_b + skin (only pairs with at least one are
+// kept). With D_p the largest displacement of particle p's centre and capsule end points since the last build, both
+// are rebuilt when the two largest D_p sum to more than the skin. Exact: every point of a segment moves by at most
+// its larger end-point displacement, so a pair left out (distance ≥ r_a + r_b + skin at the build) cannot touch
+// before then. So the forces do not depend on when the lists are rebuilt, nor on the skin: the skin is a speed
+// parameter only (test_dem_neighbor checks bit-identity across skins). Spring history moves to the new lists by a
+// merge of the (i, j)- and (a, b)-sorted old and new lists (no hashing). Within the lists, a capsule pair whose
+// clearance at the build exceeds D_i + D_j is skipped (it cannot touch); walls are skipped per particle when its
+// bounding sphere cannot reach them.
 #pragma once
 #include <cstdint>
 #include <vector>
@@ -63,18 +71,23 @@ struct Body {
   Eigen::Vector3d L_body{0, 0, 0};         // angular momentum in the principal frame, kg m²/s
 };
 
-// One capsule-pair contact's tangential spring, carried while the contact lasts.
-struct SpringRecord {
-  int a = 0, b = 0;                        // capsule indices on i and j
+// One capsule pair (capsule a of i, capsule b of j) within r_a + r_b + skin at the last neighbour build, with its
+// tangential spring; `touching` and xi_m are the state of the last force evaluation (xi_m = 0 when not touching).
+struct CapsulePair {
+  int a = 0, b = 0;
+  bool touching = false;
+  double clearance_m = 0.0;  // axis distance − (r_a + r_b) at the build (< skin)
   Eigen::Vector3d xi_m{0, 0, 0};
 };
+// A particle pair with at least one capsule pair within the skin: its capsule pairs are
+// System::capsule_pairs[begin, end), in (a, b) order.
 struct PairRecord {
   std::int64_t i = 0, j = 0;               // i < j
-  std::vector<std::pair<int, int>> candidates;  // capsule pairs (a, b) within r_a + r_b + skin at the last build
-  std::vector<SpringRecord> springs;       // active contacts, in (a, b) order
+  std::int64_t begin = 0, end = 0;
   Eigen::Vector3d f_i{0, 0, 0}, t_i{0, 0, 0}, t_j{0, 0, 0};  // this step's force on i (j gets −f_i), torques
   double max_overlap_m = 0.0;
 };
+// One wall contact's tangential spring (capsule end point `end` of `capsule` against `wall`).
 struct WallSpring {
   int wall = 0, capsule = 0, end = 0;
   Eigen::Vector3d xi_m{0, 0, 0};
@@ -111,14 +124,20 @@ struct System {
   double time_s = 0.0;
   // work data (derived; kept between steps)
   std::vector<Eigen::Vector3d> force_n, torque_nm;
-  std::vector<PairRecord> pairs;
-  std::vector<std::vector<std::int64_t>> pairs_of;  // per particle: pair indices, increasing (2k: as i, 2k+1: as j)
-  std::vector<std::vector<WallSpring>> wall_springs;
+  std::vector<PairRecord> pairs;                      // sorted by (i, j)
+  std::vector<CapsulePair> capsule_pairs;             // all pairs' capsule pairs, flat
+  // per particle p: pair_codes[pairs_of_begin[p], pairs_of_begin[p + 1]) = increasing 2k (p is pair k's i) or
+  // 2k + 1 (p is pair k's j)
+  std::vector<std::int64_t> pairs_of_begin, pair_codes;
+  std::vector<std::vector<WallSpring>> wall_springs;  // per particle, in (wall, capsule, end) order
   std::vector<Eigen::Vector3d> x_at_build;
+  std::vector<double> disp_m;  // D_p: displacement since the last build
   std::vector<std::vector<Segment>> segs_at_build;
   std::vector<std::vector<Segment>> segs_lab;
   std::vector<Eigen::Vector3d> omega_lab;
   std::vector<double> wall_max_overlap_m;
+  std::vector<Eigen::Vector3d> wall_force_n;       // [wall]: force of all particles on the wall (last evaluation)
+  std::vector<Eigen::Vector3d> wall_force_of_n;    // [particle × wall]: the per-particle terms, summed in order
   bool forces_valid = false;
   SystemStats stats;
 };

@@ -9,7 +9,8 @@
 // A tube acts only on points with z_lo ≤ p_z ≤ z_hi; a plane with exclude_radius_m > 0 acts only on points whose
 // horizontal distance from exclude_centre_m (fixed in the lab) is larger than that radius (the shear cell's support, which is there
 // only where the top tube overhangs the bottom one). Walls translate rigidly by offset_m (advanced by
-// velocity_m_s each step); the velocity enters the contact's relative velocity.
+// velocity_m_s each step); the velocity enters the contact's relative velocity. A free wall (mass_kg > 0) moves along
+// z under its applied force and its contacts' reaction (the piston of the shear mode, ct/dem/shear.hpp).
 // The shear cell (paper Sec. II.A): bottom tube z ∈ [0, 85 mm], gap ≈ 1 mm, top tube above it driven along x,
 // floor at z = 0, the support plane at the top tube's lower rim, frictionless (Teflon) and linear in the overlap
 // (the paper's LAMMPS set-up). Each tube's wall acts on end points up to the gap's mid-plane (the gap is narrower
@@ -34,6 +35,11 @@ struct Wall {
   bool frictionless = false;
   bool linear = false;                    // linear normal spring (k_lin_n_m) instead of Hertz
   double k_lin_n_m = 0.0;
+  // A free wall (the shear cell's piston): a rigid body of mass_kg moving along z only, under applied_force_z_n plus
+  // the z force of its particle contacts (integrated with the particles, velocity Verlet); 0 = fixed or driven.
+  double mass_kg = 0.0;
+  double applied_force_z_n = 0.0;
+  bool free_z() const { return mass_kg > 0.0; }
 
   static Wall plane(const Eigen::Vector3d& point_m, const Eigen::Vector3d& normal, bool frictionless = false);
   static Wall tube(double radius_m, double z_lo_m, double z_hi_m, bool frictionless = false);
