@@ -1,16 +1,76 @@
 // ct dem: pour hexapods (or spheres) into a tube with the embedded DEM, as the experiment does, and write the
-// settled packing as a scene (poses + contacts with forces) that `ct synth` renders.
+// settled packing as a scene (poses + contacts with forces) that `ct synth` renders. With --shear-mm > 0 the settled
+// bed is then sheared in the shear cell (ct/dem/shear.hpp: the tube split at --shear-plane-mm, the top part driven
+// along x, optional piston) and a scene is written at every --snapshot-mm displacement: shear_<k>.json.
+#include <algorithm>
+#include <cstdio>
 #include <filesystem>
 
 #include <fmt/core.h>
 
 #include "commands.hpp"
 #include "ct/dem/pour.hpp"
+#include "ct/dem/shear.hpp"
 #include "ct/report.hpp"
 #include "ct/tables.hpp"
 #include "options.hpp"
 
 namespace ct::app {
+
+namespace {
+
+// Shears the settled bed in steps to each snapshot displacement (then to --shear-mm), writing shear_<k>.json (the
+// scene at that displacement) per snapshot; returns the report's "shear" entry.
+template <class Args>
+nlohmann::json run_shear(const Args& a, const dem::PourOptions& o, dem::System& sys, const std::filesystem::path& out) {
+  if (!(a.shear_speed_mm_s > 0) || !(a.shear_plane_mm > 0) || !(a.piston_n >= 0))
+    throw ParameterError(fmt::format("--shear-speed-mm-s {} and --shear-plane-mm {} must be > 0, --piston-n {} >= 0",
+                                     a.shear_speed_mm_s, a.shear_plane_mm, a.piston_n));
+  std::vector<double> stops;
+  for (double s : a.snapshot_mm) {
+    if (!(s > 0 && s <= a.shear_mm))
+      throw ParameterError(fmt::format("--snapshot-mm {} must be in (0, --shear-mm = {}]", s, a.shear_mm));
+    stops.push_back(s);
+  }
+  std::sort(stops.begin(), stops.end());
+  const size_t n_snap = stops.size();
+  if (stops.empty() || stops.back() < a.shear_mm) stops.push_back(a.shear_mm);
+  dem::ShearOptions so;
+  so.cell.radius_m = o.tube_radius_m;
+  so.cell.bottom_height_m = 1e-3 * a.shear_plane_mm;
+  so.speed_m_s = 1e-3 * a.shear_speed_mm_s;
+  so.piston_force_n = a.piston_n;
+  nlohmann::json j = {{"speed_mm_s", a.shear_speed_mm_s}, {"plane_mm", a.shear_plane_mm}, {"piston_n", a.piston_n}};
+  nlohmann::json curve = nlohmann::json::array(), snaps = nlohmann::json::array();
+  double done = 0, inertial = 0;
+  bool quasi_static = true;
+  for (size_t k = 0; k < stops.size(); ++k) {
+    so.displacement_m = 1e-3 * (stops[k] - done);
+    so.record_every_m = so.displacement_m / 10;
+    const dem::ShearResult r = dem::shear(sys, so);
+    if (r.nan_found || r.n_escaped > 0)
+      throw ResourceError(fmt::format("the shear lost particles ({} escaped, NaN: {})", r.n_escaped, r.nan_found));
+    for (size_t q = 0; q < r.displacement_m.size(); ++q)
+      curve.push_back({1e3 * (done * 1e-3 + r.displacement_m[q]), r.shear_force_n[q]});
+    inertial = r.inertial_number;
+    quasi_static = quasi_static && r.quasi_static;
+    done = stops[k];
+    if (k < n_snap) {
+      const std::string name = fmt::format("shear_{}.json", k);
+      const auto cs = dem::contacts(sys);
+      synth::write_scene(out / name, dem::to_scene(sys, a.voxel_mm, cs));
+      snaps.push_back({{"displacement_mm", done}, {"file", name}, {"contacts", cs.size()},
+                       {"shear_force_n", dem::top_tube_shear_force_n(cs)}});
+    }
+  }
+  j["inertial_number"] = inertial;
+  j["quasi_static"] = quasi_static;
+  j["force_curve_mm_n"] = curve;
+  j["snapshots"] = snaps;
+  return j;
+}
+
+}  // namespace
 
 void add_dem(CLI::App& app) {
   auto* cmd = app.add_subcommand("dem", "pour particles into a tube (DEM) and write the settled packing as a scene");
@@ -19,6 +79,8 @@ void add_dem(CLI::App& app) {
     double d_mm = 3.0, L_mm = 30.0, tube_d_mm = 96.0, voxel_mm = 0.08, softening = 1.0, max_time_s = 30.0;
     int count = 250, per_release = 5;
     std::uint64_t seed = 1;
+    double shear_mm = 0.0, shear_speed_mm_s = 0.1, shear_plane_mm = 85.0, piston_n = 0.0;
+    std::vector<double> snapshot_mm;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--out", a->out, "output folder (created): scene.json, report.json")->required();
@@ -35,6 +97,15 @@ void add_dem(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--max-time-s", a->max_time_s, "simulated time limit, s")->capture_default_str();
   cmd->add_option("--seed", a->seed, "random seed")->capture_default_str();
+  cmd->add_option("--shear-mm", a->shear_mm, "after settling, shear the top tube by this much along x (0: no shear)")
+      ->capture_default_str();
+  cmd->add_option("--shear-speed-mm-s", a->shear_speed_mm_s, "top tube speed, mm/s (the paper: 0.1)")
+      ->capture_default_str();
+  cmd->add_option("--shear-plane-mm", a->shear_plane_mm, "height of the bottom tube (the shear plane), mm")
+      ->capture_default_str();
+  cmd->add_option("--piston-n", a->piston_n, "constant downward force of a piston on the bed while shearing, N")
+      ->capture_default_str();
+  cmd->add_option("--snapshot-mm", a->snapshot_mm, "shear displacements (mm) at which a scene is written");
   cmd->callback([a] {
     if (!(a->softening > 0 && a->softening <= 1))
       throw ParameterError(fmt::format("--softening {} must be in (0, 1]", a->softening));
@@ -66,6 +137,8 @@ void add_dem(CLI::App& app) {
     const dem::PackingFraction pf = dem::packing_fraction(sys, o.tube_radius_m);
     const synth::Scene scene = dem::to_scene(sys, a->voxel_mm, dem::contacts(sys));
     synth::write_scene(out / "scene.json", scene);
+    nlohmann::json shear_json;
+    if (a->shear_mm > 0) shear_json = run_shear(*a, o, sys, out);
     nlohmann::json j;
     j["pour"] = {{"settled", r.settled},
                  {"time_s", r.time_s},
@@ -84,6 +157,7 @@ void add_dem(CLI::App& app) {
                  {"packing_fraction_to_top", pf.to_top},
                  {"bed_height_mm", 1e3 * pf.height_m},
                  {"contacts", scene.contacts.size()}};
+    if (!shear_json.is_null()) j["shear"] = shear_json;
     j["report"] = report.to_json();
     write_text_file(out / "report.json", j.dump(2) + "\n");
     fmt::print("{}", report.table());

@@ -1,0 +1,59 @@
+// `ct dem --shear-mm` end to end: a small sphere bed poured, then sheared in the split tube under a piston; a scene
+// is written at each requested displacement, with the top tube moved by exactly that displacement (the commanded
+// one, to the last time step) and every particle inside the tube part it sits in.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "ct/synth/scene.hpp"
+#include "testutil.hpp"
+
+using namespace ct;
+
+namespace {
+int ct_cli(const std::string& args, std::string* out = nullptr) {
+  const std::string cmd = std::string(CT_BINARY_DIR) + "/apps/ct " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string s;
+  char buf[4096];
+  std::size_t n;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) s.append(buf, n);
+  const int st = pclose(p);
+  if (out) *out = s;
+  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+}  // namespace
+
+TEST(DemApp, ShearSnapshotsAsScenes) {
+  test::TempDir tmp;
+  const std::string base = "dem --shape sphere --d-mm 9.5 --count 12 --per-release 6 --tube-diameter-mm 30 "
+                           "--voxel-mm 0.5 --softening 0.01 --max-time-s 3 --seed 5 --shear-plane-mm 10 ";
+  std::string log;
+  ASSERT_EQ(ct_cli(base + "--shear-mm 2 --shear-speed-mm-s 20 --snapshot-mm 1 2 --piston-n 0.5 --out " +
+                       (tmp / "s").string(),
+                   &log),
+            0)
+      << log;
+  std::ifstream rf(tmp / "s" / "report.json");
+  const nlohmann::json rep = nlohmann::json::parse(rf);
+  ASSERT_EQ(rep["shear"]["snapshots"].size(), 2u);
+  EXPECT_GE(rep["shear"]["force_curve_mm_n"].size(), 20u);
+  const double R = 15.0, plane = 10.0, r = 4.75;
+  for (int k = 0; k < 2; ++k) {
+    const double s_mm = k + 1.0;
+    EXPECT_EQ(rep["shear"]["snapshots"][k]["displacement_mm"].get<double>(), s_mm);
+    const synth::Scene sc = synth::read_scene(tmp / "s" / ("shear_" + std::to_string(k) + ".json"));
+    ASSERT_EQ(sc.particles.size(), 12u);
+    ASSERT_EQ(sc.tubes.size(), 2u);  // bottom and top tube
+    EXPECT_NEAR(sc.tubes[0].axis_point_mm.x(), 0.0, 1e-12);
+    EXPECT_NEAR(sc.tubes[1].axis_point_mm.x(), s_mm, 1e-3) << k;
+    EXPECT_GT(sc.contacts.size(), 10u);
+    for (const auto& p : sc.particles) {
+      const Eigen::Vector3d c = p.centre_mm;
+      const double cx = c.z() > plane ? s_mm : 0.0;  // the tube part holding the centre
+      EXPECT_LT(std::hypot(c.x() - cx, c.y()), R - r + 0.2) << "snapshot " << k << " particle " << p.id;
+    }
+  }
+  EXPECT_EQ(ct_cli(base + "--shear-mm 2 --snapshot-mm 3 --out " + (tmp / "bad").string()), 3);  // snapshot > shear
+}
