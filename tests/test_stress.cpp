@@ -6,6 +6,7 @@
 #include <numbers>
 #include <random>
 
+#include "ct/dem/system.hpp"
 #include "ct/error.hpp"
 #include "ct/stress.hpp"
 
@@ -183,6 +184,34 @@ TEST(Stress, DemBendingIsSumOfOverlapOverLever) {
   const auto t = ct::dem_bending(cs, centres);
   EXPECT_NEAR(t[0], 0.01 / 0.5 + 0.02 / 0.25, 1e-15);
   EXPECT_NEAR(t[1], 0.1 / 2, 1e-15);
+}
+
+TEST(Stress, FromDemRecords) {
+  // Two particles pressed together along x at the midpoint, plus a wall pushing particle 0 up: action–reaction
+  // each particle of the pair sees an inward force f = 2 at lever a = 0.5, so σ_xx = −2 f a / V; the wall adds
+  // f_z r_z = 1 · (−0.5) to σ_zz.
+  ct::dem::ContactRecord pp, w;
+  pp.i = 0;
+  pp.j = 1;
+  pp.point_m = {0.5, 0, 0};
+  pp.force_on_i_n = {-2, 0, 0};  // on 0 (centre at 0): pushed towards −x
+  pp.overlap_m = 1e-3;
+  w.i = 0;
+  w.j = -1;
+  w.point_m = {0, 0, -0.5};
+  w.force_on_i_n = {0, 0, 1};
+  const std::vector<ct::dem::ContactRecord> recs{pp, w};
+  const auto cs = ct::contact_forces_from_dem(recs);
+  ASSERT_EQ(cs.size(), 3u);
+  EXPECT_EQ(cs[1].particle_id, 1);
+  EXPECT_EQ(cs[1].force_n, Vector3d(2, 0, 0));
+  EXPECT_EQ(ct::contact_forces_from_dem(recs, false).size(), 2u);
+  const std::vector<ParticleCentre> centres{{0, Vector3d::Zero()}, {1, Vector3d(1, 0, 0)}};
+  const Matrix3d s = ct::stress_tensor_pa(cs, centres, 1.0);
+  EXPECT_NEAR(s(0, 0), -2 * 2 * 0.5, 1e-15);
+  EXPECT_NEAR(s(2, 2), -0.5, 1e-15);
+  const auto t = ct::dem_bending(cs, centres);
+  EXPECT_NEAR(t[1], 1e-3 / 0.5, 1e-15);
 }
 
 TEST(Stress, Errors) {

@@ -7,6 +7,7 @@
 #include <numbers>
 #include <unordered_map>
 
+#include "ct/dem/system.hpp"
 #include "ct/error.hpp"
 
 namespace ct {
@@ -49,6 +50,17 @@ Eigen::Matrix3d sum_f_outer_r(std::span<const ContactForce> contacts, std::span<
 }
 
 }  // namespace
+
+std::vector<ContactForce> contact_forces_from_dem(std::span<const dem::ContactRecord> records, bool with_walls) {
+  std::vector<ContactForce> out;
+  out.reserve(2 * records.size());
+  for (const dem::ContactRecord& r : records) {
+    if (r.j < 0 && !with_walls) continue;
+    out.push_back({r.i, r.point_m, r.force_on_i_n, r.overlap_m});
+    if (r.j >= 0) out.push_back({r.j, r.point_m, -r.force_on_i_n, r.overlap_m});
+  }
+  return out;
+}
 
 PrincipalStress principal_stress(const Eigen::Matrix3d& sigma) {
   PrincipalStress out;

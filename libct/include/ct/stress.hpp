@@ -36,6 +36,9 @@
 #include <vector>
 
 namespace ct {
+namespace dem {
+struct ContactRecord;
+}
 
 struct ContactForce {
   std::int64_t particle_id = 0;                       // the particle the force acts on
@@ -47,6 +50,11 @@ struct ParticleCentre {
   std::int64_t id = 0;
   Eigen::Vector3d centre_m = Eigen::Vector3d::Zero();
 };
+
+// From the DEM's contact records (dem::contacts): a particle–particle record (j ≥ 0) gives the force force_on_i_n on
+// particle i and its opposite on j, both at point_m with the record's overlap; a wall record (j < 0) gives the force
+// on i only (with_walls; wall forces are forces on the particle, so they belong in σ). Particle ids = DEM indices.
+std::vector<ContactForce> contact_forces_from_dem(std::span<const dem::ContactRecord> records, bool with_walls = true);
 
 struct PrincipalStress {
   Eigen::Vector3d values_pa = Eigen::Vector3d::Zero();  // σ1 ≤ σ2 ≤ σ3
