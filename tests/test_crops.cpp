@@ -68,8 +68,8 @@ TEST(Crops, EqualBruteForceForAnySlabSize) {
             for (index_t j = 0; j < sh.ny; ++j)
               for (index_t k = 0; k < sh.nx; ++k) {
                 const index_t z = lo.z + i, y = lo.y + j, x = lo.x + k;
-                ASSERT_EQ(p.grey.view()(i, j, k), c.grey.view()(z, y, x));
-                ASSERT_EQ(p.own.view()(i, j, k), c.labels.view()(z, y, x) == p.label);
+                ASSERT_EQ(p.grey(i, j, k), c.grey.view()(z, y, x));
+                ASSERT_EQ(p.own(i, j, k), c.labels.view()(z, y, x) == p.label);
                 // foreign: another core within Chebyshev distance `reach`, looking only inside the box.
                 bool f = false;
                 for (index_t a = std::max(lo.z, z - reach); a <= std::min(lo.z + sh.nz - 1, z + reach) && !f; ++a)
@@ -81,7 +81,7 @@ TEST(Crops, EqualBruteForceForAnySlabSize) {
                         break;
                       }
                     }
-                ASSERT_EQ(p.foreign.view()(i, j, k), f) << "label " << p.label << " at " << z << "," << y << "," << x;
+                ASSERT_EQ(p.foreign(i, j, k), f) << "label " << p.label << " at " << z << "," << y << "," << x;
               }
           const ComponentStats& st = c.rl.component(p.label);
           const bool border = st.box_lo.z < 3 || st.box_lo.y < 3 || st.box_lo.x < 3 || st.box_hi.z + 3 > s.nz ||

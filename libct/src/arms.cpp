@@ -383,7 +383,7 @@ WeightedPoints arm_grey_points(VolumeView<const std::uint16_t> grey,
                                const std::vector<Eigen::Vector3d>& core_points_vox, const Eigen::Vector3d& centre_vox,
                                const Eigen::Matrix3d& R, const StarShape& shape, const Spacing& sp, double radius_vox,
                                double background, double particle, const ArmOptions& o,
-                               VolumeView<const std::uint32_t> labels, std::uint32_t label) {
+                               VolumeView<const std::uint32_t> labels, std::uint32_t label, MaskView exclude) {
   o.validate();
   if (!(radius_vox > 0) || !std::isfinite(radius_vox))
     throw ParameterError(fmt::format("arm_grey_points: radius_vox must be finite and > 0, found {}", radius_vox));
@@ -391,6 +391,10 @@ WeightedPoints arm_grey_points(VolumeView<const std::uint16_t> grey,
   const bool use_labels = labels.size() > 0;
   if (use_labels && !(labels.shape() == grey.shape() && labels.offset() == grey.offset()))
     throw ParameterError("arm_grey_points: label crop " + to_string(labels.shape()) +
+                         " must have the grey crop's shape and offset");
+  const bool use_exclude = exclude.size() > 0;
+  if (use_exclude && !(exclude.shape() == grey.shape() && exclude.offset() == grey.offset()))
+    throw ParameterError("arm_grey_points: exclude mask " + to_string(exclude.shape()) +
                          " must have the grey crop's shape and offset");
   WeightedPoints out;
   if (shape.is_sphere() || core_points_vox.empty() || grey.size() == 0) return out;
@@ -455,6 +459,12 @@ WeightedPoints arm_grey_points(VolumeView<const std::uint16_t> grey,
   out.background = background;
   out.particle = particle;
   const double inv = 1.0 / (particle - background);
+  {  // the discs' volume over the fit range, so that the point lists grow once (a paper-size particle: ~1.5 M)
+    const double vox3 = sp.x_mm * sp.y_mm * sp.z_mm;
+    const auto expect = static_cast<std::size_t>(1.1 * na * std::numbers::pi * rad * rad * (r1 - r0) / vox3) + 16;
+    out.points_vox.reserve(std::min<std::size_t>(expect, 1u << 27));
+    out.weights.reserve(std::min<std::size_t>(expect, 1u << 27));
+  }
   for (int a = 0; a < na; ++a) {
     const auto A = static_cast<std::size_t>(a);
     const Eigen::Vector3d& u = u0[A];
@@ -528,6 +538,7 @@ WeightedPoints arm_grey_points(VolumeView<const std::uint16_t> grey,
               const std::uint32_t l = labels(i, j, kx);
               if (l != 0 && l != label) continue;
             }
+            if (use_exclude && exclude(i, j, kx)) continue;
             const double w = std::clamp((grey(i, j, kx) - background) * inv, 0.0, 1.0);
             if (!(w > 0)) continue;
             out.points_vox.emplace_back(double(kx + off.x), double(j + off.y), double(i + off.z));

@@ -250,22 +250,21 @@ struct ParticleJob {
   ParticleResult result;
 };
 
-// The candidate's core on the crop's box: the component's own mask, or the split piece's mask placed into it.
-Mask piece_on_crop(const ParticleCrop& crop, const Candidate& c) {
-  if (!c.mask) return crop.own;
+// A split piece's core placed into the crop's box.
+Mask piece_on_crop(const ParticleCrop& crop, const Mask& piece) {
   Mask m(crop.own.shape(), crop.own.spacing(), crop.own.offset());
-  const Offset lo = crop.own.offset(), plo = c.mask->offset();
-  for (index_t i = 0; i < c.mask->nz(); ++i)
-    for (index_t j = 0; j < c.mask->ny(); ++j)
-      for (index_t k = 0; k < c.mask->nx(); ++k)
-        if (c.mask->view()(i, j, k)) m.view()(plo.z - lo.z + i, plo.y - lo.y + j, plo.x - lo.x + k) = 1;
+  const Offset lo = crop.own.offset(), plo = piece.offset();
+  for (index_t i = 0; i < piece.nz(); ++i)
+    for (index_t j = 0; j < piece.ny(); ++j)
+      for (index_t k = 0; k < piece.nx(); ++k)
+        if (piece.view()(i, j, k)) m.view()(plo.z - lo.z + i, plo.y - lo.y + j, plo.x - lo.x + k) = 1;
   return m;
 }
 
 // The tube wall and what lies beyond it (radial distance ≥ inner − margin, as mask_tube drops it) marked in a
 // crop's foreign mask, so that the bright wall does not pull a fit. The bore is convex: a box whose eight corners
 // are inside needs no per-voxel test.
-void mark_tube(const TubeFit& tube, double margin_vox, Mask& foreign) {
+void mark_tube(const TubeFit& tube, double margin_vox, VolumeView<std::uint8_t> foreign) {
   const Offset lo = foreign.offset();
   const double limit = tube.inner_radius_vox - margin_vox;
   bool all_inside = true;
@@ -280,7 +279,7 @@ void mark_tube(const TubeFit& tube, double margin_vox, Mask& foreign) {
       for (index_t k = 0; k < foreign.nx(); ++k)
         if (tube_radial_distance_vox(tube, Eigen::Vector3d(double(lo.x + k), double(lo.y + j), double(lo.z + i))) >=
             limit)
-          foreign.view()(i, j, k) = 1;
+          foreign(i, j, k) = 1;
 }
 
 void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
@@ -290,10 +289,10 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   const Offset lo = crop.grey.offset();
   // A crop with one candidate is used in place; the pieces of a split component get their own masks.
   std::optional<Mask> own_piece, foreign_copy;
-  if (cand.mask) own_piece = piece_on_crop(crop, cand);
-  const Mask& own = own_piece ? *own_piece : crop.own;
-  if (cand.mask || (seg.tube && crop_shared)) foreign_copy = crop.foreign;
-  Mask& foreign = foreign_copy ? *foreign_copy : crop.foreign;
+  if (cand.mask) own_piece = piece_on_crop(crop, *cand.mask);
+  const MaskView own = own_piece ? own_piece->view() : MaskView(crop.own);
+  if (cand.mask || (seg.tube && crop_shared)) foreign_copy = Mask::copy_of(crop.foreign);
+  const VolumeView<std::uint8_t> foreign = foreign_copy ? foreign_copy->view() : crop.foreign;
   if (cand.mask) {  // the other pieces of the same component are neighbours too
     Mask others(own.shape(), sp, lo);
     for (index_t i = 0; i < own.size(); ++i) others.data()[i] = crop.own.data()[i] && !own.data()[i];
@@ -304,15 +303,15 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   const double t = seg.threshold;
   if (shape.is_sphere()) {
     const Eigen::Vector3d c0 = cand.centroid_vox;
-    const SphereFit f = fit_sphere(crop.grey.view(), lo, foreign.view(), t, shape, sp, c0, p.match);
+    const SphereFit f = fit_sphere(crop.grey, lo, foreign, t, shape, sp, c0, p.match);
     r.pose.centre_vox = f.centre_vox;
     r.radius_vox = f.radius_vox;
     r.overlap = f.overlap;
     add_flag(r.flags, f.flags);
     return;
   }
-  const Pose init = initial_pose(own.view(), lo, shape, sp);
-  r.match = match_template(crop.grey.view(), lo, foreign.view(), t, *model, init);
+  const Pose init = initial_pose(own, lo, shape, sp);
+  r.match = match_template(crop.grey, lo, foreign, t, *model, init);
   r.pose = r.match.pose;
   r.overlap = r.match.overlap;
   add_flag(r.flags, r.match.flags);
@@ -321,24 +320,18 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   std::vector<double> w;
   switch (p.arm_points) {
     case ArmPoints::grey: {
-      // Neighbours' voxels are set to the fitted background so that they add no weight.
-      std::optional<Volume<std::uint16_t>> grey_copy;
-      if (crop_shared) grey_copy = crop.grey;
-      Volume<std::uint16_t>& g = grey_copy ? *grey_copy : crop.grey;
-      const auto bg = static_cast<std::uint16_t>(std::clamp(r.match.background_level, 0.0, 65535.0));
-      for (index_t i = 0; i < g.size(); ++i)
-        if (foreign.data()[i]) g.data()[i] = bg;
       // Voxels within d/2 + 2 of each arm's core centreline, selected row by row (no distance map of the crop:
-      // 12× faster than particle_grey_points at a paper-size crop, the same accuracy; bench/results/arms.md).
-      WeightedPoints wp = arm_grey_points(g.view(), mask_points_vox(own.view()), r.pose.centre_vox, r.pose.R, shape,
-                                          sp, 0.5 * shape.d_mm / sp.x_mm + 2.0, r.match.background_level,
-                                          r.match.particle_level, p.arms);
+      // 12× faster than particle_grey_points at a paper-size crop, the same accuracy; bench/results/arms.md);
+      // neighbours' voxels left out.
+      WeightedPoints wp = arm_grey_points(crop.grey, mask_points_vox(own), r.pose.centre_vox, r.pose.R, shape, sp,
+                                          0.5 * shape.d_mm / sp.x_mm + 2.0, r.match.background_level,
+                                          r.match.particle_level, p.arms, {}, 0, foreign);
       pts = std::move(wp.points_vox);
       w = std::move(wp.weights);
       break;
     }
-    case ArmPoints::core: pts = mask_points_vox(own.view()); break;
-    case ArmPoints::skeleton: pts = mask_points_vox(skeletonize(own.view(), p.skeleton).view()); break;
+    case ArmPoints::core: pts = mask_points_vox(own); break;
+    case ArmPoints::skeleton: pts = mask_points_vox(skeletonize(own, p.skeleton).view()); break;
   }
   r.bends = fit_arms(pts, r.pose.centre_vox, r.pose.R, shape, sp, p.arms, w);
   add_flag(r.flags, r.bends->flags);

@@ -160,14 +160,15 @@ WeightedPoints particle_grey_points(VolumeView<const std::uint16_t> grey, Volume
 // particle = mean grey at the core points, background = median of a stride-3 sample of the crop (mostly background
 // for a star's bounding box). Neighbours: with `labels` (the labelled eroded crop, same shape and offset) voxels of
 // another label are left out — only their cores, not their surfaces within the radius: where another core is within
-// radius_vox + d/3 of this arm, use particle_grey_points with the labels (exact Voronoi split) instead.
+// radius_vox + d/3 of this arm, use particle_grey_points with the labels (exact Voronoi split) instead. `exclude`
+// (same shape and offset as the grey crop, non-zero = leave out; empty = none): e.g. the crop's foreign mask.
 WeightedPoints arm_grey_points(VolumeView<const std::uint16_t> grey,
                                const std::vector<Eigen::Vector3d>& core_points_vox, const Eigen::Vector3d& centre_vox,
                                const Eigen::Matrix3d& R, const StarShape& shape, const Spacing& spacing,
                                double radius_vox, double background = std::numeric_limits<double>::quiet_NaN(),
                                double particle = std::numeric_limits<double>::quiet_NaN(),
                                const ArmOptions& options = {}, VolumeView<const std::uint32_t> labels = {},
-                               std::uint32_t label = 0);
+                               std::uint32_t label = 0, MaskView exclude = {});
 
 // θ = 90° − ∠(u, v) = asin(u·v) in degrees, for unit u, v (clamped; exact near 0).
 double bend_angle_deg(const Eigen::Vector3d& u, const Eigen::Vector3d& v);

@@ -2,12 +2,18 @@
 // neighbours, on the particle's padded bounding box, produced in one more pass over the input so that the per-
 // particle stages (pose, template matching, skeleton) never need the whole volume in memory.
 //
-// Order and memory: the pass reads the input slab by slab and keeps a window of whole slices spanning the boxes
-// still open; a box is cut out as soon as the window holds its last slice, and handed over in a batch with the
-// other boxes completed by the same slab (in label order; the order is the same for any thread count).
-// Peak memory ≈ (tallest padded box) × ny × nx × 2 bytes for the window + the crops of one batch.
+// Order and memory: the pass reads the input slab by slab into a window of whole slices spanning the boxes still
+// open; a box is handed over as soon as the window holds its last slice, in a batch with the other boxes completed
+// by the same slab (in label order; the order is the same for any thread count). The window lives in an address
+// range reserved for the whole volume (anonymous mapping, no memory committed) where only the window's slices are
+// backed: slices are read in place and released (madvise DONTNEED) once no open box needs them, so a crop's grey
+// values are a strided view of the window — no copy — and one batch's masks come from buffers kept for the pass
+// (a paper-size α = 10 crop is 400³ voxels: fresh 256 MB crops per particle cost more in page faults and copies
+// than the template fit itself).
+// Peak memory ≈ (tallest padded box + slab) × ny × nx × 2 bytes for the window + 2 bytes per box voxel for the
+// masks of the largest batch.
 //
-// Conventions: a crop's volumes carry their box corner as offset (volume voxel indices, (z, y, x)) and the input's
+// Conventions: a crop's views carry their box corner as offset (volume voxel indices, (z, y, x)) and the input's
 // spacing. `own` = 1 on the voxels of this component's core. `foreign` = 1 on the voxels within `foreign_reach_vox`
 // (Chebyshev, i.e. a cube of side 2·reach + 1) of another component's core: with reach = the erosion radius + 1
 // that covers the neighbours' whole particles (erosion then dilation by the same radius is the opening) and a
@@ -24,19 +30,20 @@
 
 namespace ct {
 
+// Views valid only inside the callback that receives them (copy what must outlive it: Volume::copy_of).
 struct ParticleCrop {
-  std::uint32_t label = 0;           // 1..N of the RunLabels
-  Volume<std::uint16_t> grey;        // input values (8-bit input widened); offset = box corner
-  Mask own;                          // this component's core
-  Mask foreign;                      // neighbours' region (see above)
-  bool touches_border = false;       // the padded box was clipped by the volume's faces
+  std::uint32_t label = 0;                // 1..N of the RunLabels
+  VolumeView<const std::uint16_t> grey;   // input values (8-bit input widened); offset = box corner; strided
+  VolumeView<std::uint8_t> own;           // this component's core (contiguous; the callee may write to it)
+  VolumeView<std::uint8_t> foreign;       // neighbours' region (see above; contiguous, writable)
+  bool touches_border = false;            // the padded box was clipped by the volume's faces
 };
 
 struct CropOptions {
   index_t pad_vox = 8;               // box growth on every side beyond the core's bounding box
   index_t foreign_reach_vox = 0;     // 0: foreign = the other cores only
   index_t slab_slices = 32;          // input slab size of the pass
-  std::size_t max_batch = 16;        // at most this many crops are held at once (a batch is split beyond it)
+  std::size_t max_batch = 0;         // at most this many crops at once (a batch is split beyond it); 0: 2 × threads
 };
 
 // The padded box of a component, clipped to the volume: {lo, shape}.
@@ -47,7 +54,8 @@ std::pair<Offset, Shape> crop_box(const RunLabels& rl, std::uint32_t label, inde
 void for_each_crop(io::SlabReader& reader, const RunLabels& rl, const CropOptions& options,
                    const std::function<void(std::vector<ParticleCrop>&)>& fn);
 
-// Binary dilation by a cube of side 2·r + 1 (Chebyshev distance ≤ r), in place; separable, O(voxels) per axis.
+// Binary dilation by a cube of side 2·r + 1 (Chebyshev distance ≤ r), in place (input 0/1); separable, O(voxels)
+// per axis; the y and z sweeps run over whole rows (contiguous, vectorised), with saturating byte distances.
 void dilate_cube(VolumeView<std::uint8_t> mask, index_t r);
 
 }  // namespace ct
