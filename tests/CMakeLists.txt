@@ -7,16 +7,25 @@ set(CT_PEER_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with Debian's numpy/s
 file(GLOB CT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 add_library(ct_testutil STATIC ${CMAKE_CURRENT_SOURCE_DIR}/support/testutil.cpp)
 target_include_directories(ct_testutil PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
-target_link_libraries(ct_testutil PUBLIC ct::ct GTest::gtest)
+target_link_libraries(ct_testutil PUBLIC ct::ct GTest::gtest OpenMP::OpenMP_CXX fmt::fmt)
 target_compile_definitions(ct_testutil PUBLIC
   CT_PEER_PYTHON="${CT_PEER_PYTHON}"
   CT_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
   CT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   CT_BINARY_DIR="${PROJECT_BINARY_DIR}")
+# One precompiled header for every test, made by the first test executable and reused by the others (the same
+# flags: a static library's would differ in -fpie): gtest and Eigen are most of a test file's compile time.
+set(ct_pch_owner "")
 foreach(src ${CT_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE ct_testutil GTest::gtest_main OpenMP::OpenMP_CXX fmt::fmt)
+  target_link_libraries(${name} PRIVATE ct_testutil GTest::gtest_main)
+  if(ct_pch_owner STREQUAL "")
+    target_precompile_headers(${name} PRIVATE <gtest/gtest.h> <Eigen/Dense> <vector> <string> <random> <cmath>)
+    set(ct_pch_owner ${name})
+  else()
+    target_precompile_headers(${name} REUSE_FROM ${ct_pch_owner})
+  endif()
   # Passive OpenMP waiting: spinning threads starve the working one when ctest -j runs tests side by side.
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 ENVIRONMENT OMP_WAIT_POLICY=PASSIVE)
 endforeach()
