@@ -4,6 +4,9 @@
 // overlap ≥ 0.95 for straight particles), the tube found where there is one, spheres without arms.
 #include <gtest/gtest.h>
 
+#include <map>
+#include <set>
+
 #include <omp.h>
 
 #include <filesystem>
@@ -111,6 +114,45 @@ TEST(Analyze, PouredPackingInATube) {
   EXPECT_LE(o.median, 0.25);
   EXPECT_LE(o.p95, 0.8);
   EXPECT_GE(s.min_overlap, 0.93);
+  // Contacts at the primary (contrast) threshold, per particle pair, against the truth's gaps: touching pairs
+  // found, pairs a voxel or more apart (or not near at all) not called; 0 < gap < 1 voxel is below what any
+  // threshold resolves (bench/results/contacts.md) and not scored.
+  ASSERT_TRUE(s.a.contacts);
+  const ContactResult& cr = *s.a.contacts;
+  std::map<std::int64_t, std::int64_t> to_truth;  // found id → truth id
+  for (const auto& [ti, fi] : s.m.pairs) to_truth[s.a.particles[fi].id] = s.truth.particles[ti].id;
+  using Key = std::pair<std::int64_t, std::int64_t>;
+  std::map<Key, double> gap;  // truth pair (wall = kWallId) → smallest gap
+  for (const auto& c : s.truth.pairs) {
+    const Key key = c.b < 0 ? Key{c.a, c.b} : Key{std::min(c.a, c.b), std::max(c.a, c.b)};
+    gap[key] = gap.count(key) ? std::min(gap[key], c.gap_vox) : c.gap_vox;
+  }
+  std::set<Key> called;
+  for (const Contact& k : cr.contacts) {
+    if (!k.holds(cr.thresholds[cr.primary])) continue;
+    const std::int64_t a = to_truth.at(k.id_a);
+    if (k.id_b == kContactWall) {
+      called.insert(Key{a, synth::kWallId});
+    } else {
+      const std::int64_t b = to_truth.at(k.id_b);
+      called.insert(Key{std::min(a, b), std::max(a, b)});
+    }
+  }
+  int touching = 0, found = 0, false_far = 0, wall_touching = 0, wall_found = 0;
+  for (const auto& [key, g] : gap) {
+    if (g > 0 || key.second == synth::kFloorId) continue;  // no floor contacts measured
+    const bool wall = key.second == synth::kWallId;
+    (wall ? wall_touching : touching) += 1;
+    (wall ? wall_found : found) += called.count(key) > 0;
+  }
+  for (const auto& key : called) false_far += !gap.count(key) || gap.at(key) >= 1.0;
+  std::cout << "pour-a3.3 contacts: " << found << " of " << touching << " touching pairs, " << wall_found << " of "
+            << wall_touching << " wall contacts, " << false_far << " called at gap >= 1 voxel, of " << called.size()
+            << " called\n";
+  ASSERT_GT(touching, 10);
+  EXPECT_GE(found, 0.95 * touching);
+  EXPECT_GE(wall_found, 0.9 * wall_touching);
+  EXPECT_LE(false_far, 0.05 * double(called.size()));
   std::cout << "pour-a3.3: centre median " << c.median << " p95 " << c.p95 << " max " << c.max
             << " vox; orientation median " << o.median << " p95 " << o.p95 << " deg; min overlap " << s.min_overlap
             << "\n"

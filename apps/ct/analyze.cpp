@@ -18,13 +18,13 @@ void add_analyze(CLI::App& app) {
     std::string volume, out, arm_points = "grey";
     VolumeArgs vol;
     SegmentArgs seg;
-    bool no_bends = false, no_split = false;
-    double psf_sigma_vox = 1.0, multi_ratio = 1.5;
+    bool no_bends = false, no_split = false, no_contacts = false;
+    double psf_sigma_vox = 1.0, multi_ratio = 1.5, contact_box_d = 0.6, contact_fraction = kContactFraction;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("volume", a->volume, "volume file: .raw (+ .json sidecar), .tif/.tiff, TIFF folder, .h5, Nikon .vol")
       ->required();
-  cmd->add_option("--out", a->out, "output folder (created): particles.csv, report.json")->required();
+  cmd->add_option("--out", a->out, "output folder (created): particles.csv, contacts.csv, report.json")->required();
   add_volume_options(*cmd, a->vol);
   add_segment_options(*cmd, a->seg);
   cmd->add_option("--psf-sigma-vox", a->psf_sigma_vox, "scanner blur σ (voxels) in the template's edge model")
@@ -35,6 +35,12 @@ void add_analyze(CLI::App& app) {
   cmd->add_flag("--no-bends", a->no_bends, "pose only: no arm fits, no bend angles")->group("Measurement");
   cmd->add_option("--arm-points", a->arm_points, "points the arm lines are fitted to: grey, core or skeleton")
       ->check(CLI::IsMember({"grey", "core", "skeleton"}))->capture_default_str()->group("Measurement");
+  cmd->add_flag("--no-contacts", a->no_contacts, "no contact detection (no contacts.csv)")->group("Contacts");
+  cmd->add_option("--contact-box-d", a->contact_box_d, "side of the local test's box, in units of d (paper: 0.6)")
+      ->capture_default_str()->group("Contacts");
+  cmd->add_option("--contact-fraction", a->contact_fraction,
+                  "the primary verdict's threshold: background + this fraction of the contrast")
+      ->capture_default_str()->group("Contacts");
   cmd->callback([a] {
     AnalyzeParams p;
     p.segment = a->seg.params();
@@ -44,6 +50,9 @@ void add_analyze(CLI::App& app) {
     p.bends = !a->no_bends;
     p.arm_points = parse_arm_points(a->arm_points);
     p.skeleton.preserve_thin = true;
+    p.contacts = !a->no_contacts;
+    p.contact.local.box_d = a->contact_box_d;
+    p.contact_fraction = a->contact_fraction;
     p.validate();
     auto reader = io::open_volume(a->volume, a->vol.open_options());
     const std::filesystem::path out = a->out;
@@ -65,6 +74,25 @@ void add_analyze(CLI::App& app) {
                                 fr.to_mm / an.segmentation.input.spacing.x_mm};
     }
     j["particles"] = an.particles.size();
+    if (an.contacts) {
+      const ContactResult& c = *an.contacts;
+      write_contacts_csv(out / "contacts.csv", c.contacts, c.thresholds, c.primary);
+      nlohmann::json t = nlohmann::json::array();
+      for (std::size_t i = 0; i < c.thresholds.size(); ++i)
+        t.push_back({{"name", c.threshold_names[i]},
+                     {"threshold", c.thresholds[i]},
+                     {"contacts", c.sweep[i].contacts},
+                     {"wall_contacts", c.sweep[i].wall_contacts},
+                     {"mean_z", c.sweep[i].mean_z},
+                     {"mean_z_with_walls", c.sweep[i].mean_z_with_walls}});
+      j["contacts"] = {{"candidates", c.contacts.size()},
+                       {"bodies", c.bodies},
+                       {"primary", c.threshold_names[c.primary]},
+                       {"box_d", p.contact.local.box_d},
+                       {"contrast_fraction", p.contact_fraction},
+                       {"max_rule", c.range.rule},
+                       {"thresholds", t}};
+    }
     j["report"] = report.to_json();
     write_text_file(out / "report.json", j.dump(2) + "\n");
     fmt::print("{}", report.table());

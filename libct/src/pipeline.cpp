@@ -229,6 +229,9 @@ ArmPoints parse_arm_points(std::string_view s) {
 }
 
 void AnalyzeParams::validate() const {
+  contact.validate();
+  if (!(contact_fraction > 0 && contact_fraction < 1))
+    throw ParameterError(fmt::format("contact fraction {} must lie in (0, 1)", contact_fraction));
   segment.validate();
   if (!(std::isfinite(multi_volume_ratio) && multi_volume_ratio > 1))
     throw ParameterError(fmt::format("multi_volume_ratio = {} must be > 1", multi_volume_ratio));
@@ -307,6 +310,8 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
     r.pose.centre_vox = f.centre_vox;
     r.radius_vox = f.radius_vox;
     r.overlap = f.overlap;
+    r.match.background_level = f.background_level;
+    r.match.particle_level = f.particle_level;
     add_flag(r.flags, f.flags);
     return;
   }
@@ -335,6 +340,44 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   }
   r.bends = fit_arms(pts, r.pose.centre_vox, r.pose.R, shape, sp, p.arms, w);
   add_flag(r.flags, r.bends->flags);
+}
+
+double median_of(std::vector<double> v) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+// Contacts between the fitted particles (the poses' capsule models own the voxels: the fitted arm lines, fitted
+// with the neighbours blanked, lose contacts) by the local box test, at the paper's thresholds and the contrast
+// threshold. Particles whose fit failed take no part.
+ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const StarShape& shape, const AnalyzeParams& p) {
+  const Spacing sp = a.segmentation.input.spacing;
+  ContactResult c;
+  std::vector<ContactBody> bodies;
+  std::vector<double> bg, pk;
+  for (const ParticleResult& r : a.particles) {
+    if (r.flags.find("failed") != std::string::npos) continue;
+    ContactBody b = body_from_pose(r.id, r.pose, shape, sp.x_mm);
+    if (shape.is_sphere()) b.radius_vox = r.radius_vox;
+    bodies.push_back(std::move(b));
+    bg.push_back(r.match.background_level);
+    pk.push_back(r.match.particle_level);
+  }
+  c.bodies = static_cast<index_t>(bodies.size());
+  const double d_vox = shape.d_mm / sp.x_mm;
+  c.contacts = detect_contacts(reader, bodies, d_vox, a.segmentation.tube, p.contact, p.segment.slab_slices);
+  const auto median = static_cast<std::int64_t>(a.segmentation.threshold);
+  c.range = contact_threshold_range(c.contacts, bodies, d_vox, median, SupportRule{});
+  const double b = median_of(bg), q = median_of(pk);
+  const std::int64_t contrast = std::isfinite(b) && std::isfinite(q) && q != b
+                                    ? contrast_threshold(b, q, p.contact_fraction)
+                                    : median;
+  c.thresholds = {c.range.min, c.range.median, c.range.max, contrast};
+  c.threshold_names = {"min", "median", "max", "contrast"};
+  c.primary = 3;
+  c.sweep = sweep_thresholds(c.contacts, c.bodies, c.thresholds);
+  return c;  // detect_contacts gives the bodies' ids = the particle ids
 }
 
 }  // namespace
@@ -411,6 +454,19 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
     report.note(stage, fmt::format("{} particles, {} with overlap < {:.2f}", a.particles.size(), low,
                                    p.match.overlap_bent));
   });
+  if (!p.contacts) {
+    report.skip("contacts", "not asked for");
+  } else if (a.particles.empty()) {
+    report.skip("contacts", "no particles");
+  } else {
+    a.contacts = report.run("contacts", [&] { return find_contacts(reader, a, shape, p); });
+    const ContactResult& c = *a.contacts;
+    const ThresholdStats& s = c.sweep[c.primary];
+    report.note("contacts", fmt::format("{} candidates; at the contrast threshold {}: {} contacts, {} with the wall, "
+                                        "<Z> = {:.2f}; thresholds min/median/max {}/{}/{} ({})",
+                                        c.contacts.size(), s.threshold, s.contacts, s.wall_contacts, s.mean_z,
+                                        c.range.min, c.range.median, c.range.max, c.range.rule));
+  }
   return a;
 }
 

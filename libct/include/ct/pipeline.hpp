@@ -19,6 +19,7 @@
 
 #include "ct/arms.hpp"
 #include "ct/candidates.hpp"
+#include "ct/contacts.hpp"
 #include "ct/distance.hpp"
 #include "ct/io/reader.hpp"
 #include "ct/label.hpp"
@@ -115,6 +116,9 @@ struct AnalyzeParams {
   ArmPoints arm_points = ArmPoints::grey;
   ArmOptions arms{};
   SkeletonOptions skeleton{};       // with ArmPoints::skeleton
+  bool contacts = true;             // the local-threshold contact test (one more pass over the input)
+  ContactOptions contact{};
+  double contact_fraction = kContactFraction;  // the contrast threshold of the primary verdict (fraction of Δ)
   void validate() const;
 };
 
@@ -124,15 +128,28 @@ struct ParticleResult {
   Pose pose;                        // centre (voxels) and rotation (columns = arm axes, lab frame)
   double radius_vox = 0;            // spheres: the fitted radius
   double overlap = 0;               // template (or ball) overlap with the binarized image
-  MatchResult match;                // hexapods (pose = match.pose)
+  MatchResult match;                // hexapods (pose = match.pose); spheres: the fitted levels only
   std::optional<BendResult> bends;  // hexapods with bends
   std::string flags;                // '|'-separated, from every stage
+};
+
+// The contact verdicts at the paper's three thresholds (its median = Otsu, the maximum by the support rule, the
+// minimum symmetric about the median) and at the contrast threshold, the primary one (contacts.csv's rows).
+struct ContactResult {
+  std::vector<Contact> contacts;                 // every candidate with its merge level (body index = particle id)
+  ThresholdRange range;
+  std::vector<std::int64_t> thresholds;          // min, median, max, contrast
+  std::vector<std::string> threshold_names;      // "min", "median", "max", "contrast"
+  std::size_t primary = 3;                       // index of the contrast threshold
+  std::vector<ThresholdStats> sweep;             // contacts and ⟨Z⟩ at each threshold
+  index_t bodies = 0;                            // particles taken part (failed fits left out)
 };
 
 struct Analysis {
   Segmentation segmentation;
   CandidateSet candidates;
   std::vector<ParticleResult> particles;
+  std::optional<ContactResult> contacts;         // when asked for
 };
 
 Analysis analyze(io::SlabReader& reader, const AnalyzeParams& params, RunReport& report);
