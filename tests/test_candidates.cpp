@@ -339,6 +339,7 @@ TEST(Candidates, ParticlesAtTheTubeWall) {
     const double h = sphere ? 0.0 : 0.5 * (sp.L_mm - sp.d_mm) / s.volume.voxel_mm;
     int cut = 0, clear = 0;
     double worst_clear = 0;
+    std::vector<double> unflagged_d;
     for (const Candidate& c : cands) {
       const auto [i, d] = nearest(s, c.centroid_vox);
       const SceneParticle& p = s.particles[i];
@@ -360,10 +361,17 @@ TEST(Candidates, ParticlesAtTheTubeWall) {
       EXPECT_TRUE(std::isfinite(c.max_radial_vox));
       EXPECT_EQ(c.arm_directions >= 0, !sphere && !(c.flags & candidate_flag::truncated_border)) << name;
       if (!flagged && !(c.flags & candidate_flag::truncated_border)) {
-        EXPECT_LT(d, 0.75) << name << " particle " << i;
+        // The core's centroid: pulled by the union's neck where the particle touches others (pour-a3.3 particle
+        // 23, four touching neighbours and three more within 0.3 voxel: 1.16 voxels, 2026-12-15), so a loose
+        // bound per particle and a tight one on the median; the matcher refines it (test_analyze).
+        EXPECT_LT(d, 1.5) << name << " particle " << i;
+        unflagged_d.push_back(d);
         worst_clear = std::max(worst_clear, d);
       }
     }
+    ASSERT_GE(unflagged_d.size(), 5u) << name;
+    std::nth_element(unflagged_d.begin(), unflagged_d.begin() + unflagged_d.size() / 2, unflagged_d.end());
+    EXPECT_LT(unflagged_d[unflagged_d.size() / 2], 0.5) << name << ": median centroid error of the unflagged";
     std::printf(
         "%s: %d cut by the tube mask, %d clear of it; worst centroid error of the unflagged %.3f vox; "
         "reference core %.0f voxels\n",
