@@ -6,6 +6,7 @@
 
 #include <map>
 #include <set>
+#include <sstream>
 
 #include <omp.h>
 
@@ -149,6 +150,34 @@ TEST(Analyze, PouredPackingInATube) {
   std::cout << "pour-a3.3 contacts: " << found << " of " << touching << " touching pairs, " << wall_found << " of "
             << wall_touching << " wall contacts, " << false_far << " called at gap >= 1 voxel, of " << called.size()
             << " called\n";
+  // particles.csv's z / z_wall: each particle's rows of the primary contacts.
+  {
+    std::map<std::int64_t, int> zz, zw;
+    for (const Contact& k : cr.contacts) {
+      if (!k.holds(cr.thresholds[cr.primary])) continue;
+      if (k.id_b == kContactWall) {
+        ++zw[k.id_a];
+      } else {
+        ++zz[k.id_a];
+        ++zz[k.id_b];
+      }
+    }
+    std::istringstream csv(particles_csv(s.a));
+    std::string line;
+    std::getline(csv, line);
+    ASSERT_NE(line.find(",z,z_wall"), std::string::npos);
+    int rows = 0, total = 0;
+    while (std::getline(csv, line)) {
+      const std::int64_t id = std::stoll(line.substr(0, line.find(',')));
+      const auto c2 = line.rfind(','), c1 = line.rfind(',', c2 - 1);
+      EXPECT_EQ(std::stoi(line.substr(c1 + 1, c2 - c1 - 1)), zz[id]) << "particle " << id;
+      EXPECT_EQ(std::stoi(line.substr(c2 + 1)), zw[id]) << "particle " << id;
+      total += zz[id];
+      ++rows;
+    }
+    EXPECT_EQ(rows, 30);
+    EXPECT_GT(total, 2 * 40);  // a packing: every particle touches a few others
+  }
   ASSERT_GT(touching, 10);
   EXPECT_GE(found, 0.95 * touching);
   EXPECT_GE(wall_found, 0.9 * wall_touching);

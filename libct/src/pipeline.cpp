@@ -475,7 +475,20 @@ std::string particles_csv(const Analysis& a) {
   for (int q = 0; q < 12; ++q) s += fmt::format(",bend_{}", q);
   s += ",theta_sum,flags,radius_vox,core_voxels,label";
   for (int q = 0; q < 12; ++q) s += fmt::format(",bend_sigma_{}", q);
-  s += '\n';
+  s += ",z,z_wall\n";
+  // contact numbers at the primary threshold: particle–particle contacts (a neighbour touched by two arm pairs counts
+  // twice, as in contacts.csv) and wall contacts
+  std::vector<int> z(a.particles.size(), 0), z_wall(a.particles.size(), 0);
+  if (a.contacts)
+    for (const Contact& k : a.contacts->contacts) {
+      if (!k.holds(a.contacts->thresholds[a.contacts->primary])) continue;
+      if (k.id_b == kContactWall) {
+        ++z_wall[static_cast<std::size_t>(k.id_a)];
+      } else {
+        ++z[static_cast<std::size_t>(k.id_a)];
+        ++z[static_cast<std::size_t>(k.id_b)];
+      }
+    }
   for (const ParticleResult& r : a.particles) {
     const auto& c = r.pose.centre_vox;
     const auto& R = r.pose.R;
@@ -494,7 +507,10 @@ std::string particles_csv(const Analysis& a) {
       for (double b : r.bends->bend_sigma_deg) s += fmt::format(",{:.6f}", b);
     else
       s += std::string(12, ',');
-    s += '\n';
+    if (a.contacts)
+      s += fmt::format(",{},{}\n", z[static_cast<std::size_t>(r.id)], z_wall[static_cast<std::size_t>(r.id)]);
+    else
+      s += ",,\n";
   }
   return s;
 }

@@ -155,8 +155,8 @@ struct Analysis {
 Analysis analyze(io::SlabReader& reader, const AnalyzeParams& params, RunReport& report);
 
 // particles.csv: id,x,y,z,r00,r01,r02,r10,r11,r12,r20,r21,r22,overlap,bend_0..bend_11,theta_sum,flags, then
-// radius_vox,core_voxels,label,bend_sigma_0..bend_sigma_11 (see README). Bends are empty for spheres and when
-// bends were not asked for.
+// radius_vox,core_voxels,label,bend_sigma_0..bend_sigma_11,z,z_wall (see README). Bends are empty for spheres and
+// when bends were not asked for; z (particle–particle contacts at the primary threshold) and z_wall without contacts.
 std::string particles_csv(const Analysis& a);
 
 }  // namespace ct
