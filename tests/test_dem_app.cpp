@@ -45,6 +45,7 @@ TEST(DemApp, ShearSnapshotsAsScenes) {
     EXPECT_EQ(rep["shear"]["snapshots"][k]["displacement_mm"].get<double>(), s_mm);
     const synth::Scene sc = synth::read_scene(tmp / "s" / ("shear_" + std::to_string(k) + ".json"));
     ASSERT_EQ(sc.particles.size(), 12u);
+    EXPECT_EQ(sc.meta.value("modulus_softening", -1.0), 0.01);  // the poses depend on it: recorded with them
     ASSERT_EQ(sc.tubes.size(), 2u);  // bottom and top tube
     EXPECT_NEAR(sc.tubes[0].axis_point_mm.x(), 0.0, 1e-12);
     EXPECT_NEAR(sc.tubes[1].axis_point_mm.x(), s_mm, 1e-3) << k;
@@ -56,4 +57,18 @@ TEST(DemApp, ShearSnapshotsAsScenes) {
     }
   }
   EXPECT_EQ(ct_cli(base + "--shear-mm 2 --snapshot-mm 3 --out " + (tmp / "bad").string()), 3);  // snapshot > shear
+  const synth::Scene poured = synth::read_scene(tmp / "s" / "scene.json");
+  EXPECT_EQ(poured.meta.value("modulus_softening", -1.0), 0.01);
+}
+
+TEST(DemApp, SphereDefaultsAreThePapers) {
+  // --shape sphere without --d-mm: the paper's 9.5 mm acrylic spheres; the release batch defaults by shape.
+  test::TempDir tmp;
+  ASSERT_EQ(ct_cli("dem --shape sphere --count 2 --tube-diameter-mm 30 --softening 0.01 --max-time-s 0.2 "
+                   "--tube-frictionless --out " + (tmp / "s").string()),
+            0);
+  const synth::Scene sc = synth::read_scene(tmp / "s" / "scene.json");
+  ASSERT_EQ(sc.shapes.size(), 1u);
+  EXPECT_TRUE(sc.shapes[0].is_sphere());
+  EXPECT_DOUBLE_EQ(sc.shapes[0].d_mm, 9.5);
 }

@@ -58,7 +58,9 @@ nlohmann::json run_shear(const Args& a, const dem::PourOptions& o, dem::System& 
     if (k < n_snap) {
       const std::string name = fmt::format("shear_{}.json", k);
       const auto cs = dem::contacts(sys);
-      synth::write_scene(out / name, dem::to_scene(sys, a.voxel_mm, cs));
+      synth::Scene snap = dem::to_scene(sys, a.voxel_mm, cs);
+      snap.meta["modulus_softening"] = a.softening;
+      synth::write_scene(out / name, snap);
       snaps.push_back({{"displacement_mm", done}, {"file", name}, {"contacts", cs.size()},
                        {"shear_force_n", dem::top_tube_shear_force_n(cs)}});
     }
@@ -78,6 +80,7 @@ void add_dem(CLI::App& app) {
     std::string out, shape = "hexapod";
     double d_mm = 3.0, L_mm = 30.0, tube_d_mm = 96.0, voxel_mm = 0.08, softening = 1.0, max_time_s = 30.0;
     int count = 250, per_release = 5;
+    bool tube_frictionless = false;
     std::uint64_t seed = 1;
     double shear_mm = 0.0, shear_speed_mm_s = 0.1, shear_plane_mm = 85.0, piston_n = 0.0;
     std::vector<double> snapshot_mm;
@@ -86,10 +89,15 @@ void add_dem(CLI::App& app) {
   cmd->add_option("--out", a->out, "output folder (created): scene.json, report.json")->required();
   cmd->add_option("--shape", a->shape, "hexapod or sphere")->check(CLI::IsMember({"hexapod", "sphere"}))
       ->capture_default_str();
-  cmd->add_option("--d-mm", a->d_mm, "arm diameter (sphere: diameter), mm")->capture_default_str();
+  auto* d_opt = cmd->add_option("--d-mm", a->d_mm, "arm diameter, mm (sphere: diameter; default 9.5 for spheres)")
+                    ->capture_default_str();
   cmd->add_option("--L-mm", a->L_mm, "hexapod tip-to-tip span, mm")->capture_default_str();
   cmd->add_option("--count", a->count, "particles to pour")->capture_default_str();
-  cmd->add_option("--per-release", a->per_release, "particles released every 0.12 s")->capture_default_str();
+  auto* n_opt = cmd->add_option("--per-release", a->per_release,
+                                "particles released every 0.12 s (default as the paper: 85 spheres, 115 hexapods "
+                                "with α ≤ 5, 5 beyond)")
+                    ->capture_default_str();
+  cmd->add_flag("--tube-frictionless", a->tube_frictionless, "frictionless tube wall (Teflon-lined)");
   cmd->add_option("--tube-diameter-mm", a->tube_d_mm, "inner tube diameter, mm")->capture_default_str();
   cmd->add_option("--voxel-mm", a->voxel_mm, "voxel size of the scene's volume geometry, mm")->capture_default_str();
   cmd->add_option("--softening", a->softening,
@@ -106,7 +114,9 @@ void add_dem(CLI::App& app) {
   cmd->add_option("--piston-n", a->piston_n, "constant downward force of a piston on the bed while shearing, N")
       ->capture_default_str();
   cmd->add_option("--snapshot-mm", a->snapshot_mm, "shear displacements (mm) at which a scene is written");
-  cmd->callback([a] {
+  cmd->callback([a, d_opt, n_opt] {
+    if (a->shape == "sphere" && d_opt->count() == 0) a->d_mm = 9.5;  // the paper's acrylic spheres
+    if (n_opt->count() == 0) a->per_release = a->shape == "sphere" ? 85 : a->L_mm <= 5 * a->d_mm ? 115 : 5;
     if (!(a->softening > 0 && a->softening <= 1))
       throw ParameterError(fmt::format("--softening {} must be in (0, 1]", a->softening));
     if (a->count < 1) throw ParameterError(fmt::format("--count {} must be ≥ 1", a->count));
@@ -123,6 +133,7 @@ void add_dem(CLI::App& app) {
     o.n_target = a->count;
     o.n_per_release = a->per_release;
     o.tube_radius_m = 0.5e-3 * a->tube_d_mm;
+    o.tube_frictionless = a->tube_frictionless;
     o.time_step.modulus_softening = a->softening;
     o.max_time_s = a->max_time_s;
     o.seed = a->seed;
@@ -135,7 +146,8 @@ void add_dem(CLI::App& app) {
                                     r.n_inserted, r.steps, r.time_step.dt_s, r.time_step.limited_by,
                                     r.time_step.fraction_of_rayleigh, r.settled ? "yes" : "NO"));
     const dem::PackingFraction pf = dem::packing_fraction(sys, o.tube_radius_m);
-    const synth::Scene scene = dem::to_scene(sys, a->voxel_mm, dem::contacts(sys));
+    synth::Scene scene = dem::to_scene(sys, a->voxel_mm, dem::contacts(sys));
+    scene.meta["modulus_softening"] = a->softening;  // the poses depend on it (bench/results/dem.md)
     synth::write_scene(out / "scene.json", scene);
     nlohmann::json shear_json;
     if (a->shear_mm > 0) shear_json = run_shear(*a, o, sys, out);
