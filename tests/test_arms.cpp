@@ -24,10 +24,7 @@ namespace {
 using namespace ct;
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-Eigen::Matrix3d random_rotation(std::mt19937_64& rng) {
-  std::normal_distribution<double> n;
-  return Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
-}
+using test::random_rotation;
 
 // A unit vector turned from u by `deg` towards a random perpendicular direction.
 Eigen::Vector3d tilt(const Eigen::Vector3d& u, double deg, std::mt19937_64& rng) {

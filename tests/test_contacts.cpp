@@ -27,10 +27,7 @@ namespace {
 using namespace ct;
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-Eigen::Matrix3d random_rotation(std::mt19937_64& rng) {
-  std::normal_distribution<double> n;
-  return Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
-}
+using test::random_rotation;
 // A rotation whose column `col` is u (the other two turned by a random angle about u).
 Eigen::Matrix3d rotation_with_axis(const Eigen::Vector3d& u, int col, std::mt19937_64& rng) {
   std::uniform_real_distribution<double> U(0, 2 * std::numbers::pi);

@@ -12,17 +12,7 @@
 using namespace ct;
 
 namespace {
-int ct_cli(const std::string& args, std::string* out = nullptr) {
-  const std::string cmd = std::string(CT_BINARY_DIR) + "/apps/ct " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string s;
-  char buf[4096];
-  std::size_t n;
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) s.append(buf, n);
-  const int st = pclose(p);
-  if (out) *out = s;
-  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-}
+using test::ct_cli;
 }  // namespace
 
 TEST(DemApp, ShearSnapshotsAsScenes) {

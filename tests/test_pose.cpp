@@ -8,17 +8,13 @@
 
 #include "ct/error.hpp"
 #include "ct/pose.hpp"
+#include "testutil.hpp"
 
 using namespace ct;
 
 namespace {
 
-Eigen::Matrix3d random_rotation(std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0, 1);
-  Eigen::Quaterniond q(n(rng), n(rng), n(rng), n(rng));
-  q.normalize();
-  return q.toRotationMatrix();
-}
+using test::random_rotation;
 
 // Voxels (of a volume of shape n³ with corner `lo`) within r_core of the star's axis segments [0, h]·R·arm at
 // centre c (voxels, whole-volume coordinates).

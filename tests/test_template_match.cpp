@@ -21,6 +21,7 @@
 #include "ct/synth/scene.hpp"
 #include "ct/template_match.hpp"
 #include "ct/threshold.hpp"
+#include "testutil.hpp"
 
 using namespace ct;
 namespace fs = std::filesystem;
@@ -39,12 +40,7 @@ synth::RenderParams paper_like_render(std::uint64_t seed, double blur = 1.0, dou
   return rp;
 }
 
-Eigen::Matrix3d random_rotation(std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0, 1);
-  Eigen::Quaterniond q(n(rng), n(rng), n(rng), n(rng));
-  q.normalize();
-  return q.toRotationMatrix();
-}
+using test::random_rotation;
 
 struct Measured {
   int truth = -1;  // index into scene.particles

@@ -144,4 +144,22 @@ Mask blob_mask(Shape s, int n_blobs, double r_min, double r_max, std::uint64_t s
   return m;
 }
 
+int ct_cli(const std::string& args, std::string* output) {
+  const std::string cmd = std::string(CT_BINARY_DIR) + "/apps/ct " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return -1;
+  std::string s;
+  char buf[4096];
+  std::size_t n;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) s.append(buf, n);
+  const int st = pclose(p);
+  if (output) *output = s;
+  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+Eigen::Matrix3d random_rotation(std::mt19937_64& rng) {
+  std::normal_distribution<double> n;
+  return Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
+}
+
 }  // namespace ct::test

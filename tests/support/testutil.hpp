@@ -1,6 +1,7 @@
 // Test support shared by all tests: temporary folders, random volumes, and the bridge to the peer references
 // (Debian's python3-numpy / scipy / scikit-image, run as a child process on .npy files the test writes).
 #pragma once
+#include <Eigen/Dense>
 #include <cstdint>
 #include <filesystem>
 #include <random>
@@ -32,6 +33,11 @@ Volume<T> read_npy(const fs::path& file);  // shape must be 3D (or 1D/2D, padded
 // Runs the peer python (CT_PEER_PYTHON) on `code` (a script text) with the given arguments.
 // Returns the exit code; stdout+stderr go to `output` when given.
 int run_python(const std::string& code, const std::vector<std::string>& args = {}, std::string* output = nullptr);
+// Runs the `ct` program built beside the tests (CT_BINARY_DIR/apps/ct) with `args` (a shell-quoted string).
+// Returns the exit code (-1 when it did not exit normally); stdout+stderr go to `output` when given.
+int ct_cli(const std::string& args, std::string* output = nullptr);
+// A uniformly distributed rotation: a normalised quaternion of four standard normal draws from rng.
+Eigen::Matrix3d random_rotation(std::mt19937_64& rng);
 // True when the peer python has numpy, scipy and skimage. Tests that need a peer FAIL (not skip) when it is
 // missing: setup.sh installs them, so a missing peer is a broken set-up.
 bool peers_available();
