@@ -79,11 +79,10 @@ TEST(Analyze, SingleStraightHexapod) {
   EXPECT_GE(s.min_overlap, 0.95);
   ASSERT_EQ(s.bend_err_deg.size(), 12u);
   const Percentiles b = percentiles(s.bend_err_deg);
-  // α = 3.3 at d = 10 voxels leaves 6.5 voxels of arm between the junction (d/2) and the cap centre: the issue's
-  // bend target (median 0.15°, p95 0.4°) is NOT met here yet (measured 0.62° / max 1.5°, 2026-12-15); this bounds
-  // the present state so that a regression fails. The α = 6.7 scene (bent) meets it.
-  EXPECT_LE(b.median, 0.8);
-  EXPECT_LE(b.max, 2.0);
+  // α = 3.3 at d = 10 voxels: each arm's cylinder fitted to the grey image (the default) meets the target
+  // (measured 0.066° / p95 0.12°; the grey-point line fits gave 0.71° / 1.5°).
+  EXPECT_LE(b.median, 0.15);
+  EXPECT_LE(b.p95, 0.4);
   EXPECT_FALSE(s.a.segmentation.tube) << "no tube in this scene";
 }
 
@@ -110,11 +109,20 @@ TEST(Analyze, PouredPackingInATube) {
   const Percentiles c = s.m.error_stats, o = percentiles(s.orientation_deg);
   EXPECT_LE(c.median, 0.2);
   EXPECT_LE(c.p95, 0.5);
-  // Orientation: the target (median 0.1°, p95 0.3°) is NOT met on this α = 3.3, d = 10 voxel packing yet
-  // (measured 0.17° / 0.54°, 2026-12-15: short arms, neighbours masked at contacts); bounded at the present state.
-  EXPECT_LE(o.median, 0.25);
-  EXPECT_LE(o.p95, 0.8);
+  // Orientation: the target (median 0.1°, p95 0.3°) on this α = 3.3, d = 10 voxel packing — met since the
+  // second pass re-refines each pose with the neighbours in the model (measured 0.084° / 0.157°; 0.18° / 0.43° with
+  // the neighbours masked).
+  EXPECT_LE(o.median, 0.1);
+  EXPECT_LE(o.p95, 0.3);
   EXPECT_GE(s.min_overlap, 0.93);
+  // Bends (the truth: straight arms): the target (median 0.15°, p95 0.4°), measured 0.094° / 0.30° / max
+  // 1.4° (2026-12-15; the grey-point line fits with masked neighbours gave 6.6° / 19.5°).
+  ASSERT_EQ(s.bend_err_deg.size(), 12u * 30u);
+  const Percentiles bb = percentiles(s.bend_err_deg);
+  std::cout << "pour-a3.3 bends: median " << bb.median << " p95 " << bb.p95 << " max " << bb.max << " deg\n";
+  EXPECT_LE(bb.median, 0.15);
+  EXPECT_LE(bb.p95, 0.4);
+  EXPECT_LE(bb.max, 2.0);
   // Contacts at the primary (contrast) threshold, per particle pair, against the truth's gaps: touching pairs
   // found, pairs a voxel or more apart (or not near at all) not called; 0 < gap < 1 voxel is below what any
   // threshold resolves (bench/results/contacts.md) and not scored.
@@ -150,7 +158,7 @@ TEST(Analyze, PouredPackingInATube) {
   std::cout << "pour-a3.3 contacts: " << found << " of " << touching << " touching pairs, " << wall_found << " of "
             << wall_touching << " wall contacts, " << false_far << " called at gap >= 1 voxel, of " << called.size()
             << " called\n";
-  // particles.csv's z / z_wall: each particle's rows of the primary contacts.
+  // particles.csv's contacts / wall_contacts: each particle's rows of the primary contacts.
   {
     std::map<std::int64_t, int> zz, zw;
     for (const Contact& k : cr.contacts) {
@@ -165,7 +173,13 @@ TEST(Analyze, PouredPackingInATube) {
     std::istringstream csv(particles_csv(s.a));
     std::string line;
     std::getline(csv, line);
-    ASSERT_NE(line.find(",z,z_wall"), std::string::npos);
+    ASSERT_NE(line.find(",contacts,wall_contacts"), std::string::npos);
+    // one column per name: a reader that keys columns by name (csv.DictReader, pandas) must see the centre's z
+    {
+      std::set<std::string> names;
+      std::istringstream h(line);
+      for (std::string col; std::getline(h, col, ',');) EXPECT_TRUE(names.insert(col).second) << "column " << col << " twice";
+    }
     int rows = 0, total = 0;
     while (std::getline(csv, line)) {
       const std::int64_t id = std::stoll(line.substr(0, line.find(',')));

@@ -15,7 +15,7 @@ namespace ct::app {
 void add_analyze(CLI::App& app) {
   auto* cmd = app.add_subcommand("analyze", "measure every particle of a CT volume: centre, orientation, bend angles");
   struct Args {
-    std::string volume, out, arm_points = "grey";
+    std::string volume, out, arm_points = "cylinder";
     VolumeArgs vol;
     SegmentArgs seg;
     bool no_bends = false, no_split = false, no_contacts = false;
@@ -33,8 +33,8 @@ void add_analyze(CLI::App& app) {
       ->capture_default_str()->group("Measurement");
   cmd->add_flag("--no-split", a->no_split, "do not split components that hold several particles")->group("Measurement");
   cmd->add_flag("--no-bends", a->no_bends, "pose only: no arm fits, no bend angles")->group("Measurement");
-  cmd->add_option("--arm-points", a->arm_points, "points the arm lines are fitted to: grey, core or skeleton")
-      ->check(CLI::IsMember({"grey", "core", "skeleton"}))->capture_default_str()->group("Measurement");
+  cmd->add_option("--arm-points", a->arm_points, "how the arm lines are measured: cylinder (each arm's blurred cylinder fitted to the grey image; default), or lines through grey, core or skeleton points")
+      ->check(CLI::IsMember({"cylinder", "grey", "core", "skeleton"}))->capture_default_str()->group("Measurement");
   cmd->add_flag("--no-contacts", a->no_contacts, "no contact detection (no contacts.csv)")->group("Contacts");
   cmd->add_option("--contact-box-d", a->contact_box_d, "side of the local test's box, in units of d (paper: 0.6)")
       ->capture_default_str()->group("Contacts");

@@ -214,6 +214,7 @@ namespace ct {
 
 std::string_view arm_points_name(ArmPoints a) {
   switch (a) {
+    case ArmPoints::cylinder: return "cylinder";
     case ArmPoints::grey: return "grey";
     case ArmPoints::core: return "core";
     case ArmPoints::skeleton: return "skeleton";
@@ -222,10 +223,11 @@ std::string_view arm_points_name(ArmPoints a) {
 }
 
 ArmPoints parse_arm_points(std::string_view s) {
+  if (s == "cylinder") return ArmPoints::cylinder;
   if (s == "grey") return ArmPoints::grey;
   if (s == "core") return ArmPoints::core;
   if (s == "skeleton") return ArmPoints::skeleton;
-  throw ParameterError(fmt::format("unknown arm points '{}' (expected grey, core or skeleton)", s));
+  throw ParameterError(fmt::format("unknown arm points '{}' (expected cylinder, grey, core or skeleton)", s));
 }
 
 void AnalyzeParams::validate() const {
@@ -285,24 +287,40 @@ void mark_tube(const TubeFit& tube, double margin_vox, VolumeView<std::uint8_t> 
           foreign(i, j, k) = 1;
 }
 
+// The masks a particle is measured with: its own core (a split piece gets its own) and the foreign mask — the
+// neighbours' cores dilated by reach_vox (as cut with the crop), the other pieces of a split component, the tube
+// wall. Copies where the crop's masks are shared by several pieces or must change.
+struct CropMasks {
+  std::optional<Mask> own_piece, foreign_copy;
+  MaskView own;
+  VolumeView<std::uint8_t> foreign;
+};
+void crop_masks(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
+                const Segmentation& seg, index_t reach_vox, CropMasks& m) {
+  const Spacing sp = crop.grey.spacing();
+  const Offset lo = crop.grey.offset();
+  if (cand.mask) m.own_piece = piece_on_crop(crop, *cand.mask);
+  m.own = m.own_piece ? m.own_piece->view() : MaskView(crop.own);
+  if (cand.mask || (seg.tube && crop_shared)) m.foreign_copy = Mask::copy_of(crop.foreign);
+  m.foreign = m.foreign_copy ? m.foreign_copy->view() : crop.foreign;
+  if (cand.mask) {  // the other pieces of the same component are neighbours too
+    Mask others(m.own.shape(), sp, lo);
+    for (index_t i = 0; i < m.own.size(); ++i) others.data()[i] = crop.own.data()[i] && !m.own.data()[i];
+    dilate_cube(others.view(), reach_vox);
+    for (index_t i = 0; i < m.own.size(); ++i) m.foreign.data()[i] |= others.data()[i];
+  }
+  if (seg.tube) mark_tube(*seg.tube, p.segment.tube_margin_vox, m.foreign);
+}
+
 void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
              const Segmentation& seg, const StarShape& shape, const TemplateModel* model, index_t reach_vox,
              ParticleResult& r) {
   const Spacing sp = crop.grey.spacing();
   const Offset lo = crop.grey.offset();
-  // A crop with one candidate is used in place; the pieces of a split component get their own masks.
-  std::optional<Mask> own_piece, foreign_copy;
-  if (cand.mask) own_piece = piece_on_crop(crop, *cand.mask);
-  const MaskView own = own_piece ? own_piece->view() : MaskView(crop.own);
-  if (cand.mask || (seg.tube && crop_shared)) foreign_copy = Mask::copy_of(crop.foreign);
-  const VolumeView<std::uint8_t> foreign = foreign_copy ? foreign_copy->view() : crop.foreign;
-  if (cand.mask) {  // the other pieces of the same component are neighbours too
-    Mask others(own.shape(), sp, lo);
-    for (index_t i = 0; i < own.size(); ++i) others.data()[i] = crop.own.data()[i] && !own.data()[i];
-    dilate_cube(others.view(), reach_vox);
-    for (index_t i = 0; i < own.size(); ++i) foreign.data()[i] |= others.data()[i];
-  }
-  if (seg.tube) mark_tube(*seg.tube, p.segment.tube_margin_vox, foreign);
+  CropMasks cm;
+  crop_masks(crop, cand, crop_shared, p, seg, reach_vox, cm);
+  const MaskView own = cm.own;
+  const VolumeView<std::uint8_t> foreign = cm.foreign;
   const double t = seg.threshold;
   if (shape.is_sphere()) {
     const Eigen::Vector3d c0 = cand.centroid_vox;
@@ -323,7 +341,9 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   if (!p.bends) return;
   std::vector<Eigen::Vector3d> pts;
   std::vector<double> w;
+  if (p.arm_points == ArmPoints::cylinder) return;  // in the second pass, with the neighbours' poses (measure_arms)
   switch (p.arm_points) {
+    case ArmPoints::cylinder: break;
     case ArmPoints::grey: {
       // Voxels within d/2 + 2 of each arm's core centreline, selected row by row (no distance map of the crop:
       // 12× faster than particle_grey_points at a paper-size crop, the same accuracy; bench/results/arms.md);
@@ -340,6 +360,74 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   }
   r.bends = fit_arms(pts, r.pose.centre_vox, r.pose.R, shape, sp, p.arms, w);
   add_flag(r.flags, r.bends->flags);
+}
+
+// The second pass of ArmPoints::cylinder, once every particle has a pose: the pose re-refined with the neighbours
+// at their first-pass poses in the model (template_match.hpp refine_pose_with_neighbours: their blurred halo is
+// explained, not mistaken for this particle's surface), then each arm's cylinder fitted with them in the model too
+// (arm_cylinders.hpp) — nothing of them masked, unless a neighbour's fit failed (mask_neighbours: then the first
+// pass's foreign mask). The tube wall and its halo (3 σ_e) are masked. Measured on pour-a3.3 (|bend| median / p95):
+// neighbours masked as in the first pass 1.02° / 3.8°; modelled and not masked 0.44° / 2.4°; with the edge
+// profile's curvature term 0.20° / 1.45°; with the wall's halo masked 0.18° / 0.64°; with the poses re-refined
+// 0.106° / 0.43° (orientation 0.18° / 0.43° → 0.084° / 0.157°); straight-first arms 0.094° / 0.30°.
+void measure_arms(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
+                  const Segmentation& seg, const StarShape& shape, const TemplateModel& model, index_t reach_vox,
+                  std::span<const ContactBody> neighbours, bool mask_neighbours, ParticleResult& r) {
+  CropMasks cm;
+  if (mask_neighbours) {
+    crop_masks(crop, cand, crop_shared, p, seg, reach_vox, cm);
+  } else {  // the neighbours are in the model: only the tube wall is left out
+    cm.foreign_copy = Mask(crop.grey.shape(), crop.grey.spacing(), crop.grey.offset());
+    cm.foreign = cm.foreign_copy->view();
+  }
+  // the wall is not in the model: its blurred halo (3 σ_e inside the inner surface) is left out with it
+  const double halo = 3.0 * std::sqrt(p.match.psf_sigma_vox * p.match.psf_sigma_vox + 1.0 / 12.0);
+  if (seg.tube) mark_tube(*seg.tube, p.segment.tube_margin_vox + halo, cm.foreign);
+  if (p.refine_with_neighbours && r.flags.find("failed") == std::string::npos) {
+    const PoseRefinement pr = refine_pose_with_neighbours(crop.grey, crop.grey.offset(), cm.foreign, model, r.pose,
+                                                          r.match.background_level, r.match.particle_level, neighbours);
+    if (pr.pose.centre_vox.allFinite() && pr.pose.R.allFinite() &&
+        (pr.pose.centre_vox - r.pose.centre_vox).norm() < 1.0) {
+      r.pose = pr.pose;
+      r.match.background_level = pr.background_level;
+      r.match.particle_level = pr.particle_level;
+    }
+  }
+  CylinderFitOptions co;
+  co.psf_sigma_vox = p.match.psf_sigma_vox;
+  r.bends = fit_arm_cylinders(crop.grey, cm.foreign, r.pose.centre_vox, r.pose.R, shape, crop.grey.spacing(),
+                              r.match.background_level, r.match.particle_level, p.arms, co, neighbours);
+  add_flag(r.flags, r.bends->flags);
+}
+
+// The (crop, particle) pairs of a batch: each crop with the candidates of its component (several for a split one).
+std::vector<std::pair<ParticleCrop*, std::size_t>> crop_jobs(std::vector<ParticleCrop>& batch,
+                                                             const std::vector<std::vector<std::size_t>>& by_label) {
+  std::vector<std::pair<ParticleCrop*, std::size_t>> jobs;
+  for (ParticleCrop& c : batch)
+    for (std::size_t i : by_label[c.label]) jobs.emplace_back(&c, i);
+  return jobs;
+}
+
+// For each body, the other bodies whose centres are closer than `reach_vox` (sorted by z, a sweep over the window).
+std::vector<std::vector<std::size_t>> neighbour_lists(const std::vector<ContactBody>& bodies, double reach_vox) {
+  std::vector<std::size_t> order(bodies.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    return bodies[a].centre_vox.z() < bodies[b].centre_vox.z() || (bodies[a].centre_vox.z() == bodies[b].centre_vox.z() && a < b);
+  });
+  std::vector<std::vector<std::size_t>> out(bodies.size());
+  for (std::size_t oi = 0; oi < order.size(); ++oi)
+    for (std::size_t oj = oi + 1; oj < order.size(); ++oj) {
+      const std::size_t i = order[oi], j = order[oj];
+      if (bodies[j].centre_vox.z() - bodies[i].centre_vox.z() >= reach_vox) break;
+      if ((bodies[j].centre_vox - bodies[i].centre_vox).norm() < reach_vox) {
+        out[i].push_back(j);
+        out[j].push_back(i);
+      }
+    }
+  for (auto& v : out) std::sort(v.begin(), v.end());
+  return out;
 }
 
 double median_of(std::vector<double> v) {
@@ -433,9 +521,7 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
     co.foreign_reach_vox = reach;
     co.slab_slices = p.segment.slab_slices;
     for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
-      std::vector<std::pair<ParticleCrop*, std::size_t>> jobs;
-      for (ParticleCrop& c : batch)
-        for (std::size_t i : by_label[c.label]) jobs.emplace_back(&c, i);
+      const auto jobs = crop_jobs(batch, by_label);
 #pragma omp parallel for schedule(dynamic)
       for (std::size_t j = 0; j < jobs.size(); ++j) {
         const std::size_t i = jobs[j].second;
@@ -448,6 +534,33 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
         r.candidate.mask.reset();
       }
     });
+    if (!sphere && p.bends && p.arm_points == ArmPoints::cylinder) {
+      // the neighbours of each particle as straight bodies at their fitted poses (failed fits left out: their
+      // region stays masked)
+      std::vector<ContactBody> bodies(a.particles.size());
+      std::vector<char> usable(a.particles.size(), 0);
+      for (std::size_t i = 0; i < a.particles.size(); ++i) {
+        bodies[i] = body_from_pose(std::int64_t(i), a.particles[i].pose, shape, sp.x_mm);
+        usable[i] = a.particles[i].flags.find("failed") == std::string::npos;
+      }
+      const auto near = neighbour_lists(bodies, 2.0 * bounding_radius_mm(shape) / sp.x_mm + 2.0 * co.pad_vox);
+      for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
+        const auto jobs = crop_jobs(batch, by_label);
+#pragma omp parallel for schedule(dynamic)
+        for (std::size_t j = 0; j < jobs.size(); ++j) {
+          const std::size_t i = jobs[j].second;
+          std::vector<ContactBody> nb;
+          bool any_failed = false;
+          for (std::size_t k : near[i]) {
+            if (usable[k]) nb.push_back(bodies[k]);
+            any_failed = any_failed || !usable[k];
+          }
+          const bool shared = by_label[jobs[j].first->label].size() > 1;
+          measure_arms(*jobs[j].first, a.candidates.candidates[i], shared, p, seg, shape, *model, reach, nb,
+                       any_failed, a.particles[i]);
+        }
+      });
+    }
     for (std::size_t i = 0; i < a.particles.size(); ++i) a.particles[i].id = static_cast<int>(i);
     index_t low = 0;
     for (const auto& r : a.particles) low += r.overlap < p.match.overlap_bent;
@@ -475,7 +588,7 @@ std::string particles_csv(const Analysis& a) {
   for (int q = 0; q < 12; ++q) s += fmt::format(",bend_{}", q);
   s += ",theta_sum,flags,radius_vox,core_voxels,label";
   for (int q = 0; q < 12; ++q) s += fmt::format(",bend_sigma_{}", q);
-  s += ",z,z_wall\n";
+  s += ",contacts,wall_contacts\n";
   // contact numbers at the primary threshold: particle–particle contacts (a neighbour touched by two arm pairs counts
   // twice, as in contacts.csv) and wall contacts
   std::vector<int> z(a.particles.size(), 0), z_wall(a.particles.size(), 0);

@@ -1,25 +1,31 @@
 #include "ct/template_match.hpp"
 
 #include <algorithm>
+#include <limits>
+#include <span>
 #include <cmath>
 #include <string>
 #include <vector>
 
 #include "ct/error.hpp"
+#include "ct/geometry/segment_distance.hpp"
+#include "robust_fit.hpp"
 
 namespace ct {
 
 namespace {
 
-constexpr double kTukey = 4.685;
-constexpr double kMadToSigma = 1.4826;
+using detail::kTukey;
+using detail::normal_cdf;
+using detail::normal_pdf;
+using detail::NormalEquations;
+using detail::robust_scale;
+using detail::tukey;
 
 double mean_spacing(const Spacing& s) { return (s.x_mm + s.y_mm + s.z_mm) / 3.0; }
 double edge_sigma_mm(const MatchOptions& o, const Spacing& s) {
   return std::sqrt(o.psf_sigma_vox * o.psf_sigma_vox + 1.0 / 12.0) * mean_spacing(s);
 }
-double normal_pdf(double z) { return 0.3989422804014327 * std::exp(-0.5 * z * z); }
-double normal_cdf(double z) { return 0.5 * std::erfc(-z * 0.7071067811865476); }
 void append_flag(std::string& f, const char* s) {
   if (!f.empty()) f += '|';
   f += s;
@@ -34,15 +40,16 @@ struct Nearest {
   double dist;
   int arm;
   Eigen::Vector3d n;
+  bool cap = false;  // beyond the cap centre (the round end)
 };
 Nearest nearest_arm(const StarShape& s, const Eigen::Vector3d& p) {
   const double h = s.arm_half_length_mm();
   Nearest best{1e300, -1, Eigen::Vector3d::UnitX()};
   for (int a = 0; a < s.n_arms(); ++a) {
-    const double t = std::clamp(p.dot(s.arms[a]), 0.0, h);
+    const double t0 = p.dot(s.arms[a]), t = std::clamp(t0, 0.0, h);
     const Eigen::Vector3d v = p - t * s.arms[a];
     const double d = v.norm();
-    if (d < best.dist) best = {d, a, d > 0 ? Eigen::Vector3d(v / d) : Eigen::Vector3d(s.arms[a])};
+    if (d < best.dist) best = {d, a, d > 0 ? Eigen::Vector3d(v / d) : Eigen::Vector3d(s.arms[a]), t0 > h};
   }
   return best;
 }
@@ -142,39 +149,6 @@ bool solve_levels(double sw, double swf, double swff, double swv, double swfv, d
   return true;
 }
 
-// 1.4826 × the median of |e| over the first n entries (a scratch copy is sorted partially).
-double robust_scale(std::vector<double>& abs_e) {
-  if (abs_e.empty()) return 0;
-  const auto mid = abs_e.begin() + abs_e.size() / 2;
-  std::nth_element(abs_e.begin(), mid, abs_e.end());
-  return kMadToSigma * *mid;
-}
-double tukey(double e, double c) {
-  if (c <= 0) return 1.0;
-  const double u = e / c;
-  return std::abs(u) < 1 ? (1 - u * u) * (1 - u * u) : 0.0;
-}
-
-// Weighted normal equations of a Gauss–Newton step: H = Σ w J Jᵀ, g = Σ w e J, and the weighted residual sums.
-template <int N>
-struct NormalEquations {
-  Eigen::Matrix<double, N, N> H = Eigen::Matrix<double, N, N>::Zero();  // lower triangle
-  Eigen::Matrix<double, N, 1> g = Eigen::Matrix<double, N, 1>::Zero();
-  double e2 = 0, wsum = 0;
-  void add(const Eigen::Matrix<double, N, 1>& J, double w, double e) {
-    H.template selfadjointView<Eigen::Lower>().rankUpdate(J, w);
-    g += (w * e) * J;
-    e2 += w * e * e;
-    wsum += w;
-  }
-  double rms() const { return wsum > 0 ? std::sqrt(e2 / wsum) : 0.0; }
-  Eigen::Matrix<double, N, 1> solve(double ridge = 0) const {
-    Eigen::Matrix<double, N, N> F = H.template selfadjointView<Eigen::Lower>();
-    F.diagonal() *= 1.0 + ridge;
-    return F.ldlt().solve(g);
-  }
-};
-
 Eigen::Matrix3d rotation_exp(const Eigen::Vector3d& w) {
   const double a = w.norm();
   if (a < 1e-15) return Eigen::Matrix3d::Identity();
@@ -190,8 +164,32 @@ struct VoxelRefine {
   bool converged = false;
   double rms = 0;
 };
+// Neighbours (refine_pose_with_neighbours): capsules in lab mm, their blurred occupancies added to the model
+// (I = b + Δ min(1, f + Σ_j Φ(−sd_j/σ))), and the edge's curvature term (sd + σ²/(2r) on a side, + σ²/r on a cap).
+struct NeighbourCapsule {
+  Eigen::Vector3d p0, p1;
+  double radius;
+  std::size_t body;
+};
+double neighbour_occupancy(std::span<const NeighbourCapsule> nb, const Eigen::Vector3d& x, double sigma) {
+  double occ = 0, body_sd = std::numeric_limits<double>::infinity();
+  for (std::size_t q = 0; q < nb.size(); ++q) {
+    const Eigen::Vector3d ab = nb[q].p1 - nb[q].p0;
+    const double L2 = ab.squaredNorm();
+    const double t = L2 > 0 ? (x - nb[q].p0).dot(ab) / L2 : 0.0, tc = std::clamp(t, 0.0, 1.0);
+    const double cc = sigma * sigma / (2 * nb[q].radius);
+    body_sd = std::min(body_sd, (x - nb[q].p0 - tc * ab).norm() - nb[q].radius + (t > 1 || L2 == 0 ? 2 * cc : cc));
+    if (q + 1 == nb.size() || nb[q + 1].body != nb[q].body) {
+      occ += normal_cdf(-body_sd / sigma);
+      body_sd = std::numeric_limits<double>::infinity();
+    }
+  }
+  return occ;
+}
+
 VoxelRefine refine_on_voxels(const Image& img, const TemplateModel& m, Eigen::Vector3d& c, Eigen::Matrix3d& R,
-                             double& b, double& delta) {
+                             double& b, double& delta, std::span<const NeighbourCapsule> nb = {},
+                             bool curvature = false, int iterations = -1) {
   const MatchOptions& opt = m.options;
   const TemplateLevel& L = m.levels.back();
   const Eigen::Vector3d S(m.spacing.x_mm, m.spacing.y_mm, m.spacing.z_mm);
@@ -217,18 +215,31 @@ VoxelRefine refine_on_voxels(const Image& img, const TemplateModel& m, Eigen::Ve
   }
   const std::size_t stride = std::max<std::size_t>(1, (vox.size() + opt.refine_max_voxels - 1) / opt.refine_max_voxels);
   const double sigma = L.sigma_mm, wband = opt.band_sigmas * sigma, vx = mean_spacing(m.spacing);
+  const double c1 = curvature ? sigma * sigma / (2 * m.shape.radius_mm()) : 0.0;
+  std::vector<float> occ;  // the neighbours' occupancy per used voxel (they do not move)
+  if (!nb.empty()) {
+    occ.assign(vox.size(), 0.0f);
+    for (std::size_t n = 0; n < vox.size(); n += stride) {
+      const index_t lin = vox[n], k = lin % nx, j = (lin / nx) % ny, i = lin / (nx * ny);
+      const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + img.lo).cwiseProduct(S);
+      occ[n] = float(neighbour_occupancy(nb, x, sigma));
+    }
+  }
+  auto occupancy = [&](std::size_t n) { return occ.empty() ? 0.0 : double(occ[n]); };
   std::vector<double> abs_e;
   VoxelRefine out;
-  for (int it = 0; it < opt.refine_iterations; ++it) {
+  const int n_iter = iterations >= 0 ? iterations : opt.refine_iterations;
+  for (int it = 0; it < n_iter; ++it) {
     // residuals first (for the robust scale), then the normal equations
     abs_e.clear();
     for (std::size_t n = 0; n < vox.size(); n += stride) {
       const index_t lin = vox[n], k = lin % nx, j = (lin / nx) % ny, i = lin / (nx * ny);
       const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + img.lo).cwiseProduct(S);
       const Nearest nr = nearest_arm(m.shape, R.transpose() * (x - c));
-      const double sd = nr.dist - m.shape.radius_mm();
+      const double sd = nr.dist - m.shape.radius_mm() + (nr.cap ? 2 * c1 : c1);
       if (std::abs(sd) >= wband) continue;
-      abs_e.push_back(std::abs(double(img.grey(i, j, k)) - b - delta * normal_cdf(-sd / sigma)));
+      const double f = std::min(1.0, normal_cdf(-sd / sigma) + occupancy(n));
+      abs_e.push_back(std::abs(double(img.grey(i, j, k)) - b - delta * f));
     }
     if (abs_e.size() < 64) break;
     const double cut = opt.robust ? kTukey * robust_scale(abs_e) : 0.0;
@@ -238,14 +249,14 @@ VoxelRefine refine_on_voxels(const Image& img, const TemplateModel& m, Eigen::Ve
       const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + img.lo).cwiseProduct(S);
       const Eigen::Vector3d q = x - c;
       const Nearest nr = nearest_arm(m.shape, R.transpose() * q);
-      const double sd = nr.dist - m.shape.radius_mm();
+      const double sd = nr.dist - m.shape.radius_mm() + (nr.cap ? 2 * c1 : c1);
       if (std::abs(sd) >= wband) continue;
-      const double z = sd / sigma, f = normal_cdf(-z);
+      const double z = sd / sigma, fsum = normal_cdf(-z) + occupancy(n), f = std::min(1.0, fsum);
       const double e = double(img.grey(i, j, k)) - b - delta * f;
       const double w = opt.robust ? tukey(e, cut) : 1.0;
       if (w == 0) continue;
       const Eigen::Vector3d nl = R * nr.n;
-      const double dm = delta * normal_pdf(z) / sigma;  // ∂m/∂(−sd)
+      const double dm = fsum < 1.0 ? delta * normal_pdf(z) / sigma : 0.0;  // ∂m/∂(−sd)
       Eigen::Matrix<double, 8, 1> J;
       J << dm * nl, dm * q.cross(nl), 1.0, f;
       ne.add(J, w, e);
@@ -453,12 +464,14 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
   res.background_level = b;
   res.particle_level = b + delta;
   // Overlap with the (sub-voxel) binarized image.
-  double in_all = 0, in_ok = 0, in_fg = 0;
+  double in_all = 0, in_ok = 0, in_fg = 0, in_out = 0;
   for (const InteriorSample& t : model.interior) {
     const Eigen::Vector3d q = c + R * Eigen::Vector3d(t.p[0], t.p[1], t.p[2]);
     double v = 0;
     in_all += t.w;
-    if (img.sample(q, v) != Image::At::ok) continue;
+    const Image::At at = img.sample(q, v);
+    if (at == Image::At::outside) in_out += t.w;
+    if (at != Image::At::ok) continue;
     in_ok += t.w;
     if (v > threshold) in_fg += t.w;
   }
@@ -469,7 +482,8 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
     append_flag(res.flags, "failed");
   if (res.overlap < opt.overlap_bent) append_flag(res.flags, "bent");
   if (!res.converged) append_flag(res.flags, "not_converged");
-  if (in_all > 0 && in_ok < 0.98 * in_all) append_flag(res.flags, "truncated");
+  if (in_all > 0 && in_out > 0.02 * in_all) append_flag(res.flags, "truncated");
+  if (in_all > 0 && in_all - in_ok - in_out > 0.02 * in_all) append_flag(res.flags, "masked");
   if (usable_fraction < 0.5) append_flag(res.flags, "few_samples");
   return res;
 }
@@ -609,6 +623,43 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
   out.overlap = n_in > 0 ? n_fg / n_in : 0;
   if (failed || out.overlap < opt.overlap_failed) append_flag(out.flags, "failed");
   if (!out.converged) append_flag(out.flags, "not_converged");
+  return out;
+}
+
+PoseRefinement refine_pose_with_neighbours(VolumeView<const std::uint16_t> grey, Offset crop_lo, MaskView foreign,
+                                          const TemplateModel& model, const Pose& pose, double background,
+                                          double particle, std::span<const ContactBody> neighbours, int iterations) {
+  if (iterations < 0) throw ParameterError("refine_pose_with_neighbours: iterations must be ≥ 0");
+  if (!pose.centre_vox.allFinite() || !pose.R.allFinite())
+    throw ParameterError("refine_pose_with_neighbours: the pose is not finite");
+  const Image img(grey, crop_lo, foreign, model.spacing);
+  const Eigen::Vector3d S(model.spacing.x_mm, model.spacing.y_mm, model.spacing.z_mm);
+  // only the neighbours' arms that come within the band of one of this particle's arms
+  const StarShape& shape = model.shape;
+  const double r = shape.radius_mm(), h = shape.arm_half_length_mm();
+  const double reach = r + model.options.band_sigmas * model.levels.back().sigma_mm + mean_spacing(model.spacing);
+  const Eigen::Vector3d c0 = pose.centre_vox.cwiseProduct(S);
+  std::vector<NeighbourCapsule> nb;
+  for (std::size_t j = 0; j < neighbours.size(); ++j)
+    for (const ArmSegment& a : neighbours[j].arms) {
+      const NeighbourCapsule k{a.p0.cwiseProduct(S), a.p1.cwiseProduct(S), neighbours[j].radius_vox * model.spacing.x_mm, j};
+      bool near = false;
+      for (int b = 0; b < shape.n_arms() && !near; ++b)
+        near = closest_points_segments(c0, c0 + h * (pose.R * shape.arms[std::size_t(b)]), k.p0, k.p1).distance <
+               reach + k.radius;
+      if (near) nb.push_back(k);
+    }
+  PoseRefinement out;
+  Eigen::Vector3d c = pose.centre_vox.cwiseProduct(S);
+  Eigen::Matrix3d R = pose.R;
+  double b = background, delta = particle - background;
+  const VoxelRefine vr = refine_on_voxels(img, model, c, R, b, delta, nb, true, iterations);
+  out.pose.centre_vox = c.cwiseQuotient(S);
+  out.pose.R = R;
+  out.background_level = b;
+  out.particle_level = b + delta;
+  out.iterations = vr.iterations;
+  out.converged = vr.converged;
   return out;
 }
 

@@ -98,6 +98,8 @@ struct BendResult {
   double theta_sum_deg = 0.0;                   // Σ |θ|
   double fit_from_mm = 0.0, fit_to_mm = 0.0;    // the radial fit range used
   double fit_from_vox = 0.0, fit_to_vox = 0.0;  // the same in voxels (x spacing)
+  Eigen::Vector3d centre_vox = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+                                                // fit_arm_cylinders: the refined common centre; fit_arms: NaN
   std::string flags;                            // '|'-separated: sphere, not_hexapod, short_arms, arm<a>_unfitted
   bool ok() const;                              // every arm fitted
 };

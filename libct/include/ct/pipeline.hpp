@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "ct/arm_cylinders.hpp"
 #include "ct/arms.hpp"
 #include "ct/candidates.hpp"
 #include "ct/contacts.hpp"
@@ -95,12 +96,15 @@ double expected_core_voxels(const SegmentParams& p, const Spacing& spacing);
 // analyze(): segment() → candidates (flag / split merged components, truncation) → one more streamed pass cutting
 // each particle's crop (crops.hpp) → per particle, in parallel: initial pose from the core (pose.hpp), template
 // matching on the grey crop with the neighbours masked (template_match.hpp; spheres: fit_sphere) → for hexapods,
-// the arm points (grey-level by default; the Lee skeleton only when asked for) → arm line fits and the 12 bend
-// angles (arms.hpp). Stages nobody asked for do not run (bends = false: no arm points, no fits; spheres: no arms),
+// by default a second pass over the crops: each pose re-refined and each arm's blurred cylinder fitted to the grey
+// image with the neighbours at their first-pass poses in the model (template_match.hpp, arm_cylinders.hpp); or, asked for, line fits (arms.hpp) through
+// the arm points (grey-level, core, or the Lee skeleton) in the first pass → the 12 bend angles. Stages nobody asked for do not run (bends = false: no arm points, no fits; spheres: no arms),
 // and the report says so. Results are in candidate order (label order, split pieces in place of their component)
 // and do not depend on the thread count.
-enum class ArmPoints { grey, core, skeleton };
-std::string_view arm_points_name(ArmPoints a);  // "grey", "core", "skeleton"
+enum class ArmPoints { cylinder, grey, core, skeleton };
+// "cylinder" (arm_cylinders.hpp: each arm's blurred cylinder fitted to the grey image), or the points fit_arms
+// draws its lines through: "grey" (partial-volume weighted voxels), "core" (eroded core), "skeleton" (Lee)
+std::string_view arm_points_name(ArmPoints a);
 ArmPoints parse_arm_points(std::string_view s);  // ParameterError for an unknown name
 
 struct AnalyzeParams {
@@ -113,7 +117,8 @@ struct AnalyzeParams {
   bool split = true;                // split such components
   MatchOptions match{};
   bool bends = true;                // hexapods: fit the arms and give the bend angles
-  ArmPoints arm_points = ArmPoints::grey;
+  ArmPoints arm_points = ArmPoints::cylinder;
+  bool refine_with_neighbours = true;  // cylinder: first re-refine each pose with the neighbours in the model
   ArmOptions arms{};
   SkeletonOptions skeleton{};       // with ArmPoints::skeleton
   bool contacts = true;             // the local-threshold contact test (one more pass over the input)
@@ -155,8 +160,9 @@ struct Analysis {
 Analysis analyze(io::SlabReader& reader, const AnalyzeParams& params, RunReport& report);
 
 // particles.csv: id,x,y,z,r00,r01,r02,r10,r11,r12,r20,r21,r22,overlap,bend_0..bend_11,theta_sum,flags, then
-// radius_vox,core_voxels,label,bend_sigma_0..bend_sigma_11,z,z_wall (see README). Bends are empty for spheres and
-// when bends were not asked for; z (particle–particle contacts at the primary threshold) and z_wall without contacts.
+// radius_vox,core_voxels,label,bend_sigma_0..bend_sigma_11,contacts,wall_contacts (see README). Bends are empty for
+// spheres and when bends were not asked for; contacts (particle–particle contacts at the primary threshold) and
+// wall_contacts are empty when contacts did not run.
 std::string particles_csv(const Analysis& a);
 
 }  // namespace ct

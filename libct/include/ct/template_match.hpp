@@ -35,7 +35,8 @@
 // surface; without it a straight d = 10 voxel arm scores 0.91 at σ = 1.5 and 0.81 at σ = 2), so a straight
 // particle scores ≈ 1 whatever the blur and bends or failures lower it. Flags ('|'-separated): "bent" (overlap <
 // overlap_bent, 0.95), "failed" (overlap < overlap_failed, 0.87, or no fit), "not_converged", "truncated" (more
-// than 2 % of the template outside the crop), "few_samples" (under 50 % of the band usable).
+// than 2 % of the template's interior outside the crop), "masked" (more than 2 % of it in foreign voxels: a touching
+// neighbour or the tube wall), "few_samples" (under 50 % of the band usable).
 //
 // Sphere (StarShape::is_sphere()): fit_sphere — Gauss–Newton on centre, radius and the two levels directly over
 // the voxels in the band ||x − c| − r| < band_sigmas · σ_e, same robust weights and foreign mask; no orientation.
@@ -52,9 +53,11 @@
 #pragma once
 #include <Eigen/Dense>
 #include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
+#include "ct/contacts.hpp"
 #include "ct/particle.hpp"
 #include "ct/pose.hpp"
 #include "ct/volume.hpp"
@@ -142,5 +145,23 @@ struct SphereFit {
 SphereFit fit_sphere(VolumeView<const std::uint16_t> grey_crop, Offset crop_lo, MaskView foreign, double threshold,
                      const StarShape& shape, const Spacing& spacing, const Eigen::Vector3d& init_centre_vox,
                      const MatchOptions& opt = {});
+
+// The voxel-domain refinement of a matched pose (the last stage of match_template) with the neighbours in the model:
+// their blurred occupancies added (I = b + Δ · min(1, f + Σ_j Φ(−sd_j/σ_e)), sd_j of body j's straight capsules at
+// its pose, ct::body_from_pose; exact for disjoint bodies), and the edge profile's first-order curvature term
+// (sd + σ_e²/(2r) on an arm's side, + σ_e²/r on a cap: a blurred convex surface's half level lies that far inside).
+// For the second pass of the pipeline, once every particle has a pose: the neighbours then need not be masked (a
+// touching neighbour's halo is explained instead of pulling the fit). `iterations` Gauss–Newton steps on the pose
+// and the two levels, stopping at the model's tolerances. ParameterError for a non-finite pose or iterations < 0.
+struct PoseRefinement {
+  Pose pose;
+  double background_level = 0, particle_level = 0;
+  int iterations = 0;
+  bool converged = false;
+};
+PoseRefinement refine_pose_with_neighbours(VolumeView<const std::uint16_t> grey_crop, Offset crop_lo, MaskView foreign,
+                                          const TemplateModel& model, const Pose& pose, double background,
+                                          double particle, std::span<const ContactBody> neighbours,
+                                          int iterations = 8);
 
 }  // namespace ct

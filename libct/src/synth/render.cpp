@@ -533,4 +533,23 @@ void render_volume(const Scene& scene, const RenderParams& params, index_t slab_
   for (index_t z0 = 0; z0 < nz; z0 += slab_slices) sink(render_slab(scene, params, z0, std::min(slab_slices, nz - z0)));
 }
 
+Alone render_alone(const StarShape& shape, const Eigen::Matrix3d& R, const std::vector<ArmBend>& bends,
+                   double voxel_mm, const Eigen::Vector3d& offset_vox, const RenderParams& params) {
+  if (!(voxel_mm > 0) || !offset_vox.allFinite())
+    throw ParameterError("render_alone: voxel_mm must be > 0 and offset_vox finite");
+  Alone a;
+  a.scene.shapes = {shape};
+  const index_t n = index_t(std::ceil(bounding_radius_mm(shape) * 2 / voxel_mm)) + 10;
+  a.scene.volume.shape = {n, n, n};
+  a.scene.volume.voxel_mm = voxel_mm;
+  SceneParticle p;
+  p.R = R;
+  p.bends = bends;
+  p.centre_mm = (Eigen::Vector3d::Constant(0.5 * double(n - 1)) + offset_vox) * voxel_mm;
+  a.scene.particles = {p};
+  a.centre_vox = a.scene.volume.to_vox(p.centre_mm);
+  a.grey = render_slab(a.scene, params, 0, n);
+  return a;
+}
+
 }  // namespace ct::synth

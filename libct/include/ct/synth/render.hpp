@@ -81,6 +81,17 @@ Volume<std::uint32_t> render_labels(const Scene& scene, index_t z0, index_t n);
 void render_volume(const Scene& scene, const RenderParams& params, index_t slab_slices,
                    const std::function<void(const Volume<std::uint16_t>&)>& sink);
 
+// One particle alone (for accuracy tests and benchmarks): a cube of side ⌈2 × bounding radius / voxel⌉ + 10 voxels,
+// the particle (shape 0, rotation R, these bends) centred in it and moved by offset_vox (e.g. a random sub-voxel
+// shift), rendered whole with `params`. The scene gives the truth (to_vox, true_bend_angles_deg).
+struct Alone {
+  Scene scene;
+  Volume<std::uint16_t> grey;
+  Eigen::Vector3d centre_vox = Eigen::Vector3d::Zero();
+};
+Alone render_alone(const StarShape& shape, const Eigen::Matrix3d& R, const std::vector<ArmBend>& bends,
+                   double voxel_mm, const Eigen::Vector3d& offset_vox, const RenderParams& params);
+
 // The counter-based generator behind the noise (exposed for tests): a uniform in (0, 1) and a standard normal
 // for (seed, stream, index, draw).
 double counter_uniform(std::uint64_t seed, std::uint64_t stream, std::uint64_t index, std::uint64_t draw);

@@ -1,0 +1,55 @@
+// Private helpers of the grey-model fits (template_match.cpp, arm_cylinders.cpp): the blurred-edge profile, the
+// robust (Tukey biweight) weights with a MAD scale, and the weighted normal equations of a Gauss–Newton step.
+#pragma once
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+namespace ct::detail {
+
+inline constexpr double kTukey = 4.685;       // biweight tuning constant (95 % efficiency for Gaussian noise)
+inline constexpr double kMadToSigma = 1.4826;  // σ = 1.4826 × median |e| for Gaussian noise
+
+inline double normal_pdf(double z) { return 0.3989422804014327 * std::exp(-0.5 * z * z); }
+inline double normal_cdf(double z) { return 0.5 * std::erfc(-z * 0.7071067811865476); }
+
+// 1.4826 × the median of |e| (the vector is partially sorted in place).
+inline double robust_scale(std::vector<double>& abs_e) {
+  if (abs_e.empty()) return 0;
+  const auto mid = abs_e.begin() + static_cast<std::ptrdiff_t>(abs_e.size() / 2);
+  std::nth_element(abs_e.begin(), mid, abs_e.end());
+  return kMadToSigma * *mid;
+}
+// Tukey biweight w(e) = (1 − (e/c)²)² for |e| < c, else 0; c ≤ 0: no weighting (1).
+inline double tukey(double e, double c) {
+  if (c <= 0) return 1.0;
+  const double u = e / c;
+  return std::abs(u) < 1 ? (1 - u * u) * (1 - u * u) : 0.0;
+}
+
+// Weighted normal equations of a Gauss–Newton step: H = Σ w J Jᵀ, g = Σ w e J, and the weighted residual sums.
+template <int N>
+struct NormalEquations {
+  Eigen::Matrix<double, N, N> H = Eigen::Matrix<double, N, N>::Zero();  // lower triangle
+  Eigen::Matrix<double, N, 1> g = Eigen::Matrix<double, N, 1>::Zero();
+  double e2 = 0, wsum = 0;
+  long n = 0;
+  void add(const Eigen::Matrix<double, N, 1>& J, double w, double e) {
+    H.template selfadjointView<Eigen::Lower>().rankUpdate(J, w);
+    g += (w * e) * J;
+    e2 += w * e * e;
+    wsum += w;
+    ++n;
+  }
+  double rms() const { return wsum > 0 ? std::sqrt(e2 / wsum) : 0.0; }
+  Eigen::Matrix<double, N, N> full() const { return H.template selfadjointView<Eigen::Lower>(); }
+  Eigen::Matrix<double, N, 1> solve(double ridge = 0) const {
+    Eigen::Matrix<double, N, N> F = full();
+    F.diagonal() *= 1.0 + ridge;
+    return F.ldlt().solve(g);
+  }
+};
+
+}  // namespace ct::detail
