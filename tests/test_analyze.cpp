@@ -114,7 +114,7 @@ TEST(Analyze, PouredPackingInATube) {
   // the neighbours masked).
   EXPECT_LE(o.median, 0.1);
   EXPECT_LE(o.p95, 0.3);
-  EXPECT_GE(s.min_overlap, 0.93);
+  EXPECT_GE(s.min_overlap, 0.95);  // the straight-particle target (measured 0.998: overlap at the local mid level)
   // Bends (the truth: straight arms): the target (median 0.15°, p95 0.4°), measured 0.094° / 0.30° / max
   // 1.4° (2026-12-15; the grey-point line fits with masked neighbours gave 6.6° / 19.5°).
   ASSERT_EQ(s.bend_err_deg.size(), 12u * 30u);

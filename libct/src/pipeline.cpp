@@ -564,8 +564,12 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
     for (std::size_t i = 0; i < a.particles.size(); ++i) a.particles[i].id = static_cast<int>(i);
     index_t low = 0;
     for (const auto& r : a.particles) low += r.overlap < p.match.overlap_bent;
-    report.note(stage, fmt::format("{} particles, {} with overlap < {:.2f}", a.particles.size(), low,
-                                   p.match.overlap_bent));
+    const bool second = !sphere && p.bends && p.arm_points == ArmPoints::cylinder;
+    report.note(stage, fmt::format("{} particles, {} with overlap < {:.2f}{}", a.particles.size(), low,
+                                   p.match.overlap_bent,
+                                   second ? fmt::format("; second pass: {}arm cylinders with the neighbours modelled",
+                                                        p.refine_with_neighbours ? "poses re-refined, " : "")
+                                          : std::string()));
   });
   if (!p.contacts) {
     report.skip("contacts", "not asked for");

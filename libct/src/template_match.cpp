@@ -463,7 +463,10 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
   res.pose.R = R;
   res.background_level = b;
   res.particle_level = b + delta;
-  // Overlap with the (sub-voxel) binarized image.
+  // Overlap with the (sub-voxel) binarized image, binarized at the particle's own mid level b + Δ/2 when the levels
+  // were fitted: a global threshold away from it (Otsu on a packing in a tube: 10 % of Δ above the mid level on
+  // data-synthetic/pour-a3.3) moves the binarized surface by a quarter of a voxel and costs a d = 10 particle 5 %.
+  const double level = have_levels && delta != 0 ? b + 0.5 * delta : threshold;
   double in_all = 0, in_ok = 0, in_fg = 0, in_out = 0;
   for (const InteriorSample& t : model.interior) {
     const Eigen::Vector3d q = c + R * Eigen::Vector3d(t.p[0], t.p[1], t.p[2]);
@@ -473,7 +476,7 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
     if (at == Image::At::outside) in_out += t.w;
     if (at != Image::At::ok) continue;
     in_ok += t.w;
-    if (v > threshold) in_fg += t.w;
+    if (v > level) in_fg += t.w;
   }
   res.overlap = in_ok > 0 ? in_fg / in_ok : 0.0;
   if (failed || !have_levels)

@@ -29,8 +29,9 @@
 // pose. Converged when a step moves the centre by < tol_centre_vox and turns by < tol_angle_deg.
 //
 // Overlap = the fraction of the template's volume (uniform samples inside the fitted straight particle, spacing
-// `overlap_spacing_vox`) where the trilinearly interpolated grey exceeds the threshold (the sub-voxel binarized
-// image), samples outside the crop or in foreign voxels not counted. The template's solid is first shrunk by the
+// `overlap_spacing_vox`) where the trilinearly interpolated grey exceeds the particle's fitted mid level b + Δ/2
+// (its sub-voxel binarized image; the caller's threshold only when the levels could not be fitted — a global
+// threshold off the mid level would move the binarized surface and the overlap with it), samples outside the crop or in foreign voxels not counted. The template's solid is first shrunk by the
 // blur's half-level shift σ_e²/(2r) (a blurred cylinder of radius r crosses the mid level that far inside its
 // surface; without it a straight d = 10 voxel arm scores 0.91 at σ = 1.5 and 0.81 at σ = 2), so a straight
 // particle scores ≈ 1 whatever the blur and bends or failures lower it. Flags ('|'-separated): "bent" (overlap <
@@ -123,7 +124,7 @@ struct MatchResult {
 };
 
 // Refines `init` against the grey crop (whose voxel [0,0,0] is volume voxel crop_lo). `threshold`: foreground =
-// grey > threshold, for the overlap only.
+// grey > threshold, for the overlap only and only when the levels could not be fitted (see Overlap above).
 MatchResult match_template(VolumeView<const std::uint16_t> grey_crop, Offset crop_lo, MaskView foreign,
                            double threshold, const TemplateModel& model, const Pose& init);
 // Convenience: builds the template for this call (prefer building it once per scan).
