@@ -88,7 +88,7 @@ void print(const char* label, const Row& r) {
               quantile(r.err, 1.0), 1e3 * r.seconds / std::max(1, r.particles));
 }
 
-// method < 0: grey-point line fits; else fit_arm_cylinders with `o`
+// o == nullptr: the grey-point line fits; else fit_arm_cylinders with *o
 void add(Row& row, const Render& R, const ct::CylinderFitOptions* o) {
   const ct::Spacing sp = ct::Spacing::isotropic(0.3);
   const double t0 = now_s();

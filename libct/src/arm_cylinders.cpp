@@ -231,11 +231,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
 
   // The neighbours' arms near each arm (mm, relative to the centre): those whose capsule comes within the band of
   // the arm's fit region, with the turn allowed.
-  struct Capsule {
-    Eigen::Vector3d p0, p1;
-    double radius;
-    std::size_t body;
-  };
+  using Capsule = detail::NeighbourCapsule;
   std::vector<std::vector<Capsule>> near(static_cast<std::size_t>(na));
   for (std::size_t nbi = 0; nbi < neighbours.size(); ++nbi)
     for (const ArmSegment& seg : neighbours[nbi].arms) {
@@ -247,14 +243,6 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
         if (d < r + half_band + cap.radius + std::sin(o.max_turn_deg / kRad2Deg) * h) near[std::size_t(a)].push_back(cap);
       }
     }
-  auto capsule_sd = [&](const Capsule& k, const Eigen::Vector3d& x) {  // with the curvature correction of arm_sd
-    const Eigen::Vector3d ab = k.p1 - k.p0;
-    const double L2 = ab.squaredNorm();
-    const double t = L2 > 0 ? (x - k.p0).dot(ab) / L2 : 0.0, tc = std::clamp(t, 0.0, 1.0);
-    const double c = sigma * sigma / (2 * k.radius);
-    return (x - k.p0 - tc * ab).norm() - k.radius + (t > 1 || L2 == 0 ? 2 * c : c);
-  };
-
   std::vector<Arm> arm(static_cast<std::size_t>(na));
   for (int a = 0; a < na; ++a) arm[std::size_t(a)].u = u0[std::size_t(a)];
   std::vector<Eigen::Matrix<double, 6, 6>> cov(static_cast<std::size_t>(na), Eigen::Matrix<double, 6, 6>::Zero());
@@ -375,14 +363,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
           if (b != a) m = std::min(m, arm_sd(arm[std::size_t(b)], h, r, c1, x).sd);
         sd_other[n] = float(m);
         // the neighbours' occupancy: Σ over bodies of Φ(−sd_body/σ) (a body's sd: the min over its arms)
-        double occ = 0, body_sd = std::numeric_limits<double>::infinity();
-        for (std::size_t q = 0; q < near[A].size(); ++q) {
-          body_sd = std::min(body_sd, capsule_sd(near[A][q], x));
-          if (q + 1 == near[A].size() || near[A][q + 1].body != near[A][q].body) {
-            occ += normal_cdf(-body_sd / sigma);
-            body_sd = std::numeric_limits<double>::infinity();
-          }
-        }
+        const double occ = detail::neighbour_occupancy(near[A], x, sigma);
         nb_occ[n] = float(occ);
       }
       // the straight model first; the curved one only when the score test says the curvature is significant

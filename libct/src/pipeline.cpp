@@ -296,7 +296,7 @@ struct CropMasks {
   VolumeView<std::uint8_t> foreign;
 };
 void crop_masks(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
-                const Segmentation& seg, index_t reach_vox, CropMasks& m) {
+                const Segmentation& seg, index_t reach_vox, double tube_margin_vox, CropMasks& m) {
   const Spacing sp = crop.grey.spacing();
   const Offset lo = crop.grey.offset();
   if (cand.mask) m.own_piece = piece_on_crop(crop, *cand.mask);
@@ -309,7 +309,7 @@ void crop_masks(ParticleCrop& crop, const Candidate& cand, bool crop_shared, con
     dilate_cube(others.view(), reach_vox);
     for (index_t i = 0; i < m.own.size(); ++i) m.foreign.data()[i] |= others.data()[i];
   }
-  if (seg.tube) mark_tube(*seg.tube, p.segment.tube_margin_vox, m.foreign);
+  if (seg.tube) mark_tube(*seg.tube, tube_margin_vox, m.foreign);
 }
 
 void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
@@ -318,7 +318,7 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   const Spacing sp = crop.grey.spacing();
   const Offset lo = crop.grey.offset();
   CropMasks cm;
-  crop_masks(crop, cand, crop_shared, p, seg, reach_vox, cm);
+  crop_masks(crop, cand, crop_shared, p, seg, reach_vox, p.segment.tube_margin_vox, cm);
   const MaskView own = cm.own;
   const VolumeView<std::uint8_t> foreign = cm.foreign;
   const double t = seg.threshold;
@@ -373,16 +373,17 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
 void measure_arms(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
                   const Segmentation& seg, const StarShape& shape, const TemplateModel& model, index_t reach_vox,
                   std::span<const ContactBody> neighbours, bool mask_neighbours, ParticleResult& r) {
+  // the wall is not in the model: its blurred halo (3 σ_e inside the inner surface) is left out with it
+  const double wall_margin =
+      p.segment.tube_margin_vox + 3.0 * std::sqrt(p.match.psf_sigma_vox * p.match.psf_sigma_vox + 1.0 / 12.0);
   CropMasks cm;
   if (mask_neighbours) {
-    crop_masks(crop, cand, crop_shared, p, seg, reach_vox, cm);
-  } else {  // the neighbours are in the model: only the tube wall is left out
+    crop_masks(crop, cand, crop_shared, p, seg, reach_vox, wall_margin, cm);
+  } else if (seg.tube) {  // the neighbours are in the model: only the tube wall is left out
     cm.foreign_copy = Mask(crop.grey.shape(), crop.grey.spacing(), crop.grey.offset());
     cm.foreign = cm.foreign_copy->view();
-  }
-  // the wall is not in the model: its blurred halo (3 σ_e inside the inner surface) is left out with it
-  const double halo = 3.0 * std::sqrt(p.match.psf_sigma_vox * p.match.psf_sigma_vox + 1.0 / 12.0);
-  if (seg.tube) mark_tube(*seg.tube, p.segment.tube_margin_vox + halo, cm.foreign);
+    mark_tube(*seg.tube, wall_margin, cm.foreign);
+  }  // else nothing to leave out: no mask at all (an empty view)
   if (p.refine_with_neighbours && r.flags.find("failed") == std::string::npos) {
     const PoseRefinement pr = refine_pose_with_neighbours(crop.grey, crop.grey.offset(), cm.foreign, model, r.pose,
                                                           r.match.background_level, r.match.particle_level, neighbours);

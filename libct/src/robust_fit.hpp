@@ -52,4 +52,29 @@ struct NormalEquations {
   }
 };
 
+// A neighbour's arm as a capsule (lab mm, or mm relative to any common origin): axis segment p0–p1, radius, and the
+// index of the body it belongs to (a body's arms adjacent in the list).
+struct NeighbourCapsule {
+  Eigen::Vector3d p0, p1;
+  double radius;
+  std::size_t body;
+};
+// The neighbours' blurred occupancy at x: Σ over bodies of Φ(−sd_body/σ), sd_body the min over the body's capsules of
+// |x − segment| − radius + the edge's curvature term (σ²/(2·radius) on a side, twice that beyond an end).
+inline double neighbour_occupancy(const std::vector<NeighbourCapsule>& nb, const Eigen::Vector3d& x, double sigma) {
+  double occ = 0, body_sd = 1e300;
+  for (std::size_t q = 0; q < nb.size(); ++q) {
+    const Eigen::Vector3d ab = nb[q].p1 - nb[q].p0;
+    const double L2 = ab.squaredNorm();
+    const double t = L2 > 0 ? (x - nb[q].p0).dot(ab) / L2 : 0.0, tc = std::clamp(t, 0.0, 1.0);
+    const double cc = sigma * sigma / (2 * nb[q].radius);
+    body_sd = std::min(body_sd, (x - nb[q].p0 - tc * ab).norm() - nb[q].radius + (t > 1 || L2 == 0 ? 2 * cc : cc));
+    if (q + 1 == nb.size() || nb[q + 1].body != nb[q].body) {
+      occ += normal_cdf(-body_sd / sigma);
+      body_sd = 1e300;
+    }
+  }
+  return occ;
+}
+
 }  // namespace ct::detail

@@ -166,29 +166,11 @@ struct VoxelRefine {
 };
 // Neighbours (refine_pose_with_neighbours): capsules in lab mm, their blurred occupancies added to the model
 // (I = b + Δ min(1, f + Σ_j Φ(−sd_j/σ))), and the edge's curvature term (sd + σ²/(2r) on a side, + σ²/r on a cap).
-struct NeighbourCapsule {
-  Eigen::Vector3d p0, p1;
-  double radius;
-  std::size_t body;
-};
-double neighbour_occupancy(std::span<const NeighbourCapsule> nb, const Eigen::Vector3d& x, double sigma) {
-  double occ = 0, body_sd = std::numeric_limits<double>::infinity();
-  for (std::size_t q = 0; q < nb.size(); ++q) {
-    const Eigen::Vector3d ab = nb[q].p1 - nb[q].p0;
-    const double L2 = ab.squaredNorm();
-    const double t = L2 > 0 ? (x - nb[q].p0).dot(ab) / L2 : 0.0, tc = std::clamp(t, 0.0, 1.0);
-    const double cc = sigma * sigma / (2 * nb[q].radius);
-    body_sd = std::min(body_sd, (x - nb[q].p0 - tc * ab).norm() - nb[q].radius + (t > 1 || L2 == 0 ? 2 * cc : cc));
-    if (q + 1 == nb.size() || nb[q + 1].body != nb[q].body) {
-      occ += normal_cdf(-body_sd / sigma);
-      body_sd = std::numeric_limits<double>::infinity();
-    }
-  }
-  return occ;
-}
+using detail::neighbour_occupancy;
+using detail::NeighbourCapsule;
 
 VoxelRefine refine_on_voxels(const Image& img, const TemplateModel& m, Eigen::Vector3d& c, Eigen::Matrix3d& R,
-                             double& b, double& delta, std::span<const NeighbourCapsule> nb = {},
+                             double& b, double& delta, const std::vector<NeighbourCapsule>& nb = {},
                              bool curvature = false, int iterations = -1) {
   const MatchOptions& opt = m.options;
   const TemplateLevel& L = m.levels.back();
