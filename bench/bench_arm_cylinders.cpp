@@ -8,6 +8,7 @@
 //
 //   bench_arm_cylinders            the default tables (about a minute on 2 cores)
 //   bench_arm_cylinders --n 6      particles per row
+//   bench_arm_cylinders --case K   only the K-th case of the list in main (0-based)
 #include <Eigen/Dense>
 #include <algorithm>
 #include <chrono>
@@ -16,6 +17,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <limits>
+#include <array>
+#include <cmath>
 #include <random>
 #include <string>
 #include <vector>
@@ -109,12 +112,94 @@ void add(Row& row, const Render& R, const ct::CylinderFitOptions* o) {
   for (int k = 0; k < 12; ++k) row.err.push_back(std::abs(b.bend_deg[k] - truth[k]));
 }
 
+// The Cramér–Rao bound of the 12 bend angles for this render: Fisher information F = JᵀJ / σ_n² of the noise-free
+// float render (render_slab_f32, the same blur and coverage) over 20 parameters — the centre (3), a rotation (3),
+// each arm's bend vector (tip angle × bend direction, 2 per arm, the arc's straight part `start_mm` KNOWN) and the two
+// grey levels — by central differences; var θ_q ≥ g_qᵀ F⁻¹ g_q, g_q = ∂θ_q/∂params through synth::true_bend_angles_deg
+// on the fit range. A floor for ANY unbiased estimator that knows even more than the fit does (s0, σ_psf): returned
+// as 12 standard deviations (degrees).
+std::array<double, 12> bend_crlb_deg(const Render& R, double noise_sigma) {
+  const ct::FitRange range = ct::arm_fit_range(R.shape, {});
+  ct::synth::Scene sc;
+  sc.shapes = {R.shape};
+  const double vox = 0.3;
+  const index_t n = R.grey.nx();
+  sc.volume.shape = {n, n, n};
+  sc.volume.voxel_mm = vox;
+  constexpr int kP = 20;
+  // params → particle, levels
+  auto apply = [&](const Eigen::Matrix<double, kP, 1>& dp, ct::synth::SceneParticle& q, ct::synth::RenderParams& rp) {
+    q = R.p;
+    q.centre_mm += dp.head<3>() * vox;
+    const Eigen::Vector3d w = dp.segment<3>(3) / 180.0 * M_PI;
+    q.R = Eigen::AngleAxisd(w.norm(), w.norm() > 0 ? Eigen::Vector3d(w.normalized()) : Eigen::Vector3d::UnitX())
+              .toRotationMatrix() * q.R;
+    if (q.bends.empty()) q.bends.resize(6);
+    for (int a = 0; a < 6; ++a) {
+      ct::synth::ArmBend& b = q.bends[std::size_t(a)];
+      const Eigen::Vector3d arm = R.shape.arms[std::size_t(a)].normalized();
+      const Eigen::Vector3d e1 = arm.unitOrthogonal(), e2 = arm.cross(e1);
+      Eigen::Vector3d v = b.tip_angle_deg * b.bend_dir_body;
+      if (v.squaredNorm() > 0) v -= v.dot(arm) * arm;
+      v += dp[6 + 2 * a] * e1 + dp[7 + 2 * a] * e2;
+      b.tip_angle_deg = v.norm();
+      b.bend_dir_body = v.norm() > 0 ? Eigen::Vector3d(v.normalized()) : e1;
+    }
+    rp = R.rp;
+    rp.noise_sigma = 0;
+    rp.background_level += dp[18];
+    rp.particle_level += dp[19];
+  };
+  const double step[kP] = {0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1,
+                           0.1,  0.1,  0.1,  0.1,  0.1,  0.1,  20,  20};
+  std::vector<std::vector<float>> J(kP);
+  Eigen::Matrix<double, 12, kP> G = Eigen::Matrix<double, 12, kP>::Zero();
+  for (int k = 0; k < kP; ++k) {
+    std::array<ct::Volume<float>, 2> img;
+    std::array<std::array<double, 12>, 2> th{};
+    for (int sgn = 0; sgn < 2; ++sgn) {
+      Eigen::Matrix<double, kP, 1> dp = Eigen::Matrix<double, kP, 1>::Zero();
+      dp[k] = sgn ? step[k] : -step[k];
+      ct::synth::SceneParticle q;
+      ct::synth::RenderParams rp;
+      apply(dp, q, rp);
+      sc.particles = {q};
+      img[std::size_t(sgn)] = ct::synth::render_slab_f32(sc, rp, 0, n);
+      th[std::size_t(sgn)] = ct::synth::true_bend_angles_deg(R.shape, q.bends, range.from_mm, range.to_mm, 4000);
+    }
+    const std::size_t m = std::size_t(img[0].size());
+    J[std::size_t(k)].resize(m);
+    for (std::size_t v = 0; v < m; ++v)
+      J[std::size_t(k)][v] = float((img[1].data()[v] - img[0].data()[v]) / (2 * step[k]));
+    for (int q = 0; q < 12; ++q) G(q, k) = (th[1][std::size_t(q)] - th[0][std::size_t(q)]) / (2 * step[k]);
+  }
+  Eigen::Matrix<double, kP, kP> F = Eigen::Matrix<double, kP, kP>::Zero();
+  for (int a = 0; a < kP; ++a)
+    for (int b = a; b < kP; ++b) {
+      double s = 0;
+      for (std::size_t v = 0; v < J[0].size(); ++v) s += double(J[std::size_t(a)][v]) * double(J[std::size_t(b)][v]);
+      F(a, b) = F(b, a) = s / (noise_sigma * noise_sigma);
+    }
+  const Eigen::Matrix<double, kP, kP> C = F.ldlt().solve(Eigen::Matrix<double, kP, kP>::Identity());
+  std::array<double, 12> sd{};
+  for (int q = 0; q < 12; ++q) sd[std::size_t(q)] = std::sqrt(std::max(0.0, (G.row(q) * C * G.row(q).transpose()).value()));
+  return sd;
+}
+
+std::string fmt_bend(double b) {
+  char s[32];
+  std::snprintf(s, sizeof s, "bent ±%.0f°", b);
+  return s;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  int n = 8;
-  for (int i = 1; i + 1 < argc; ++i)
+  int n = 8, only = -1;
+  for (int i = 1; i + 1 < argc; ++i) {
     if (!std::strcmp(argv[i], "--n")) n = std::atoi(argv[i + 1]);
+    if (!std::strcmp(argv[i], "--case")) only = std::atoi(argv[i + 1]);
+  }
   if (n < 1) {
     std::fprintf(stderr, "bench_arm_cylinders: --n must be ≥ 1\n");
     return 2;
@@ -125,10 +210,12 @@ int main(int argc, char** argv) {
     double alpha, d, bend, noise;
   };
   const Case cases[] = {{3.3, 10, 0, 0.1}, {3.3, 10, 8, 0.1}, {6.7, 10, 8, 0.1}, {10, 10, 8, 0.1},
-                        {6.7, 10, 8, 0.0}, {3.3, 20, 8, 0.1}};
-  for (const Case& c : cases) {
+                        {6.7, 10, 8, 0.0}, {3.3, 20, 8, 0.1}, {3.3, 10, 8, 0.0}, {3.3, 10, 2, 0.1}, {3.3, 10, 4, 0.1}};
+  for (int ci = 0; ci < int(std::size(cases)); ++ci) {
+    if (only >= 0 && ci != only) continue;
+    const Case& c = cases[ci];
     std::printf("\n### α = %.1f, d = %.0f voxels, arms %s, noise %.0f %%\n\n", c.alpha, c.d,
-                c.bend > 0 ? "bent ±8°" : "straight", 100 * c.noise);
+                c.bend > 0 ? fmt_bend(c.bend).c_str() : "straight", 100 * c.noise);
     std::printf("| method | |θ error| median / p95 / max | ms per particle |\n|---|---|---|\n");
     std::vector<Render> R;
     for (int i = 0; i < n; ++i) R.push_back(render(c.alpha, c.d, c.bend, c.noise, 1000 + std::uint64_t(i)));
@@ -156,6 +243,20 @@ int main(int argc, char** argv) {
       Row row;
       for (const Render& r : R) add(row, r, &s.o);
       print(s.label, row);
+    }
+    if (c.noise > 0) {  // the floor: |N(0, s_q²)| pooled over the angles, 200 draws each (fixed seed)
+      Row row;
+      std::mt19937_64 g(7);
+      std::normal_distribution<double> nd;
+      const double t0 = now_s();
+      for (const Render& r : R) {
+        const auto sd = bend_crlb_deg(r, r.rp.noise_sigma);
+        for (int k = 0; k < 12; ++k)
+          for (int m = 0; m < 200; ++m) row.err.push_back(std::abs(sd[std::size_t(k)] * nd(g)));
+      }
+      row.seconds = now_s() - t0;
+      row.particles = int(R.size());
+      print("Cramér–Rao bound (unbiased, s0 and blur known; time = its computation)", row);
     }
   }
   return 0;
