@@ -52,8 +52,12 @@ case "$mode" in
             -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
             -DCT_BUILD_BENCH=OFF -DCT_CONSUMER_TEST=OFF -DCT_DATA_TEST=OFF
       cmake --build "$build-asan" -j "$jobs"
+      # Left out there (they ran above in Release): the accuracy runs on large renders whose code paths smaller tests
+      # cover under the sanitizers, and the 1-vs-2-thread rerun of the whole pipeline — 10× slower under ASan, they
+      # were a third of its time (Analyze.SameForOneAndTwoThreads alone 40 s).
+      slow='^(Analyze\.SameForOneAndTwoThreads|ArmsRendered\.(BentAlpha3p3GreyMeetsTargetAtD30|StraightAlpha10GreyGivesSmallTheta|BentAlpha10GreyMeetsTarget))$'
       ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-        ctest --test-dir "$build-asan" --output-on-failure -j "$jobs"
+        ctest --test-dir "$build-asan" --output-on-failure -j "$jobs" -E "$slow"
     fi
     ;;
 esac
