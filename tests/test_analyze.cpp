@@ -192,6 +192,45 @@ TEST(Analyze, PouredPackingInATube) {
     EXPECT_EQ(rows, 30);
     EXPECT_GT(total, 2 * 40);  // a packing: every particle touches a few others
   }
+  // The scan's analyses (issue 5) against a recount here: Z = distinct touching particles, C = the top 14 % by θ sum.
+  {
+    ASSERT_TRUE(s.a.analyses);
+    const ScanAnalyses& an = *s.a.analyses;
+    std::map<std::int64_t, std::set<std::int64_t>> nb;
+    for (const Contact& k : cr.contacts)
+      if (k.holds(cr.thresholds[cr.primary]) && k.id_b != kContactWall) {
+        nb[k.id_a].insert(k.id_b);
+        nb[k.id_b].insert(k.id_a);
+      }
+    ASSERT_EQ(an.z.size(), 30u);
+    double zsum = 0;
+    for (std::size_t i = 0; i < 30; ++i) {
+      EXPECT_EQ(an.z[i], int(nb[s.a.particles[i].id].size())) << "particle " << i;
+      zsum += an.z[i];
+    }
+    ASSERT_EQ(an.clusters.size(), 3u);
+    const ClusterAtCut& c14 = an.clusters[0];
+    EXPECT_EQ(c14.q_percent, 14.0);
+    EXPECT_EQ(c14.stats.n_cluster, 4u);  // floor(0.14 · 30 + ½)
+    EXPECT_EQ(c14.stats.n_other, 26u);
+    EXPECT_NEAR(c14.stats.mean_z, zsum / 30, 1e-12);
+    double min_c = 1e9, max_o = -1e9;
+    for (std::size_t i = 0; i < 30; ++i) {
+      const double th = s.a.particles[i].bends->theta_sum_deg;
+      if (c14.member[i] == Member::cluster)
+        min_c = std::min(min_c, th);
+      else
+        max_o = std::max(max_o, th);
+    }
+    EXPECT_GE(min_c, max_o);
+    ASSERT_TRUE(c14.shape);
+    EXPECT_EQ(c14.shape->n, 4u);
+    ASSERT_TRUE(an.fabric);
+    EXPECT_NEAR(an.fabric->tensor.trace(), 1.0, 1e-12);
+    std::size_t binned = 0;
+    for (const ProfileBin& b : an.profile) binned += b.count;
+    EXPECT_GE(binned, 30u);  // overlapping windows (step L/4, width L/2): each particle in about two
+  }
   ASSERT_GT(touching, 10);
   EXPECT_GE(found, 0.95 * touching);
   EXPECT_GE(wall_found, 0.9 * wall_touching);
@@ -221,6 +260,10 @@ TEST(Analyze, SpheresHaveCentreAndRadiusOnly) {
   }
   EXPECT_TRUE(skeleton_skipped);
   EXPECT_TRUE(bends_skipped);
+  EXPECT_FALSE(s.a.analyses);  // no bend angles to rank
+  bool analyses_skipped = false;
+  for (const auto& st : s.report.stages()) analyses_skipped |= st.name == "analyses" && !st.ran;
+  EXPECT_TRUE(analyses_skipped);
 }
 
 TEST(Analyze, SameForOneAndTwoThreads) {
@@ -230,4 +273,7 @@ TEST(Analyze, SameForOneAndTwoThreads) {
   omp_set_num_threads(2);
   const Scored two = run("pour-a3.3", p);
   EXPECT_EQ(particles_csv(one.a), particles_csv(two.a));
+  ASSERT_TRUE(one.a.analyses && two.a.analyses);
+  EXPECT_EQ(clusters_csv(scan_particles(one.a), *one.a.analyses), clusters_csv(scan_particles(two.a), *two.a.analyses));
+  EXPECT_EQ(profile_csv(*one.a.analyses), profile_csv(*two.a.analyses));
 }

@@ -1,6 +1,7 @@
 // ct analyze VOLUME --out DIR: the per-particle measurement — segmentation (with the tube), candidates, pose by
 // template matching, arm fits and bend angles — written as particles.csv and report.json.
 #include <filesystem>
+#include <optional>
 
 #include <fmt/core.h>
 
@@ -18,13 +19,16 @@ void add_analyze(CLI::App& app) {
     std::string volume, out, arm_points = "cylinder";
     VolumeArgs vol;
     SegmentArgs seg;
-    bool no_bends = false, no_split = false, no_contacts = false;
+    bool no_bends = false, no_split = false, no_contacts = false, no_analyses = false;
+    std::optional<double> shear_plane_z_vox;
     double psf_sigma_vox = 1.0, multi_ratio = 1.5, contact_box_d = 0.6, contact_fraction = kContactFraction;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("volume", a->volume, "volume file: .raw (+ .json sidecar), .tif/.tiff, TIFF folder, .h5, Nikon .vol")
       ->required();
-  cmd->add_option("--out", a->out, "output folder (created): particles.csv, contacts.csv, report.json")->required();
+  cmd->add_option("--out", a->out,
+                  "output folder (created): particles.csv, contacts.csv, clusters.csv, profile.csv, report.json")
+      ->required();
   add_volume_options(*cmd, a->vol);
   add_segment_options(*cmd, a->seg);
   cmd->add_option("--psf-sigma-vox", a->psf_sigma_vox, "scanner blur σ (voxels) in the template's edge model")
@@ -41,6 +45,11 @@ void add_analyze(CLI::App& app) {
   cmd->add_option("--contact-fraction", a->contact_fraction,
                   "the primary verdict's threshold: background + this fraction of the contrast")
       ->capture_default_str()->group("Contacts");
+  cmd->add_flag("--no-analyses", a->no_analyses, "no rigid cluster, Z, profile or fabric (no clusters.csv, profile.csv)")
+      ->group("Analyses");
+  cmd->add_option("--shear-plane-z-vox", a->shear_plane_z_vox,
+                  "height z0 of the shear plane for the theta profile (default: mid-height of the particle centres)")
+      ->group("Analyses");
   cmd->callback([a] {
     AnalyzeParams p;
     p.segment = a->seg.params();
@@ -53,6 +62,8 @@ void add_analyze(CLI::App& app) {
     p.contacts = !a->no_contacts;
     p.contact.local.box_d = a->contact_box_d;
     p.contact_fraction = a->contact_fraction;
+    p.analyses = !a->no_analyses;
+    p.analysis.shear_plane_z_vox = a->shear_plane_z_vox;
     p.validate();
     auto reader = io::open_volume(a->volume, a->vol.open_options());
     const std::filesystem::path out = a->out;
@@ -92,6 +103,11 @@ void add_analyze(CLI::App& app) {
                        {"contrast_fraction", p.contact_fraction},
                        {"max_rule", c.range.rule},
                        {"thresholds", t}};
+    }
+    if (an.analyses) {
+      write_text_file(out / "clusters.csv", clusters_csv(scan_particles(an), *an.analyses));
+      write_text_file(out / "profile.csv", profile_csv(*an.analyses));
+      j["analyses"] = scan_analyses_json(*an.analyses);
     }
     j["report"] = report.to_json();
     write_text_file(out / "report.json", j.dump(2) + "\n");

@@ -239,6 +239,7 @@ void AnalyzeParams::validate() const {
     throw ParameterError(fmt::format("multi_volume_ratio = {} must be > 1", multi_volume_ratio));
   match.validate();
   arms.validate();
+  analysis.validate();
 }
 
 namespace {
@@ -295,7 +296,7 @@ struct CropMasks {
   MaskView own;
   VolumeView<std::uint8_t> foreign;
 };
-void crop_masks(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
+void crop_masks(ParticleCrop& crop, const Candidate& cand, bool crop_shared,
                 const Segmentation& seg, index_t reach_vox, double tube_margin_vox, CropMasks& m) {
   const Spacing sp = crop.grey.spacing();
   const Offset lo = crop.grey.offset();
@@ -318,7 +319,7 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   const Spacing sp = crop.grey.spacing();
   const Offset lo = crop.grey.offset();
   CropMasks cm;
-  crop_masks(crop, cand, crop_shared, p, seg, reach_vox, p.segment.tube_margin_vox, cm);
+  crop_masks(crop, cand, crop_shared, seg, reach_vox, p.segment.tube_margin_vox, cm);
   const MaskView own = cm.own;
   const VolumeView<std::uint8_t> foreign = cm.foreign;
   const double t = seg.threshold;
@@ -378,7 +379,7 @@ void measure_arms(ParticleCrop& crop, const Candidate& cand, bool crop_shared, c
       p.segment.tube_margin_vox + 3.0 * std::sqrt(p.match.psf_sigma_vox * p.match.psf_sigma_vox + 1.0 / 12.0);
   CropMasks cm;
   if (mask_neighbours) {
-    crop_masks(crop, cand, crop_shared, p, seg, reach_vox, wall_margin, cm);
+    crop_masks(crop, cand, crop_shared, seg, reach_vox, wall_margin, cm);
   } else if (seg.tube) {  // the neighbours are in the model: only the tube wall is left out
     cm.foreign_copy = Mask(crop.grey.shape(), crop.grey.spacing(), crop.grey.offset());
     cm.foreign = cm.foreign_copy->view();
@@ -585,7 +586,40 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
                                         c.contacts.size(), s.threshold, s.contacts, s.wall_contacts, s.mean_z,
                                         c.range.min, c.range.median, c.range.max, c.range.rule));
   }
+  if (!p.analyses) {
+    report.skip("analyses", "not asked for");
+  } else if (sphere || !p.bends) {
+    report.skip("analyses", sphere ? "spheres: no bend angles to rank" : "no bend angles (bends not asked for)");
+  } else if (a.particles.empty()) {
+    report.skip("analyses", "no particles");
+  } else {
+    a.analyses = report.run("analyses", [&] {
+      const std::vector<ScanParticle> sp = scan_particles(a);
+      const bool with_contacts = a.contacts.has_value();
+      const std::int64_t t = with_contacts ? a.contacts->thresholds[a.contacts->primary] : 0;
+      return scan_analyses(sp, with_contacts ? std::span<const Contact>(a.contacts->contacts) : std::span<const Contact>{},
+                           with_contacts, t, p.segment.L_mm / a.segmentation.input.spacing.x_mm, p.analysis);
+    });
+    const ClusterAtCut& c = a.analyses->clusters.front();
+    report.note("analyses", fmt::format("rigid cluster (top {:g} % by theta sum): {} of {} particles, <Z>_C = {:.2f}, "
+                                        "<Z>_O = {:.2f}{}", c.q_percent, c.stats.n_cluster,
+                                        c.stats.n_cluster + c.stats.n_other, c.stats.mean_z_cluster,
+                                        c.stats.mean_z_other, a.contacts ? "" : " (no contacts: Z not measured)"));
+  }
   return a;
+}
+
+std::vector<ScanParticle> scan_particles(const Analysis& a) {
+  std::vector<ScanParticle> out;
+  out.reserve(a.particles.size());
+  for (const ParticleResult& r : a.particles) {
+    double theta = std::numeric_limits<double>::quiet_NaN();
+    if (r.bends && std::none_of(r.bends->bend_sigma_deg.begin(), r.bends->bend_sigma_deg.end(),
+                                [](double s) { return s >= kUnmeasuredSigmaDeg; }))
+      theta = r.bends->theta_sum_deg;
+    out.push_back({r.id, r.pose.centre_vox, theta});
+  }
+  return out;
 }
 
 std::string particles_csv(const Analysis& a) {

@@ -25,6 +25,7 @@
 #include "ct/io/reader.hpp"
 #include "ct/label.hpp"
 #include "ct/report.hpp"
+#include "ct/scan_analyses.hpp"
 #include "ct/skeleton.hpp"
 #include "ct/template_match.hpp"
 #include "ct/threshold.hpp"
@@ -124,6 +125,8 @@ struct AnalyzeParams {
   bool contacts = true;             // the local-threshold contact test (one more pass over the input)
   ContactOptions contact{};
   double contact_fraction = kContactFraction;  // the contrast threshold of the primary verdict (fraction of Δ)
+  bool analyses = true;             // rigid cluster, Z, profile, fabric (needs the bends; Z and fabric the contacts)
+  ScanAnalysesParams analysis{};
   void validate() const;
 };
 
@@ -155,9 +158,13 @@ struct Analysis {
   CandidateSet candidates;
   std::vector<ParticleResult> particles;
   std::optional<ContactResult> contacts;         // when asked for
+  std::optional<ScanAnalyses> analyses;          // when asked for and the bends were measured (scan_particles order)
 };
 
 Analysis analyze(io::SlabReader& reader, const AnalyzeParams& params, RunReport& report);
+
+// The particles as the analyses take them: id, centre, θ_i = θ sum (NaN without bends or for an unfitted arm).
+std::vector<ScanParticle> scan_particles(const Analysis& a);
 
 // particles.csv: id,x,y,z,r00,r01,r02,r10,r11,r12,r20,r21,r22,overlap,bend_0..bend_11,theta_sum,flags, then
 // radius_vox,core_voxels,label,bend_sigma_0..bend_sigma_11,contacts,wall_contacts (see README). Bends are empty for

@@ -1,0 +1,160 @@
+// `ct analyze` end to end through the command line on the committed pour-a3.3 scene: the files written, their
+// columns, the run report's stages (what ran, what was skipped), the analyses' numbers against particles.csv and
+// contacts.csv of the same run, `--no-analyses` / `--no-contacts` leaving their files out, and bad input → a message
+// naming the culprit, a non-zero exit and nothing half-written.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "testutil.hpp"
+
+using namespace ct;
+
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string slurp(const fs::path& f) {
+  std::ifstream in(f);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::vector<std::vector<std::string>> rows(const fs::path& f) {
+  std::vector<std::vector<std::string>> r;
+  std::istringstream in(slurp(f));
+  for (std::string line; std::getline(in, line);) {
+    std::vector<std::string> cells;
+    std::istringstream l(line);
+    for (std::string c; std::getline(l, c, ',');) cells.push_back(c);
+    if (!line.empty() && line.back() == ',') cells.emplace_back();
+    r.push_back(cells);
+  }
+  return r;
+}
+
+std::size_t col(const std::vector<std::string>& header, const std::string& name) {
+  for (std::size_t i = 0; i < header.size(); ++i)
+    if (header[i] == name) return i;
+  ADD_FAILURE() << "no column " << name;
+  return 0;
+}
+
+const std::string kScene = std::string(CT_SOURCE_DIR) + "/data-synthetic/pour-a3.3/volume.raw";
+const std::string kShape = " --d-mm 3 --L-mm 9.9";
+
+}  // namespace
+
+TEST(AppAnalyze, WritesEveryTableAndTheReportSaysWhatRan) {
+  test::TempDir tmp;
+  std::string log;
+  ASSERT_EQ(test::ct_cli("analyze " + kScene + " --out " + (tmp / "out").string() + kShape, &log), 0) << log;
+  for (const char* f : {"particles.csv", "contacts.csv", "clusters.csv", "profile.csv", "report.json"})
+    EXPECT_TRUE(fs::exists(tmp / "out" / f)) << f;
+  std::size_t files = 0;  // nothing else (no temporary left)
+  for (const auto& e : fs::directory_iterator(tmp / "out")) ++files, (void)e;
+  EXPECT_EQ(files, 5u);
+
+  const auto P = rows(tmp / "out" / "particles.csv");
+  const auto C = rows(tmp / "out" / "contacts.csv");
+  const auto K = rows(tmp / "out" / "clusters.csv");
+  ASSERT_EQ(P.size(), 31u);  // header + 30 particles
+  ASSERT_EQ(K.size(), 31u);
+  EXPECT_EQ(K[0].size(), 14u);
+  // clusters.csv against the run's own particles.csv and contacts.csv
+  std::map<std::string, std::set<std::string>> nb;
+  std::map<std::string, int> wall;
+  const std::size_t ia = col(C[0], "id_a"), ib = col(C[0], "id_b");
+  for (std::size_t r = 1; r < C.size(); ++r) {
+    if (C[r][ib] == "wall") {
+      ++wall[C[r][ia]];
+      continue;
+    }
+    nb[C[r][ia]].insert(C[r][ib]);
+    nb[C[r][ib]].insert(C[r][ia]);
+  }
+  const std::size_t kt = col(K[0], "theta_deg"), kz = col(K[0], "z"), kw = col(K[0], "z_wall"),
+                    kc = col(K[0], "c14"), pt = col(P[0], "theta_sum"), pc = col(P[0], "contacts");
+  int in_c = 0;
+  double min_c = 1e9, max_o = -1e9;
+  for (std::size_t r = 1; r < K.size(); ++r) {
+    const std::string id = K[r][0];
+    ASSERT_EQ(P[r][0], id);
+    EXPECT_NEAR(std::stod(K[r][kt]), std::stod(P[r][pt]), 1e-6) << id;
+    EXPECT_EQ(std::stoi(K[r][kz]), int(nb[id].size())) << id;
+    EXPECT_GE(std::stoi(P[r][pc]), std::stoi(K[r][kz])) << id;  // arm-pair rows ≥ distinct neighbours
+    EXPECT_EQ(std::stoi(K[r][kw]), wall[id]) << id;
+    const double th = std::stod(K[r][kt]);
+    if (K[r][kc] == "1") {
+      ++in_c;
+      min_c = std::min(min_c, th);
+    } else {
+      EXPECT_EQ(K[r][kc], "0");
+      max_o = std::max(max_o, th);
+    }
+  }
+  EXPECT_EQ(in_c, 4);  // 14 % of 30
+  EXPECT_GE(min_c, max_o);
+
+  const auto Z = rows(tmp / "out" / "profile.csv");
+  ASSERT_GE(Z.size(), 3u);
+  EXPECT_EQ(Z[0], (std::vector<std::string>{"z_rel_vox", "z_vox", "count", "mean_theta_deg"}));
+
+  const auto j = nlohmann::json::parse(slurp(tmp / "out" / "report.json"));
+  ASSERT_TRUE(j.contains("analyses"));
+  EXPECT_EQ(j["analyses"]["clusters"][0]["q_percent"], 14.0);
+  EXPECT_EQ(j["analyses"]["clusters"][0]["n_cluster"], 4);
+  const double i2 = j["analyses"]["clusters"][0]["shape"]["i2_over_i1"];
+  EXPECT_GT(i2, 0.0);
+  EXPECT_LE(i2, 1.0);
+  EXPECT_NEAR(double(j["analyses"]["profile"]["window_vox"]), 0.5 * 9.9 / 0.3, 1e-9);
+  std::map<std::string, bool> ran;
+  for (const auto& s : j["report"]["stages"]) ran[s["stage"].get<std::string>()] = s["ran"].get<bool>();
+  EXPECT_TRUE(ran.at("tube"));
+  EXPECT_TRUE(ran.at("contacts"));
+  EXPECT_TRUE(ran.at("analyses"));
+  EXPECT_FALSE(ran.at("skeleton"));  // the cylinder fits need no skeleton
+}
+
+TEST(AppAnalyze, AsksForLessRunsLess) {
+  test::TempDir tmp;
+  std::string log;
+  ASSERT_EQ(test::ct_cli("analyze " + kScene + " --out " + (tmp / "a").string() + kShape + " --no-analyses", &log), 0)
+      << log;
+  EXPECT_TRUE(fs::exists(tmp / "a" / "contacts.csv"));
+  EXPECT_FALSE(fs::exists(tmp / "a" / "clusters.csv"));
+  EXPECT_FALSE(fs::exists(tmp / "a" / "profile.csv"));
+  // without contacts the analyses still rank the particles; Z is empty
+  ASSERT_EQ(test::ct_cli("analyze " + kScene + " --out " + (tmp / "b").string() + kShape + " --no-contacts", &log), 0)
+      << log;
+  EXPECT_FALSE(fs::exists(tmp / "b" / "contacts.csv"));
+  const auto K = rows(tmp / "b" / "clusters.csv");
+  ASSERT_EQ(K.size(), 31u);
+  EXPECT_EQ(K[1][col(K[0], "z")], "");
+  const auto j = nlohmann::json::parse(slurp(tmp / "b" / "report.json"));
+  EXPECT_TRUE(j["analyses"]["clusters"][0]["mean_z"].is_null());
+  bool contacts_skipped = false;
+  for (const auto& s : j["report"]["stages"]) contacts_skipped |= s["stage"] == "contacts" && !s["ran"].get<bool>();
+  EXPECT_TRUE(contacts_skipped);
+}
+
+TEST(AppAnalyze, BadInputNamesTheCulpritAndExitsNonZero) {
+  test::TempDir tmp;
+  const std::string out = " --out " + (tmp / "out").string();
+  std::string log;
+  EXPECT_NE(test::ct_cli("analyze " + (tmp / "missing.raw").string() + out + kShape, &log), 0);
+  EXPECT_NE(log.find("missing.raw"), std::string::npos) << log;
+  EXPECT_NE(test::ct_cli("analyze " + kScene + out + " --d-mm -3 --L-mm 9.9", &log), 0);
+  EXPECT_NE(log.find("d_mm"), std::string::npos) << log;
+  EXPECT_NE(test::ct_cli("analyze " + kScene + out + kShape + " --shear-plane-z-vox nan", &log), 0);
+  EXPECT_NE(log.find("shear"), std::string::npos) << log;
+  EXPECT_NE(test::ct_cli("analyze " + kScene + out + kShape + " --no-such-option", &log), 0);
+  EXPECT_NE(log.find("no-such-option"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(tmp / "out" / "particles.csv"));  // nothing written by the failed runs
+}
