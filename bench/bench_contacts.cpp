@@ -14,6 +14,7 @@
 //   bench_contacts --data DIR          the data-synthetic folder (default ./data-synthetic: run from the repository)
 #include <Eigen/Dense>
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -28,6 +29,7 @@
 
 #include "bench_common.hpp"
 #include "ct/contacts.hpp"
+#include "ct/geometry/segment_distance.hpp"
 #include "ct/io/reader.hpp"
 #include "ct/pipeline.hpp"
 #include "ct/score.hpp"
@@ -119,7 +121,22 @@ struct PairRow {
   double angle, gap, blur, noise, box_d;
   std::int64_t local, global;  // merge levels
   double t_local, t_global;    // seconds per candidate
+  double model_gap;            // the candidate's gap with both bodies shifted by kPoseError (the fitted poses' error)
 };
+
+// The pose error the model gap is given: each body shifted by this much (voxels) in a random direction — twice the
+// p95 of the gaps from ct::analyze's poses on data-synthetic pour-a3.3 (0.042 voxel; median 0.009, max 0.097).
+constexpr double kPoseError = 0.05;
+double perturbed_gap(const Pair& P, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> nd;
+  std::array<Eigen::Vector3d, 2> e;
+  for (auto& v : e) v = kPoseError * Eigen::Vector3d(nd(rng), nd(rng), nd(rng)).normalized();
+  const ArmSegment& a = P.bodies[std::size_t(P.cand.a)].arms[std::size_t(P.cand.arm_a)];
+  const ArmSegment& b = P.bodies[std::size_t(P.cand.b)].arms[std::size_t(P.cand.arm_b)];
+  return closest_points_segments(a.p0 + e[0], a.p1 + e[0], b.p0 + e[1], b.p1 + e[1]).distance -
+         P.bodies[std::size_t(P.cand.a)].radius_vox - P.bodies[std::size_t(P.cand.b)].radius_vox;
+}
 
 void pairs_sweep(int seeds, FILE* csv) {
   const synth::RenderParams base;
@@ -145,7 +162,7 @@ void pairs_sweep(int seeds, FILE* csv) {
               LocalTestOptions lo;
               lo.box_d = std::abs(box);
               lo.smooth = box < 0;
-              PairRow r{angle, gap, blur, noise, box, -1, -1, 0, 0};
+              PairRow r{angle, gap, blur, noise, box, -1, -1, 0, 0, perturbed_gap(P, seed + 17)};
               const int reps = 5;
               double t0 = now_s();
               for (int q = 0; q < reps; ++q) r.local = merge_level(grey.view(), P.bodies, P.cand, {}, 10.0, lo).level;
@@ -181,16 +198,18 @@ void pairs_sweep(int seeds, FILE* csv) {
       {"global, contrast 0.75", [&](const PairRow& r) { return r.global > tc; }},
       {"global, median", [&](const PairRow& r) { return r.global > median; }},
       {"local box smoothed, contrast 0.75", [&](const PairRow& r) { return r.local > tc_s; }, -0.6},
-      {"local box smoothed, median", [&](const PairRow& r) { return r.local > median; }, -0.6}};
+      {"local box smoothed, median", [&](const PairRow& r) { return r.local > median; }, -0.6},
+      {"local box smoothed, contrast 0.75, model gap ≤ 0.3 (default; poses off by 0.05 voxel)",
+       [&](const PairRow& r) { return r.local > tc_s && r.model_gap <= 0.3; }, -0.6}};
   std::printf(
       "\n### Rendered pairs (d = 10 voxels; %d seeds × 4 angles × 3 blurs × 3 noise levels per gap; box 0.6 d; "
       "\"local box\" raw grey, \"smoothed\" the default 3×3×3 binomial; \"global\" raw grey)\n\n",
       seeds);
   std::printf("Fraction of pairs called in contact, per gap (truth: contact iff gap ≤ 0):\n\n| rule |");
   for (double g : gaps) std::printf(" gap %.2f |", g);
-  std::printf(" F1 (gaps 0, 1, 2, 3) | F1 (all gaps) |\n|---|");
+  std::printf(" F1 (gaps 0, 1, 2, 3) | F1 (issue 5's gaps 0, 0.5, 1, 2, 3) | F1 (all gaps) |\n|---|");
   for (std::size_t i = 0; i < gaps.size(); ++i) std::printf("---|");
-  std::printf("---|---|\n");
+  std::printf("---|---|---|\n");
   for (const auto& rule : rules) {
     std::printf("| %s |", rule.name);
     for (double g : gaps) {
@@ -199,21 +218,24 @@ void pairs_sweep(int seeds, FILE* csv) {
     }
     const Counts dec =
         verdicts([&](const PairRow& r) { return r.box_d == rule.box && (r.gap == 0 || r.gap >= 1); }, rule.f);
+    const Counts issue =
+        verdicts([&](const PairRow& r) { return r.box_d == rule.box && r.gap != 0.25; }, rule.f);
     const Counts all = verdicts([&](const PairRow& r) { return r.box_d == rule.box; }, rule.f);
-    std::printf(" %.3f | %.3f |\n", dec.f1(), all.f1());
+    std::printf(" %.3f | %.3f | %.3f |\n", dec.f1(), issue.f1(), all.f1());
   }
-  for (int q : {0, 4}) {
+  for (int q : {0, 4, 6}) {
+    const bool half = q == 6;  // the model-gap rule: scored with the 0.5-voxel gaps too (issue 5's set)
     std::printf(
-        "\n%s, per blur and noise (P / R / F1 over gaps 0, 1, 2, 3; false contacts at gap ≥ 1; missed "
-        "touching pairs):\n\n| blur σ | noise | precision | recall | F1 | false at gap ≥ 1 | missed at gap 0 |\n"
+        "\n%s, per blur and noise (P / R / F1 over gaps 0, %s1, 2, 3; false contacts at gap ≥ %s; missed "
+        "touching pairs):\n\n| blur σ | noise | precision | recall | F1 | false at gap ≥ %s | missed at gap 0 |\n"
         "|---|---|---|---|---|---|---|\n",
-        rules[std::size_t(q)].name);
+        rules[std::size_t(q)].name, half ? "0.5, " : "", half ? "0.5" : "1", half ? "0.5" : "1");
     for (double blur : {0.5, 1.0, 1.5})
       for (double noise : {0.0, 0.05, 0.1}) {
         const Counts c = verdicts(
             [&](const PairRow& r) {
               return r.box_d == rules[std::size_t(q)].box && r.blur == blur && r.noise == noise &&
-                     (r.gap == 0 || r.gap >= 1);
+                     (r.gap == 0 || r.gap >= (half ? 0.5 : 1.0));
             },
             rules[std::size_t(q)].f);
         std::printf("| %.1f | %.2f | %.3f | %.3f | %.3f | %d | %d |\n", blur, noise, c.precision(), c.recall(), c.f1(),

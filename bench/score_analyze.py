@@ -8,8 +8,12 @@ error is the smallest rotation angle between the found matrix and the true one c
 signed permutations (a hexapod's symmetries); bends are scored as |bend| (the scene's arms are straight). Rows
 flagged `failed` or `truncated_border` (fragments at the volume faces) are counted, not scored.
 Prints one line: label, found/true, centre median/p95/max (voxels), orientation median/p95/max (degrees),
-|bend| median/p95/max (degrees).
+|bend| median/p95/max (degrees). When DIR/contacts.csv and the scene's near_pairs.csv (beside SCENE.json) exist, a
+second line scores the contacts per particle pair and per particle–wall pair (truth: contact iff the smallest gap of
+the pair ≤ 0; floor contacts are not measured and left out): precision / recall / F1 over every pair, F1 without
+the pairs at 0 < gap < 1 voxel, false contacts at gap ≥ 1 voxel, and how many of the 0 < gap < 1 pairs were called.
 """
+import os
 import csv
 import itertools
 import json
@@ -67,6 +71,37 @@ def main():
         be += [abs(float(r[f"bend_{q}"])) for q in range(12) if r.get(f"bend_{q}", "") != ""]
     print(f"{label}: {len(rows) - skipped} scored of {len(true_c)} true ({skipped} fragments); centre {pct(ce)} vox; "
           f"orientation {pct(oe)} deg; |bend| {pct(be)} deg")
+    near = os.path.join(os.path.dirname(sys.argv[1]), "near_pairs.csv")
+    found_contacts = os.path.join(os.path.dirname(sys.argv[2]), "contacts.csv")
+    if os.path.exists(near) and os.path.exists(found_contacts):
+        ids = [p["id"] for p in scene["particles"]]
+        to_true = {}
+        for r in rows:
+            c = np.array([float(r["x"]), float(r["y"]), float(r["z"])])
+            to_true[r["id"]] = str(ids[int(np.argmin(np.linalg.norm(true_c - c, axis=1)))])
+
+        def key(a, b):
+            return (a, b) if b in ("wall", "floor") else tuple(sorted((a, b), key=int))
+
+        gap = {}
+        for t in csv.DictReader(open(near)):
+            k = key(t["id_a"], t["id_b"])
+            gap[k] = min(gap.get(k, np.inf), float(t["gap_vox"]))
+        called = set()
+        for c in csv.DictReader(open(found_contacts)):
+            a = to_true[c["id_a"]]
+            called.add(key(a, "wall" if c["id_b"] == "wall" else to_true[c["id_b"]]))
+        truth = {k for k, g in gap.items() if g <= 0 and k[1] != "floor"}
+        tp = len(called & truth)
+        fp, fn = len(called - truth), len(truth - called)
+        sub = {k for k, g in gap.items() if 0 < g < 1}
+        f1 = 2 * tp / max(1, 2 * tp + fp + fn)
+        fp_res = len((called - truth) - sub)
+        f1_res = 2 * tp / max(1, 2 * tp + fp_res + fn)
+        far = sum(1 for k in called if gap.get(k, np.inf) >= 1)
+        print(f"{label} contacts: {len(truth)} true, {len(called)} called: P {tp / max(1, len(called)):.3f} "
+              f"R {tp / max(1, len(truth)):.3f} F1 {f1:.3f}; F1 without 0 < gap < 1 {f1_res:.3f}; "
+              f"false at gap >= 1: {far}; called at 0 < gap < 1: {len(called & sub)} of {len(sub)}")
 
 
 if __name__ == "__main__":

@@ -155,6 +155,23 @@ TEST(Analyze, PouredPackingInATube) {
     (wall ? wall_found : found) += called.count(key) > 0;
   }
   for (const auto& key : called) false_far += !gap.count(key) || gap.at(key) >= 1.0;
+  // Per called contact (arm pair or wall), the truth's contact of the same pair nearest its point: none at a true gap
+  // of 0.35 voxel or more — the box test alone calls three such here (particles 0.40, wall 0.44 and 0.60 voxel),
+  // the fitted poses' gap (≤ 0.3 voxel) does not.
+  int called_subvoxel = 0;
+  for (const Contact& k : cr.contacts) {
+    if (!k.holds(cr.thresholds[cr.primary])) continue;
+    const bool wall = k.id_b == kContactWall;
+    const std::int64_t a = to_truth.at(k.id_a), b = wall ? synth::kWallId : to_truth.at(k.id_b);
+    double g = 1e9, best = 1e9;
+    for (const auto& t : s.truth.pairs) {
+      const bool same = wall ? t.a == a && t.b == synth::kWallId
+                             : t.b >= 0 && std::min(t.a, t.b) == std::min(a, b) && std::max(t.a, t.b) == std::max(a, b);
+      if (same && (t.point_vox - k.point_vox).norm() < best) best = (t.point_vox - k.point_vox).norm(), g = t.gap_vox;
+    }
+    called_subvoxel += g >= 0.35;
+  }
+  EXPECT_EQ(called_subvoxel, 0);
   std::cout << "pour-a3.3 contacts: " << found << " of " << touching << " touching pairs, " << wall_found << " of "
             << wall_touching << " wall contacts, " << false_far << " called at gap >= 1 voxel, of " << called.size()
             << " called\n";

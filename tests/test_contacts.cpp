@@ -313,6 +313,52 @@ TEST(Contacts, VerdictsAgainstTruthOnRenderedPairs) {
   EXPECT_EQ(median_gap1_contacts, gap1_blur_le1);  // the global median merges every 1-voxel gap (documented)
 }
 
+// Sub-voxel gaps: the box test merges a 0.5-voxel gap like a contact (its level lies above the contrast threshold),
+// the model gap from poses off by up to 0.05 voxel (twice the p95 of ct::analyze's on pour-a3.3) does not; touching
+// pairs keep their contact with the same pose errors; +inf restores the box test alone.
+TEST(Contacts, ModelGapSeparatesSubVoxelGapsTheBoxCannot) {
+  int box_called_half = 0, n_half = 0;
+  for (double angle : {90.0, 45.0, 20.0})
+    for (double gap : {0.0, 0.5})
+      for (std::uint64_t seed = 0; seed < 3; ++seed) {
+        const PairScene P = angle == 90.0 ? pair_scene(angle, gap, 31 + seed) : rod_pair_scene(angle, gap, 31 + seed);
+        auto bodies = truth_bodies(P.scene);
+        std::mt19937_64 rng(seed + 7);
+        std::normal_distribution<double> N(0, 1);
+        for (auto& b : bodies) {  // the pose errors: a shift of 0.025 voxel
+          const Eigen::Vector3d e = 0.025 * Eigen::Vector3d(N(rng), N(rng), N(rng)).normalized();
+          b.centre_vox += e;
+          for (auto& s : b.arms) s.p0 += e, s.p1 += e;
+        }
+        const auto rp = render_params(1.0, 0.1, 5 + seed);
+        const auto grey = synth::render_slab(P.scene, rp, 0, P.scene.volume.shape.nz);
+        const std::int64_t tc = contrast_threshold(rp.background_level, rp.particle_level);
+        ContactOptions o;
+        o.search.max_axis_distance_d = 1.34;
+        const auto C = detect_contacts(grey.view(), bodies, kDvox, std::nullopt, o);
+        ASSERT_EQ(C.size(), 1u);
+        EXPECT_NEAR(C[0].gap_vox, gap, 0.06);
+        if (gap == 0.0) {
+          EXPECT_TRUE(C[0].holds(tc)) << "touching, angle " << angle << " seed " << seed;
+          continue;
+        }
+        ++n_half;
+        EXPECT_FALSE(C[0].holds(tc)) << "gap 0.5, angle " << angle << " seed " << seed;
+        EXPECT_EQ(C[0].level, -1);
+        box_called_half += C[0].box_level > tc;
+        o.max_model_gap_vox = std::numeric_limits<double>::infinity();
+        const auto Cbox = detect_contacts(grey.view(), bodies, kDvox, std::nullopt, o);
+        EXPECT_EQ(Cbox[0].level, C[0].box_level);
+      }
+  EXPECT_EQ(n_half, 9);
+  EXPECT_GE(box_called_half, 8);  // the box alone calls (nearly) every 0.5-voxel gap a contact
+  ContactOptions bad;
+  bad.max_model_gap_vox = -1;
+  EXPECT_THROW(bad.validate(), ParameterError);
+  bad.max_model_gap_vox = std::nan("");
+  EXPECT_THROW(bad.validate(), ParameterError);
+}
+
 // The merge level is the plain binarize-and-label verdict at every threshold; 6-connectivity never joins more
 // than 26 does.
 TEST(Contacts, MergeLevelEqualsBinarizeAndLabel) {
@@ -510,7 +556,8 @@ TEST(Contacts, ParticleAtTheTubeWallTouchingOrOneVoxelAway) {
       const auto all = detect_contacts(grey.view(), bodies, kDvox, tf, co);
       ASSERT_EQ(all.size(), 1u);
       EXPECT_EQ(all[0].id_b, kContactWall);
-      EXPECT_EQ(all[0].level, m.level);
+      EXPECT_EQ(all[0].box_level, m.level);
+      EXPECT_EQ(all[0].level, gap <= co.max_model_gap_vox ? m.level : -1);  // the 1-voxel clearance fails the model
     }
   }
   // a wall candidate without the tube is a parameter error
@@ -580,12 +627,12 @@ TEST(Contacts, ThresholdRangeBySupportSweepAndCsv) {
   std::istringstream in(csv);
   std::string line;
   std::getline(in, line);
-  EXPECT_EQ(line, "id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at");
+  EXPECT_EQ(line, "id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at,box_level");
   std::vector<std::string> rows;
   while (std::getline(in, line)) rows.push_back(line);
   ASSERT_EQ(rows.size(), 4u);
   EXPECT_EQ(rows[0], "10,11,50.0000,50.0000,41.0000,0.0000,0.0000,1.0000,-1,-1,0.0000,24000," + std::to_string(r.min) +
-                         "|16000|21999");
+                         "|16000|21999,-1");
   EXPECT_EQ(rows[3].substr(0, 8), "10,wall,");
   const std::string every = contacts_csv(C, ts, 3, true);  // every candidate, whatever the primary
   EXPECT_EQ(std::count(every.begin(), every.end(), '\n'), 6);

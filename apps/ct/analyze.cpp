@@ -1,5 +1,6 @@
 // ct analyze VOLUME --out DIR: the per-particle measurement — segmentation (with the tube), candidates, pose by
 // template matching, arm fits and bend angles — written as particles.csv and report.json.
+#include <cmath>
 #include <filesystem>
 #include <optional>
 
@@ -21,7 +22,8 @@ void add_analyze(CLI::App& app) {
     SegmentArgs seg;
     bool no_bends = false, no_split = false, no_contacts = false, no_analyses = false;
     std::optional<double> shear_plane_z_vox;
-    double psf_sigma_vox = 1.0, multi_ratio = 1.5, contact_box_d = 0.6, contact_fraction = kContactFraction;
+    double psf_sigma_vox = 1.0, multi_ratio = 1.5, contact_box_d = 0.6, contact_fraction = kContactFraction,
+           contact_max_gap_vox = ContactOptions{}.max_model_gap_vox;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("volume", a->volume, "volume file: .raw (+ .json sidecar), .tif/.tiff, TIFF folder, .h5, Nikon .vol")
@@ -45,6 +47,9 @@ void add_analyze(CLI::App& app) {
   cmd->add_option("--contact-fraction", a->contact_fraction,
                   "the primary verdict's threshold: background + this fraction of the contrast")
       ->capture_default_str()->group("Contacts");
+  cmd->add_option("--contact-max-gap-vox", a->contact_max_gap_vox,
+                  "a contact also needs the fitted poses' gap to be at most this (voxels; inf: the box test alone)")
+      ->capture_default_str()->group("Contacts");
   cmd->add_flag("--no-analyses", a->no_analyses, "no rigid cluster, Z, profile or fabric (no clusters.csv, profile.csv)")
       ->group("Analyses");
   cmd->add_option("--shear-plane-z-vox", a->shear_plane_z_vox,
@@ -62,6 +67,7 @@ void add_analyze(CLI::App& app) {
     p.contacts = !a->no_contacts;
     p.contact.local.box_d = a->contact_box_d;
     p.contact_fraction = a->contact_fraction;
+    p.contact.max_model_gap_vox = a->contact_max_gap_vox;
     p.analyses = !a->no_analyses;
     p.analysis.shear_plane_z_vox = a->shear_plane_z_vox;
     p.validate();
@@ -101,6 +107,9 @@ void add_analyze(CLI::App& app) {
                        {"primary", c.threshold_names[c.primary]},
                        {"box_d", p.contact.local.box_d},
                        {"contrast_fraction", p.contact_fraction},
+                       {"max_model_gap_vox", std::isfinite(p.contact.max_model_gap_vox)
+                                                 ? nlohmann::json(p.contact.max_model_gap_vox)
+                                                 : nlohmann::json("inf")},
                        {"max_rule", c.range.rule},
                        {"thresholds", t}};
     }

@@ -576,6 +576,9 @@ bool test_contact_at(VolumeView<const std::uint16_t> grey, std::span<const Conta
 void ContactOptions::validate() const {
   search.validate();
   local.validate();
+  if (!(max_model_gap_vox >= 0))
+    throw ParameterError(fmt::format("contact max_model_gap_vox = {} must be ≥ 0 (+inf: no model gap test)",
+                                     max_model_gap_vox));
 }
 
 namespace {
@@ -612,7 +615,8 @@ void test_range(VolumeView<const std::uint16_t> grey, std::span<const ContactBod
   for (std::int64_t q = 0; q < n; ++q) {
     const std::size_t i = which[static_cast<std::size_t>(q)];
     const auto nb = contact_neighbours(bodies, cand[i], d_vox, opt.local);
-    out[i].level = merge_level(grey, bodies, cand[i], nb, d_vox, opt.local, tube).level;
+    out[i].box_level = merge_level(grey, bodies, cand[i], nb, d_vox, opt.local, tube).level;
+    out[i].level = cand[i].gap_vox <= opt.max_model_gap_vox ? out[i].box_level : -1;
     if (opt.global_mode) {
       // The global mode's region may reach farther than the local box: its own neighbour list.
       LocalTestOptions wide = opt.local;
@@ -784,7 +788,7 @@ std::string contacts_csv(std::span<const Contact> contacts, std::span<const std:
   if (!thresholds.empty() && primary >= thresholds.size())
     throw ParameterError(
         fmt::format("contacts_csv: primary = {} outside the {} thresholds", primary, thresholds.size()));
-  std::string s = "id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at\n";
+  std::string s = "id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at,box_level\n";
   for (const auto& c : contacts) {
     if (!all_candidates && (thresholds.empty() || !c.holds(thresholds[primary]))) continue;
     std::string at;
@@ -793,10 +797,10 @@ std::string contacts_csv(std::span<const Contact> contacts, std::span<const std:
         if (!at.empty()) at += '|';
         at += std::to_string(t);
       }
-    s += fmt::format("{},{},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{},{},{:.4f},{},{}\n", c.id_a,
+    s += fmt::format("{},{},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{},{},{:.4f},{},{},{}\n", c.id_a,
                      c.id_b == kContactWall ? std::string("wall") : std::to_string(c.id_b), c.point_vox.x(),
                      c.point_vox.y(), c.point_vox.z(), c.normal.x(), c.normal.y(), c.normal.z(), c.arm_a, c.arm_b,
-                     c.gap_vox, c.level, at);
+                     c.gap_vox, c.level, at, c.box_level);
   }
   return s;
 }

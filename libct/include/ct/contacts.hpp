@@ -65,7 +65,14 @@
 //    max_unowned_vox) of each other, their boxes grown by r + max_unowned_vox) counts, i.e. "a and b touch in the
 //    binarized volume labelled by the particles" — the usual global approach, shown side by side (same `smooth`
 //    option; bench_contacts runs it on the raw grey).
-// 4. Wall contacts: the same local test between a body and the wall body.
+//    Model gap (max_model_gap_vox, default 0.3 voxel): the verdict also needs gap_vox, the gap between the bodies'
+//    capsules (from the fitted poses), to be at most this — level = box_level when it is, −1 otherwise. The box test
+//    cannot tell a sub-voxel gap from a contact (smoothed merge levels at blur 0.5–1.5: touching 0.85–0.96, gap 0.25
+//    0.80–0.91, gap 0.5 0.75–0.84 of the contrast), the fitted poses can: on data-synthetic pour-a3.3 the gaps from
+//    ct::analyze's poses are within 0.009 / 0.042 / 0.097 voxel (median / p95 / max) of the truth's. The model is the
+//    nominal solid (d, L), so a batch whose particles differ from the nominal diameter by more than the tolerance
+//    should widen it (+inf: the paper's test alone); bent arms are straight capsules in the model.
+// 4. Wall contacts: the same local test between a body and the wall body (the model gap: the tube's clearance).
 // 5. Output: Contact (ids, arms, point, normal, gap from the model, merge level), contacts_csv / write_contacts_csv.
 //
 // Conventions: positions (x, y, z) in voxels of the whole volume, voxel [i, j, k] centred at (x, y, z) = (k, j, i);
@@ -169,7 +176,9 @@ struct Contact {
   Eigen::Vector3d point_vox = Eigen::Vector3d::Zero();
   Eigen::Vector3d normal = Eigen::Vector3d::UnitX();
   double gap_vox = 0;               // from the model (the poses)
-  std::int64_t level = -1;          // merge level: holds at threshold t iff t < level
+  std::int64_t level = -1;          // the verdict's merge level: holds at threshold t iff t < level (−1 when the
+                                    // model gap exceeds ContactOptions::max_model_gap_vox)
+  std::int64_t box_level = -1;      // the local box test's merge level alone (the paper's test)
   std::int64_t global_level = -1;   // the global-threshold mode's merge level (−1 when not computed)
   bool holds(std::int64_t t) const { return level > t; }
 };
@@ -179,6 +188,7 @@ struct ContactOptions {
   LocalTestOptions local{};
   bool walls = true;          // with a tube: particle–wall candidates too
   bool global_mode = false;   // also compute global_level
+  double max_model_gap_vox = 0.3;  // the fitted poses' gap must not exceed this (+inf: the box test alone)
   void validate() const;
 };
 // Candidates (and wall candidates) and the merge level of each, on a grey volume in memory (or the part of it the
@@ -233,9 +243,9 @@ std::vector<ThresholdStats> sweep_thresholds(std::span<const Contact> contacts, 
 std::vector<int> contact_numbers(std::span<const Contact> contacts, index_t n_bodies, std::int64_t t,
                                  bool with_walls = true);
 
-// contacts.csv: id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at — one row per contact that holds at
-// `thresholds[primary]` (all of them with all_candidates); id_b = "wall"; holds_at = the thresholds of the list at
-// which it holds, '|'-separated; x..nz with 4 decimals.
+// contacts.csv: id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at,box_level — one row per contact that
+// holds at `thresholds[primary]` (all of them with all_candidates); id_b = "wall"; holds_at = the thresholds of the
+// list at which it holds, '|'-separated; box_level the box test's level alone; x..nz with 4 decimals.
 std::string contacts_csv(std::span<const Contact> contacts, std::span<const std::int64_t> thresholds,
                          std::size_t primary = 0, bool all_candidates = false);
 // Written atomically (io::AtomicFile); ResourceError when it cannot.
