@@ -1,14 +1,15 @@
 #!/usr/bin/python3
 """Score a `ct analyze` output against the scene it was rendered from (straight particles: true bends are 0).
 
-    bench/score_analyze.py SCENE.json DIR/particles.csv [--label TEXT]
+    bench/score_analyze.py SCENE.json DIR/particles.csv [--label TEXT] [--p95 nearest]
 
 Each found particle is matched to the nearest true centre (x_vox = (x_mm - origin_mm) / voxel_mm); the orientation
 error is the smallest rotation angle between the found matrix and the true one composed with any of the 24 proper
 signed permutations (a hexapod's symmetries); bends are scored as |bend| (the scene's arms are straight). Rows
 flagged `failed` or `truncated_border` (fragments at the volume faces) are counted, not scored.
 Prints one line: label, found/true, centre median/p95/max (voxels), orientation median/p95/max (degrees),
-|bend| median/p95/max (degrees). When DIR/contacts.csv and the scene's near_pairs.csv (beside SCENE.json) exist, a
+|bend| median/p95/max (degrees); p95 by numpy's linear interpolation, or with `--p95 nearest` by nearest rank
+(ceil(0.95 n)-th smallest, the convention of ct::percentiles and `ct score`). When DIR/contacts.csv and the scene's near_pairs.csv (beside SCENE.json) exist, a
 second line scores the contacts per particle pair and per particle–wall pair (truth: contact iff the smallest gap of
 the pair ≤ 0; floor contacts are not measured and left out): precision / recall / F1 over every pair, F1 without
 the pairs at 0 < gap < 1 voxel, false contacts at gap ≥ 1 voxel, and how many of the 0 < gap < 1 pairs were called.
@@ -39,16 +40,25 @@ def angle_deg(a, b):
     return np.degrees(np.arccos(np.clip(c, -1, 1)))
 
 
+NEAREST_RANK = False
+
+
 def pct(v):
     v = np.asarray(v, float)
     if v.size == 0:
         return "-"
-    return f"{np.median(v):.4g}/{np.percentile(v, 95):.4g}/{v.max():.4g}"
+    if NEAREST_RANK:
+        p95 = np.sort(v)[max(0, int(np.ceil(0.95 * v.size)) - 1)]
+    else:
+        p95 = np.percentile(v, 95)
+    return f"{np.median(v):.4g}/{p95:.4g}/{v.max():.4g}"
 
 
 def main():
     if len(sys.argv) < 3:
         sys.exit(__doc__)
+    global NEAREST_RANK
+    NEAREST_RANK = "--p95" in sys.argv and sys.argv[sys.argv.index("--p95") + 1] == "nearest"
     scene = json.load(open(sys.argv[1]))
     label = sys.argv[sys.argv.index("--label") + 1] if "--label" in sys.argv else sys.argv[2]
     org = np.array(scene["volume"]["origin_mm"], float)

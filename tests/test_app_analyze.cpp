@@ -19,16 +19,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string slurp(const fs::path& f) {
-  std::ifstream in(f);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 std::vector<std::vector<std::string>> rows(const fs::path& f) {
   std::vector<std::vector<std::string>> r;
-  std::istringstream in(slurp(f));
+  std::istringstream in(test::slurp(f));
   for (std::string line; std::getline(in, line);) {
     std::vector<std::string> cells;
     std::istringstream l(line);
@@ -46,6 +39,8 @@ std::size_t col(const std::vector<std::string>& header, const std::string& name)
   return 0;
 }
 
+std::string fmt_points(std::size_t n) { return "POINTS " + std::to_string(n) + " double\n"; }
+
 const std::string kScene = std::string(CT_SOURCE_DIR) + "/data-synthetic/pour-a3.3/volume.raw";
 const std::string kShape = " --d-mm 3 --L-mm 9.9";
 
@@ -55,11 +50,12 @@ TEST(AppAnalyze, WritesEveryTableAndTheReportSaysWhatRan) {
   test::TempDir tmp;
   std::string log;
   ASSERT_EQ(test::ct_cli("analyze " + kScene + " --out " + (tmp / "out").string() + kShape, &log), 0) << log;
-  for (const char* f : {"particles.csv", "contacts.csv", "clusters.csv", "profile.csv", "report.json"})
+  for (const char* f : {"particles.csv", "contacts.csv", "clusters.csv", "profile.csv", "report.json", "particles.vtk",
+                        "contacts.vtk"})
     EXPECT_TRUE(fs::exists(tmp / "out" / f)) << f;
   std::size_t files = 0;  // nothing else (no temporary left)
   for (const auto& e : fs::directory_iterator(tmp / "out")) ++files, (void)e;
-  EXPECT_EQ(files, 5u);
+  EXPECT_EQ(files, 7u);
 
   const auto P = rows(tmp / "out" / "particles.csv");
   const auto C = rows(tmp / "out" / "contacts.csv");
@@ -106,7 +102,35 @@ TEST(AppAnalyze, WritesEveryTableAndTheReportSaysWhatRan) {
   ASSERT_GE(Z.size(), 3u);
   EXPECT_EQ(Z[0], (std::vector<std::string>{"z_rel_vox", "z_vox", "count", "mean_theta_deg"}));
 
-  const auto j = nlohmann::json::parse(slurp(tmp / "out" / "report.json"));
+  // particles.vtk: 30 × 6 arm lines from each centre of particles.csv to its tips at L/2 (16.5 voxels)
+  {
+    std::istringstream v(test::slurp(tmp / "out" / "particles.vtk"));
+    std::string line;
+    std::getline(v, line);
+    EXPECT_EQ(line, "# vtk DataFile Version 4.2");
+    while (std::getline(v, line) && line.rfind("POINTS", 0) != 0) {
+    }
+    EXPECT_EQ(line, "POINTS 360 double");
+    const std::size_t px = col(P[0], "x");
+    for (int arm = 0; arm < 6; ++arm) {  // the first particle's six lines
+      Eigen::Vector3d c, t;
+      v >> c.x() >> c.y() >> c.z() >> t.x() >> t.y() >> t.z();
+      EXPECT_NEAR(c.x(), std::stod(P[1][px]), 1e-6);
+      EXPECT_NEAR((t - c).norm(), 0.5 * 9.9 / 0.3, 1e-6);
+    }
+    std::getline(v, line);
+    while (std::getline(v, line) && line.rfind("LINES", 0) != 0) {
+    }
+    EXPECT_EQ(line, "LINES 180 540");
+    const std::string all = test::slurp(tmp / "out" / "particles.vtk");
+    for (const char* a : {"CELL_DATA 180", "SCALARS particle_id int 1", "SCALARS theta_sum_deg double 1",
+                          "SCALARS cluster int 1"})
+      EXPECT_NE(all.find(a), std::string::npos) << a;
+    const std::string cv = test::slurp(tmp / "out" / "contacts.vtk");
+    EXPECT_NE(cv.find(fmt_points(C.size() - 1)), std::string::npos);  // one vertex per contacts.csv row
+    EXPECT_NE(cv.find("VECTORS normal double"), std::string::npos);
+  }
+  const auto j = nlohmann::json::parse(test::slurp(tmp / "out" / "report.json"));
   ASSERT_TRUE(j.contains("analyses"));
   EXPECT_EQ(j["analyses"]["clusters"][0]["q_percent"], 14.0);
   EXPECT_EQ(j["analyses"]["clusters"][0]["n_cluster"], 4);
@@ -137,7 +161,7 @@ TEST(AppAnalyze, AsksForLessRunsLess) {
   const auto K = rows(tmp / "b" / "clusters.csv");
   ASSERT_EQ(K.size(), 31u);
   EXPECT_EQ(K[1][col(K[0], "z")], "");
-  const auto j = nlohmann::json::parse(slurp(tmp / "b" / "report.json"));
+  const auto j = nlohmann::json::parse(test::slurp(tmp / "b" / "report.json"));
   EXPECT_TRUE(j["analyses"]["clusters"][0]["mean_z"].is_null());
   bool contacts_skipped = false;
   for (const auto& s : j["report"]["stages"]) contacts_skipped |= s["stage"] == "contacts" && !s["ran"].get<bool>();

@@ -32,13 +32,6 @@ Run ct_cli(const std::string& args) {
   return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
 }
 
-std::string slurp(const test::fs::path& f) {
-  std::ifstream in(f);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 Volume<std::uint16_t> scan() {
   const Mask m = test::blob_mask({30, 40, 40}, 10, 3.0, 6.0, 21);
   std::mt19937_64 rng(5);
@@ -66,7 +59,7 @@ TEST(AppSegment, WritesComponentsAndReportEqualToTheLibrary) {
   const auto s = segment(mr, p, rep);
   ASSERT_GT(s.components.n_components, 2);
 
-  std::istringstream csv(slurp(tmp / "out" / "components.csv"));
+  std::istringstream csv(test::slurp(tmp / "out" / "components.csv"));
   std::string line;
   std::getline(csv, line);
   EXPECT_EQ(line, "id,voxels,x,y,z,box_x0,box_y0,box_z0,box_x1,box_y1,box_z1");
@@ -81,7 +74,7 @@ TEST(AppSegment, WritesComponentsAndReportEqualToTheLibrary) {
   }
   EXPECT_EQ(rows, s.components.n_components);
 
-  const auto j = nlohmann::json::parse(slurp(tmp / "out" / "report.json"));
+  const auto j = nlohmann::json::parse(test::slurp(tmp / "out" / "report.json"));
   EXPECT_EQ(j["segmentation"]["threshold"].get<int>(), s.threshold);
   EXPECT_EQ(j["segmentation"]["components"].get<index_t>(), s.components.n_components);
   // histogram, tube (ct segment looks for one by default: none in this scan), binarize+erode, label, write-labels

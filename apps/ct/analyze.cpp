@@ -8,6 +8,7 @@
 
 #include "commands.hpp"
 #include "ct/io/reader.hpp"
+#include "ct/paraview.hpp"
 #include "ct/pipeline.hpp"
 #include "ct/tables.hpp"
 #include "options.hpp"
@@ -29,7 +30,8 @@ void add_analyze(CLI::App& app) {
   cmd->add_option("volume", a->volume, "volume file: .raw (+ .json sidecar), .tif/.tiff, TIFF folder, .h5, Nikon .vol")
       ->required();
   cmd->add_option("--out", a->out,
-                  "output folder (created): particles.csv, contacts.csv, clusters.csv, profile.csv, report.json")
+                  "output folder (created): particles.csv, contacts.csv, clusters.csv, profile.csv, report.json, "
+                  "particles.vtk, contacts.vtk")
       ->required();
   add_volume_options(*cmd, a->vol);
   add_segment_options(*cmd, a->seg);
@@ -91,9 +93,11 @@ void add_analyze(CLI::App& app) {
                                 fr.to_mm / an.segmentation.input.spacing.x_mm};
     }
     j["particles"] = an.particles.size();
+    write_text_file(out / "particles.vtk", particles_vtk(an, shape, an.segmentation.input.spacing.x_mm));
     if (an.contacts) {
       const ContactResult& c = *an.contacts;
       write_contacts_csv(out / "contacts.csv", c.contacts, c.thresholds, c.primary);
+      write_text_file(out / "contacts.vtk", contacts_vtk(an));
       nlohmann::json t = nlohmann::json::array();
       for (std::size_t i = 0; i < c.thresholds.size(); ++i)
         t.push_back({{"name", c.threshold_names[i]},

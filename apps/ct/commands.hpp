@@ -9,5 +9,6 @@ void add_demo(CLI::App& app);
 void add_synth(CLI::App& app);
 void add_dem(CLI::App& app);
 void add_analyze(CLI::App& app);
+void add_score(CLI::App& app);
 
 }  // namespace ct::app

@@ -29,6 +29,7 @@ int main(int argc, char** argv) {
   ct::app::add_synth(app);
   ct::app::add_dem(app);
   ct::app::add_analyze(app);
+  ct::app::add_score(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

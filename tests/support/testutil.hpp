@@ -36,6 +36,8 @@ int run_python(const std::string& code, const std::vector<std::string>& args = {
 // Runs the `ct` program built beside the tests (CT_BINARY_DIR/apps/ct) with `args` (a shell-quoted string).
 // Returns the exit code (-1 when it did not exit normally); stdout+stderr go to `output` when given.
 int ct_cli(const std::string& args, std::string* output = nullptr);
+// The whole file as a string (empty when it cannot be read).
+std::string slurp(const fs::path& file);
 // A uniformly distributed rotation: a normalised quaternion of four standard normal draws from rng.
 Eigen::Matrix3d random_rotation(std::mt19937_64& rng);
 // True when the peer python has numpy, scipy and skimage. Tests that need a peer FAIL (not skip) when it is
