@@ -132,3 +132,52 @@ TEST(AppDemo, RunsTheWholeChainAndScoresIt) {
   EXPECT_NE(test::ct_cli("demo --count 0", &log), 0);
   EXPECT_NE(log.find("--count"), std::string::npos) << log;
 }
+
+TEST(AppSeries, TracksAnAnalyzeOutputAndRejectsMismatchedScans) {
+  test::TempDir tmp;
+  std::string log;
+  const std::string a = (tmp / "a").string();
+  ASSERT_EQ(test::ct_cli("analyze " + (kSrc / "data-synthetic/pour-a3.3/volume.raw").string() + " --out " + a +
+                             " --d-mm 3 --L-mm 9.9",
+                         &log),
+            0)
+      << log;
+  // the same scan three times: every particle tracked to itself, no deformation against the first
+  ASSERT_EQ(test::ct_cli("series " + a + " " + a + " " + a + " --strain 0 0.05 0.1 --out " + (tmp / "s").string(), &log),
+            0)
+      << log;
+  std::istringstream csv(test::slurp(tmp / "s" / "series.csv"));
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_EQ(line.substr(0, 60), "step,name,strain,particles,matched,lost,new,theta_total_deg,");
+  int rows = 0;
+  while (std::getline(csv, line)) {
+    std::vector<std::string> c;
+    std::istringstream l(line);
+    for (std::string x; std::getline(l, x, ',');) c.push_back(x);
+    ASSERT_GE(c.size(), 8u) << line;
+    // particles, matched, lost, new, θ_total
+    EXPECT_EQ(std::vector<std::string>(c.begin() + 3, c.begin() + 8),
+              (std::vector<std::string>{"30", "30", "0", "0", "0"}))
+        << line;
+    ++rows;
+  }
+  EXPECT_EQ(rows, 3);
+  const std::string tracks = test::slurp(tmp / "s" / "tracks.csv");
+  EXPECT_NE(tracks.find("\n2,17,17,0,"), std::string::npos) << tracks.substr(0, 200);
+  for (const char* f : {"series.csv", "tracks.csv", "profiles.csv", "report.json"}) EXPECT_TRUE(fs::exists(tmp / "s" / f));
+  // bad input: a strain list of the wrong length, a folder that is not an analyze output, scans of another shape
+  EXPECT_NE(test::ct_cli("series " + a + " " + a + " --strain 0 --out " + (tmp / "x").string(), &log), 0);
+  EXPECT_NE(log.find("--strain"), std::string::npos) << log;
+  EXPECT_NE(test::ct_cli("series " + a + " " + (tmp / "nothing").string() + " --out " + (tmp / "x").string(), &log), 0);
+  EXPECT_NE(log.find("nothing"), std::string::npos) << log;
+  const std::string b = (tmp / "b").string();
+  ASSERT_EQ(test::ct_cli("analyze " + (kSrc / "data-synthetic/single/volume.raw").string() + " --out " + b +
+                             " --d-mm 3 --L-mm 9.9",
+                         &log),
+            0)
+      << log;
+  EXPECT_NE(test::ct_cli("series " + a + " " + b + " --out " + (tmp / "x").string(), &log), 0);
+  EXPECT_NE(log.find("the scans differ"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(tmp / "x" / "series.csv"));
+}

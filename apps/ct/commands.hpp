@@ -10,5 +10,6 @@ void add_synth(CLI::App& app);
 void add_dem(CLI::App& app);
 void add_analyze(CLI::App& app);
 void add_score(CLI::App& app);
+void add_series(CLI::App& app);
 
 }  // namespace ct::app

@@ -30,6 +30,7 @@ int main(int argc, char** argv) {
   ct::app::add_dem(app);
   ct::app::add_analyze(app);
   ct::app::add_score(app);
+  ct::app::add_series(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

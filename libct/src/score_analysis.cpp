@@ -124,7 +124,7 @@ std::optional<std::vector<FoundContact>> found_contacts(const Analysis& a) {
   std::vector<FoundContact> out;
   const std::int64_t t = a.contacts->thresholds[a.contacts->primary];
   for (const Contact& c : a.contacts->contacts)
-    if (c.holds(t)) out.push_back({c.id_a, c.id_b, c.point_vox});
+    if (c.holds(t)) out.push_back({c.id_a, c.id_b, c.point_vox, c.arm_a, c.arm_b, c.normal});
   return out;
 }
 
@@ -222,13 +222,17 @@ std::vector<FoundParticle> read_found_particles(const std::filesystem::path& pat
 
 std::vector<FoundContact> read_found_contacts(const std::filesystem::path& path) {
   const Csv c = read_csv(path);
-  const std::size_t a = c.col("id_a"), b = c.col("id_b"), x = c.col("x"), y = c.col("y"), z = c.col("z");
+  const std::size_t a = c.col("id_a"), b = c.col("id_b"), x = c.col("x"), y = c.col("y"), z = c.col("z"),
+                    nx = c.col("nx"), ny = c.col("ny"), nz = c.col("nz"), aa = c.col("arm_a"), ab = c.col("arm_b");
   std::vector<FoundContact> out;
   for (std::size_t r = 0; r < c.rows.size(); ++r) {
     FoundContact k;
     k.id_a = std::int64_t(c.num(r, a));
     k.id_b = c.rows[r][b] == "wall" ? kContactWall : std::int64_t(c.num(r, b));
     k.point_vox = {c.num(r, x), c.num(r, y), c.num(r, z)};
+    k.normal = {c.num(r, nx), c.num(r, ny), c.num(r, nz)};
+    k.arm_a = int(c.num(r, aa));
+    k.arm_b = int(c.num(r, ab));
     out.push_back(k);
   }
   return out;

@@ -44,6 +44,8 @@ struct FoundParticle {
 struct FoundContact {
   std::int64_t id_a = 0, id_b = 0;  // id_b = kContactWall for the tube
   Eigen::Vector3d point_vox = Eigen::Vector3d::Zero();
+  int arm_a = -1, arm_b = -1;
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitX();
 };
 
 struct ContactScore {
