@@ -2,6 +2,7 @@
 // re-run from the written scene reproduces the volume bit for bit.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <sstream>
 
@@ -48,6 +49,43 @@ TEST(AppSynth, RandomSceneVolumeAndTruth) {
       << log;
   const auto again = std::get<Volume<std::uint16_t>>(io::read_volume(tmp / "b" / "v.tif"));
   EXPECT_TRUE(std::equal(again.begin(), again.end(), vol.begin()));
+}
+
+// --bend-modulus-pa: the arms bent by the scene's contact forces (synth::with_cantilever_bends) — the truth's bend
+// angles are zero without it, grow as 1/E with it; a negative modulus is refused.
+TEST(AppSynth, BendsFromTheContactForces) {
+  test::TempDir tmp;
+  const std::string scene = std::string(CT_SOURCE_DIR) + "/data-synthetic/pour-a3.3/scene.json";
+  std::string log;
+  auto split = [](const std::string& line) {
+    std::vector<std::string> c;
+    std::istringstream l(line);
+    for (std::string x; std::getline(l, x, ',');) c.push_back(x);
+    return c;
+  };
+  auto theta = [&](const std::string& dir) {  // the truth's theta_sum column
+    std::istringstream in(test::slurp(tmp / dir / "particles.csv"));
+    std::string line;
+    std::getline(in, line);
+    const auto h = split(line);
+    const std::size_t col = std::size_t(std::find(h.begin(), h.end(), "theta_sum") - h.begin());
+    std::vector<double> t;
+    while (std::getline(in, line)) t.push_back(std::stod(split(line).at(col)));
+    return t;
+  };
+  ASSERT_EQ(ct_cli("synth " + scene + " --out " + (tmp / "a").string(), &log), 0) << log;
+  ASSERT_EQ(ct_cli("synth " + scene + " --out " + (tmp / "b").string() + " --bend-modulus-pa 2e4", &log), 0) << log;
+  ASSERT_EQ(ct_cli("synth " + scene + " --out " + (tmp / "c").string() + " --bend-modulus-pa 4e4", &log), 0) << log;
+  const auto a = theta("a"), b = theta("b"), c = theta("c");
+  ASSERT_EQ(a.size(), 30u);
+  ASSERT_EQ(b.size(), 30u);
+  double sa = 0, sb = 0, sc = 0;
+  for (std::size_t i = 0; i < 30; ++i) sa += a[i], sb += b[i], sc += c[i];
+  EXPECT_LT(sa, 1e-6);
+  EXPECT_GT(sb, 30 * 1.0);               // degrees of bending in a packing under gravity at E = 20 kPa
+  EXPECT_NEAR(sc / sb, 0.5, 0.05);       // linear theory: half the bend at twice the modulus
+  EXPECT_NE(ct_cli("synth " + scene + " --out " + (tmp / "d").string() + " --bend-modulus-pa -1", &log), 0);
+  EXPECT_NE(log.find("--bend-modulus-pa"), std::string::npos) << log;
 }
 
 TEST(AppSynth, BadArgumentsExitNonZeroNamingThem) {

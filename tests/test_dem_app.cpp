@@ -40,6 +40,12 @@ TEST(DemApp, ShearSnapshotsAsScenes) {
     EXPECT_NEAR(sc.tubes[0].axis_point_mm.x(), 0.0, 1e-12);
     EXPECT_NEAR(sc.tubes[1].axis_point_mm.x(), s_mm, 1e-3) << k;
     EXPECT_GT(sc.contacts.size(), 10u);
+    // one volume geometry for the whole series (a rendered series has one shape), covering the top tube's travel
+    const synth::Scene first = synth::read_scene(tmp / "s" / "shear_0.json");
+    EXPECT_EQ(sc.volume.shape, first.volume.shape);
+    EXPECT_EQ(sc.volume.origin_mm, first.volume.origin_mm);
+    EXPECT_GE(sc.volume.origin_mm.x() + double(sc.volume.shape.nx) * sc.volume.voxel_mm,
+              sc.tubes[1].axis_point_mm.x() + sc.tubes[1].outer_radius_mm);
     for (const auto& p : sc.particles) {
       const Eigen::Vector3d c = p.centre_mm;
       const double cx = c.z() > plane ? s_mm : 0.0;  // the tube part holding the centre

@@ -2,6 +2,7 @@
 // settled packing as a scene (poses + contacts with forces) that `ct synth` renders. With --shear-mm > 0 the settled
 // bed is then sheared in the shear cell (ct/dem/shear.hpp: the tube split at --shear-plane-mm, the top part driven
 // along x, optional piston) and a scene is written at every --snapshot-mm displacement: shear_<k>.json.
+#include <cmath>
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
@@ -20,7 +21,7 @@ namespace ct::app {
 namespace {
 
 // Shears the settled bed in steps to each snapshot displacement (then to --shear-mm), writing shear_<k>.json (the
-// scene at that displacement) per snapshot; returns the report's "shear" entry.
+// scene at that displacement) per snapshot, all with one volume geometry; returns the report's "shear" entry.
 template <class Args>
 nlohmann::json run_shear(const Args& a, const dem::PourOptions& o, dem::System& sys, const std::filesystem::path& out) {
   if (!(a.shear_speed_mm_s > 0) || !(a.shear_plane_mm > 0) || !(a.piston_n >= 0))
@@ -44,6 +45,10 @@ nlohmann::json run_shear(const Args& a, const dem::PourOptions& o, dem::System& 
   nlohmann::json curve = nlohmann::json::array(), snaps = nlohmann::json::array();
   double done = 0, inertial = 0;
   bool quasi_static = true;
+  // one volume geometry for every snapshot (a rendered series has one shape): the box around the tubes before the
+  // shear, grown along +x by the top tube's whole travel
+  synth::VolumeGeometry common = dem::to_scene(sys, a.voxel_mm, {}).volume;
+  common.shape.nx += index_t(std::ceil(a.shear_mm / a.voxel_mm));
   for (size_t k = 0; k < stops.size(); ++k) {
     so.displacement_m = 1e-3 * (stops[k] - done);
     so.record_every_m = so.displacement_m / 10;
@@ -59,6 +64,7 @@ nlohmann::json run_shear(const Args& a, const dem::PourOptions& o, dem::System& 
       const std::string name = fmt::format("shear_{}.json", k);
       const auto cs = dem::contacts(sys);
       synth::Scene snap = dem::to_scene(sys, a.voxel_mm, cs);
+      snap.volume = common;
       snap.meta["modulus_softening"] = a.softening;
       synth::write_scene(out / name, snap);
       snaps.push_back({{"displacement_mm", done}, {"file", name}, {"contacts", cs.size()},

@@ -3,6 +3,7 @@
 //   ct synth --random N --out DIR [--d-mm --L-mm --size --voxel-mm --min-gap-mm]   a random non-overlapping packing
 // Writes DIR/scene.json, DIR/volume.raw (+ .raw.json; or --volume-name with .tif / .h5), DIR/truth.json,
 // DIR/particles.csv, DIR/contacts.csv, DIR/near_pairs.csv and DIR/report.json.
+#include <cmath>
 #include <filesystem>
 
 #include <fmt/core.h>
@@ -28,6 +29,7 @@ void add_synth(CLI::App& app) {
     synth::RenderParams rp;
     double noise_fraction = 0.0;
     bool labels = false;
+    double bend_modulus_pa = 0.0, bend_clamp_mm = -1.0;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("scene", a->scene, "scene file (JSON, ct-scene format); omit with --random");
@@ -61,6 +63,13 @@ void add_synth(CLI::App& app) {
   cmd->add_option("--seed", a->rp.seed, "noise seed (and random-scene seed)")->capture_default_str()->group(r);
   cmd->add_option("--slab", a->slab, "slices rendered per slab")->capture_default_str();
   cmd->add_flag("--labels", a->labels, "also write the true label volume (labels.h5)");
+  cmd->add_option("--bend-modulus-pa", a->bend_modulus_pa,
+                  "bend the arms by the scene's contact forces (Euler–Bernoulli cantilevers) with this Young's "
+                  "modulus in Pa (0: the scene's bends as they are)")
+      ->capture_default_str();
+  cmd->add_option("--bend-clamp-mm", a->bend_clamp_mm,
+                  "with --bend-modulus-pa: where each arm is clamped, from the centre (default d/2)")
+      ->capture_default_str();
   cmd->callback([a] {
     RunReport report;
     synth::Scene scene;
@@ -78,6 +87,13 @@ void add_synth(CLI::App& app) {
     } else {
       if (a->scene.empty()) throw ParameterError("give a scene file, or --random N");
       scene = report.run("scene", [&] { return synth::read_scene(a->scene); });
+    }
+    if (a->bend_modulus_pa < 0 || !std::isfinite(a->bend_modulus_pa))
+      throw ParameterError(fmt::format("--bend-modulus-pa {} must be ≥ 0", a->bend_modulus_pa));
+    if (a->bend_modulus_pa > 0) {
+      scene = report.run("bends", [&] { return synth::with_cantilever_bends(scene, a->bend_modulus_pa, a->bend_clamp_mm); });
+      report.note("bends", fmt::format("arms bent by the {} contact forces, E = {:.3g} Pa", scene.contacts.size(),
+                                       a->bend_modulus_pa));
     }
     a->rp.noise_sigma = a->noise_fraction * (a->rp.particle_level - a->rp.background_level);
     synth::validate_render_params(a->rp);
