@@ -158,6 +158,44 @@ TEST(Tube, StraightAxisWithParticlesTouchingTheWall) {
   EXPECT_NEAR(f->background_level, 6000, 1000);
 }
 
+// A split shear cell after shearing: the top tube (z ≥ 30 of 64 slices) offset by (4.3, −1.6) voxels. One coaxial
+// fit cannot hold both (no tube at all before the split was modelled); found as two segments, each axis within
+// 0.1 voxel, the split within a slice, and the mask and radial distance follow the segment of each height.
+TEST(Tube, SplitCellAfterShearing) {
+  const double vox = 0.3, r_in = 38.4, r_out = 46.2, z_split = 30.0;
+  Scene s = tube_scene(64, 112, {55.2, 55.9, 0.0}, Vector3d::UnitZ(), r_in, r_out, false);
+  Tube lower = s.tubes[0], upper = s.tubes[0];  // lower: axis point at voxel z = 0; upper: at z = z_split
+  const Vector3d shift(4.3, -1.6, 0.0);
+  upper.axis_point_mm = s.volume.to_mm(Vector3d(55.2, 55.9, z_split) + shift);
+  upper.extent_mm = std::make_pair(0.0, 1e3);
+  lower.extent_mm = std::make_pair(-1e3, z_split * vox);
+  s.tubes = {lower, upper};
+  const auto v = render(s, noisy());
+  const auto f = find_in(v);
+  ASSERT_TRUE(f.has_value());
+  ASSERT_TRUE(f->upper.has_value());
+  EXPECT_NEAR(f->split_z_vox, z_split - 0.5, 1.0);
+  const Vector3d lo_truth(55.2, 55.9, 31.5), up_truth = Vector3d(55.2, 55.9, f->split_z_vox) + shift;
+  EXPECT_LT((f->axis_point_vox - lo_truth).norm(), 0.1) << f->axis_point_vox.transpose();
+  EXPECT_LT((f->upper->axis_point_vox - up_truth).norm(), 0.1) << f->upper->axis_point_vox.transpose();
+  EXPECT_NEAR(f->inner_radius_vox, r_in, 0.1);
+  EXPECT_NEAR(f->outer_radius_vox, r_out, 0.1);
+  // a point just inside the upper bore on the side the tube moved to is inside; the same point below is in the wall
+  const Vector3d p_hi(55.2 + shift.x() + r_in - 1.0, 55.9 + shift.y(), 50.0), p_lo(p_hi.x(), p_hi.y(), 10.0);
+  EXPECT_NEAR(tube_radial_distance_vox(*f, p_hi), r_in - 1.0, 0.15);
+  EXPECT_GT(tube_radial_distance_vox(*f, p_lo), r_in + 2.0);
+  Mask m(v.shape());
+  std::fill(m.data(), m.data() + m.size(), std::uint8_t{1});
+  mask_tube(*f, 0.0, m.view(), 0);
+  EXPECT_EQ(m(50, index_t(p_hi.y()), index_t(p_hi.x())), 1);
+  EXPECT_EQ(m(10, index_t(p_lo.y()), index_t(p_lo.x())), 0);
+  // one straight tube stays one segment
+  const Scene one = tube_scene(40, 100, {49.37, 50.71, 0.0}, Vector3d::UnitZ(), 38.4, 46.2);
+  const auto g = find_in(render(one, noisy()));
+  ASSERT_TRUE(g.has_value());
+  EXPECT_FALSE(g->upper.has_value());
+}
+
 TEST(Tube, TiltedAxis) {
   const Vector3d dir(std::sin(4 * kDeg) * std::cos(0.7), std::sin(4 * kDeg) * std::sin(0.7), std::cos(4 * kDeg));
   const Scene s = tube_scene(64, 104, {50.2, 51.6, 0.0}, dir, 37.7, 43.9);

@@ -133,6 +133,12 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
                  {"slices_used", s.tube->slices_used}};
   else
     j["tube"] = nullptr;
+  if (s.tube && s.tube->upper)
+    j["tube"]["split"] = {{"z_vox", s.tube->split_z_vox},
+                          {"upper_axis_point_vox", {s.tube->upper->axis_point_vox.x(), s.tube->upper->axis_point_vox.y(),
+                                                    s.tube->upper->axis_point_vox.z()}},
+                          {"upper_axis_dir", {s.tube->upper->axis_dir.x(), s.tube->upper->axis_dir.y(),
+                                              s.tube->upper->axis_dir.z()}}};
   return j;
 }
 

@@ -154,7 +154,14 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
                                                  out.tube->axis_point_vox.z(), out.tube->axis_dir.x(),
                                                  out.tube->axis_dir.y(), out.tube->axis_dir.z(),
                                                  out.tube->inner_radius_vox, out.tube->outer_radius_vox,
-                                                 out.tube->rms_residual_vox, out.tube->slices_used)
+                                                 out.tube->rms_residual_vox, out.tube->slices_used) +
+                                         (out.tube->upper
+                                              ? fmt::format("; split cell: above z = {:.1f} vox the axis through "
+                                                            "({:.2f}, {:.2f}, {:.2f})",
+                                                            out.tube->split_z_vox, out.tube->upper->axis_point_vox.x(),
+                                                            out.tube->upper->axis_point_vox.y(),
+                                                            out.tube->upper->axis_point_vox.z())
+                                              : std::string())
                                    : std::string("no tube found: nothing masked"));
     });
   }

@@ -501,68 +501,173 @@ std::optional<TubeFit> find_tube(io::SlabReader &reader, std::uint16_t threshold
       std::max<index_t>(o.min_ring_slices, static_cast<index_t>(std::ceil(o.min_ring_fraction * double(S))));
   if (static_cast<index_t>(rings.size()) < need) return std::nullopt;
 
-  // 4. TLS line through the ring centres, then the coaxial-cylinder fit of all
-  // inlier edge points.
-  Vector3d mean = Vector3d::Zero();
-  for (const auto &r : rings) mean += Vector3d(r.rings.c.x(), r.rings.c.y(), r.z_phys);
-  mean /= double(rings.size());
-  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-  for (const auto &r : rings) {
-    const Vector3d d = Vector3d(r.rings.c.x(), r.rings.c.y(), r.z_phys) - mean;
-    cov += d * d.transpose();
-  }
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
-  Cylinders c;
-  c.a = mean;
-  c.u = es.eigenvectors().col(2).normalized();
-  if (c.u.z() < 0) c.u = -c.u;
-  std::vector<EdgePoint3> pts;
-  std::vector<double> ro, ri, walls, bgs;
-  for (const auto &r : rings) {
-    for (const auto &p : r.outer) pts.push_back({p, 0});
-    for (const auto &p : r.inner) pts.push_back({p, 1});
-    ro.push_back(r.rings.r[0]);
-    ri.push_back(r.rings.r[1]);
-    walls.push_back(r.wall);
-    bgs.push_back(r.background);
-  }
-  c.r = {median(ro), median(ri)};
-  std::vector<char> in;
-  c = robust_cylinders(c, pts, in);
-
-  TubeFit fit;
-  double ss = 0;
-  index_t n = 0;
-  std::vector<index_t> per_slice(rings.size(), 0);
-  {
-    std::size_t i = 0;
-    for (std::size_t s = 0; s < rings.size(); ++s)
-      for (std::size_t q = 0; q < rings[s].outer.size() + rings[s].inner.size(); ++q, ++i)
-        if (in[i]) {
-          const double e = cylinder_residual(c, pts[i]);
-          ss += e * e;
-          ++n;
-          ++per_slice[s];
+  // 4. TLS line through the ring centres, then the coaxial-cylinder fit of all inlier edge points (of a subset of
+  // the ring slices: all of them, or one side of a split).
+  struct Side {
+    Cylinders c;
+    double rms = 0;
+    index_t n = 0, slices_used = 0;
+  };
+  // the TLS line through the ring centres (one trim, below); returns Σ min(d², 1) of the centres’ distances d (clipped: a
+  // slice at a split, holding both tubes' rings, gives one wild centre)
+  auto centre_line = [](const std::vector<const SliceRing *> &rs, Vector3d &mean, Vector3d &u) {
+    auto pt = [](const SliceRing *r) { return Vector3d(r->rings.c.x(), r->rings.c.y(), r->z_phys); };
+    auto fit = [&](std::size_t skip) {
+      mean.setZero();
+      double n = 0;
+      for (std::size_t q = 0; q < rs.size(); ++q)
+        if (q != skip) mean += pt(rs[q]), n += 1;
+      mean /= n;
+      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+      for (std::size_t q = 0; q < rs.size(); ++q)
+        if (q != skip) cov += (pt(rs[q]) - mean) * (pt(rs[q]) - mean).transpose();
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
+      u = es.eigenvectors().col(2).normalized();
+      if (u.z() < 0) u = -u;
+    };
+    auto dist2 = [&](const SliceRing *r) {
+      const Vector3d d = pt(r) - mean;
+      return (d - d.dot(u) * u).squaredNorm();
+    };
+    fit(rs.size());
+    // one trim: the worst centre left out of the line when it is an outlier (> 0.5 voxel and 3× the median)
+    if (rs.size() >= 4) {
+      std::vector<double> d2;
+      for (const auto *r : rs) d2.push_back(dist2(r));
+      const std::size_t w = std::size_t(std::max_element(d2.begin(), d2.end()) - d2.begin());
+      if (d2[w] > 0.25 && d2[w] > 9 * median(d2)) fit(w);
+    }
+    double ss = 0;
+    for (const auto *r : rs) ss += std::min(1.0, dist2(r));
+    return ss;
+  };
+  auto fit_side = [&](const std::vector<const SliceRing *> &rs_in) {
+    Side sd;
+    centre_line(rs_in, sd.c.a, sd.c.u);
+    // the ring slices whose centre lies within 0.5 voxel of the side's centre line (a slice at a split, holding
+    // both rings, is left out; one tube keeps every slice)
+    std::vector<const SliceRing *> rs;
+    for (const auto *r : rs_in) {
+      const Vector3d d = Vector3d(r->rings.c.x(), r->rings.c.y(), r->z_phys) - sd.c.a;
+      if ((d - d.dot(sd.c.u) * sd.c.u).norm() <= 0.5) rs.push_back(r);
+    }
+    if (rs.size() < 3) rs = rs_in;
+    std::vector<EdgePoint3> pts;
+    std::vector<double> ro, ri;
+    for (const auto *r : rs) {
+      for (const auto &q : r->outer) pts.push_back({q, 0});
+      for (const auto &q : r->inner) pts.push_back({q, 1});
+      ro.push_back(r->rings.r[0]);
+      ri.push_back(r->rings.r[1]);
+    }
+    sd.c.r = {median(ro), median(ri)};
+    std::vector<char> in;
+    sd.c = robust_cylinders(sd.c, pts, in);
+    double ss = 0;
+    std::size_t q = 0;
+    for (const auto *r : rs) {
+      index_t m = 0;
+      for (std::size_t e = 0; e < r->outer.size() + r->inner.size(); ++e, ++q)
+        if (in[q]) {
+          const double res = cylinder_residual(sd.c, pts[q]);
+          ss += res * res;
+          ++m;
         }
+      sd.n += m;
+      sd.slices_used += m > 0;
+    }
+    sd.rms = std::sqrt(ss / double(std::max<index_t>(sd.n, 1)));
+    if (sd.c.u.z() < 0) sd.c.u = -sd.c.u;
+    return sd;
+  };
+  std::vector<const SliceRing *> all;
+  for (const auto &r : rings) all.push_back(&r);  // in increasing z (the sampling order)
+  auto ok = [&](const Side &sd, index_t need_slices) {
+    return sd.rms <= o.max_rms_vox && sd.c.r[1] >= o.min_inner_radius_vox && sd.c.r[0] - sd.c.r[1] >= o.min_wall_vox &&
+           sd.slices_used >= need_slices && sd.c.u.allFinite() && sd.c.a.allFinite();
+  };
+  Vector3d m_all, u_all;
+  const double ss_all = centre_line(all, m_all, u_all);
+  // 5. a split cell: the best split of the ring slices into a lower and an upper run, each on its own line
+  std::optional<std::size_t> split;  // first ring slice of the upper side
+  if (all.size() >= 6) {
+    double best = ss_all;
+    for (std::size_t q = 3; q + 3 <= all.size(); ++q) {
+      Vector3d m1, u1, m2, u2;
+      const std::vector<const SliceRing *> lo(all.begin(), all.begin() + std::ptrdiff_t(q)),
+          hi(all.begin() + std::ptrdiff_t(q), all.end());
+      const double ss = centre_line(lo, m1, u1) + centre_line(hi, m2, u2);
+      if (ss < best) best = ss, split = q;
+    }
+    if (split && !(best <= 0.25 * ss_all)) split.reset();  // a pre-filter: the axes' offset decides below
   }
-  fit.rms_residual_vox = std::sqrt(ss / double(std::max<index_t>(n, 1)));
-  fit.edge_points = n;
-  fit.slices_used = std::count_if(per_slice.begin(), per_slice.end(), [](index_t m) { return m > 0; });
+  TubeFit fit;
+  Side lower;
+  std::optional<Side> upper;
+  if (split) {
+    const std::vector<const SliceRing *> lo(all.begin(), all.begin() + std::ptrdiff_t(*split)),
+        hi(all.begin() + std::ptrdiff_t(*split), all.end());
+    lower = fit_side(lo);
+    upper = fit_side(hi);
+    // the two axes at the boundary between the sides
+    const double zb = 0.5 * (lo.back()->z_phys + hi.front()->z_phys);
+    auto at_z = [](const Cylinders &c, double z) { return Vector3d(c.a + (z - c.a.z()) / c.u.z() * c.u); };
+    const bool apart = std::abs(lower.c.u.z()) > 1e-9 && std::abs(upper->c.u.z()) > 1e-9 &&
+                       (at_z(lower.c, zb) - at_z(upper->c, zb)).norm() > 1.0;
+    const index_t need_side = std::max<index_t>(o.min_ring_slices, 1);
+    if (!apart || !ok(lower, need_side) || !ok(*upper, need_side) || std::abs(upper->c.r[0] - lower.c.r[0]) > 1.0 ||
+        std::abs(upper->c.r[1] - lower.c.r[1]) > 1.0) {
+      upper.reset();
+    } else {
+      // refine the split height: the slices between the bracketing ring slices, each to the nearer axis
+      const index_t z_lo = index_t(std::llround(lo.back()->z_phys / k.z())), z_hi = index_t(std::llround(hi.front()->z_phys / k.z()));
+      double split_phys = zb;
+      index_t last_lower = z_lo, first_upper = z_hi;
+      for (index_t z = z_lo + 1; z < z_hi; ++z) {
+        Volume<std::uint16_t> slice = info.dtype == DType::u16
+                                          ? reader.read_slab<std::uint16_t>(z, 1)
+                                          : Volume<std::uint16_t>::copy_of(reader.read_slab<std::uint8_t>(z, 1).view());
+        const Slice sl{slice.data(), sh.ny, sh.nx, k.y()};
+        const double zp = double(z) * k.z();
+        if (auto r = ring_in_slice(sl, zp, threshold, o)) {
+          const Vector3d cc(r->rings.c.x(), r->rings.c.y(), zp);
+          const bool nearer_lower = (cc - at_z(lower.c, zp)).norm() <= (cc - at_z(upper->c, zp)).norm();
+          if (nearer_lower) last_lower = std::max(last_lower, z);
+          else first_upper = std::min(first_upper, z);
+        }
+      }
+      if (first_upper > last_lower) split_phys = 0.5 * (double(last_lower) + double(first_upper)) * k.z();
+      fit.split_z_vox = split_phys / k.z();
+    }
+  }
+  if (!upper) {
+    lower = fit_side(all);
+    if (!ok(lower, need)) return std::nullopt;
+  }
+  const Cylinders &c = lower.c;
+  fit.rms_residual_vox = upper ? std::sqrt((lower.rms * lower.rms * double(lower.n) + upper->rms * upper->rms * double(upper->n)) /
+                                           double(std::max<index_t>(lower.n + upper->n, 1)))
+                               : lower.rms;
+  fit.edge_points = lower.n + (upper ? upper->n : 0);
+  fit.slices_used = lower.slices_used + (upper ? upper->slices_used : 0);
   fit.slices_sampled = S;
   fit.outer_radius_vox = c.r[0];
   fit.inner_radius_vox = c.r[1];
-  if (!(fit.rms_residual_vox <= o.max_rms_vox) || !(fit.inner_radius_vox >= o.min_inner_radius_vox) ||
-      !(fit.outer_radius_vox - fit.inner_radius_vox >= o.min_wall_vox) || fit.slices_used < need || !c.u.allFinite() ||
-      !c.a.allFinite())
-    return std::nullopt;
-  if (c.u.z() < 0) c.u = -c.u;
-  // The axis point in the middle slice (or, for an axis ⟂ z, the one nearest
-  // the volume's centre).
+  // The axis point in the middle slice (or, for an axis ⟂ z, the one nearest the volume's centre).
   const Vector3d centre(0.5 * double(sh.nx - 1), 0.5 * double(sh.ny - 1) * k.y(), 0.5 * double(sh.nz - 1) * k.z());
   Vector3d a = std::abs(c.u.z()) > 1e-9 ? Vector3d(c.a + (centre.z() - c.a.z()) / c.u.z() * c.u)
                                         : Vector3d(c.a + (centre - c.a).dot(c.u) * c.u);
   fit.axis_point_vox = a.cwiseQuotient(k);
   fit.axis_dir = c.u;
+  if (upper) {
+    const double zs = fit.split_z_vox * k.z();
+    TubeFit::Segment seg;
+    seg.axis_point_vox = Vector3d(upper->c.a + (zs - upper->c.a.z()) / upper->c.u.z() * upper->c.u).cwiseQuotient(k);
+    seg.axis_dir = upper->c.u;
+    fit.upper = seg;
+  }
+  std::vector<double> walls, bgs;
+  for (const auto &r : rings) walls.push_back(r.wall), bgs.push_back(r.background);
   fit.inner_radius_mm = fit.inner_radius_vox * info.spacing.x_mm;
   fit.outer_radius_mm = fit.outer_radius_vox * info.spacing.x_mm;
   fit.wall_level = median(walls);
@@ -571,26 +676,36 @@ std::optional<TubeFit> find_tube(io::SlabReader &reader, std::uint16_t threshold
   return fit;
 }
 
+namespace {
+// The axis (point in voxel coordinates, direction in the physical frame) of the tube segment holding height z.
+std::pair<Vector3d, Vector3d> axis_at(const TubeFit &tube, double z_vox) {
+  if (tube.upper && z_vox >= tube.split_z_vox) return {tube.upper->axis_point_vox, tube.upper->axis_dir};
+  return {tube.axis_point_vox, tube.axis_dir};
+}
+}  // namespace
+
 TubeCoordinates tube_coordinates(const TubeFit &tube, const Eigen::Vector3d &p_vox) {
   const Vector3d k = physical_scale(tube.spacing);
-  const Vector3d d = (p_vox - tube.axis_point_vox).cwiseProduct(k);
+  const auto [ap, ad] = axis_at(tube, p_vox.z());
+  const Vector3d d = (p_vox - ap).cwiseProduct(k);
   TubeCoordinates out;
-  out.axial_vox = d.dot(tube.axis_dir);
-  const Vector3d w = d - out.axial_vox * tube.axis_dir;
+  out.axial_vox = d.dot(ad);
+  const Vector3d w = d - out.axial_vox * ad;
   out.radial_vox = w.norm();
   if (out.radial_vox > 0) {
     out.outward = w / out.radial_vox;
   } else {
     Vector3d e2;
-    basis(tube.axis_dir, out.outward, e2);
+    basis(ad, out.outward, e2);
   }
   return out;
 }
 
 double tube_radial_distance_vox(const TubeFit &tube, const Eigen::Vector3d &p_vox) {
   const Vector3d k = physical_scale(tube.spacing);
-  const Vector3d d = (p_vox - tube.axis_point_vox).cwiseProduct(k);
-  return (d - d.dot(tube.axis_dir) * tube.axis_dir).norm();
+  const auto [ap, ad] = axis_at(tube, p_vox.z());
+  const Vector3d d = (p_vox - ap).cwiseProduct(k);
+  return (d - d.dot(ad) * ad).norm();
 }
 
 void mask_tube(const TubeFit &tube, double margin_vox, VolumeView<std::uint8_t> slab, index_t z0) {
@@ -601,11 +716,6 @@ void mask_tube(const TubeFit &tube, double margin_vox, VolumeView<std::uint8_t> 
                     "and below the inner radius {:.4g}",
                     margin_vox, tube.inner_radius_vox));
   const Vector3d k = physical_scale(tube.spacing);
-  const Vector3d &u = tube.axis_dir;
-  // Along a row, w(x) = w0 + x·w1 (the component ⟂ u of the physical offset):
-  // |w|² = A x² + 2B x + C.
-  const Vector3d w1 = Vector3d::UnitX() - u.x() * u;
-  const double A = w1.squaredNorm();
   const index_t nx = slab.nx();
   auto inside = [&](index_t i, index_t j, index_t x) {
     return tube_radial_distance_vox(tube, Vector3d(double(x), double(j), double(i + z0))) < R;
@@ -614,7 +724,12 @@ void mask_tube(const TubeFit &tube, double margin_vox, VolumeView<std::uint8_t> 
   for (index_t r = 0; r < slab.nz() * slab.ny(); ++r) {
     const index_t i = r / slab.ny(), j = r % slab.ny();
     std::uint8_t *row = slab.row(i, j);
-    const Vector3d d0 = (Vector3d(0.0, double(j), double(i + z0)) - tube.axis_point_vox).cwiseProduct(k);
+    // the segment of this row's height; along the row, w(x) = w0 + x·w1 (the component ⟂ u of the physical
+    // offset): |w|² = A x² + 2B x + C
+    const auto [ap, u] = axis_at(tube, double(i + z0));
+    const Vector3d w1 = Vector3d::UnitX() - u.x() * u;
+    const double A = w1.squaredNorm();
+    const Vector3d d0 = (Vector3d(0.0, double(j), double(i + z0)) - ap).cwiseProduct(k);
     const Vector3d w0 = d0 - d0.dot(u) * u;
     const double B = w0.dot(w1), C = w0.squaredNorm() - R * R;
     index_t lo = 0, hi = -1;  // kept voxels [lo, hi]

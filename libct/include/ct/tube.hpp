@@ -41,6 +41,13 @@
 //      slice, by LM with the robust rejection (so a tilted axis — elliptic
 //      sections — is exact; the per-slice circles only start it). The residual
 //      is the distance of a point from the axis minus the radius.
+//   5. A split cell (TubeFit::upper): when the ring centres sit on two lines rather than one — the best split of the
+//      ring slices in z (at least 3 ring slices on each side) leaves at most a quarter of the one line's
+//      Σ min(d², 1) over the centres' distances d (clipped: a slice at the split holds both rings) and the two
+//      lines are more than 1 voxel apart at the split — each side gets its own coaxial-cylinder fit (the
+//      radii of the lower side are kept; the upper's must agree within 1 voxel), and the split height is refined by
+//      reading the slices between the two ring slices that bracket it (each goes to the side whose axis its ring
+//      centre is nearer; slices without a ring leave the split at the midpoint of what is known).
 // No tube (nullopt) when: fewer than max(min_ring_slices, ⌈min_ring_fraction ·
 // S⌉) sampled slices show a ring, or the 3D fit ends with rms > max_rms_vox,
 // r_in < min_inner_radius_vox or a wall thinner than min_wall_vox. A volume
@@ -102,6 +109,15 @@ struct TubeFit {
   double wall_level = 0;        // median grey of the wall (over the ring slices)
   double background_level = 0;  // median grey of the background (voxels ≤ threshold)
   Spacing spacing{};            // of the volume (defines the physical frame)
+  // A split shear cell after shearing: above z = split_z_vox (voxel z) the tube is a second one of the same radii
+  // whose axis is offset (the top tube moved by the shear); none = one tube. Every geometry function below uses the
+  // segment of the point's z.
+  struct Segment {
+    Eigen::Vector3d axis_point_vox = Eigen::Vector3d::Zero();  // in the slice z = split_z_vox
+    Eigen::Vector3d axis_dir = Eigen::Vector3d::UnitZ();
+  };
+  std::optional<Segment> upper;
+  double split_z_vox = 0;
 };
 
 // Finds the tube in a volume of 8- or 16-bit integers (InputError otherwise,
