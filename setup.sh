@@ -55,7 +55,8 @@ case "$mode" in
       # Left out there (they ran above in Release): the accuracy runs on large renders whose code paths smaller tests
       # cover under the sanitizers, and the 1-vs-2-thread rerun of the whole pipeline — 10× slower under ASan, they
       # were a third of its time (Analyze.SameForOneAndTwoThreads alone 40 s).
-      slow='^(Analyze\.SameForOneAndTwoThreads|ArmsRendered\.(BentAlpha3p3GreyMeetsTargetAtD30|StraightAlpha10GreyGivesSmallTheta|BentAlpha10GreyMeetsTarget))$'
+      # Also the command-line runs that repeat a whole analysis (AppAnalyze.WritesEveryTable… keeps that path there).
+      slow='^(Analyze\.SameForOneAndTwoThreads|ArmsRendered\.(BentAlpha3p3GreyMeetsTargetAtD30|StraightAlpha10GreyGivesSmallTheta|BentAlpha10GreyMeetsTarget)|AppAnalyze\.AsksForLessRunsLess|AppSynth\.BendsFromTheContactForces|AppScore\.EqualsThePythonScorerOnThePour|AppSeries\..*)$'
       ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
         ctest --test-dir "$build-asan" --output-on-failure -j "$jobs" -E "$slow"
     fi

@@ -4,13 +4,16 @@
 // naming the culprit, a non-zero exit and nothing half-written.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <set>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
 
+#include "ct/io/reader.hpp"
 #include "testutil.hpp"
 
 using namespace ct;
@@ -181,4 +184,34 @@ TEST(AppAnalyze, BadInputNamesTheCulpritAndExitsNonZero) {
   EXPECT_NE(test::ct_cli("analyze " + kScene + out + kShape + " --no-such-option", &log), 0);
   EXPECT_NE(log.find("no-such-option"), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(tmp / "out" / "particles.csv"));  // nothing written by the failed runs
+}
+
+// A volume without particles is a valid, empty result (the tables' headers, the report saying why the later stages
+// did not run); a float volume with a NaN is refused naming the file.
+TEST(AppAnalyze, EmptyVolumeIsAnEmptyResultAndFloatDataIsRefused) {
+  test::TempDir tmp;
+  Volume<std::uint16_t> empty(Shape{40, 48, 48}, Spacing::isotropic(0.3));
+  std::fill(empty.data(), empty.data() + empty.size(), std::uint16_t{6000});
+  io::write_volume(tmp / "empty.raw", empty.view());
+  std::string log;
+  ASSERT_EQ(test::ct_cli("analyze " + (tmp / "empty.raw").string() + " --out " + (tmp / "e").string() + kShape, &log),
+            0)
+      << log;
+  const auto P = rows(tmp / "e" / "particles.csv");
+  ASSERT_EQ(P.size(), 1u);  // the header only
+  EXPECT_EQ(P[0][0], "id");
+  const auto j = nlohmann::json::parse(test::slurp(tmp / "e" / "report.json"));
+  EXPECT_EQ(j["particles"], 0);
+  std::map<std::string, std::string> note;
+  for (const auto& st : j["report"]["stages"])
+    if (!st["ran"].get<bool>()) note[st["stage"].get<std::string>()] = st.value("note", "");
+  EXPECT_EQ(note.at("contacts"), "no particles");
+  EXPECT_EQ(note.at("analyses"), "no particles");
+  Volume<float> f(Shape{20, 20, 20}, Spacing::isotropic(0.3));
+  std::fill(f.data(), f.data() + f.size(), 1.0f);
+  f(3, 4, 5) = std::numeric_limits<float>::quiet_NaN();
+  io::write_volume(tmp / "nan.raw", f.view());
+  EXPECT_NE(test::ct_cli("analyze " + (tmp / "nan.raw").string() + " --out " + (tmp / "n").string() + kShape, &log), 0);
+  EXPECT_NE(log.find("nan.raw"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(tmp / "n" / "particles.csv"));
 }
