@@ -29,6 +29,12 @@ TEST(DemApp, ShearSnapshotsAsScenes) {
   const nlohmann::json rep = nlohmann::json::parse(rf);
   ASSERT_EQ(rep["shear"]["snapshots"].size(), 2u);
   EXPECT_GE(rep["shear"]["force_curve_mm_n"].size(), 20u);
+  // I = v √(ρ A / (G_above + piston)) at 20 mm/s: between all 12 spheres above the plane with the 0.5 N piston
+  // (0.0245) and the piston alone (0.0259) — far from quasi-static, and said so.
+  const double I = rep["shear"]["inertial_number"].get<double>();
+  EXPECT_GE(I, 0.0244);
+  EXPECT_LE(I, 0.0260);
+  EXPECT_FALSE(rep["shear"]["quasi_static"].get<bool>());
   const double R = 15.0, plane = 10.0, r = 4.75;
   for (int k = 0; k < 2; ++k) {
     const double s_mm = k + 1.0;

@@ -39,21 +39,34 @@ TEST(DemShear, CellWallGeometry) {
   EXPECT_TRUE(wall_contact(ws.list[1], in_gap, r).touching || wall_contact(ws.list[2], in_gap, r).touching);
 }
 
-TEST(DemShear, SupportedSpherePushedByTopTube) {
+namespace {
+
+// 9.5 mm acrylic spheres in the default shear cell with the top tube already displaced by 30 mm, and one sphere on
+// the support (x = 72 mm, outside the bottom footprint), 0.5 mm from the top tube's +x wall (at 78 mm).
+struct SupportedSphere {
   Material m = Material::acrylic();
-  const double r = 4.75e-3, mass = m.rho_kg_m3 * 4.0 / 3.0 * M_PI * r * r * r;
-  System sys;
-  add_type(sys, make_particle_type(ct::StarShape::sphere(9.5), m, mass, Eigen::Matrix3d::Identity() * 0.4 * mass * r * r),
-           0.6, m, 0.6, 0.36);
+  double r = 4.75e-3, mass = m.rho_kg_m3 * 4.0 / 3.0 * M_PI * r * r * r;
   ShearCell cell;
-  install_shear_cell(sys, cell);
-  sys.walls.list[kShearTopTube].offset_m.x() = 0.03;
-  sys.walls.list[kShearSupport].offset_m.x() = 0.03;
-  const double z_sup = cell.bottom_height_m + cell.gap_m;
-  // On the support (x = 72 mm, outside the bottom footprint), 0.5 mm from the top tube's +x wall (at 78 mm).
-  Body b;
-  b.x_m = Vector3d(0.078 - r - 0.5e-3, 0, z_sup + r);
-  add_body(sys, b);
+  double z_sup = cell.bottom_height_m + cell.gap_m;
+  System sys;
+  SupportedSphere() {
+    add_type(sys,
+             make_particle_type(ct::StarShape::sphere(9.5), m, mass, Eigen::Matrix3d::Identity() * 0.4 * mass * r * r),
+             0.6, m, 0.6, 0.36);
+    install_shear_cell(sys, cell);
+    sys.walls.list[kShearTopTube].offset_m.x() = 0.03;
+    sys.walls.list[kShearSupport].offset_m.x() = 0.03;
+    Body b;
+    b.x_m = Vector3d(0.078 - r - 0.5e-3, 0, z_sup + r);
+    add_body(sys, b);
+  }
+};
+
+}  // namespace
+
+TEST(DemShear, SupportedSpherePushedByTopTube) {
+  SupportedSphere t;
+  auto& [m, r, mass, cell, z_sup, sys] = t;
   sys.dt_s = 2e-6;
   ShearOptions o;
   o.cell = cell;
@@ -79,9 +92,45 @@ TEST(DemShear, SupportedSpherePushedByTopTube) {
   double mean = 0;
   for (size_t k = res.shear_force_n.size() / 2; k < res.shear_force_n.size(); ++k) mean += res.shear_force_n[k];
   EXPECT_GE(mean, 0.0);
-  EXPECT_TRUE(std::isfinite(res.inertial_number));
+  // One sphere above the plane the whole run: I = |v| √(ρ A / (m g)) at every record, far from quasi-static.
+  const double I1 = 0.05 * std::sqrt(m.rho_kg_m3 * M_PI * cell.radius_m * cell.radius_m / (mass * 9.81));
+  ASSERT_EQ(res.inertial_number_curve.size(), res.displacement_m.size());
+  for (double i : res.inertial_number_curve) EXPECT_NEAR(i, I1, 1e-9 * I1);
+  EXPECT_NEAR(res.inertial_number, I1, 1e-9 * I1);
+  EXPECT_FALSE(res.quasi_static);
   o.piston_force_n = -1.0;
   EXPECT_THROW(shear(sys, o), ct::ParameterError);
+}
+
+// The inertial number is followed through the run, not taken once: of two spheres above the plane, one falls into
+// the bottom tube, the weight above the plane halves and I grows by √2; the run's I is that largest value.
+TEST(DemShear, InertialNumberFollowsTheWeightAboveThePlane) {
+  SupportedSphere t;
+  auto& [m, r, mass, cell, z_sup, sys] = t;
+  Body falling;
+  falling.x_m = Vector3d(0, 0, cell.bottom_height_m + 1e-3);  // over the bottom tube: falls below the plane in 14 ms
+  add_body(sys, falling);
+  sys.dt_s = 2e-6;
+  ShearOptions o;
+  o.cell = cell;
+  o.speed_m_s = -0.05;
+  o.displacement_m = 0.005;
+  o.record_every_m = 0.5e-3;  // a record every 10 ms
+  const ShearResult res = shear(sys, o);
+  ASSERT_FALSE(res.nan_found);
+  EXPECT_LT(sys.bodies[1].x_m.z(), cell.bottom_height_m - 0.01);
+  const double I1 = 0.05 * std::sqrt(m.rho_kg_m3 * M_PI * cell.radius_m * cell.radius_m / (mass * 9.81));
+  ASSERT_EQ(res.inertial_number_curve.size(), 11u);
+  EXPECT_NEAR(res.inertial_number_curve.front(), I1 / std::sqrt(2.0), 1e-9 * I1);
+  for (size_t k = 2; k < res.inertial_number_curve.size(); ++k) EXPECT_NEAR(res.inertial_number_curve[k], I1, 1e-9 * I1);
+  EXPECT_NEAR(res.inertial_number, I1, 1e-9 * I1);
+  EXPECT_NEAR(inertial_number(sys, o), I1, 1e-9 * I1);
+  // At the paper's 0.1 mm/s and under a 100 N piston the same state is quasi-static.
+  o.speed_m_s = 1e-4;
+  o.piston_force_n = 100.0;
+  const double P = (mass * 9.81 + 100.0) / (M_PI * cell.radius_m * cell.radius_m);
+  EXPECT_NEAR(inertial_number(sys, o), 1e-4 * std::sqrt(m.rho_kg_m3 / P), 1e-15);
+  EXPECT_LT(inertial_number(sys, o), 1e-3);
 }
 
 namespace {

@@ -57,7 +57,7 @@ nlohmann::json run_shear(const Args& a, const dem::PourOptions& o, dem::System& 
       throw ResourceError(fmt::format("the shear lost particles ({} escaped, NaN: {})", r.n_escaped, r.nan_found));
     for (size_t q = 0; q < r.displacement_m.size(); ++q)
       curve.push_back({1e3 * (done * 1e-3 + r.displacement_m[q]), r.shear_force_n[q]});
-    inertial = r.inertial_number;
+    inertial = std::max(inertial, r.inertial_number);
     quasi_static = quasi_static && r.quasi_static;
     done = stops[k];
     if (k < n_snap) {
@@ -181,6 +181,10 @@ void add_dem(CLI::App& app) {
     fmt::print("{}", report.table());
     fmt::print("packing fraction: bulk (z in [H/4, 3H/4]) {:.3f}, to the top (H = {:.1f} mm) {:.3f}; {} contacts\n",
                pf.bulk, 1e3 * pf.height_m, pf.to_top, scene.contacts.size());
+    if (!shear_json.is_null())
+      fmt::print("shear: largest inertial number {:.3g} — {}\n", shear_json["inertial_number"].get<double>(),
+                 shear_json["quasi_static"].get<bool>() ? "quasi-static (≤ 1e-3)"
+                                                        : "NOT quasi-static (> 1e-3): lower --shear-speed-mm-s");
     if (r.nan_found || r.n_escaped > 0)
       throw ResourceError(fmt::format("the pour lost particles ({} escaped, NaN: {}): lower --softening's stiffness "
                                       "or check the parameters",

@@ -43,6 +43,18 @@ int install_piston(System& sys, double force_n, double mass_kg, double gap_m) {
 
 double wall_height_m(const Wall& w) { return w.point_m.z() + w.offset_m.z(); }
 
+double inertial_number(const System& sys, const ShearOptions& opt) {
+  // I = γ̇ l √(ρ / P) with γ̇ = v / L and l = L: I = |v| √(ρ / P), P = (G_above + piston force) / (π R²).
+  double G = 0, rho = 0;
+  for (const Body& b : sys.bodies) {
+    const ParticleType& t = sys.types[b.type];
+    rho = std::max(rho, t.material.rho_kg_m3);
+    if (b.x_m.z() > opt.cell.bottom_height_m) G += t.mass_kg * sys.gravity_m_s2.norm();
+  }
+  const double P = (G + opt.piston_force_n) / (M_PI * opt.cell.radius_m * opt.cell.radius_m);
+  return P > 0 ? std::abs(opt.speed_m_s) * std::sqrt(rho / P) : INFINITY;
+}
+
 ShearResult shear(System& sys, const ShearOptions& opt) {
   if (!(opt.piston_force_n >= 0))
     throw ParameterError("shear: piston_force_n must be >= 0, found " + std::to_string(opt.piston_force_n));
@@ -59,18 +71,6 @@ ShearResult shear(System& sys, const ShearOptions& opt) {
       advance(sys, static_cast<std::int64_t>(std::ceil(opt.piston_settle_s / sys.dt_s)));
     }
   }
-  // Inertial number from the weight above the shear plane.
-  double G = 0, L = 0, rho = 0;
-  for (const Body& b : sys.bodies) {
-    const ParticleType& t = sys.types[b.type];
-    L = std::max(L, t.shape.L_mm * 1e-3);
-    rho = std::max(rho, t.material.rho_kg_m3);
-    if (b.x_m.z() > opt.cell.bottom_height_m) G += t.mass_kg * sys.gravity_m_s2.norm();
-  }
-  const double A = M_PI * opt.cell.radius_m * opt.cell.radius_m;
-  const double P = (G + opt.piston_force_n) / A;
-  res.inertial_number = P > 0 ? std::abs(opt.speed_m_s) / L * L * std::sqrt(rho / P) : INFINITY;
-  res.quasi_static = res.inertial_number <= opt.quasi_static_inertial_number;
   const Eigen::Vector3d v(opt.speed_m_s, 0, 0);
   sys.walls.list[kShearTopTube].velocity_m_s = v;
   sys.walls.list[kShearSupport].velocity_m_s = v;
@@ -91,6 +91,7 @@ ShearResult shear(System& sys, const ShearOptions& opt) {
       if (want_record) {
         res.displacement_m.push_back(s);
         res.shear_force_n.push_back(f);
+        res.inertial_number_curve.push_back(inertial_number(sys, opt));
         if (res.piston_wall >= 0) res.piston_z_m.push_back(wall_height_m(sys.walls.list[res.piston_wall]));
         next_record += opt.record_every_m;
       }
@@ -113,6 +114,9 @@ ShearResult shear(System& sys, const ShearOptions& opt) {
   sys.walls.list[kShearTopTube].velocity_m_s.setZero();
   sys.walls.list[kShearSupport].velocity_m_s.setZero();
   sys.forces_valid = false;
+  res.inertial_number = inertial_number(sys, opt);
+  for (double i : res.inertial_number_curve) res.inertial_number = std::max(res.inertial_number, i);
+  res.quasi_static = res.inertial_number <= opt.quasi_static_inertial_number;
   // Escaped: outside both tubes' footprints by more than d, or below the floor.
   for (const Body& b : sys.bodies) {
     const double d = 2 * sys.types[b.type].capsules.radius_m;

@@ -7,9 +7,11 @@
 //     every record_every_m of displacement (the force curve);
 //   * snapshots (poses and every contact) at the requested displacements;
 //   * the inertial number I = γ̇ l √(ρ / P), γ̇ = v / L (the paper's strain γ = s/L, L the particle span),
-//     l = L the grain size, P = G / A the weight of the particles above the shear plane (z > bottom height)
-//     over the tube section A = π R²; the run is quasi-static when I ≤ quasi_static_inertial_number (1e-3) —
-//     checked and reported, so a faster rate than the paper's 0.1 mm/s can be justified.
+//     l = L the grain size, so I = |v| √(ρ / P); P = G / A the weight G of the particles whose centres are above the
+//     shear plane (z > bottom height) over the tube section A = π R², ρ the densest particle material. It is
+//     evaluated at every record (particles fall through the plane as the column shears, so P changes) and the run
+//     is quasi-static when the largest value, ShearResult::inertial_number, is ≤ quasi_static_inertial_number
+//     (1e-3) — checked and reported, so a faster rate than the paper's 0.1 mm/s can be justified.
 // Piston (optional, piston_force_n > 0): a frictionless horizontal lid (walls.hpp free wall, normal −z) placed 1 mm
 // above the highest particle point, free to move vertically under the constant downward force piston_force_n (its
 // weight included) and the particles' reaction; mass piston_mass_kg (≤ 0: the particles' total mass). It rests for
@@ -48,10 +50,11 @@ struct ShearSnapshot {
 struct ShearResult {
   std::vector<double> displacement_m, shear_force_n;  // the force curve
   std::vector<double> piston_z_m;                     // piston height at each record (with a piston)
+  std::vector<double> inertial_number_curve;          // I at each record
   int piston_wall = -1;                               // its index in sys.walls.list
   std::vector<ShearSnapshot> snapshots;
-  double inertial_number = 0.0;
-  bool quasi_static = false;
+  double inertial_number = 0.0;  // the largest I of the run (records and the end)
+  bool quasi_static = false;      // inertial_number ≤ quasi_static_inertial_number
   int n_escaped = 0;
   bool nan_found = false;
 };
@@ -62,6 +65,8 @@ double top_tube_shear_force_n(const std::vector<ContactRecord>& contacts);
 int install_piston(System& sys, double force_n, double mass_kg, double gap_m = 1e-3);
 // The piston's height (its plane's z).
 double wall_height_m(const Wall& w);
+// I of the system's present state (see above), with opt's cell, speed and piston force.
+double inertial_number(const System& sys, const ShearOptions& opt);
 ShearResult shear(System& sys, const ShearOptions& opt);
 
 }  // namespace ct::dem
