@@ -1,6 +1,7 @@
-// The pour protocol on extreme shapes (α = 1.2 and α = 20, small counts, the real modulus, the paper's release
-// height): no NaN, none lost or escaped, every particle inserted, overlaps below 5 % of d, and (α = 20) settled
-// by the protocol's kinetic-energy criterion. The DEM → scene
+// The pour protocol on extreme shapes (α = 1.2: 16 in a 10 mm tube; α = 20: 12 in the paper's 96 mm tube; the real
+// modulus, the paper's release height): no NaN, none lost or escaped, every particle inserted, overlaps below 5 % of
+// d, a pile (at least n/2 particle–particle contacts at the end, so the particles did meet each other), and
+// (α = 20) settled by the protocol's kinetic-energy criterion with every particle touching something. The DEM → scene
 // edge round-trips through write_scene / read_scene.
 #include "ct/dem/pour.hpp"
 
@@ -17,8 +18,10 @@ namespace {
 
 // require_settled: nearly spherical particles (α = 1.2) roll on the floor for seconds (no rolling resistance in
 // the model, as in LAMMPS's gran/hertz/history), so only the safety checks are asserted there, over max_time_s.
-void run_extreme(double L_mm, int n, int per_release, double max_time_s, bool require_settled) {
+void run_extreme(double L_mm, int n, int per_release, double tube_radius_m, double max_time_s,
+                 bool require_settled) {
   PourOptions o;
+  o.tube_radius_m = tube_radius_m;
   o.shape = ct::StarShape::hexapod(3.0, L_mm);
   o.n_target = n;
   o.n_per_release = per_release;
@@ -41,13 +44,18 @@ void run_extreme(double L_mm, int n, int per_release, double max_time_s, bool re
   ASSERT_EQ(sys.bodies.size(), static_cast<size_t>(n));
   const double rb = L_mm * 0.5e-3;
   for (const Body& b : sys.bodies) {
-    EXPECT_LT(b.x_m.head<2>().norm(), 0.048);  // inside the tube
+    EXPECT_LT(b.x_m.head<2>().norm(), tube_radius_m);  // inside the tube
     EXPECT_GT(b.x_m.z(), 0.0);
     EXPECT_LT(b.x_m.z(), 0.18 - rb);           // fallen
   }
+  // A pile, not particles side by side on the floor: most touch another particle.
+  const auto cs = contacts(sys);
+  int pp = 0;
+  for (const auto& c : cs) pp += c.j >= 0;
+  std::printf("  %d particle-particle contacts of %zu\n", pp, cs.size());
+  EXPECT_GE(pp, n / 2);
   if (!r.settled) return;
   // A settled pile: every particle touches something (floor, wall or another particle).
-  const auto cs = contacts(sys);
   std::vector<int> touched(n, 0);
   for (const auto& c : cs) {
     touched[c.i] = 1;
@@ -58,9 +66,9 @@ void run_extreme(double L_mm, int n, int per_release, double max_time_s, bool re
 
 }  // namespace
 
-TEST(DemPour, ExtremeShapeAlpha1p2) { run_extreme(3.6, 6, 3, 0.4, false); }
+TEST(DemPour, ExtremeShapeAlpha1p2) { run_extreme(3.6, 16, 8, 0.005, 0.6, false); }
 
-TEST(DemPour, ExtremeShapeAlpha20) { run_extreme(60.0, 3, 3, 1.5, true); }
+TEST(DemPour, ExtremeShapeAlpha20) { run_extreme(60.0, 12, 3, 0.048, 2.0, true); }
 
 TEST(DemPour, SceneRoundTripAndOptions) {
   PourOptions o;
