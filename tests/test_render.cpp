@@ -6,7 +6,9 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <map>
 #include <numbers>
+#include <set>
 #include <random>
 
 #include "ct/error.hpp"
@@ -526,6 +528,123 @@ TEST(Render, NoiseStatistics) {
   int zeros = 0;
   for (int i = 0; i < 100000; ++i) zeros += counter_poisson(4.0, 1, 2, std::uint64_t(i)) == 0;
   EXPECT_NEAR(zeros / 1e5, std::exp(-4.0), 5 * std::sqrt(std::exp(-4.0) / 1e5));
+}
+
+// The background and ring artefacts have their documented shape, not just "some change": each is the difference of
+// a render with it and one without. The ring axis is a tilted tube's axis, so ρ is recomputed here in mm from the
+// scene's tube (to_mm of each voxel centre), independently of the renderer's voxel-space axis.
+TEST(Render, ArtefactsHaveTheirPrescribedShape) {
+  Scene s;
+  s.volume.shape = {12, 48, 52};
+  s.volume.voxel_mm = 0.5;
+  s.volume.origin_mm = {-13, -12, 0};
+  Tube t;
+  t.axis_point_mm = {0.4, -0.3, 0};
+  t.axis_dir = Eigen::Vector3d(0.05, -0.03, 1).normalized();
+  t.inner_radius_mm = 9;
+  t.outer_radius_mm = 10;
+  s.tubes = {t};
+  const RenderParams p = plain();
+  const auto base = render_slab_f32(s, p, 0, 12);
+  const auto& sh = s.volume.shape;
+  auto rho_vox = [&](index_t i, index_t j, index_t k) {
+    const Eigen::Vector3d q = s.volume.to_mm(Eigen::Vector3d(double(k), double(j), double(i))) - t.axis_point_mm;
+    return (q - q.dot(t.axis_dir) * t.axis_dir).norm() / s.volume.voxel_mm;
+  };
+  auto diff = [&](const RenderParams& r) {
+    auto w = render_slab_f32(s, r, 0, 12);
+    for (index_t q = 0; q < w.size(); ++q) w[q] -= base[q];
+    return w;
+  };
+  // cupping: + A (ρ/ρ_max)², ρ_max = the tube's outer radius (20 voxels): 0 on the axis, A on the outer rim
+  RenderParams r = p;
+  r.cupping_amplitude = 400;
+  auto dc = diff(r);
+  double worst = 0;
+  for (index_t i = 0; i < sh.nz; ++i)
+    for (index_t j = 0; j < sh.ny; ++j)
+      for (index_t k = 0; k < sh.nx; ++k) {
+        const double rr = rho_vox(i, j, k) / 20.0;
+        worst = std::max(worst, std::abs(dc(i, j, k) - 400 * rr * rr));
+      }
+  EXPECT_LT(worst, 0.01);  // float rounding of levels up to 31000
+  // gradient: + g · (p − volume centre)
+  r = p;
+  r.background_gradient = {2.0, -1.0, 3.0};
+  auto dg = diff(r);
+  worst = 0;
+  for (index_t i = 0; i < sh.nz; ++i)
+    for (index_t j = 0; j < sh.ny; ++j)
+      for (index_t k = 0; k < sh.nx; ++k)
+        worst = std::max(worst, std::abs(dg(i, j, k) - (2.0 * (k - 25.5) - 1.0 * (j - 23.5) + 3.0 * (i - 5.5))));
+  EXPECT_LT(worst, 0.01);
+  // rings: concentric about the tube axis — every voxel of a radial bin (width 1.5 voxels) carries the same offset,
+  // 0 or ±A; about ring_fraction of the bins carry one, of both signs; another seed, another pattern
+  r = p;
+  r.ring_amplitude = 80;
+  r.ring_width_vox = 1.5;
+  r.ring_fraction = 0.4;
+  auto bins_of = [&](const RenderParams& rp) {
+    const auto dr = diff(rp);
+    std::map<int, std::set<float>> bins;
+    for (index_t i = 0; i < sh.nz; ++i)
+      for (index_t j = 0; j < sh.ny; ++j)
+        for (index_t k = 0; k < sh.nx; ++k) {
+          const double rv = rho_vox(i, j, k) / 1.5;
+          if (std::abs(rv - std::round(rv)) < 1e-6) continue;  // on a bin edge: rounding may pick either bin
+          bins[int(std::floor(rv))].insert(std::round(dr(i, j, k) * 100) / 100);
+        }
+    return bins;
+  };
+  const auto bins = bins_of(r);
+  ASSERT_GE(bins.size(), 20u);
+  int pos = 0, neg = 0;
+  for (const auto& [m, vals] : bins) {
+    ASSERT_EQ(vals.size(), 1u) << "bin " << m << " is not one ring";
+    const float v = *vals.begin();
+    EXPECT_TRUE(v == 0 || v == 80 || v == -80) << v;
+    pos += v > 0;
+    neg += v < 0;
+  }
+  const double n = double(bins.size()), frac = (pos + neg) / n;
+  EXPECT_NEAR(frac, 0.4, 4 * std::sqrt(0.4 * 0.6 / n));
+  EXPECT_GT(pos, 0);
+  EXPECT_GT(neg, 0);
+  r.seed = 99;
+  EXPECT_NE(bins_of(r), bins);
+}
+
+// Photon noise on the rendered image: v ← Poisson(v N)/N has mean v and variance v / N at every level — checked on
+// the background and inside a large sphere (levels 1000 and 21000: the variance ratio is 21).
+TEST(Render, PhotonNoiseVarianceIsLevelOverPhotons) {
+  Scene s;
+  s.volume.shape = {40, 40, 40};
+  s.shapes = {StarShape::sphere(30)};
+  SceneParticle sp;
+  sp.centre_mm = {19.5, 19.5, 19.5};
+  s.particles = {sp};
+  RenderParams p = plain();
+  p.photons_per_level = 0.25;
+  p.seed = 4;
+  const auto v = render_slab_f32(s, p, 0, 40);
+  double a[2] = {0, 0}, a2[2] = {0, 0};
+  index_t c[2] = {0, 0};
+  for (index_t i = 0; i < 40; ++i)
+    for (index_t j = 0; j < 40; ++j)
+      for (index_t k = 0; k < 40; ++k) {
+        const double r = std::sqrt((i - 19.5) * (i - 19.5) + (j - 19.5) * (j - 19.5) + (k - 19.5) * (k - 19.5));
+        const int g = r < 13 ? 1 : r > 17 ? 0 : -1;  // well inside / well outside the sphere (radius 15)
+        if (g < 0) continue;
+        a[g] += v(i, j, k);
+        a2[g] += double(v(i, j, k)) * v(i, j, k);
+        ++c[g];
+      }
+  const double level[2] = {1000, 21000};
+  for (int g = 0; g < 2; ++g) {
+    const double m = a[g] / c[g], var = a2[g] / c[g] - m * m, expect = level[g] / 0.25;
+    EXPECT_NEAR(m, level[g], 5 * std::sqrt(expect / c[g])) << g;
+    EXPECT_NEAR(var / expect, 1.0, 5 * std::sqrt(2.0 / c[g])) << g;
+  }
 }
 
 // The PSF blur against scipy.ndimage.gaussian_filter (truncate 3: the same kernel radius ⌈3σ⌉ for σ = 1.0, 1.5)
