@@ -10,12 +10,14 @@
 #include <omp.h>
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
 #include <string>
+#include <vector>
 
 #include "ct/dem/pour.hpp"
 #include "ct/dem/system.hpp"
@@ -123,32 +125,48 @@ void collide(double E_pa, double softening, double e_set, double dt_fraction_of_
   *tc_out = tc;
 }
 
+// Time per collision of fn(): CPU (std::clock) and wall (steady_clock) seconds, each the median over kBatches batches
+// of kReps runs (the machine is shared: a median resists the other jobs' bursts).
+struct CollisionTime {
+  double cpu_s, wall_s;
+};
+template <class Fn>
+CollisionTime time_per_collision(Fn fn) {
+  constexpr int kBatches = 5, kReps = 40;
+  std::vector<double> cpu, wall;
+  for (int b = 0; b < kBatches; ++b) {
+    const std::clock_t c0 = std::clock();
+    const auto w0 = std::chrono::steady_clock::now();
+    for (int rep = 0; rep < kReps; ++rep) fn();
+    wall.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count() / kReps);
+    cpu.push_back(static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC / kReps);
+  }
+  std::sort(cpu.begin(), cpu.end());
+  std::sort(wall.begin(), wall.end());
+  return {cpu[kBatches / 2], wall[kBatches / 2]};
+}
+
 int run_sweep() {
-  constexpr int kReps = 200;  // time per collision: CPU time (std::clock) of kReps identical runs / kReps
   damping_ratio_from_restitution(0.6);  // cached: the ζ(e) inversion and τ_c are not part of any row's time
   hertz_collision_time_s(1e9, 1e-3, 1e-3, 1.0);
   for (double f : {0.2, 0.1, 0.05, 0.02, 0.01}) {
     double e, ov, tc;
-    const std::clock_t t0 = std::clock();
-    for (int rep = 0; rep < kReps; ++rep) collide(3e9, 1.0, 0.6, f, &e, &ov, &tc);
-    const double wall = static_cast<double>(std::clock() - t0) / CLOCKS_PER_SEC / kReps;
+    const CollisionTime t = time_per_collision([&] { collide(3e9, 1.0, 0.6, f, &e, &ov, &tc); });
     double e1, ov1, tc1;
     collide(3e9, 1.0, 1.0, f, &e1, &ov1, &tc1);
     std::printf("{\"bench\":\"collision_dt\",\"dt_over_t_c\":%g,\"steps_per_collision\":%.0f,\"e_rel_err\":%.3e,"
-                "\"undamped_overlap_rel_err\":%.3e,\"cpu_s\":%.3e}\n",
-                f, 1 / f, e / 0.6 - 1, ov1 - 1, wall);
+                "\"undamped_overlap_rel_err\":%.3e,\"cpu_s\":%.3e,\"wall_s\":%.3e}\n",
+                f, 1 / f, e / 0.6 - 1, ov1 - 1, t.cpu_s, t.wall_s);
   }
   // Softened modulus at the default dt = t_c/50 of the softened material: e and δ_max against the softened Hertz
   // solution (the integration error), and δ_max against the real modulus's (the model error, s^{-2/5}).
   for (double s : {1.0, 0.1, 0.01, 0.001}) {
     double e, ov, tc, e1, ov1, tc1;
-    const std::clock_t t0 = std::clock();
-    for (int rep = 0; rep < kReps; ++rep) collide(1.5e9, s, 0.6, 0.02, &e, &ov, &tc);
-    const double wall = static_cast<double>(std::clock() - t0) / CLOCKS_PER_SEC / kReps;
+    const CollisionTime t = time_per_collision([&] { collide(1.5e9, s, 0.6, 0.02, &e, &ov, &tc); });
     collide(1.5e9, s, 1.0, 0.02, &e1, &ov1, &tc1);
     std::printf("{\"bench\":\"collision_softening\",\"softening\":%g,\"t_c_s\":%.4g,\"e_rel_err\":%.3e,"
-                "\"undamped_overlap_rel_err\":%.3e,\"overlap_vs_real_modulus\":%.4f,\"cpu_s\":%.3e}\n",
-                s, tc, e / 0.6 - 1, ov1 - 1, (1 + (ov1 - 1)) * std::pow(s, -0.4), wall);
+                "\"undamped_overlap_rel_err\":%.3e,\"overlap_vs_real_modulus\":%.4f,\"cpu_s\":%.3e,\"wall_s\":%.3e}\n",
+                s, tc, e / 0.6 - 1, ov1 - 1, (1 + (ov1 - 1)) * std::pow(s, -0.4), t.cpu_s, t.wall_s);
   }
   return 0;
 }

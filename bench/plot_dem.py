@@ -38,18 +38,18 @@ def main():
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.8))
 
     dt_rows = [r for r in sweep if r["bench"] == "collision_dt"]
-    t = [r["cpu_s"] * 1e6 for r in dt_rows]
+    t = [r.get("wall_s", r["cpu_s"]) * 1e6 for r in dt_rows]
     ax1.loglog(t, [abs(r["e_rel_err"]) for r in dt_rows], "o-", label="|e error| (set 0.6)")
     ax1.loglog(t, [abs(r["undamped_overlap_rel_err"]) for r in dt_rows], "s-", label="|δ_max error| (undamped)")
     for r, x in zip(dt_rows, t):
         ax1.annotate(f"dt = t_c/{r['steps_per_collision']:.0f}", (x, abs(r["e_rel_err"])), fontsize=7,
                      xytext=(4, 4), textcoords="offset points")
     soft = [r for r in sweep if r["bench"] == "collision_softening"]
-    ax1.loglog([r["cpu_s"] * 1e6 for r in soft], [abs(r["e_rel_err"]) for r in soft], "^", color="C2",
+    ax1.loglog([r.get("wall_s", r["cpu_s"]) * 1e6 for r in soft], [abs(r["e_rel_err"]) for r in soft], "^", color="C2",
                label="|e error|, softened E (dt = t_c/50)")
     ax1.axhline(0.01, color="grey", ls=":", lw=1)
     ax1.text(ax1.get_xlim()[0], 0.0105, " 1 % (test tolerance)", fontsize=7, color="grey")
-    ax1.set_xlabel("CPU time per collision (µs)")
+    ax1.set_xlabel("wall time per collision (µs, median of 5 batches of 40)")
     ax1.set_ylabel("relative error")
     ax1.set_title("Two 9.5 mm acrylic spheres head-on, 1 m/s")
     ax1.legend(fontsize=8)
@@ -58,13 +58,15 @@ def main():
     for key, mk, lab in (("phi_bulk", "o", "bulk (mid-bed)"), ("phi_to_top", "s", "to the highest point")):
         xs = [p["cpu_s"] for p in pours]
         ys = [p[key] for p in pours]
-        ax2.semilogx(xs, ys, mk, label=lab)
+        ax2.semilogx(xs, ys, mk, label=lab + ", CPU time")
+        ax2.semilogx([p["wall_s"] for p in pours], ys, mk, mfc="none", color="grey",
+                     label=lab + ", wall time (shared machine)")
         for p in pours:
             ax2.annotate(f"s={p['softening']:g}, dt={p['dt_s'] * 1e6:.1f} µs", (p["cpu_s"], p[key]), fontsize=6,
                          xytext=(4, -8 if key == "phi_to_top" else 4), textcoords="offset points")
         if ref:
             ax2.axhline(ref[0][key], color="grey", ls=":", lw=1)
-    ax2.set_xlabel("CPU time of the pour (s, 1 thread)")
+    ax2.set_xlabel("time of the pour (s, 1 thread): filled CPU, hollow wall")
     ax2.set_ylabel("packing fraction")
     ax2.set_title("Pour α = 10, 100 particles (dotted: real modulus, dt = t_c/50)")
     ax2.legend(fontsize=8)
