@@ -36,9 +36,11 @@ endif()
 # The installed package works for a separate project (find_package(ct), ct::ct).
 option(CT_CONSUMER_TEST "Test find_package(ct) from a separate project against an installed tree" ON)
 if(CT_CONSUMER_TEST)
+  # run.sh checks the programs' output itself (a PASS_REGULAR_EXPRESSION would make CTest ignore the exit code).
   add_test(NAME consumer_find_package
-           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/consumer)
-  set_tests_properties(consumer_find_package PROPERTIES TIMEOUT 300 PASS_REGULAR_EXPRESSION "consumer: otsu threshold 1000")
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/consumer
+                   ${PROJECT_SOURCE_DIR}/examples/analyze_file ${PROJECT_SOURCE_DIR}/data-synthetic/pour-a3.3/volume.raw)
+  set_tests_properties(consumer_find_package PROPERTIES TIMEOUT 600)
 endif()
 
 # data-synthetic/ regenerates bit for bit from its one command (needs the ct binary and /usr/bin/python3).
