@@ -5,10 +5,12 @@
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
+#include <string_view>
 
 #include <fmt/core.h>
 
 #include "commands.hpp"
+#include "options.hpp"
 #include "ct/error.hpp"
 #include "ct/report.hpp"
 
@@ -24,6 +26,16 @@ int main(int argc, char** argv) {
   CLI::App app{"ct — X-ray micro-CT analysis of granular packings of hexapods and spheres (libct)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "ct " + ct::version());
+  // Parameters from a TOML file, one [section] per subcommand, keys the long option names without "--" (e.g.
+  // [analyze] d-mm = 3.0); values given on the command line override it. --print-config prints the effective
+  // parameters of the command in the same format (a template to edit).
+  app.set_config("--config", "", "read parameters from a TOML file ([analyze] d-mm = 3.0 ...); the command line overrides it");
+  app.allow_config_extras(CLI::config_extras_mode::error);  // a misspelt key is an error, not silently ignored
+  app.fallthrough();  // `ct analyze --config FILE ...` as well as `ct --config FILE analyze ...`
+  bool print_config = false;
+  app.add_flag("--print-config", print_config,
+               "print the command's effective parameters (defaults, config file, command line) as a TOML config "
+               "file and exit without running it");
   ct::app::add_segment(app);
   ct::app::add_demo(app);
   ct::app::add_synth(app);
@@ -31,8 +43,14 @@ int main(int argc, char** argv) {
   ct::app::add_analyze(app);
   ct::app::add_score(app);
   ct::app::add_series(app);
+  // With --print-config the commands' callbacks are replaced by nothing before parsing: only the values are wanted.
+  for (int k = 1; k < argc; ++k)
+    if (std::string_view(argv[k]) == "--print-config")
+      for (CLI::App* sub : app.get_subcommands([](CLI::App*) { return true; })) sub->callback([] {});
   try {
     app.parse(argc, argv);
+    if (print_config)
+      for (const CLI::App* sub : app.get_subcommands()) fmt::print("{}", ct::app::config_section(*sub));
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   } catch (const ct::InputError& e) {

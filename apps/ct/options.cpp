@@ -46,7 +46,7 @@ void add_segment_options(CLI::App& cmd, SegmentArgs& a) {
       ->check(CLI::Range(0, 65535))
       ->group("Segmentation");
   cmd.add_option("--erosion-fraction", a.erosion_fraction, "erosion radius as a fraction of d")
-      ->capture_default_str()
+      ->default_str(fmt::format("{}", a.erosion_fraction))  // full precision: a printed config reads back to 1/3
       ->group("Segmentation");
   cmd.add_option("--erosion-vox", a.erosion_vox, "erosion radius in voxels (overrides --erosion-fraction)")
       ->group("Segmentation");
@@ -140,6 +140,16 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
                           {"upper_axis_dir", {s.tube->upper->axis_dir.x(), s.tube->upper->axis_dir.y(),
                                               s.tube->upper->axis_dir.z()}}};
   return j;
+}
+
+std::string config_section(const CLI::App& sub) {
+  std::istringstream in(sub.config_to_str(true, true));
+  std::string out = "[" + sub.get_name() + "]\n", line;
+  while (std::getline(in, line)) {
+    if (line.size() > 3 && line.compare(line.size() - 3, 3, "=\"\"") == 0) line = "# " + line;  // no value
+    out += line + "\n";
+  }
+  return out;
 }
 
 }  // namespace ct::app

@@ -35,6 +35,10 @@ struct SegmentArgs {
 };
 void add_segment_options(CLI::App& cmd, SegmentArgs& a);
 
+// The parameters of a parsed subcommand as a TOML section "[name]" (with each option's description as a comment;
+// options without a value are written commented out), readable back with `ct --config FILE`.
+std::string config_section(const CLI::App& sub);
+
 // Creates the folder (and parents); ResourceError naming it when that fails or it is not writable.
 void make_output_dir(const std::filesystem::path& dir);
 // What a segmentation found and with which parameters, for report.json.
