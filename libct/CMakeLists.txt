@@ -10,9 +10,10 @@ target_include_directories(ct PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_compile_options(ct PRIVATE -Wall -Wextra -Wpedantic)
-# Public headers use Eigen types and nlohmann::json; everything else stays private to the shared library.
+# Public headers use Eigen types, nlohmann::json and OpenCV's core (cv::Mat, the slice pictures of ct/slices.hpp);
+# everything else stays private to the shared library.
 target_link_libraries(ct
-  PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
+  PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json opencv_core
   PRIVATE OpenMP::OpenMP_CXX fmt::fmt ${TIFF_LIBRARIES} ${HDF5_C_LIBRARIES} ${OpenCV_LIBS})
 target_include_directories(ct SYSTEM PRIVATE ${HDF5_C_INCLUDE_DIRS} ${TIFF_INCLUDE_DIRS} ${OpenCV_INCLUDE_DIRS})
 target_compile_definitions(ct PRIVATE ${HDF5_C_DEFINITIONS} CT_VERSION="${PROJECT_VERSION}")

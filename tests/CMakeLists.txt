@@ -29,6 +29,8 @@ foreach(src ${CT_TEST_SOURCES})
   # Passive OpenMP waiting: spinning threads starve the working one when ctest -j runs tests side by side.
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 ENVIRONMENT OMP_WAIT_POLICY=PASSIVE)
 endforeach()
+# Slice pictures: the test decodes the PNGs it wrote (libct itself brings OpenCV's core only).
+target_link_libraries(test_slices PRIVATE opencv_imgcodecs)
 if(CT_BUILD_FUZZ)
   add_subdirectory(fuzz)
 endif()
