@@ -2,7 +2,8 @@
 // particles' colours at their centres and inside their arms (and not beyond the arm's tip or beside it), grey far
 // from them, the contact colours at the contact points (z up in the xz and yz pictures), the grey window on the
 // background and particle levels, the grey pixels against the volume's voxels, the slabs read (each slice once;
-// only one slice for the xy picture alone), bad parameters, the PNGs written and decoded.
+// only one slice for the xy picture alone), bad parameters. Then `ct analyze` + `ct slices` on data-synthetic/single:
+// the PNGs decode at the expected size, and bad input names the culprit and writes nothing.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -318,4 +319,54 @@ TEST(Slices, PngWrittenAndDecodedIntact) {
   for (const auto& e : fs::directory_iterator(tmp.path))  // no temporary file left
     EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << e.path();
   EXPECT_THROW(write_png(tmp / "no_folder" / "x.png", pics[0].image), ResourceError);
+}
+
+TEST(AppSlices, AnalyzeThenSlicesOfTheSingleHexapod) {
+  test::TempDir tmp;
+  const fs::path src = CT_SOURCE_DIR, volume = src / "data-synthetic/single/volume.raw";
+  const std::string a = (tmp / "a").string(), pics = (tmp / "pics").string();
+  std::string log;
+  ASSERT_EQ(test::ct_cli("analyze " + volume.string() + " --out " + a + " --d-mm 3 --L-mm 9.9", &log), 0) << log;
+  const auto particles = read_found_particles(tmp / "a" / "particles.csv");
+  ASSERT_EQ(particles.size(), 1u);
+  const Vector3d c = particles[0].centre_vox;
+  ASSERT_EQ(test::ct_cli(fmt::format("slices {} {} --out {} --scale 2 --at {} {} {}", volume.string(), a, pics, c.x(),
+                                     c.y(), c.z()),
+                         &log),
+            0)
+      << log;
+  const cv::Vec3b colour = particle_colour(particles[0].id);
+  for (const char* name : {"slice_xy.png", "slice_xz.png", "slice_yz.png"}) {
+    const cv::Mat m = cv::imread((tmp / "pics" / name).string(), cv::IMREAD_COLOR);
+    ASSERT_FALSE(m.empty()) << name;
+    EXPECT_EQ(m.size(), cv::Size(96, 96)) << name;  // 48³ × 2
+  }
+  const cv::Mat xy = cv::imread((tmp / "pics" / "slice_xy.png").string(), cv::IMREAD_COLOR);
+  const cv::Point pc(int(std::lround((c.x() + 0.5) * 2 - 0.5)), int(std::lround((c.y() + 0.5) * 2 - 0.5)));
+  EXPECT_TRUE(carries(xy.at<cv::Vec3b>(pc), colour)) << xy.at<cv::Vec3b>(pc);
+  EXPECT_TRUE(is_grey(xy.at<cv::Vec3b>(1, 1)));
+  // default: into the analysis folder, through the volume centre
+  ASSERT_EQ(test::ct_cli("slices " + volume.string() + " " + a, &log), 0) << log;
+  const cv::Mat yz = cv::imread((tmp / "a" / "slice_yz.png").string(), cv::IMREAD_COLOR);
+  EXPECT_EQ(yz.size(), cv::Size(48, 48));
+
+  // bad input: the message names it, the exit is non-zero, nothing is written
+  const std::string bad = (tmp / "bad").string();
+  auto refused = [&](const std::string& args, const std::string& word) {
+    EXPECT_NE(test::ct_cli("slices " + args + " --out " + bad, &log), 0) << args;
+    EXPECT_NE(log.find(word), std::string::npos) << args << "\n" << log;
+    EXPECT_FALSE(fs::exists(tmp / "bad" / "slice_xy.png")) << args;
+  };
+  fs::create_directories(tmp / "empty");
+  refused(volume.string() + " " + (tmp / "empty").string(), "particles.csv");
+  fs::create_directories(tmp / "noreport");
+  fs::copy_file(tmp / "a" / "particles.csv", tmp / "noreport" / "particles.csv");
+  refused(volume.string() + " " + (tmp / "noreport").string(), "report.json");
+  refused((tmp / "no_volume.raw").string() + " " + a, "no_volume.raw");
+  refused(volume.string() + " " + a + " --at 10 10 48", "outside the volume");
+  refused(volume.string() + " " + a + " --at -1 10 10", "outside the volume");
+  refused(volume.string() + " " + a + " --scale 0", "--scale");
+  refused(volume.string() + " " + a + " --scale -2", "--scale");
+  refused((src / "data-synthetic/pairs/volume.raw").string() + " " + a, "measured a volume");
+  EXPECT_FALSE(fs::exists(tmp / "bad"));
 }
