@@ -31,6 +31,7 @@ foreach(src ${CT_TEST_SOURCES})
 endforeach()
 # Slice pictures: the test decodes the PNGs it wrote (libct itself brings OpenCV's core only).
 target_link_libraries(test_slices PRIVATE opencv_imgcodecs)
+target_link_libraries(test_app_score PRIVATE opencv_imgcodecs)
 if(CT_BUILD_FUZZ)
   add_subdirectory(fuzz)
 endif()

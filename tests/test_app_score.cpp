@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "testutil.hpp"
 
@@ -146,6 +147,11 @@ TEST(AppSeries, TracksAnAnalyzeOutputAndRejectsMismatchedScans) {
   ASSERT_EQ(test::ct_cli("series " + a + " " + a + " " + a + " --strain 0 0.05 0.1 --out " + (tmp / "s").string(), &log),
             0)
       << log;
+  // the figures: four panels of 520 × 360 and the profile picture
+  const cv::Mat fig = cv::imread((tmp / "s" / "series.png").string()), prof = cv::imread((tmp / "s" / "profiles.png").string());
+  EXPECT_EQ(fig.cols, 1040);
+  EXPECT_EQ(fig.rows, 720);
+  EXPECT_EQ(prof.cols, 560);
   std::istringstream csv(test::slurp(tmp / "s" / "series.csv"));
   std::string line;
   std::getline(csv, line);

@@ -9,8 +9,10 @@
 
 #include "commands.hpp"
 #include "ct/error.hpp"
+#include "ct/plot.hpp"
 #include "ct/report.hpp"
 #include "ct/series.hpp"
+#include "ct/slices.hpp"
 #include "ct/tables.hpp"
 #include "options.hpp"
 
@@ -28,7 +30,7 @@ void add_series(CLI::App& app) {
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("scans", a->scans, "ct analyze output folders, in strain order")->required();
-  cmd->add_option("--out", a->out, "output folder (created): series.csv, tracks.csv, profiles.csv, report.json")
+  cmd->add_option("--out", a->out, "output folder (created): series.csv, tracks.csv, profiles.csv, series.png, profiles.png, report.json")
       ->required();
   cmd->add_option("--strain", a->strain, "the strain of each scan (default 0, 1, 2, …)");
   cmd->add_option("--max-move-d", a->max_move_d,
@@ -90,6 +92,8 @@ void add_series(CLI::App& app) {
     write_text_file(out / "series.csv", series_csv(scans, s));
     write_text_file(out / "tracks.csv", tracks_csv(scans, s));
     write_text_file(out / "profiles.csv", profiles_csv(scans, s));
+    write_png(out / "series.png", series_plot(scans, s));
+    write_png(out / "profiles.png", profiles_plot(scans, s));
     nlohmann::json j;
     j["scans"] = a->scans;
     j["max_move_vox"] = a->max_move_d * d_vox;
