@@ -14,72 +14,42 @@
 
 #include "ct/io/atomic_file.hpp"
 #include "ct/io/raw_json.hpp"
+#include "hdf5_util.hpp"
 
 namespace ct::io {
 
+namespace hdf5_detail {
+
+bool reserve_file_space(const fs::path& temp, std::uint64_t bound, const std::string& source) {
+  const int fd = ::open(temp.c_str(), O_WRONLY | O_CLOEXEC);
+  if (fd < 0) return false;
+  const int r = ::fallocate(fd, 0, 0, static_cast<off_t>(bound));
+  const int e = errno;
+  ::close(fd);
+  if (r != 0 && e != EOPNOTSUPP && e != ENOSYS)
+    throw ResourceError(fmt::format("cannot write '{}': cannot reserve {} bytes for it: {}", source, bound,
+                                    std::strerror(e)));
+  return r == 0;
+}
+
+void shrink_file_to_hdf5_end(const fs::path& temp, const std::string& source) {
+  haddr_t eoa = HADDR_UNDEF;
+  {
+    Lock lock(h5_mutex());
+    Id f(H5Fopen(temp.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    if (!f || H5Fget_eoa(f.get(), &eoa) < 0 || eoa == HADDR_UNDEF)
+      throw ResourceError("cannot write '" + source + "': cannot reopen what was written" + hdf5_says());
+  }
+  std::error_code ec;
+  if (fs::file_size(temp, ec) > eoa && ::truncate(temp.c_str(), static_cast<off_t>(eoa)) != 0)
+    throw ResourceError(fmt::format("cannot write '{}': truncate failed: {}", source, std::strerror(errno)));
+}
+
+}  // namespace hdf5_detail
+
+using namespace hdf5_detail;
+
 namespace {
-
-// One lock for every HDF5 call: Debian's libhdf5 is built without thread safety.
-std::mutex& h5_mutex() {
-  static std::mutex m;
-  return m;
-}
-using Lock = std::lock_guard<std::mutex>;
-
-void quiet_hdf5() {
-  static bool done = false;
-  if (!done) {
-    H5open();
-    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);  // errors are read from the stack, never printed
-    done = true;
-  }
-}
-
-herr_t walk_cb(unsigned n, const H5E_error2_t* e, void* data) {
-  auto* s = static_cast<std::string*>(data);
-  if (e && e->desc && *e->desc) {
-    if (n == 0) s->clear();
-    *s = e->desc;  // walking downward, the last one is the innermost cause
-  }
-  return 0;
-}
-// The innermost message of the HDF5 error stack (then cleared), as " (HDF5: ...)".
-std::string hdf5_says() {
-  std::string s;
-  H5Ewalk2(H5E_DEFAULT, H5E_WALK_DOWNWARD, walk_cb, &s);
-  H5Eclear2(H5E_DEFAULT);
-  return s.empty() ? std::string() : " (HDF5: " + s + ")";
-}
-
-// An owned hid_t with its close function.
-class Id {
- public:
-  Id() = default;
-  Id(hid_t id, herr_t (*close)(hid_t)) : id_(id), close_(close) {}
-  Id(Id&& o) noexcept : id_(o.id_), close_(o.close_) { o.id_ = -1; }
-  Id& operator=(Id&& o) noexcept {
-    if (this != &o) {
-      reset();
-      id_ = o.id_;
-      close_ = o.close_;
-      o.id_ = -1;
-    }
-    return *this;
-  }
-  ~Id() { reset(); }
-  hid_t get() const { return id_; }
-  explicit operator bool() const { return id_ >= 0; }
-  herr_t reset() {
-    herr_t r = 0;
-    if (id_ >= 0 && close_) r = close_(id_);
-    id_ = -1;
-    return r;
-  }
-
- private:
-  hid_t id_ = -1;
-  herr_t (*close_)(hid_t) = nullptr;
-};
 
 hid_t native_type(DType t) {
   switch (t) {
@@ -447,37 +417,13 @@ class Hdf5Writer final : public SlabWriter {
   }
 
  private:
-  // libhdf5 (1.10) cannot recover from a write error: the file it then fails to close is left half-destroyed in
-  // its tables and crashes the process when the library shuts down at exit. So the space is reserved before any
-  // voxel is written (the whole uncompressed size, plus room for deflate's worst case and the metadata): a disk
-  // that is too small (or a file-size limit) is reported here, as a ResourceError, before HDF5 writes at all.
-  // Filesystems without fallocate() are written without the reservation.
+  // libhdf5 (1.10) cannot recover from a write error (see reserve_file_space): the whole uncompressed size, plus
+  // room for deflate's worst case and the metadata, is reserved before any voxel is written.
   void reserve_space() {
-    const std::uint64_t bound = info_.bytes() + info_.bytes() / 64 + (std::uint64_t(4) << 20);
-    const int fd = ::open(file_.temp_path().c_str(), O_WRONLY | O_CLOEXEC);
-    if (fd < 0) return;
-    const int r = ::fallocate(fd, 0, 0, static_cast<off_t>(bound));
-    const int e = errno;
-    ::close(fd);
-    if (r != 0 && e != EOPNOTSUPP && e != ENOSYS)
-      throw ResourceError(fmt::format("cannot write '{}': cannot reserve {} bytes for it: {}", info_.source, bound,
-                                      std::strerror(e)));
-    reserved_ = r == 0;
+    reserved_ = reserve_file_space(file_.temp_path(), info_.bytes() + info_.bytes() / 64 + (std::uint64_t(4) << 20),
+                                   info_.source);
   }
-  // After closing: cut the reservation back to HDF5's end of allocation (HDF5 truncates only when its own idea of
-  // the end of file differs from that end).
-  void shrink_to_hdf5_end() {
-    haddr_t eoa = HADDR_UNDEF;
-    {
-      Lock lock(h5_mutex());
-      Id f(H5Fopen(file_.temp_path().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
-      if (!f || H5Fget_eoa(f.get(), &eoa) < 0 || eoa == HADDR_UNDEF)
-        throw ResourceError("cannot write '" + info_.source + "': cannot reopen what was written" + hdf5_says());
-    }
-    std::error_code ec;
-    if (fs::file_size(file_.temp_path(), ec) > eoa && ::truncate(file_.temp_path().c_str(), static_cast<off_t>(eoa)) != 0)
-      throw ResourceError(fmt::format("cannot write '{}': truncate failed: {}", info_.source, std::strerror(errno)));
-  }
+  void shrink_to_hdf5_end() { shrink_file_to_hdf5_end(file_.temp_path(), info_.source); }
 
   void flush() {
     write_rows(layer_.data(), filled_);

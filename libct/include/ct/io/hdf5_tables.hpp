@@ -1,0 +1,29 @@
+// Every table of a result in one HDF5 file (issue 6, "Outputs per scan: one HDF5 file with every table").
+//
+// Each table is given as the CSV text libct writes (a header line of column names, then rows; no quoting — libct's
+// cells never hold a comma) and becomes a group "/<name>" holding one 1-D dataset per column, in column order, named
+// after the column, and the group attribute "columns" (the header line, for the order). A column's type: int64 when
+// every non-empty cell is an integer and no cell is empty; float64 when every non-empty cell is a number (empty
+// cells and "nan" → NaN, "inf"/"-inf" → ±∞); otherwise variable-length UTF-8 strings, cells as written. Rows with
+// fewer cells than the header are padded with empty cells; more cells is an InputError naming the table and line.
+// `attributes`: string attributes of the root group (e.g. "report_json" = report.json's text).
+// Written to a temporary file renamed into place (io::AtomicFile, with the disk-space reservation of hdf5.hpp), no
+// object time stamps (the same tables give the same bytes). Read back with h5py: f["particles"]["x"][...].
+#pragma once
+#include <filesystem>
+#include <span>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace ct::io {
+
+struct NamedTable {
+  std::string name;  // group name: letters, digits, '_' (ParameterError otherwise)
+  std::string csv;
+};
+
+void write_tables_hdf5(const std::filesystem::path& file, std::span<const NamedTable> tables,
+                       std::span<const std::pair<std::string, std::string>> attributes = {});
+
+}  // namespace ct::io
