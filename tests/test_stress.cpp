@@ -173,6 +173,13 @@ TEST(Stress, RegionsAndPerRegionStress) {
   EXPECT_NEAR(bf.sigma_pa(0, 0), -2 * 0.01 / bf.volume_m3, 1e-9);
   EXPECT_EQ(ct::region_stress(cs, centres, g, R::window4L).particles, 2u);
   EXPECT_EQ(ct::region_name(R::bottom_back), "bottom_back");
+  // Sheared: the top half is measured from the displaced top tube's axis, the bottom half from the fixed one.
+  g.top_axis_offset_m = Eigen::Vector2d(0.4, 0);
+  EXPECT_TRUE(ct::in_region({1.2, 2, 3.05}, g, R::top_back));     // x − (1 + 0.4) < 0
+  EXPECT_TRUE(ct::in_region({1.8, 2, 3.05}, g, R::top_front));
+  EXPECT_TRUE(ct::in_region({1.8, 2, 3.05}, g, R::window4L));     // inside the top tube, outside the bottom one
+  EXPECT_FALSE(ct::in_region({1.8, 2, 2.95}, g, R::window4L));
+  EXPECT_TRUE(ct::in_region({1.2, 2, 2.95}, g, R::bottom_front));  // the bottom half does not move
 }
 
 TEST(Stress, DemBendingIsSumOfOverlapOverLever) {

@@ -121,9 +121,10 @@ void ShearGeometry::validate() const {
 }
 
 bool in_region(const Eigen::Vector3d& c, const ShearGeometry& g, ShearRegion r) {
-  const Eigen::Vector2d h(c.x() - g.axis_x_m, c.y() - g.axis_y_m);
-  if (h.squaredNorm() > g.radius_m * g.radius_m) return false;
   const double dz = c.z() - g.plane_z_m;
+  const Eigen::Vector2d h =
+      Eigen::Vector2d(c.x() - g.axis_x_m, c.y() - g.axis_y_m) - (dz >= 0 ? g.top_axis_offset_m : Eigen::Vector2d::Zero());
+  if (h.squaredNorm() > g.radius_m * g.radius_m) return false;
   if (r == ShearRegion::window4L) return std::abs(dz) <= 2.0 * g.length_m;
   const bool front = h.dot(g.shear_dir) >= 0;
   const bool top = dz >= 0 && dz <= g.length_m;

@@ -22,6 +22,9 @@
 // semicircular regions, each half of a cylinder of radius R and height L: top = z ∈ [z0, z0 + L], bottom =
 // z ∈ [z0 − L, z0); front = (x − axis)·shear_dir ≥ 0 (the half the top tube moves towards), back = < 0; volume
 // π R² L / 2. A particle belongs to a region by its centre (and r ≤ R from the axis in the horizontal plane).
+// Sheared cell: the part above the plane (z ≥ z0) is measured from the top tube's axis, axis + top_axis_offset_m
+// (the shear displacement; 0 before the shear), so each half keeps its volume and the top regions move with the top
+// tube, as the paper's do; front/back of a top region is relative to that axis.
 // Θ_i = Σ_k δ_k / ℓ_k (paper: the DEM analogue of θ_i): δ the overlap of contact k, ℓ = |r_k,i| the moment arm.
 // Units: SI (m, N, m³ → Pa); any consistent units work (the names say SI because the DEM's forces are SI).
 // Ids: a contact names its particle by id. stress_tensor_pa, contact_phi_deg and phi_decomposition skip contacts of
@@ -84,6 +87,7 @@ struct ShearGeometry {
   double radius_m = 0;                                   // R
   double length_m = 0;                                   // L (particle span)
   Eigen::Vector2d shear_dir = Eigen::Vector2d::UnitX();  // horizontal direction the top tube moves (unit)
+  Eigen::Vector2d top_axis_offset_m = Eigen::Vector2d::Zero();  // top tube axis − axis (z ≥ z0)
   void validate() const;                                 // ParameterError: R, L > 0, shear_dir unit
 };
 bool in_region(const Eigen::Vector3d& centre_m, const ShearGeometry& g, ShearRegion r);
