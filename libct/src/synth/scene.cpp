@@ -505,17 +505,17 @@ Scene scene_from_json(const nlohmann::json& j, const std::string& source) {
   return s;
 }
 
-Scene read_scene(const std::filesystem::path& path) {
+json read_scene_json(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError("cannot open scene file " + path.string());
-  json j;
   try {
-    j = json::parse(in);
+    return json::parse(in);
   } catch (const json::parse_error& e) {
     throw InputError("scene file " + path.string() + " is not valid JSON: " + e.what());
   }
-  return scene_from_json(j, path.string());
 }
+
+Scene read_scene(const std::filesystem::path& path) { return scene_from_json(read_scene_json(path), path.string()); }
 
 void write_scene(const std::filesystem::path& path, const Scene& s) {
   validate_scene(s);

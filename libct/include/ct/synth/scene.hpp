@@ -129,6 +129,9 @@ Scene scene_from_json(const nlohmann::json& j, const std::string& source = "<jso
 
 // Reads a scene file; throws InputError (naming the file and the key) on a missing/garbled file or bad content.
 Scene read_scene(const std::filesystem::path& path);
+// The file's JSON, not yet checked as a scene (InputError naming the file when it is missing or not JSON);
+// read_scene = scene_from_json(read_scene_json(path), path).
+nlohmann::json read_scene_json(const std::filesystem::path& path);
 // Writes atomically (a temporary file beside `path`, then rename); throws ResourceError when it cannot write.
 void write_scene(const std::filesystem::path& path, const Scene& s);
 
