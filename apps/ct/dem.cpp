@@ -66,6 +66,10 @@ nlohmann::json run_shear(const Args& a, const dem::PourOptions& o, dem::System& 
       synth::Scene snap = dem::to_scene(sys, a.voxel_mm, cs);
       snap.volume = common;
       snap.meta["modulus_softening"] = a.softening;
+      // what ct stress needs for the paper's regions: the plane, and how far and which way the top tube moved
+      snap.meta["shear_plane_mm"] = a.shear_plane_mm;
+      snap.meta["shear_displacement_mm"] = done;
+      snap.meta["shear_direction_xy"] = nlohmann::json::array({1.0, 0.0});
       synth::write_scene(out / name, snap);
       snaps.push_back({{"displacement_mm", done}, {"file", name}, {"contacts", cs.size()},
                        {"shear_force_n", dem::top_tube_shear_force_n(cs)}});
