@@ -12,5 +12,6 @@ void add_analyze(CLI::App& app);
 void add_score(CLI::App& app);
 void add_series(CLI::App& app);
 void add_slices(CLI::App& app);
+void add_stress(CLI::App& app);
 
 }  // namespace ct::app

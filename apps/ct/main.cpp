@@ -44,6 +44,7 @@ int main(int argc, char** argv) {
   ct::app::add_score(app);
   ct::app::add_series(app);
   ct::app::add_slices(app);
+  ct::app::add_stress(app);
   // With --print-config the commands' callbacks are replaced by nothing before parsing: only the values are wanted.
   for (int k = 1; k < argc; ++k)
     if (std::string_view(argv[k]) == "--print-config")
