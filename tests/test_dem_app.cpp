@@ -42,6 +42,9 @@ TEST(DemApp, ShearSnapshotsAsScenes) {
     const synth::Scene sc = synth::read_scene(tmp / "s" / ("shear_" + std::to_string(k) + ".json"));
     ASSERT_EQ(sc.particles.size(), 12u);
     EXPECT_EQ(sc.meta.value("modulus_softening", -1.0), 0.01);  // the poses depend on it: recorded with them
+    EXPECT_EQ(sc.meta.value("shear_plane_mm", -1.0), plane);      // what ct stress needs for the regions
+    EXPECT_EQ(sc.meta.value("shear_displacement_mm", -1.0), s_mm);
+    EXPECT_EQ(sc.meta["shear_direction_xy"], nlohmann::json::array({1.0, 0.0}));
     ASSERT_EQ(sc.tubes.size(), 2u);  // bottom and top tube
     EXPECT_NEAR(sc.tubes[0].axis_point_mm.x(), 0.0, 1e-12);
     EXPECT_NEAR(sc.tubes[1].axis_point_mm.x(), s_mm, 1e-3) << k;
