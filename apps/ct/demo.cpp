@@ -11,7 +11,7 @@
 #include "ct/error.hpp"
 #include "ct/io/memory_reader.hpp"
 #include "ct/io/reader.hpp"
-#include "ct/paraview.hpp"
+#include "ct/outputs.hpp"
 #include "ct/pipeline.hpp"
 #include "ct/score_analysis.hpp"
 #include "ct/synth/render.hpp"
@@ -100,22 +100,8 @@ void add_demo(CLI::App& app) {
       make_output_dir(out);
       synth::write_scene(out / "scene.json", scene);
       io::write_volume(out / "volume.raw", vol);
-      write_text_file(out / "particles.csv", particles_csv(an));
-      write_text_file(out / "particles.vtk", particles_vtk(an, StarShape::hexapod(a->d_mm, a->L_mm), a->voxel_mm));
-      if (an.contacts) {
-        const ContactResult& c = *an.contacts;
-        write_contacts_csv(out / "contacts.csv", c.contacts, c.thresholds, c.primary);
-        write_text_file(out / "contacts.vtk", contacts_vtk(an));
-      }
-      if (an.analyses) {
-        write_text_file(out / "clusters.csv", clusters_csv(scan_particles(an), *an.analyses));
-        write_text_file(out / "profile.csv", profile_csv(*an.analyses));
-      }
       write_text_file(out / "score.json", score_json(s).dump(2) + "\n");
-      nlohmann::json j = segmentation_json(an.segmentation, p.segment);
-      j["score"] = score_json(s);
-      j["report"] = report.to_json();
-      write_text_file(out / "report.json", j.dump(2) + "\n");
+      write_scan_outputs(out, an, p, report, nlohmann::json{{"score", score_json(s)}});
       fmt::print("written to {}\n", out.string());
     }
   });

@@ -89,6 +89,52 @@ SegmentParams SegmentArgs::params() const {
   return p;
 }
 
+void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a) {
+  add_volume_options(cmd, a.vol);
+  add_segment_options(cmd, a.seg);
+  cmd.add_option("--psf-sigma-vox", a.psf_sigma_vox, "scanner blur σ (voxels) in the template's edge model")
+      ->capture_default_str()->group("Measurement");
+  cmd.add_option("--multi-ratio", a.multi_ratio, "a core this many times one particle's holds several particles")
+      ->capture_default_str()->group("Measurement");
+  cmd.add_flag("--no-split", a.no_split, "do not split components that hold several particles")->group("Measurement");
+  cmd.add_flag("--no-bends", a.no_bends, "pose only: no arm fits, no bend angles")->group("Measurement");
+  cmd.add_option("--arm-points", a.arm_points, "how the arm lines are measured: cylinder (each arm's blurred cylinder fitted to the grey image; default), or lines through grey, core or skeleton points")
+      ->check(CLI::IsMember({"cylinder", "grey", "core", "skeleton"}))->capture_default_str()->group("Measurement");
+  cmd.add_flag("--no-contacts", a.no_contacts, "no contact detection (no contacts.csv)")->group("Contacts");
+  cmd.add_option("--contact-box-d", a.contact_box_d, "side of the local test's box, in units of d (paper: 0.6)")
+      ->capture_default_str()->group("Contacts");
+  cmd.add_option("--contact-fraction", a.contact_fraction,
+                  "the primary verdict's threshold: background + this fraction of the contrast")
+      ->capture_default_str()->group("Contacts");
+  cmd.add_option("--contact-max-gap-vox", a.contact_max_gap_vox,
+                  "a contact also needs the fitted poses' gap to be at most this (voxels; inf: the box test alone)")
+      ->capture_default_str()->group("Contacts");
+  cmd.add_flag("--no-analyses", a.no_analyses, "no rigid cluster, Z, profile or fabric (no clusters.csv, profile.csv)")
+      ->group("Analyses");
+  cmd.add_option("--shear-plane-z-vox", a.shear_plane_z_vox,
+                  "height z0 of the shear plane for the theta profile (default: mid-height of the particle centres)")
+      ->group("Analyses");
+}
+
+AnalyzeParams AnalyzeArgs::params() const {
+  AnalyzeParams p;
+  p.segment = seg.params();
+  p.match.psf_sigma_vox = psf_sigma_vox;
+  p.multi_volume_ratio = multi_ratio;
+  p.split = !no_split;
+  p.bends = !no_bends;
+  p.arm_points = parse_arm_points(arm_points);
+  p.skeleton.preserve_thin = true;
+  p.contacts = !no_contacts;
+  p.contact.local.box_d = contact_box_d;
+  p.contact_fraction = contact_fraction;
+  p.contact.max_model_gap_vox = contact_max_gap_vox;
+  p.analyses = !no_analyses;
+  p.analysis.shear_plane_z_vox = shear_plane_z_vox;
+  p.validate();
+  return p;
+}
+
 void make_output_dir(const std::filesystem::path& dir) {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
@@ -97,49 +143,6 @@ void make_output_dir(const std::filesystem::path& dir) {
                                     ec ? ec.message() : "not a folder"));
   if (access(dir.c_str(), W_OK) != 0)
     throw ResourceError(fmt::format("the output folder '{}' is not writable", dir.string()));
-}
-
-nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) {
-  nlohmann::json j;
-  j["input"] = {{"source", s.input.source},
-                {"shape_zyx", {s.input.shape.nz, s.input.shape.ny, s.input.shape.nx}},
-                {"dtype", std::string(dtype_name(s.input.dtype))},
-                {"voxel_mm_zyx", {s.input.spacing.z_mm, s.input.spacing.y_mm, s.input.spacing.x_mm}},
-                {"voxel_size_known", s.input.spacing_known}};
-  j["parameters"] = {{"d_mm", p.d_mm},
-                     {"L_mm", p.L_mm},
-                     {"threshold_mode", std::string(threshold_mode_name(p.threshold_mode))},
-                     {"erosion_fraction", p.erosion_fraction},
-                     {"connectivity", static_cast<int>(p.connectivity)},
-                     {"tube", std::string(tube_mode_name(p.tube))},
-                     {"tube_margin_vox", p.tube_margin_vox},
-                     {"slab_slices", p.slab_slices}};
-  j["segmentation"] = {{"threshold", s.threshold},
-                       {"slice_thresholds", s.slice_thresholds},
-                       {"erosion_radius_mm", s.erosion_radius_mm},
-                       {"foreground_voxels", s.foreground_voxels},
-                       {"core_voxels", s.core_voxels},
-                       {"min_component_voxels", s.min_component_voxels},
-                       {"specks_removed", s.specks_removed},
-                       {"components", s.components.n_components}};
-  if (s.tube)
-    j["tube"] = {{"axis_point_vox", {s.tube->axis_point_vox.x(), s.tube->axis_point_vox.y(), s.tube->axis_point_vox.z()}},
-                 {"axis_dir", {s.tube->axis_dir.x(), s.tube->axis_dir.y(), s.tube->axis_dir.z()}},
-                 {"inner_radius_vox", s.tube->inner_radius_vox},
-                 {"outer_radius_vox", s.tube->outer_radius_vox},
-                 {"inner_radius_mm", s.tube->inner_radius_mm},
-                 {"outer_radius_mm", s.tube->outer_radius_mm},
-                 {"rms_residual_vox", s.tube->rms_residual_vox},
-                 {"slices_used", s.tube->slices_used}};
-  else
-    j["tube"] = nullptr;
-  if (s.tube && s.tube->upper)
-    j["tube"]["split"] = {{"z_vox", s.tube->split_z_vox},
-                          {"upper_axis_point_vox", {s.tube->upper->axis_point_vox.x(), s.tube->upper->axis_point_vox.y(),
-                                                    s.tube->upper->axis_point_vox.z()}},
-                          {"upper_axis_dir", {s.tube->upper->axis_dir.x(), s.tube->upper->axis_dir.y(),
-                                              s.tube->upper->axis_dir.z()}}};
-  return j;
 }
 
 }  // namespace ct::app

@@ -37,7 +37,18 @@ void add_segment_options(CLI::App& cmd, SegmentArgs& a);
 
 // Creates the folder (and parents); ResourceError naming it when that fails or it is not writable.
 void make_output_dir(const std::filesystem::path& dir);
-// What a segmentation found and with which parameters, for report.json.
-nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p);
+// `ct analyze`'s options (and `ct batch`'s, which takes the same): the input, the segmentation, the measurement,
+// the contacts and the analyses.
+struct AnalyzeArgs {
+  VolumeArgs vol;
+  SegmentArgs seg;
+  std::string arm_points = "cylinder";
+  bool no_bends = false, no_split = false, no_contacts = false, no_analyses = false;
+  std::optional<double> shear_plane_z_vox;
+  double psf_sigma_vox = 1.0, multi_ratio = 1.5, contact_box_d = 0.6, contact_fraction = kContactFraction,
+         contact_max_gap_vox = ContactOptions{}.max_model_gap_vox;
+  AnalyzeParams params() const;  // validated (ParameterError naming the parameter)
+};
+void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a);
 
 }  // namespace ct::app

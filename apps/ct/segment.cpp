@@ -5,6 +5,7 @@
 
 #include "commands.hpp"
 #include "ct/io/reader.hpp"
+#include "ct/outputs.hpp"
 #include "ct/pipeline.hpp"
 #include "ct/tables.hpp"
 #include "options.hpp"

@@ -1,0 +1,29 @@
+// The files of one analysed scan, as `ct analyze`, `ct demo` and `ct batch` write them into a folder:
+//   particles.csv, particles.vtk                  always
+//   contacts.csv, contacts.vtk                    when the contacts ran
+//   clusters.csv, profile.csv                     when the analyses ran
+//   report.json                                   what was read (input), the parameters, the segmentation, the tube,
+//                                                 the arm fit range, the particle count, the contacts at each
+//                                                 threshold, the analyses and the run report (stages, wall time,
+//                                                 memory), plus the caller's extra keys
+// Each file is written to a temporary file and renamed (write_text_file); report.json last, so a folder with a
+// report.json has all the others.
+#pragma once
+#include <filesystem>
+
+#include <nlohmann/json.hpp>
+
+#include "ct/pipeline.hpp"
+
+namespace ct {
+
+// What a segmentation found and with which parameters: "input", "parameters", "segmentation", "tube".
+nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p);
+
+// Writes the files above into `dir` (which must exist) and returns report.json's content. `extra`'s keys are added
+// at the top level of report.json (replacing any of the same name). ResourceError naming the file when one
+// cannot be written.
+nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analysis& an, const AnalyzeParams& p,
+                                  const RunReport& report, const nlohmann::json& extra = nlohmann::json::object());
+
+}  // namespace ct

@@ -1,0 +1,105 @@
+#include "ct/outputs.hpp"
+
+#include <cmath>
+
+#include "ct/paraview.hpp"
+#include "ct/tables.hpp"
+
+namespace ct {
+
+nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) {
+  nlohmann::json j;
+  j["input"] = {{"source", s.input.source},
+                {"shape_zyx", {s.input.shape.nz, s.input.shape.ny, s.input.shape.nx}},
+                {"dtype", std::string(dtype_name(s.input.dtype))},
+                {"voxel_mm_zyx", {s.input.spacing.z_mm, s.input.spacing.y_mm, s.input.spacing.x_mm}},
+                {"voxel_size_known", s.input.spacing_known}};
+  j["parameters"] = {{"d_mm", p.d_mm},
+                     {"L_mm", p.L_mm},
+                     {"threshold_mode", std::string(threshold_mode_name(p.threshold_mode))},
+                     {"erosion_fraction", p.erosion_fraction},
+                     {"connectivity", static_cast<int>(p.connectivity)},
+                     {"tube", std::string(tube_mode_name(p.tube))},
+                     {"tube_margin_vox", p.tube_margin_vox},
+                     {"slab_slices", p.slab_slices}};
+  j["segmentation"] = {{"threshold", s.threshold},
+                       {"slice_thresholds", s.slice_thresholds},
+                       {"erosion_radius_mm", s.erosion_radius_mm},
+                       {"foreground_voxels", s.foreground_voxels},
+                       {"core_voxels", s.core_voxels},
+                       {"min_component_voxels", s.min_component_voxels},
+                       {"specks_removed", s.specks_removed},
+                       {"components", s.components.n_components}};
+  if (s.tube)
+    j["tube"] = {{"axis_point_vox", {s.tube->axis_point_vox.x(), s.tube->axis_point_vox.y(), s.tube->axis_point_vox.z()}},
+                 {"axis_dir", {s.tube->axis_dir.x(), s.tube->axis_dir.y(), s.tube->axis_dir.z()}},
+                 {"inner_radius_vox", s.tube->inner_radius_vox},
+                 {"outer_radius_vox", s.tube->outer_radius_vox},
+                 {"inner_radius_mm", s.tube->inner_radius_mm},
+                 {"outer_radius_mm", s.tube->outer_radius_mm},
+                 {"rms_residual_vox", s.tube->rms_residual_vox},
+                 {"slices_used", s.tube->slices_used}};
+  else
+    j["tube"] = nullptr;
+  if (s.tube && s.tube->upper)
+    j["tube"]["split"] = {{"z_vox", s.tube->split_z_vox},
+                          {"upper_axis_point_vox", {s.tube->upper->axis_point_vox.x(), s.tube->upper->axis_point_vox.y(),
+                                                    s.tube->upper->axis_point_vox.z()}},
+                          {"upper_axis_dir", {s.tube->upper->axis_dir.x(), s.tube->upper->axis_dir.y(),
+                                              s.tube->upper->axis_dir.z()}}};
+  return j;
+}
+
+nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analysis& an, const AnalyzeParams& p,
+                                  const RunReport& report, const nlohmann::json& extra) {
+  write_text_file(dir / "particles.csv", particles_csv(an));
+  nlohmann::json j = segmentation_json(an.segmentation, p.segment);
+  j["parameters"]["arm_points"] = std::string(arm_points_name(p.arm_points));
+  j["parameters"]["bends"] = p.bends;
+  j["parameters"]["split"] = p.split;
+  j["parameters"]["psf_sigma_vox"] = p.match.psf_sigma_vox;
+  const StarShape shape = p.segment.L_mm <= p.segment.d_mm ? StarShape::sphere(p.segment.d_mm)
+                                                           : StarShape::hexapod(p.segment.d_mm, p.segment.L_mm);
+  if (!shape.is_sphere() && p.bends) {
+    const FitRange fr = arm_fit_range(shape, p.arms);
+    j["arm_fit_range_mm"] = {fr.from_mm, fr.to_mm};
+    j["arm_fit_range_vox"] = {fr.from_mm / an.segmentation.input.spacing.x_mm,
+                              fr.to_mm / an.segmentation.input.spacing.x_mm};
+  }
+  j["particles"] = an.particles.size();
+  write_text_file(dir / "particles.vtk", particles_vtk(an, shape, an.segmentation.input.spacing.x_mm));
+  if (an.contacts) {
+    const ContactResult& c = *an.contacts;
+    write_contacts_csv(dir / "contacts.csv", c.contacts, c.thresholds, c.primary);
+    write_text_file(dir / "contacts.vtk", contacts_vtk(an));
+    nlohmann::json t = nlohmann::json::array();
+    for (std::size_t i = 0; i < c.thresholds.size(); ++i)
+      t.push_back({{"name", c.threshold_names[i]},
+                   {"threshold", c.thresholds[i]},
+                   {"contacts", c.sweep[i].contacts},
+                   {"wall_contacts", c.sweep[i].wall_contacts},
+                   {"mean_z", c.sweep[i].mean_z},
+                   {"mean_z_with_walls", c.sweep[i].mean_z_with_walls}});
+    j["contacts"] = {{"candidates", c.contacts.size()},
+                     {"bodies", c.bodies},
+                     {"primary", c.threshold_names[c.primary]},
+                     {"box_d", p.contact.local.box_d},
+                     {"contrast_fraction", p.contact_fraction},
+                     {"max_model_gap_vox", std::isfinite(p.contact.max_model_gap_vox)
+                                               ? nlohmann::json(p.contact.max_model_gap_vox)
+                                               : nlohmann::json("inf")},
+                     {"max_rule", c.range.rule},
+                     {"thresholds", t}};
+  }
+  if (an.analyses) {
+    write_text_file(dir / "clusters.csv", clusters_csv(scan_particles(an), *an.analyses));
+    write_text_file(dir / "profile.csv", profile_csv(*an.analyses));
+    j["analyses"] = scan_analyses_json(*an.analyses);
+  }
+  j["report"] = report.to_json();
+  for (const auto& [k, v] : extra.items()) j[k] = v;
+  write_text_file(dir / "report.json", j.dump(2) + "\n");
+  return j;
+}
+
+}  // namespace ct
