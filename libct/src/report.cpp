@@ -31,12 +31,14 @@ std::size_t RunReport::begin(const std::string& name) {
   r.name = name;
   r.ran = true;
   stages_.push_back(std::move(r));
+  if (hook_) hook_(stages_.back(), false);
   return stages_.size() - 1;
 }
 
 void RunReport::finish(std::size_t idx, std::chrono::steady_clock::time_point t0) {
   stages_[idx].wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   stages_[idx].peak_rss_bytes = peak_rss_bytes();
+  if (hook_) hook_(stages_[idx], true);
 }
 
 void RunReport::skip(const std::string& name, const std::string& why) {

@@ -2,6 +2,7 @@
 // resident memory after it. The pipeline fills one; `ct` prints it and writes it as report.json.
 #pragma once
 #include <chrono>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -41,6 +42,11 @@ class RunReport {
       return r;
     }
   }
+  // Optional progress hook: called as each run() stage starts (finished = false) and ends (finished = true, with
+  // its wall time and the note its f attached). It may throw to stop the work at that stage boundary: the
+  // exception leaves run(). Unset (the default): nothing is called.
+  using StageHook = std::function<void(const StageRecord& stage, bool finished)>;
+  void set_stage_hook(StageHook hook) { hook_ = std::move(hook); }
   void skip(const std::string& name, const std::string& why);
   void note(const std::string& name, const std::string& text);  // attach a note to the last record of that name
   const std::vector<StageRecord>& stages() const { return stages_; }
@@ -52,6 +58,7 @@ class RunReport {
   std::size_t begin(const std::string& name);
   void finish(std::size_t idx, std::chrono::steady_clock::time_point t0);
   std::vector<StageRecord> stages_;
+  StageHook hook_;
 };
 
 }  // namespace ct
