@@ -11,5 +11,6 @@ void add_dem(CLI::App& app);
 void add_analyze(CLI::App& app);
 void add_score(CLI::App& app);
 void add_series(CLI::App& app);
+void add_batch(CLI::App& app);
 
 }  // namespace ct::app

@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
   ct::app::add_analyze(app);
   ct::app::add_score(app);
   ct::app::add_series(app);
+  ct::app::add_batch(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

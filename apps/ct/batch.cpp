@@ -1,0 +1,95 @@
+// ct batch SCANS... --out DIR: every scan analysed as ct analyze does it, each into DIR/<stem>/ (ct/batch.hpp):
+// progress per stage, a failed scan recorded and the rest done, complete scans skipped on a re-run, Ctrl-C stopping
+// at the next stage boundary with nothing half-written in a final folder.
+#include <unistd.h>
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+
+#include <fmt/core.h>
+
+#include "commands.hpp"
+#include "ct/batch.hpp"
+#include "options.hpp"
+
+namespace ct::app {
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+
+extern "C" void on_stop_signal(int) { g_stop.store(true); }
+
+// SIGINT / SIGTERM set the flag; the handler is reset by the first one, so a second Ctrl-C kills at once.
+void install_stop_handler() {
+  struct sigaction sa {};
+  sa.sa_handler = on_stop_signal;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = SA_RESETHAND;
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+}
+
+std::string progress_line(const BatchProgress& e) {
+  std::string s = fmt::format("[{}/{}] {}", e.index + 1, e.count, e.name);
+  using E = BatchProgress::Event;
+  s += e.event == E::scan_finished ? "  " + e.status : e.event == E::scan_started ? std::string("  start") : "  " + e.stage;
+  if (e.particles) s += fmt::format("  {} particles", *e.particles);
+  s += fmt::format("  {:.1f} s", e.scan_elapsed_s);
+  s += e.eta_s ? fmt::format("  ETA {:.0f} s", *e.eta_s) : std::string("  ETA ?");
+  if (!e.error.empty()) s += ": " + e.error;
+  return s;
+}
+
+}  // namespace
+
+void add_batch(CLI::App& app) {
+  auto* cmd = app.add_subcommand("batch", "analyse many scans as ct analyze does, each into OUT/<scan name>/, "
+                                          "resumable; a failed scan does not stop the others");
+  struct Args {
+    std::vector<std::string> scans;
+    std::string out;
+    bool force = false;
+    AnalyzeArgs an;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("scans", a->scans,
+                  "volume files or TIFF-slice folders; any other folder stands for the scans in it (natural order)")
+      ->required();
+  cmd->add_option("--out", a->out,
+                  "output folder (created): one folder per scan with ct analyze's files, and batch.json")
+      ->required();
+  cmd->add_flag("--force", a->force, "analyse every scan again, complete ones too");
+  add_analyze_options(*cmd, a->an);
+  cmd->callback([a] {
+    const AnalyzeParams p = a->an.params();
+    const std::vector<std::filesystem::path> args(a->scans.begin(), a->scans.end());
+    const auto scans = expand_scans(args);
+    const std::filesystem::path out = a->out;
+    make_output_dir(out);
+    const bool tty = isatty(STDERR_FILENO) != 0;
+    BatchOptions o;
+    o.force = a->force;
+    o.stop = &g_stop;
+    o.extra = {{"scans_given", a->scans}, {"out", out.string()}};
+    o.progress = [tty](const BatchProgress& e) {
+      using E = BatchProgress::Event;
+      if (tty) {
+        fmt::print(stderr, "\r\033[K{}{}", progress_line(e), e.event == E::scan_finished ? "\n" : "");
+      } else if (e.event != E::stage_finished) {
+        fmt::print(stderr, "{}\n", progress_line(e));
+      }
+      std::fflush(stderr);
+    };
+    install_stop_handler();
+    const BatchResult r = run_batch(scans, out, p, a->an.vol.open_options(), o);
+    fmt::print("{}", batch_table(r));
+    fmt::print("→ {}\n", (out / "batch.json").string());
+    if (r.interrupted) throw CLI::RuntimeError(130);
+    if (r.count("failed") > 0) throw CLI::RuntimeError(2);
+  });
+}
+
+}  // namespace ct::app

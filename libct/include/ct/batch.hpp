@@ -1,0 +1,95 @@
+// A batch of scans analysed one after another into one output folder (`ct batch`), each scan as `ct analyze` does
+// it (pipeline.hpp) with its files written by write_scan_outputs (outputs.hpp) into OUT/<stem>/.
+//
+// Complete or absent: a scan is written into OUT/.<stem>.partial and renamed to OUT/<stem> once every file is there,
+// so a final folder with its report.json is complete. Its report.json also holds "batch": the scan, the parameters
+// (analyze_parameters_json) and their hash, against which a later run decides whether the scan is complete for the
+// same parameters (skipped) or was made with other ones (analysed again, the old folder replaced only once the new
+// one is complete). `force` analyses every scan again. Left-over .partial (and .old) folders of an interrupted run
+// are removed at the start.
+// Failure isolation: a scan that throws (a truncated file, a bad shape, no voxel size, …) is recorded with its
+// message, its .partial removed, and the batch goes on. OUT/batch.json lists every scan and is rewritten after each.
+// Stopping: when *stop becomes true the batch stops at the next stage boundary (through RunReport's stage hook) or
+// scan boundary, removes the current .partial and records the batch as "interrupted".
+#pragma once
+#include <atomic>
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <optional>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "ct/io/reader.hpp"
+#include "ct/pipeline.hpp"
+
+namespace ct {
+
+// The scans named by `args`: a file as it is; a folder of TIFF slices (its first .tif/.tiff file in natural order
+// is a single page) as one scan; any other folder expanded to the volume files (.raw, .tif, .tiff, .h5, .hdf5,
+// .vol; not hidden) and TIFF-slice folders in it, in natural order of their names (scan2 before scan10).
+// InputError naming the path when it does not exist or a folder holds no scan; InputError naming both when two
+// scans have the same stem (they would write the same output folder).
+std::vector<std::filesystem::path> expand_scans(std::span<const std::filesystem::path> args);
+bool is_tiff_slice_folder(const std::filesystem::path& folder);
+// The output folder's name of a scan: the file name without its extension, or the folder's name.
+std::string scan_stem(const std::filesystem::path& scan);
+
+// Every parameter of the analysis of one scan (AnalyzeParams and the opening options), as recorded in report.json
+// and compared on resume.
+nlohmann::json analyze_parameters_json(const AnalyzeParams& p, const io::OpenOptions& open);
+// FNV-1a 64 of the record's compact dump, 16 hex digits.
+std::string parameters_hash(const nlohmann::json& record);
+
+struct BatchProgress {
+  enum class Event { scan_started, stage_started, stage_finished, scan_finished };
+  Event event = Event::scan_started;
+  std::size_t index = 0, count = 0;       // this scan (0-based) of how many
+  std::string name;                       // its stem
+  std::string stage;                      // stage events: the stage
+  std::string status;                     // scan_finished: done, skipped, failed, interrupted
+  std::string error;                      // failed: the message
+  std::optional<std::int64_t> particles;  // once a stage has said how many
+  double scan_elapsed_s = 0, batch_elapsed_s = 0;
+  std::optional<double> eta_s;            // the batch's remaining time, from the mean of the scans done so far
+};
+
+struct BatchOptions {
+  bool force = false;                                    // analyse complete scans again
+  const std::atomic<bool>* stop = nullptr;               // set (e.g. by a signal handler) to stop the batch
+  std::function<void(const BatchProgress&)> progress;    // optional
+  nlohmann::json extra = nlohmann::json::object();       // added to batch.json (e.g. the command line)
+};
+
+struct BatchEntry {
+  std::filesystem::path scan;
+  std::string name;                       // stem = output folder name
+  std::string status = "pending";         // done, skipped, failed, interrupted, pending (not reached)
+  std::string error;                      // failed: the message
+  std::string note;                       // why it was (not) analysed again
+  std::optional<std::int64_t> particles, contacts, wall_contacts;  // contacts at the primary threshold
+  double wall_s = 0;
+};
+
+struct BatchResult {
+  std::vector<BatchEntry> scans;
+  bool interrupted = false;
+  double wall_s = 0;
+  std::size_t count(std::string_view status) const;
+  std::string status() const;  // "interrupted", "failed" (some scan failed), "done"
+};
+
+// Runs the batch (see the top of this file) and writes OUT/batch.json. ParameterError from p.validate(),
+// ResourceError when OUT cannot be created or written; a scan's own errors are recorded, not thrown.
+BatchResult run_batch(std::span<const std::filesystem::path> scans, const std::filesystem::path& out,
+                      const AnalyzeParams& p, const io::OpenOptions& open, const BatchOptions& options = {});
+
+nlohmann::json batch_json(const BatchResult& r, const nlohmann::json& parameters);
+// One row per scan: name, status, particles, contacts, wall time, error or note.
+std::string batch_table(const BatchResult& r);
+
+}  // namespace ct

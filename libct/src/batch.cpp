@@ -1,0 +1,388 @@
+#include "ct/batch.hpp"
+
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <map>
+
+#include <fmt/core.h>
+
+#include "ct/error.hpp"
+#include "ct/io/tiff.hpp"
+#include "ct/outputs.hpp"
+#include "ct/tables.hpp"
+
+namespace ct {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string lower_extension(const fs::path& p) {
+  std::string e = p.extension().string();
+  for (auto& c : e) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return e;
+}
+
+bool is_volume_file(const fs::path& p) {
+  const std::string e = lower_extension(p);
+  return e == ".raw" || e == ".tif" || e == ".tiff" || e == ".h5" || e == ".hdf5" || e == ".vol";
+}
+
+bool hidden(const fs::path& p) {
+  const std::string n = p.filename().string();
+  return n.empty() || n[0] == '.';
+}
+
+// Thrown by the stage hook when the batch is asked to stop.
+struct Stopped : std::runtime_error {
+  Stopped() : std::runtime_error("interrupted") {}
+};
+
+// "30 candidates …", "30 particles, …": the leading count of a stage's note, when it counts particles.
+std::optional<std::int64_t> particles_in_note(const std::string& note) {
+  std::int64_t n = 0;
+  const auto [end, ec] = std::from_chars(note.data(), note.data() + note.size(), n);
+  if (ec != std::errc{}) return std::nullopt;
+  const std::string_view rest(end, note.data() + note.size() - end);
+  if (rest.starts_with(" candidates") || rest.starts_with(" particles")) return n;
+  return std::nullopt;
+}
+
+void remove_folder(const fs::path& dir) {
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+  if (ec) throw ResourceError(fmt::format("cannot remove '{}': {}", dir.string(), ec.message()));
+}
+
+void rename_folder(const fs::path& from, const fs::path& to) {
+  std::error_code ec;
+  fs::rename(from, to, ec);
+  if (ec) throw ResourceError(fmt::format("cannot rename '{}' to '{}': {}", from.string(), to.string(), ec.message()));
+}
+
+// report.json of a complete output folder, or nothing (no folder, no report.json, not JSON).
+std::optional<nlohmann::json> read_report(const fs::path& dir) {
+  std::ifstream in(dir / "report.json");
+  if (!in) return std::nullopt;
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const std::exception&) {
+    return std::nullopt;
+  }
+}
+
+// The counts of a report.json into the entry.
+void take_counts(const nlohmann::json& j, BatchEntry& e) {
+  if (j.contains("particles") && j["particles"].is_number()) e.particles = j["particles"].get<std::int64_t>();
+  if (!j.contains("contacts") || !j["contacts"].is_object()) return;
+  const auto& c = j["contacts"];
+  for (const auto& t : c.value("thresholds", nlohmann::json::array()))
+    if (t.value("name", "") == c.value("primary", "")) {
+      e.contacts = t.value("contacts", std::int64_t{0});
+      e.wall_contacts = t.value("wall_contacts", std::int64_t{0});
+    }
+}
+
+}  // namespace
+
+bool is_tiff_slice_folder(const fs::path& folder) {
+  std::error_code ec;
+  if (!fs::is_directory(folder, ec)) return false;
+  std::vector<fs::path> tiffs;
+  try {
+    tiffs = io::list_tiff_slices(folder);
+  } catch (const InputError&) {
+    return false;  // no .tif/.tiff in it
+  }
+  try {
+    return io::open_volume(tiffs.front())->info().shape.nz == 1;
+  } catch (const Error&) {
+    return false;  // a broken first file: expanded, and it fails as a scan of its own
+  }
+}
+
+std::string scan_stem(const fs::path& scan) {
+  fs::path p = scan;
+  if (p.filename().empty()) p = p.parent_path();  // "dir/"
+  std::error_code ec;
+  return fs::is_directory(p, ec) ? p.filename().string() : p.stem().string();
+}
+
+std::vector<fs::path> expand_scans(std::span<const fs::path> args) {
+  std::vector<fs::path> scans;
+  for (const fs::path& a : args) {
+    std::error_code ec;
+    if (!fs::exists(a, ec)) throw InputError(fmt::format("'{}' does not exist", a.string()));
+    if (!fs::is_directory(a, ec) || is_tiff_slice_folder(a)) {
+      scans.push_back(a);
+      continue;
+    }
+    std::vector<fs::path> found;
+    for (const auto& e : fs::directory_iterator(a, ec)) {
+      if (hidden(e.path())) continue;
+      if (e.is_directory(ec) ? is_tiff_slice_folder(e.path()) : is_volume_file(e.path())) found.push_back(e.path());
+    }
+    if (ec) throw InputError(fmt::format("cannot list the folder '{}': {}", a.string(), ec.message()));
+    if (found.empty())
+      throw InputError(fmt::format("the folder '{}' holds no scan (.raw, .tif, .tiff, .h5, .hdf5, .vol or a folder "
+                                   "of TIFF slices)",
+                                   a.string()));
+    std::sort(found.begin(), found.end(), [](const fs::path& x, const fs::path& y) {
+      return io::natural_less(x.filename().string(), y.filename().string());
+    });
+    scans.insert(scans.end(), found.begin(), found.end());
+  }
+  std::map<std::string, fs::path> by_stem;
+  for (const fs::path& s : scans) {
+    const auto [it, fresh] = by_stem.emplace(scan_stem(s), s);
+    if (!fresh)
+      throw InputError(fmt::format("'{}' and '{}' would both be written to the output folder '{}'",
+                                   it->second.string(), s.string(), it->first));
+  }
+  return scans;
+}
+
+nlohmann::json analyze_parameters_json(const AnalyzeParams& p, const io::OpenOptions& o) {
+  const auto opt = [](const auto& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
+  const auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(fmt::format("{}", v)); };
+  const SegmentParams& s = p.segment;
+  nlohmann::json j;
+  j["segment"] = {{"d_mm", num(s.d_mm)},
+                  {"L_mm", num(s.L_mm)},
+                  {"threshold_mode", std::string(threshold_mode_name(s.threshold_mode))},
+                  {"manual_threshold", s.manual_threshold},
+                  {"erosion_fraction", num(s.erosion_fraction)},
+                  {"erosion_radius_vox", opt(s.erosion_radius_vox)},
+                  {"tube", std::string(tube_mode_name(s.tube))},
+                  {"tube_margin_vox", num(s.tube_margin_vox)},
+                  {"connectivity", static_cast<int>(s.connectivity)},
+                  {"min_component_fraction", num(s.min_component_fraction)},
+                  {"min_component_voxels", opt(s.min_component_voxels)},
+                  {"slab_slices", s.slab_slices}};
+  j["multi_volume_ratio"] = num(p.multi_volume_ratio);
+  j["split"] = p.split;
+  j["psf_sigma_vox"] = num(p.match.psf_sigma_vox);
+  j["bends"] = p.bends;
+  j["arm_points"] = std::string(arm_points_name(p.arm_points));
+  j["refine_with_neighbours"] = p.refine_with_neighbours;
+  j["skeleton_preserve_thin"] = p.skeleton.preserve_thin;
+  j["contacts"] = p.contacts;
+  j["contact_box_d"] = num(p.contact.local.box_d);
+  j["contact_fraction"] = num(p.contact_fraction);
+  j["contact_max_model_gap_vox"] = num(p.contact.max_model_gap_vox);
+  j["analyses"] = p.analyses;
+  j["shear_plane_z_vox"] = opt(p.analysis.shear_plane_z_vox);
+  j["open"] = {{"format", o.format == io::Format::automatic ? "auto" : std::string(io::format_name(o.format))},
+               {"shape_zyx", o.shape ? nlohmann::json{o.shape->nz, o.shape->ny, o.shape->nx} : nlohmann::json()},
+               {"dtype", o.dtype ? nlohmann::json(std::string(dtype_name(*o.dtype))) : nlohmann::json()},
+               {"byte_order", o.byte_order == io::ByteOrder::big ? "big" : "little"},
+               {"header_bytes", o.header_bytes},
+               {"voxel_mm_zyx", o.spacing ? nlohmann::json{o.spacing->z_mm, o.spacing->y_mm, o.spacing->x_mm}
+                                          : nlohmann::json()},
+               {"dataset", o.dataset}};
+  return j;
+}
+
+std::string parameters_hash(const nlohmann::json& record) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : record.dump()) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  return fmt::format("{:016x}", h);
+}
+
+std::size_t BatchResult::count(std::string_view status) const {
+  return static_cast<std::size_t>(
+      std::count_if(scans.begin(), scans.end(), [&](const BatchEntry& e) { return e.status == status; }));
+}
+
+std::string BatchResult::status() const {
+  if (interrupted) return "interrupted";
+  return count("failed") > 0 ? "failed" : "done";
+}
+
+nlohmann::json batch_json(const BatchResult& r, const nlohmann::json& parameters) {
+  const auto opt = [](const auto& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
+  nlohmann::json scans = nlohmann::json::array();
+  for (const BatchEntry& e : r.scans)
+    scans.push_back({{"scan", e.scan.string()},
+                     {"name", e.name},
+                     {"status", e.status},
+                     {"error", e.error},
+                     {"note", e.note},
+                     {"particles", opt(e.particles)},
+                     {"contacts", opt(e.contacts)},
+                     {"wall_contacts", opt(e.wall_contacts)},
+                     {"wall_s", e.wall_s}});
+  nlohmann::json counts;
+  for (const char* s : {"done", "skipped", "failed", "interrupted", "pending"}) counts[s] = r.count(s);
+  return {{"libct_version", version()}, {"status", r.status()},     {"counts", counts},
+          {"wall_s", r.wall_s},         {"parameters", parameters}, {"parameters_hash", parameters_hash(parameters)},
+          {"scans", scans}};
+}
+
+std::string batch_table(const BatchResult& r) {
+  const auto num = [](const std::optional<std::int64_t>& v) { return v ? std::to_string(*v) : std::string("-"); };
+  std::string s = fmt::format("{:<24} {:<12} {:>9} {:>9} {:>9}  {}\n", "scan", "status", "particles", "contacts",
+                              "wall [s]", "error / note");
+  for (const BatchEntry& e : r.scans)
+    s += fmt::format("{:<24} {:<12} {:>9} {:>9} {:>9.1f}  {}\n", e.name, e.status, num(e.particles), num(e.contacts),
+                     e.wall_s, e.error.empty() ? e.note : e.error);
+  s += fmt::format("{} scans: {} done, {} skipped, {} failed{}; {:.1f} s\n", r.scans.size(), r.count("done"),
+                   r.count("skipped"), r.count("failed"),
+                   r.interrupted ? fmt::format(", interrupted ({} not reached)", r.count("pending")) : "", r.wall_s);
+  return s;
+}
+
+BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, const AnalyzeParams& p,
+                      const io::OpenOptions& open, const BatchOptions& options) {
+  using clock = std::chrono::steady_clock;
+  const auto t_batch = clock::now();
+  const auto since = [](clock::time_point t) { return std::chrono::duration<double>(clock::now() - t).count(); };
+  p.validate();
+  const nlohmann::json params = analyze_parameters_json(p, open);
+  const std::string hash = parameters_hash(params);
+  {
+    std::error_code ec;
+    fs::create_directories(out, ec);
+    if (ec || !fs::is_directory(out))
+      throw ResourceError(fmt::format("cannot create the output folder '{}': {}", out.string(),
+                                      ec ? ec.message() : "not a folder"));
+    for (const auto& e : fs::directory_iterator(out, ec)) {  // what an interrupted run left
+      const std::string n = e.path().filename().string();
+      if (n.size() > 1 && n[0] == '.' && (n.ends_with(".partial") || n.ends_with(".old"))) remove_folder(e.path());
+    }
+  }
+  const auto stopping = [&] { return options.stop && options.stop->load(); };
+
+  BatchResult r;
+  std::vector<bool> to_run;
+  for (const fs::path& s : scans) {
+    BatchEntry e;
+    e.scan = s;
+    e.name = scan_stem(s);
+    const auto old = read_report(out / e.name);
+    bool run = true;
+    if (options.force) {
+      e.note = old ? "--force: analysed again" : "";
+    } else if (old && old->contains("batch") && (*old)["batch"].value("parameters", nlohmann::json()) == params) {
+      run = false;
+      e.note = "complete with the same parameters";
+      take_counts(*old, e);
+      e.wall_s = (*old)["batch"].value("wall_s", 0.0);
+    } else if (old) {
+      e.note = "analysed again: the existing output was made with other parameters";
+    } else if (fs::exists(out / e.name)) {
+      e.note = "analysed again: the existing folder has no report.json";
+    }
+    to_run.push_back(run);
+    r.scans.push_back(std::move(e));
+  }
+  const auto write_json = [&] {
+    nlohmann::json j = batch_json(r, params);
+    for (const auto& [k, v] : options.extra.items()) j[k] = v;
+    write_text_file(out / "batch.json", j.dump(2) + "\n");
+  };
+
+  double analysed_s = 0;  // wall time of the scans analysed completely in this run
+  std::size_t analysed = 0;
+  const std::size_t n = scans.size();
+  for (std::size_t k = 0; k < n; ++k) {
+    BatchEntry& e = r.scans[k];
+    BatchProgress ev;
+    ev.index = k;
+    ev.count = n;
+    ev.name = e.name;
+    const auto t_scan = clock::now();
+    const auto emit = [&](BatchProgress::Event what) {
+      if (!options.progress) return;
+      ev.event = what;
+      ev.scan_elapsed_s = since(t_scan);
+      ev.batch_elapsed_s = since(t_batch);
+      ev.eta_s.reset();
+      if (analysed > 0) {
+        const auto left = static_cast<double>(std::count(to_run.begin() + static_cast<std::ptrdiff_t>(k), to_run.end(), true));
+        ev.eta_s = std::max(0.0, analysed_s / double(analysed) * left - (to_run[k] ? ev.scan_elapsed_s : 0.0));
+      }
+      options.progress(ev);
+    };
+    if (stopping()) {
+      r.interrupted = true;
+      break;
+    }
+    if (!to_run[k]) {
+      e.status = "skipped";
+      ev.status = e.status;
+      ev.particles = e.particles;
+      emit(BatchProgress::Event::scan_finished);
+      continue;
+    }
+    emit(BatchProgress::Event::scan_started);
+    const fs::path partial = out / ("." + e.name + ".partial"), final_dir = out / e.name;
+    try {
+      remove_folder(partial);
+      fs::create_directories(partial);
+      auto reader = io::open_volume(e.scan, open);
+      RunReport report;
+      report.set_stage_hook([&](const StageRecord& st, bool finished) {
+        if (finished) {
+          if (const auto c = particles_in_note(st.note)) ev.particles = c;
+        } else if (stopping()) {
+          throw Stopped();
+        }
+        ev.stage = st.name;
+        emit(finished ? BatchProgress::Event::stage_finished : BatchProgress::Event::stage_started);
+      });
+      const Analysis an = analyze(*reader, p, report);
+      const nlohmann::json batch_record = {{"scan", e.scan.string()},
+                                           {"parameters", params},
+                                           {"parameters_hash", hash},
+                                           {"wall_s", since(t_scan)}};
+      const nlohmann::json j = write_scan_outputs(partial, an, p, report, nlohmann::json{{"batch", batch_record}});
+      // complete: into place (an older output, made with other parameters or --force, replaced only now)
+      std::error_code ec;
+      if (fs::exists(final_dir, ec)) {
+        const fs::path old = out / ("." + e.name + ".old");
+        rename_folder(final_dir, old);
+        rename_folder(partial, final_dir);
+        remove_folder(old);
+      } else {
+        rename_folder(partial, final_dir);
+      }
+      e.status = "done";
+      take_counts(j, e);
+    } catch (const Stopped&) {
+      e.status = "interrupted";
+      r.interrupted = true;
+    } catch (const std::exception& ex) {
+      e.status = "failed";
+      e.error = ex.what();
+    }
+    if (e.status != "done") {
+      std::error_code ec;
+      fs::remove_all(partial, ec);
+    }
+    e.wall_s = since(t_scan);
+    if (e.status == "done") {  // the ETA from complete analyses (a failed scan often fails at once)
+      analysed_s += e.wall_s;
+      ++analysed;
+    }
+    ev.status = e.status;
+    ev.error = e.error;
+    ev.particles = e.particles ? e.particles : ev.particles;
+    emit(BatchProgress::Event::scan_finished);
+    r.wall_s = since(t_batch);
+    write_json();
+    if (r.interrupted) break;
+  }
+  r.wall_s = since(t_batch);
+  write_json();
+  return r;
+}
+
+}  // namespace ct
