@@ -2,7 +2,7 @@
 // the complete scans give ct analyze's files, the broken one is reported naming its file and the exit code says
 // so; a re-run skips complete scans (their files untouched) and retries the failed one; other parameters re-run
 // them; SIGINT stops the batch with exit 130 and no final folder without its complete file set, and the next run
-// completes it.
+// completes it (and with --strain runs ct series over the outputs).
 #include <gtest/gtest.h>
 
 #include <signal.h>
@@ -12,6 +12,7 @@
 #include <chrono>
 #include <fcntl.h>
 #include <map>
+#include <sstream>
 #include <thread>
 
 #include <nlohmann/json.hpp>
@@ -75,6 +76,11 @@ void expect_only_complete_folders(const fs::path& out, std::size_t* complete = n
       continue;
     }
     EXPECT_NE(name[0], '.') << "left behind: " << name;
+    if (name == "series") {
+      EXPECT_TRUE(fs::exists(e.path() / "series.csv"));
+      ++n;
+      continue;
+    }
     for (const auto& f : kFiles) EXPECT_TRUE(fs::exists(e.path() / f)) << name << "/" << f;
     ++n;
   }
@@ -169,6 +175,11 @@ TEST(AppBatch, BadArgumentsNameTheCulprit) {
   EXPECT_NE(log.find("both"), std::string::npos) << log;
   EXPECT_EQ(test::ct_cli("batch " + (tmp / "a").string() + " --out " + (tmp / "o").string() + " --d-mm -1", &log), 3);
   EXPECT_NE(log.find("d_mm"), std::string::npos) << log;
+  EXPECT_EQ(test::ct_cli("batch " + (tmp / "a").string() + " --out " + (tmp / "o").string() + kShape + " --strain 0 1",
+                         &log),
+            3);
+  EXPECT_NE(log.find("--strain has 2 values for 1 scans"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(tmp / "o" / "s"));
 }
 
 TEST(AppBatch, SigintStopsWithNothingHalfWrittenAndTheNextRunCompletes) {
@@ -214,14 +225,26 @@ TEST(AppBatch, SigintStopsWithNothingHalfWrittenAndTheNextRunCompletes) {
   }
   EXPECT_EQ(done, complete);
 
+  // the next run completes it, and --strain then runs ct series over the three outputs (identical scans: every
+  // particle tracked, none lost)
   std::string log;
-  ASSERT_EQ(test::ct_cli("batch " + scans.string() + " --out " + out.string() + kShape, &log), 0) << log;
+  ASSERT_EQ(test::ct_cli("batch " + scans.string() + " --out " + out.string() + kShape + " --strain 0 0.5 1", &log), 0)
+      << log;
   j = batch_json(out);
   EXPECT_EQ(j["status"], "done");
+  const std::string series = test::slurp(out / "series" / "series.csv");
+  std::istringstream lines(series);
+  std::vector<std::string> rows;
+  for (std::string l; std::getline(lines, l);) rows.push_back(l);
+  ASSERT_EQ(rows.size(), 4u) << series;
+  EXPECT_EQ(rows[0].rfind("step,name,strain,particles,matched,lost,new,", 0), 0u) << rows[0];
+  EXPECT_EQ(rows[1].rfind("0,s1,0,30,", 0), 0u) << rows[1];
+  EXPECT_EQ(rows[2].rfind("1,s2,0.5,30,30,0,0,", 0), 0u) << rows[2];
+  EXPECT_EQ(rows[3].rfind("2,s3,1,30,30,0,0,", 0), 0u) << rows[3];
   EXPECT_EQ(j["counts"]["skipped"], done);
   EXPECT_EQ(j["counts"]["done"], 3 - done);
   expect_only_complete_folders(out, &complete);
-  EXPECT_EQ(complete, 3u);
+  EXPECT_EQ(complete, 4u);  // s1, s2, s3 and series
   for (const char* s : {"s2", "s3"})
     EXPECT_EQ(test::slurp(out / s / "particles.csv"), test::slurp(out / "s1" / "particles.csv")) << s;
 }

@@ -12,6 +12,7 @@
 
 #include "commands.hpp"
 #include "ct/batch.hpp"
+#include "ct/error.hpp"
 #include "options.hpp"
 
 namespace ct::app {
@@ -52,6 +53,8 @@ void add_batch(CLI::App& app) {
     std::vector<std::string> scans;
     std::string out;
     bool force = false;
+    std::vector<double> strain;
+    double max_move_d = 0.5;
     AnalyzeArgs an;
   };
   auto a = std::make_shared<Args>();
@@ -62,11 +65,19 @@ void add_batch(CLI::App& app) {
                   "output folder (created): one folder per scan with ct analyze's files, and batch.json")
       ->required();
   cmd->add_flag("--force", a->force, "analyse every scan again, complete ones too");
+  cmd->add_option("--strain", a->strain,
+                  "then run ct series over the outputs into OUT/series, with these strains (one per scan, in order)")
+      ->group("Series");
+  cmd->add_option("--max-move-d", a->max_move_d, "series: the tracking limit between consecutive scans (units of d)")
+      ->capture_default_str()
+      ->group("Series");
   add_analyze_options(*cmd, a->an);
   cmd->callback([a] {
     const AnalyzeParams p = a->an.params();
     const std::vector<std::filesystem::path> args(a->scans.begin(), a->scans.end());
     const auto scans = expand_scans(args);
+    if (!a->strain.empty() && a->strain.size() != scans.size())
+      throw ParameterError(fmt::format("--strain has {} values for {} scans", a->strain.size(), scans.size()));
     const std::filesystem::path out = a->out;
     make_output_dir(out);
     const bool tty = isatty(STDERR_FILENO) != 0;
@@ -87,6 +98,13 @@ void add_batch(CLI::App& app) {
     const BatchResult r = run_batch(scans, out, p, a->an.vol.open_options(), o);
     fmt::print("{}", batch_table(r));
     fmt::print("→ {}\n", (out / "batch.json").string());
+    if (!a->strain.empty() && r.status() == "done") {
+      std::vector<std::filesystem::path> dirs;
+      for (const auto& e : r.scans) dirs.push_back(out / e.name);
+      run_series(dirs, a->strain, a->max_move_d, a->an.shear_plane_z_vox, out / "series");
+    } else if (!a->strain.empty()) {
+      fmt::print("series not run: not every scan is complete\n");
+    }
     if (r.interrupted) throw CLI::RuntimeError(130);
     if (r.count("failed") > 0) throw CLI::RuntimeError(2);
   });

@@ -4,6 +4,9 @@
 
 #include <fmt/core.h>
 
+#include "ct/series.hpp"
+#include "ct/tables.hpp"
+
 namespace ct::app {
 
 void add_volume_options(CLI::App& cmd, VolumeArgs& a) {
@@ -133,6 +136,33 @@ AnalyzeParams AnalyzeArgs::params() const {
   p.analysis.shear_plane_z_vox = shear_plane_z_vox;
   p.validate();
   return p;
+}
+
+void run_series(const std::vector<std::filesystem::path>& dirs, const std::vector<double>& strain, double max_move_d,
+                std::optional<double> shear_plane_z_vox, const std::filesystem::path& out) {
+  if (!(max_move_d > 0)) throw ParameterError(fmt::format("--max-move-d {} must be > 0", max_move_d));
+  RunReport report;
+  const SeriesInput in = report.run("read", [&] { return read_series_scans(dirs, strain); });
+  report.note("read", fmt::format("{} scans, {}", in.scans.size(), in.geometry));
+  ScanAnalysesParams sp;
+  sp.shear_plane_z_vox = shear_plane_z_vox;
+  const double max_move_vox = max_move_d * in.d_vox;
+  const Series s = report.run("series", [&] { return series_analysis(in.scans, max_move_vox, in.L_vox, sp); });
+  std::size_t lost = 0, appeared = 0;
+  for (const auto& st : s.steps) lost += st.lost, appeared += st.appeared;
+  report.note("series", fmt::format("tracked within {:.3g} voxels: {} lost, {} new over {} steps", max_move_vox, lost,
+                                    appeared, s.steps.size()));
+  make_output_dir(out);
+  write_series_tables(out, in.scans, s);
+  nlohmann::json j;
+  std::vector<std::string> names;
+  for (const auto& d : dirs) names.push_back(d.string());
+  j["scans"] = names;
+  j["max_move_vox"] = max_move_vox;
+  j["report"] = report.to_json();
+  write_text_file(out / "report.json", j.dump(2) + "\n");
+  fmt::print("{}", report.table());
+  fmt::print("{}", series_csv(in.scans, s));
 }
 
 void make_output_dir(const std::filesystem::path& dir) {

@@ -35,6 +35,12 @@ struct SegmentArgs {
 };
 void add_segment_options(CLI::App& cmd, SegmentArgs& a);
 
+// ct series over ct analyze output folders (`strain`: one per folder or empty; `max_move_d`: the tracking limit in
+// units of d): read, track, analyse; series.csv, tracks.csv, profiles.csv and report.json into `out` (created); prints
+// the run report and series.csv.
+void run_series(const std::vector<std::filesystem::path>& dirs, const std::vector<double>& strain, double max_move_d,
+                std::optional<double> shear_plane_z_vox, const std::filesystem::path& out);
+
 // Creates the folder (and parents); ResourceError naming it when that fails or it is not writable.
 void make_output_dir(const std::filesystem::path& dir);
 // `ct analyze`'s options (and `ct batch`'s, which takes the same): the input, the segmentation, the measurement,

@@ -4,12 +4,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <limits>
 #include <set>
 #include <unordered_map>
 
 #include "ct/error.hpp"
 #include "ct/rigid_cluster.hpp"
+#include "ct/tables.hpp"
 
 namespace ct {
 
@@ -237,6 +239,49 @@ std::string profiles_csv(std::span<const SeriesScan> scans, const Series& s) {
     for (const ProfileBin& b : s.steps[k].analyses.profile)
       out += fmt::format("{},{},{:.4f},{},{}\n", k, num(scans[k].strain), b.z_centre, b.count, num(b.mean));
   return out;
+}
+
+SeriesInput read_series_scans(std::span<const std::filesystem::path> dirs, std::span<const double> strain) {
+  if (!strain.empty() && strain.size() != dirs.size())
+    throw ParameterError(fmt::format("--strain has {} values for {} scans", strain.size(), dirs.size()));
+  SeriesInput in;
+  for (std::size_t k = 0; k < dirs.size(); ++k) {
+    const std::filesystem::path& dir = dirs[k];
+    const std::filesystem::path rj = dir / "report.json";
+    std::ifstream f(rj);
+    if (!f) throw InputError(fmt::format("{}: cannot open (not a ct analyze output?)", rj.string()));
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(f);
+    } catch (const std::exception& e) {
+      throw InputError(fmt::format("{}: not JSON ({})", rj.string(), e.what()));
+    }
+    const double d = j.at("parameters").at("d_mm"), L = j.at("parameters").at("L_mm");
+    const double vox = j.at("input").at("voxel_mm_zyx").at(2);
+    const std::string key =
+        fmt::format("d = {} mm, L = {} mm, voxel {} mm, volume {}", d, L, vox, j.at("input").at("shape_zyx").dump());
+    if (k == 0) {
+      in.geometry = key;
+      in.d_vox = d / vox;
+      in.L_vox = L / vox;
+    } else if (key != in.geometry) {
+      throw InputError(
+          fmt::format("{}: the scans differ ({} against the first scan's {})", dir.string(), key, in.geometry));
+    }
+    SeriesScan s;
+    s.name = dir.filename().empty() ? dir.parent_path().filename().string() : dir.filename().string();
+    s.strain = strain.empty() ? double(k) : strain[k];
+    s.particles = read_found_particles(dir / "particles.csv");
+    if (std::filesystem::exists(dir / "contacts.csv")) s.contacts = read_found_contacts(dir / "contacts.csv");
+    in.scans.push_back(std::move(s));
+  }
+  return in;
+}
+
+void write_series_tables(const std::filesystem::path& dir, std::span<const SeriesScan> scans, const Series& s) {
+  write_text_file(dir / "series.csv", series_csv(scans, s));
+  write_text_file(dir / "tracks.csv", tracks_csv(scans, s));
+  write_text_file(dir / "profiles.csv", profiles_csv(scans, s));
 }
 
 }  // namespace ct

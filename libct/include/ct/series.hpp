@@ -16,6 +16,7 @@
 // mid-height), so profiles stay comparable.
 #pragma once
 #include <cstdint>
+#include <filesystem>
 #include <optional>
 #include <span>
 #include <string>
@@ -62,5 +63,19 @@ std::string series_csv(std::span<const SeriesScan> scans, const Series& s);
 std::string tracks_csv(std::span<const SeriesScan> scans, const Series& s);
 // profiles.csv: step,strain,z_rel_vox,count,mean_theta_deg.
 std::string profiles_csv(std::span<const SeriesScan> scans, const Series& s);
+
+// ct analyze output folders as the scans of a series, in the order given: particles.csv, contacts.csv when there,
+// and from report.json the particle size and the voxel size, which every scan must share with the first (with the
+// volume shape). `strain`: one value per folder, or empty for 0, 1, 2, …. InputError naming the file or folder;
+// ParameterError when the strain count differs.
+struct SeriesInput {
+  std::vector<SeriesScan> scans;
+  double d_vox = 0, L_vox = 0;  // from the first scan
+  std::string geometry;         // "d = … mm, L = … mm, voxel … mm, volume […]"
+};
+SeriesInput read_series_scans(std::span<const std::filesystem::path> dirs, std::span<const double> strain = {});
+
+// series.csv, tracks.csv, profiles.csv written into `dir` (which must exist).
+void write_series_tables(const std::filesystem::path& dir, std::span<const SeriesScan> scans, const Series& s);
 
 }  // namespace ct
