@@ -55,8 +55,9 @@ case "$mode" in
       # Left out there (they ran above in Release): the accuracy runs on large renders whose code paths smaller tests
       # cover under the sanitizers, and the 1-vs-2-thread rerun of the whole pipeline — 10× slower under ASan, they
       # were a third of its time (Analyze.SameForOneAndTwoThreads alone 40 s).
-      # Also the command-line runs that repeat a whole analysis (AppAnalyze.WritesEveryTable… keeps that path there).
-      slow='^(Analyze\.SameForOneAndTwoThreads|ArmsRendered\.(BentAlpha3p3GreyMeetsTargetAtD30|StraightAlpha10GreyGivesSmallTheta|BentAlpha10GreyMeetsTarget)|AppAnalyze\.AsksForLessRunsLess|AppSynth\.BendsFromTheContactForces|AppScore\.EqualsThePythonScorerOnThePour|AppSeries\..*)$'
+      # Also the command-line runs that repeat a whole analysis (AppAnalyze.WritesEveryTable… keeps that path there;
+      # ct batch's failure and stop paths stay there through Batch.* and AppBatch.Sigint…).
+      slow='^(Analyze\.SameForOneAndTwoThreads|ArmsRendered\.(BentAlpha3p3GreyMeetsTargetAtD30|StraightAlpha10GreyGivesSmallTheta|BentAlpha10GreyMeetsTarget)|AppAnalyze\.AsksForLessRunsLess|AppSynth\.BendsFromTheContactForces|AppScore\.EqualsThePythonScorerOnThePour|AppSeries\..*|AppBatch\.FailedScanIsReportedTheOthersCompleteAndARerunSkipsThem)$'
       ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
         ctest --test-dir "$build-asan" --output-on-failure -j "$jobs" -E "$slow"
     fi
