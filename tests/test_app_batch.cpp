@@ -155,6 +155,18 @@ TEST(AppBatch, FailedScanIsReportedTheOthersCompleteAndARerunSkipsThem) {
   EXPECT_FALSE(fs::exists(out / "scan2" / "clusters.csv"));
   EXPECT_TRUE(fs::exists(out / "scan2" / "contacts.csv"));
   EXPECT_TRUE(fs::exists(out / "scan10" / "clusters.csv"));  // not named: left as it was
+
+  // --force: complete with the same parameters, analysed again all the same
+  const auto forced = snapshot(out / "broken");
+  ASSERT_EQ(test::ct_cli("batch " + (scans / "broken.raw").string() + " --out " + out.string() + kShape +
+                             " --no-analyses --force",
+                         &log),
+            0)
+      << log;
+  j = batch_json(out);
+  EXPECT_EQ(j["scans"][0]["status"], "done");
+  EXPECT_NE(snapshot(out / "broken").at("report.json").second, forced.at("report.json").second);
+  EXPECT_EQ(test::slurp(out / "broken" / "particles.csv"), forced.at("particles.csv").first);
 }
 
 TEST(AppBatch, BadArgumentsNameTheCulprit) {

@@ -275,6 +275,8 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
       e.note = "complete with the same parameters";
       take_counts(*old, e);
       e.wall_s = (*old)["batch"].value("wall_s", 0.0);
+    } else if (old && !old->contains("batch")) {
+      e.note = "analysed again: the existing output has no recorded parameters (not made by ct batch)";
     } else if (old) {
       e.note = "analysed again: the existing output was made with other parameters";
     } else if (fs::exists(out / e.name)) {
