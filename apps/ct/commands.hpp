@@ -13,5 +13,6 @@ void add_score(CLI::App& app);
 void add_series(CLI::App& app);
 void add_slices(CLI::App& app);
 void add_stress(CLI::App& app);
+void add_batch(CLI::App& app);
 
 }  // namespace ct::app

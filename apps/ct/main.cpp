@@ -45,6 +45,7 @@ int main(int argc, char** argv) {
   ct::app::add_series(app);
   ct::app::add_slices(app);
   ct::app::add_stress(app);
+  ct::app::add_batch(app);
   // With --print-config the commands' callbacks are replaced by nothing before parsing: only the values are wanted.
   for (int k = 1; k < argc; ++k)
     if (std::string_view(argv[k]) == "--print-config")
