@@ -17,6 +17,9 @@
 // uncompressed size free even when the file will be smaller.
 //
 // The HDF5 library of Debian is not thread-safe: every call here holds one process-wide mutex.
+// Side effect: the first open_hdf5 fixes glibc's malloc mmap threshold at 32 MiB and trim threshold at 64 MiB (the
+// state glibc reaches after one large free), so that a libhdf5 1.10 read of freed metadata on a corrupt file fails
+// cleanly instead of crashing (see hdf5.cpp).
 #pragma once
 #include "ct/io/reader.hpp"
 
