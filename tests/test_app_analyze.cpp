@@ -54,11 +54,48 @@ TEST(AppAnalyze, WritesEveryTableAndTheReportSaysWhatRan) {
   std::string log;
   ASSERT_EQ(test::ct_cli("analyze " + kScene + " --out " + (tmp / "out").string() + kShape, &log), 0) << log;
   for (const char* f : {"particles.csv", "contacts.csv", "clusters.csv", "profile.csv", "report.json", "particles.vtk",
-                        "contacts.vtk"})
+                        "contacts.vtk", "results.h5"})
     EXPECT_TRUE(fs::exists(tmp / "out" / f)) << f;
-  std::size_t files = 0;  // nothing else (no temporary left)
+  std::size_t files = 0;  // nothing else (no temporary left, no pictures unless asked for)
   for (const auto& e : fs::directory_iterator(tmp / "out")) ++files, (void)e;
-  EXPECT_EQ(files, 7u);
+  EXPECT_EQ(files, 8u);
+  // results.h5 holds every table, column by column, and the report (read by h5py against the CSV files)
+  {
+    std::string out;
+    const int rc = test::run_python(R"PY(
+import sys, csv, json, math, h5py
+d = sys.argv[1]
+f = h5py.File(d + "/results.h5", "r")
+assert sorted(f.keys()) == ["clusters", "contacts", "particles", "profile"], list(f.keys())
+for name in f.keys():
+    rows = list(csv.reader(open(d + "/" + name + ".csv")))
+    head, body = rows[0], rows[1:]
+    g = f[name]
+    cols = g.attrs["columns"]
+    cols = cols.decode() if isinstance(cols, bytes) else cols
+    assert cols.split(",") == head, (name, cols)
+    for k, c in enumerate(head):
+        v = g[c][...]
+        assert len(v) == len(body), (name, c, len(v), len(body))
+        for r, row in enumerate(body):
+            cell = row[k] if k < len(row) else ""
+            x = v[r]
+            if isinstance(x, bytes): x = x.decode()
+            if isinstance(x, str):
+                assert x == cell, (name, c, r, x, cell)
+            elif cell == "":
+                assert math.isnan(x), (name, c, r, x)
+            else:
+                assert float(x) == float(cell), (name, c, r, x, cell)
+rep = f.attrs["report_json"]
+rep = rep.decode() if isinstance(rep, bytes) else rep
+assert json.loads(rep) == json.load(open(d + "/report.json"))
+print("h5 ok")
+)PY",
+                                    {(tmp / "out").string()}, &out);
+    EXPECT_EQ(rc, 0) << out;
+    EXPECT_NE(out.find("h5 ok"), std::string::npos) << out;
+  }
 
   const auto P = rows(tmp / "out" / "particles.csv");
   const auto C = rows(tmp / "out" / "contacts.csv");
@@ -152,15 +189,32 @@ TEST(AppAnalyze, WritesEveryTableAndTheReportSaysWhatRan) {
 TEST(AppAnalyze, AsksForLessRunsLess) {
   test::TempDir tmp;
   std::string log;
-  ASSERT_EQ(test::ct_cli("analyze " + kScene + " --out " + (tmp / "a").string() + kShape + " --no-analyses", &log), 0)
+  ASSERT_EQ(
+      test::ct_cli("analyze " + kScene + " --out " + (tmp / "a").string() + kShape + " --no-analyses --pictures", &log),
+      0)
       << log;
   EXPECT_TRUE(fs::exists(tmp / "a" / "contacts.csv"));
+  // --pictures: the three slices (126 × 126 × 83 voxels: xy 126 × 126, xz and yz 126 wide × 83 high), named in the
+  // report; they decode as PNG (the cv::imread check is test_slices')
+  for (const char* f : {"slice_xy.png", "slice_xz.png", "slice_yz.png"}) {
+    const std::string png = test::slurp(tmp / "a" / f);
+    ASSERT_GT(png.size(), 8u) << f;
+    EXPECT_EQ(png.substr(1, 3), "PNG") << f;
+    const auto be32 = [&](std::size_t at) {
+      return (unsigned(std::uint8_t(png[at])) << 24) | (unsigned(std::uint8_t(png[at + 1])) << 16) |
+             (unsigned(std::uint8_t(png[at + 2])) << 8) | unsigned(std::uint8_t(png[at + 3]));
+    };
+    EXPECT_EQ(be32(16), 126u) << f;                                       // IHDR width
+    EXPECT_EQ(be32(20), std::string(f) == "slice_xy.png" ? 126u : 83u) << f;  // IHDR height
+  }
+  EXPECT_EQ(nlohmann::json::parse(test::slurp(tmp / "a" / "report.json"))["pictures"].size(), 3u);
   EXPECT_FALSE(fs::exists(tmp / "a" / "clusters.csv"));
   EXPECT_FALSE(fs::exists(tmp / "a" / "profile.csv"));
   // without contacts the analyses still rank the particles; Z is empty
   ASSERT_EQ(test::ct_cli("analyze " + kScene + " --out " + (tmp / "b").string() + kShape + " --no-contacts", &log), 0)
       << log;
   EXPECT_FALSE(fs::exists(tmp / "b" / "contacts.csv"));
+  EXPECT_FALSE(fs::exists(tmp / "b" / "slice_xy.png"));  // pictures only when asked for
   const auto K = rows(tmp / "b" / "clusters.csv");
   ASSERT_EQ(K.size(), 31u);
   EXPECT_EQ(K[1][col(K[0], "z")], "");

@@ -22,8 +22,8 @@ void add_analyze(CLI::App& app) {
   cmd->add_option("volume", a->volume, "volume file: .raw (+ .json sidecar), .tif/.tiff, TIFF folder, .h5, Nikon .vol")
       ->required();
   cmd->add_option("--out", a->out,
-                  "output folder (created): particles.csv, contacts.csv, clusters.csv, profile.csv, report.json, "
-                  "particles.vtk, contacts.vtk")
+                  "output folder (created): particles.csv, contacts.csv, clusters.csv, profile.csv, results.h5, "
+                  "report.json, particles.vtk, contacts.vtk (and slice_*.png with --pictures)")
       ->required();
   add_analyze_options(*cmd, a->an);
   cmd->callback([a] {
@@ -33,7 +33,7 @@ void add_analyze(CLI::App& app) {
     make_output_dir(out);
     RunReport report;
     const Analysis an = analyze(*reader, p, report);
-    write_scan_outputs(out, an, p, report);
+    write_scan_outputs(out, an, p, report, nlohmann::json::object(), a->an.pictures ? reader.get() : nullptr);
     fmt::print("{}", report.table());
     fmt::print("{} particles → {}\n", an.particles.size(), (out / "particles.csv").string());
   });

@@ -83,6 +83,7 @@ void add_batch(CLI::App& app) {
     const bool tty = isatty(STDERR_FILENO) != 0;
     BatchOptions o;
     o.force = a->force;
+    o.pictures = a->an.pictures;
     o.stop = &g_stop;
     o.extra = {{"scans_given", a->scans}, {"out", out.string()}};
     o.progress = [tty](const BatchProgress& e) {

@@ -116,6 +116,10 @@ void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a) {
       ->capture_default_str()->group("Contacts");
   cmd.add_flag("--no-analyses", a.no_analyses, "no rigid cluster, Z, profile or fabric (no clusters.csv, profile.csv)")
       ->group("Analyses");
+  cmd.add_flag("--pictures", a.pictures,
+               "also slice_xy.png, slice_xz.png, slice_yz.png: orthogonal slices through the volume centre with the "
+               "fitted models, arms and contacts drawn (one more pass over the volume)")
+      ->group("Output");
   cmd.add_option("--shear-plane-z-vox", a.shear_plane_z_vox,
                   "height z0 of the shear plane for the theta profile (default: mid-height of the particle centres)")
       ->group("Analyses");

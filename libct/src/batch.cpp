@@ -245,7 +245,8 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
   const auto t_batch = clock::now();
   const auto since = [](clock::time_point t) { return std::chrono::duration<double>(clock::now() - t).count(); };
   p.validate();
-  const nlohmann::json params = analyze_parameters_json(p, open);
+  nlohmann::json params = analyze_parameters_json(p, open);
+  params["pictures"] = options.pictures;  // a re-run that asks for pictures analyses again
   const std::string hash = parameters_hash(params);
   {
     std::error_code ec;
@@ -345,7 +346,8 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
                                            {"parameters", params},
                                            {"parameters_hash", hash},
                                            {"wall_s", since(t_scan)}};
-      const nlohmann::json j = write_scan_outputs(partial, an, p, report, nlohmann::json{{"batch", batch_record}});
+      const nlohmann::json j = write_scan_outputs(partial, an, p, report, nlohmann::json{{"batch", batch_record}},
+                                                 options.pictures ? reader.get() : nullptr);
       // complete: into place (an older output, made with other parameters or --force, replaced only now)
       std::error_code ec;
       if (fs::exists(final_dir, ec)) {

@@ -1,8 +1,14 @@
 #include "ct/outputs.hpp"
 
 #include <cmath>
+#include <string>
+#include <utility>
+#include <vector>
 
+#include "ct/io/hdf5_tables.hpp"
 #include "ct/paraview.hpp"
+#include "ct/score_analysis.hpp"
+#include "ct/slices.hpp"
 #include "ct/tables.hpp"
 
 namespace ct {
@@ -51,8 +57,10 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
 }
 
 nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analysis& an, const AnalyzeParams& p,
-                                  const RunReport& report, const nlohmann::json& extra) {
-  write_text_file(dir / "particles.csv", particles_csv(an));
+                                  const RunReport& report, const nlohmann::json& extra, io::SlabReader* pictures_from) {
+  std::vector<io::NamedTable> tables;
+  tables.push_back({"particles", particles_csv(an)});
+  write_text_file(dir / "particles.csv", tables.back().csv);
   nlohmann::json j = segmentation_json(an.segmentation, p.segment);
   j["parameters"]["arm_points"] = std::string(arm_points_name(p.arm_points));
   j["parameters"]["bends"] = p.bends;
@@ -70,7 +78,8 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
   write_text_file(dir / "particles.vtk", particles_vtk(an, shape, an.segmentation.input.spacing.x_mm));
   if (an.contacts) {
     const ContactResult& c = *an.contacts;
-    write_contacts_csv(dir / "contacts.csv", c.contacts, c.thresholds, c.primary);
+    tables.push_back({"contacts", contacts_csv(c.contacts, c.thresholds, c.primary)});
+    write_text_file(dir / "contacts.csv", tables.back().csv);
     write_text_file(dir / "contacts.vtk", contacts_vtk(an));
     nlohmann::json t = nlohmann::json::array();
     for (std::size_t i = 0; i < c.thresholds.size(); ++i)
@@ -92,13 +101,28 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
                      {"thresholds", t}};
   }
   if (an.analyses) {
-    write_text_file(dir / "clusters.csv", clusters_csv(scan_particles(an), *an.analyses));
-    write_text_file(dir / "profile.csv", profile_csv(*an.analyses));
+    tables.push_back({"clusters", clusters_csv(scan_particles(an), *an.analyses)});
+    write_text_file(dir / "clusters.csv", tables.back().csv);
+    tables.push_back({"profile", profile_csv(*an.analyses)});
+    write_text_file(dir / "profile.csv", tables.back().csv);
     j["analyses"] = scan_analyses_json(*an.analyses);
+  }
+  if (pictures_from) {
+    SliceOptions so;
+    so.shape = shape;
+    so.voxel_mm = an.segmentation.input.spacing.x_mm;
+    const std::vector<FoundParticle> fp = found_particles(an);
+    const std::vector<FoundContact> fc = found_contacts(an).value_or(std::vector<FoundContact>{});
+    std::vector<std::string> files;
+    for (const auto& f : write_slices(dir, make_slices(*pictures_from, fp, fc, so))) files.push_back(f.filename().string());
+    j["pictures"] = files;
   }
   j["report"] = report.to_json();
   for (const auto& [k, v] : extra.items()) j[k] = v;
-  write_text_file(dir / "report.json", j.dump(2) + "\n");
+  const std::string report_text = j.dump(2) + "\n";
+  const std::pair<std::string, std::string> attrs[] = {{"report_json", report_text}};
+  io::write_tables_hdf5(dir / "results.h5", tables, attrs);
+  write_text_file(dir / "report.json", report_text);
   return j;
 }
 

@@ -60,6 +60,7 @@ struct BatchProgress {
 
 struct BatchOptions {
   bool force = false;                                    // analyse complete scans again
+  bool pictures = false;                                 // also the slice pictures (write_scan_outputs)
   const std::atomic<bool>* stop = nullptr;               // set (e.g. by a signal handler) to stop the batch
   std::function<void(const BatchProgress&)> progress;    // optional
   nlohmann::json extra = nlohmann::json::object();       // added to batch.json (e.g. the command line)

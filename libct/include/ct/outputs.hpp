@@ -2,6 +2,12 @@
 //   particles.csv, particles.vtk                  always
 //   contacts.csv, contacts.vtk                    when the contacts ran
 //   clusters.csv, profile.csv                     when the analyses ran
+//   slice_xy.png, slice_xz.png, slice_yz.png      when asked for (pictures_from): orthogonal slices through the
+//                                                 volume centre with the fitted models, arms and contacts drawn
+//                                                 (ct/slices.hpp; one more pass over the volume)
+//   results.h5                                    every table above in one HDF5 file (ct/io/hdf5_tables.hpp: a
+//                                                 group per table, a dataset per column) and report.json's text as
+//                                                 the root attribute "report_json"
 //   report.json                                   what was read (input), the parameters, the segmentation, the tube,
 //                                                 the arm fit range, the particle count, the contacts at each
 //                                                 threshold, the analyses and the run report (stages, wall time,
@@ -23,7 +29,9 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p);
 // Writes the files above into `dir` (which must exist) and returns report.json's content. `extra`'s keys are added
 // at the top level of report.json (replacing any of the same name). ResourceError naming the file when one
 // cannot be written.
+// `pictures_from`: the volume the analysis read, to draw the slice pictures from (nullptr: no pictures).
 nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analysis& an, const AnalyzeParams& p,
-                                  const RunReport& report, const nlohmann::json& extra = nlohmann::json::object());
+                                  const RunReport& report, const nlohmann::json& extra = nlohmann::json::object(),
+                                  io::SlabReader* pictures_from = nullptr);
 
 }  // namespace ct
