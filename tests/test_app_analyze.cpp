@@ -87,6 +87,12 @@ for name in f.keys():
                 assert math.isnan(x), (name, c, r, x)
             else:
                 assert float(x) == float(cell), (name, c, r, x, cell)
+# the types are fixed by the table: text for flags / id_b / holds_at, float64 for every other column
+for name in f.keys():
+    for c in f[name].keys():
+        text = (name, c) in (("particles", "flags"), ("contacts", "id_b"), ("contacts", "holds_at"))
+        assert (h5py.check_string_dtype(f[name][c].dtype) is not None) == text, (name, c, f[name][c].dtype)
+        assert text or f[name][c].dtype == "float64", (name, c, f[name][c].dtype)
 rep = f.attrs["report_json"]
 rep = rep.decode() if isinstance(rep, bytes) else rep
 assert json.loads(rep) == json.load(open(d + "/report.json"))
@@ -208,6 +214,12 @@ TEST(AppAnalyze, AsksForLessRunsLess) {
     EXPECT_EQ(be32(20), std::string(f) == "slice_xy.png" ? 126u : 83u) << f;  // IHDR height
   }
   EXPECT_EQ(nlohmann::json::parse(test::slurp(tmp / "a" / "report.json"))["pictures"].size(), 3u);
+  // the same folder again with less asked for: the optional files of the first run are gone, not left stale
+  ASSERT_EQ(test::ct_cli("analyze " + kScene + " --out " + (tmp / "a").string() + kShape + " --no-contacts", &log), 0)
+      << log;
+  for (const char* f : {"contacts.csv", "contacts.vtk", "slice_xy.png", "slice_xz.png", "slice_yz.png"})
+    EXPECT_FALSE(fs::exists(tmp / "a" / f)) << f;
+  EXPECT_TRUE(fs::exists(tmp / "a" / "clusters.csv"));
   EXPECT_FALSE(fs::exists(tmp / "a" / "clusters.csv"));
   EXPECT_FALSE(fs::exists(tmp / "a" / "profile.csv"));
   // without contacts the analyses still rank the particles; Z is empty

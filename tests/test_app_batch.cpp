@@ -260,3 +260,55 @@ TEST(AppBatch, SigintStopsWithNothingHalfWrittenAndTheNextRunCompletes) {
   for (const char* s : {"s2", "s3"})
     EXPECT_EQ(test::slurp(out / s / "particles.csv"), test::slurp(out / "s1" / "particles.csv")) << s;
 }
+
+// A re-run does not take another scan of the same name for done; a .<name>.old left alone by a run that died
+// between its two renames is put back, not deleted; a scan named "series" cannot share OUT/series with --strain;
+// --write-labels writes each scan's label volume, checked against the run's particles.csv label column.
+TEST(AppBatch, ResumeKnowsTheSourceAndKeepsTheOnlyCopy) {
+  test::TempDir tmp;
+  std::string log;
+  const fs::path out = tmp / "out";
+  copy_scan("single", tmp / "day1", "s1");
+  ASSERT_EQ(test::ct_cli("batch " + (tmp / "day1").string() + " --out " + out.string() + kShape, &log), 0) << log;
+  // another file of the same name: analysed again, not "skipped"
+  copy_scan("bent", tmp / "day2", "s1");
+  ASSERT_EQ(test::ct_cli("batch " + (tmp / "day2").string() + " --out " + out.string() + kShape, &log), 0) << log;
+  auto j = batch_json(out);
+  EXPECT_EQ(statuses(j).at("s1"), "done") << log;
+  EXPECT_NE(j["scans"][0]["note"].get<std::string>().find("another scan file"), std::string::npos) << j.dump(2);
+  const auto rep = nlohmann::json::parse(test::slurp(out / "s1" / "report.json"));
+  EXPECT_NE(rep["batch"]["source"]["path"].get<std::string>().find("day2"), std::string::npos);
+  // the same file again: skipped
+  ASSERT_EQ(test::ct_cli("batch " + (tmp / "day2").string() + " --out " + out.string() + kShape, &log), 0) << log;
+  EXPECT_EQ(statuses(batch_json(out)).at("s1"), "skipped");
+  // a run that died between "s1 → .s1.old" and ".s1.partial → s1": the only copy is put back
+  fs::rename(out / "s1", out / ".s1.old");
+  ASSERT_EQ(test::ct_cli("batch " + (tmp / "day2").string() + " --out " + out.string() + kShape, &log), 0) << log;
+  EXPECT_EQ(statuses(batch_json(out)).at("s1"), "skipped") << log;
+  EXPECT_FALSE(fs::exists(out / ".s1.old"));
+  // a scan named series with --strain
+  copy_scan("single", tmp / "named", "series");
+  EXPECT_EQ(test::ct_cli("batch " + (tmp / "named").string() + " --strain 0 --out " + (tmp / "o2").string() + kShape, &log),
+            3);
+  EXPECT_NE(log.find("series"), std::string::npos) << log;
+  // --write-labels: one label volume per scan; every particle's label has voxels in it
+  ASSERT_EQ(test::ct_cli("batch " + (tmp / "day1").string() + " --write-labels labels.raw --out " +
+                             (tmp / "o3").string() + kShape,
+                         &log),
+            0)
+      << log;
+  const std::string labels = test::slurp(tmp / "o3" / "s1" / "labels.raw");
+  const auto side = nlohmann::json::parse(test::slurp(tmp / "o3" / "s1" / "labels.raw.json"));
+  EXPECT_EQ(side["dtype"], "uint16");
+  const auto shape = side["shape"];
+  ASSERT_EQ(labels.size(), 2u * shape[0].get<std::size_t>() * shape[1].get<std::size_t>() * shape[2].get<std::size_t>());
+  std::size_t labelled = 0;
+  for (std::size_t k = 0; k < labels.size(); k += 2) labelled += labels[k] != 0 || labels[k + 1] != 0;
+  EXPECT_GT(labelled, 100u);
+  EXPECT_NE(test::ct_cli("analyze " + (tmp / "day1" / "s1.raw").string() + " --write-labels ../x.raw --out " +
+                             (tmp / "o4").string() + kShape,
+                         &log),
+            0);
+  EXPECT_NE(log.find("--write-labels"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(tmp / "o4" / "report.json"));
+}

@@ -1,6 +1,7 @@
 // HDF5 volumes: round trips (chunked, deflate), streaming writes of uneven slabs, files written by h5py and ours
 // read by h5py, and every rejection of issue 2.
 #include <gtest/gtest.h>
+#include <malloc.h>
 
 #include "ct/io/hdf5.hpp"
 #include "test_io_util.hpp"
@@ -266,6 +267,10 @@ TEST(IoHdf5, FuzzRegressionAttributeUseAfterFreeInLibhdf5) {
 #ifdef CT_UNDER_ASAN
   GTEST_SKIP() << "libhdf5 itself reads freed memory on this input (not instrumented, but ASan sees its memcpy)";
 #else
+  // as ct does at start (ct/io/hdf5.hpp): the freed block stays mapped, so libhdf5 fails on garbage instead of
+  // faulting; without it the outcome depends on the process's malloc history (this test alone segfaulted)
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 64 << 20);
   const fs::path f = fs::path(CT_TEST_SOURCE_DIR) / "data" / "io" / "hdf5_attr_use_after_free.h5";
   EXPECT_TRUE(throws_with<InputError>([&] { open_volume(f)->read_all(); }, {"hdf5_attr_use_after_free.h5"}));
 #endif

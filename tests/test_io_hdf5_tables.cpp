@@ -16,8 +16,8 @@ using namespace ct;
 TEST(Hdf5Tables, ReadBackByH5pyColumnByColumn) {
   test::TempDir tmp;
   const std::vector<io::NamedTable> tables = {
-      {"particles", "id,x,flags,theta_sum\n0,1.5,bent|split,\n1,-2.25e3,,nan\n2,7,failed,inf\n"},
-      {"contacts", "id_a,id_b,gap\n0,1,0.5\n0,wall,-0.1\n1\n"},  // id_b mixed → strings; a short row padded
+      {"particles", "id,x,flags,theta_sum\n0,1.5,bent|split,\n1,-2.25e3,,nan\n2,7,failed,inf\n", {"flags"}},
+      {"contacts", "id_a,id_b,gap\n0,1,0.5\n0,wall,-0.1\n1\n", {"id_b"}},  // a short row padded
   };
   const std::vector<std::pair<std::string, std::string>> attrs = {{"report_json", "{\"a\": 1}"}};
   const auto f = tmp / "results.h5";
@@ -30,14 +30,15 @@ assert sorted(f.keys()) == ["contacts", "particles"], list(f.keys())
 assert f.attrs["report_json"] == '{"a": 1}' or f.attrs["report_json"] == b'{"a": 1}'
 p = f["particles"]
 assert p.attrs["columns"] in ("id,x,flags,theta_sum", b"id,x,flags,theta_sum")
-assert p["id"].dtype == np.int64 and list(p["id"][...]) == [0, 1, 2]
+assert p["id"].dtype == np.float64 and list(p["id"][...]) == [0, 1, 2]
 assert p["x"].dtype == np.float64 and list(p["x"][...]) == [1.5, -2250.0, 7.0]
 t = p["theta_sum"][...]
 assert p["theta_sum"].dtype == np.float64 and math.isnan(t[0]) and math.isnan(t[1]) and t[2] == math.inf
 fl = [x.decode() if isinstance(x, bytes) else x for x in p["flags"][...]]
 assert fl == ["bent|split", "", "failed"], fl
 c = f["contacts"]
-assert c["id_a"].dtype == np.int64 and list(c["id_a"][...]) == [0, 0, 1]
+assert c["id_a"].dtype == np.float64 and list(c["id_a"][...]) == [0, 0, 1]
+assert h5py.check_string_dtype(c["id_b"].dtype) is not None and h5py.check_string_dtype(p["flags"].dtype) is not None
 ib = [x.decode() if isinstance(x, bytes) else x for x in c["id_b"][...]]
 assert ib == ["1", "wall", ""], ib
 g = c["gap"][...]
@@ -47,6 +48,15 @@ print("ok")
                                  {f.string()}, &out);
   EXPECT_EQ(rc, 0) << out;
   EXPECT_NE(out.find("ok"), std::string::npos) << out;
+  // the types are the table's, not the cells': an all-empty text column stays text, an all-integer one float64
+  const std::vector<io::NamedTable> other = {{"particles", "id,x,flags,theta_sum\n5,2,,1\n", {"flags"}}};
+  io::write_tables_hdf5(tmp / "other.h5", other);
+  EXPECT_EQ(test::run_python("import sys, h5py, numpy as np\nf = h5py.File(sys.argv[1], 'r')['particles']\n"
+                             "assert h5py.check_string_dtype(f['flags'].dtype) is not None\n"
+                             "assert f['id'].dtype == np.float64 and f['theta_sum'].dtype == np.float64\n",
+                             {(tmp / "other.h5").string()}, &out),
+            0)
+      << out;
   // the same tables, the same bytes (no time stamps)
   io::write_tables_hdf5(tmp / "again.h5", tables, attrs);
   EXPECT_EQ(test::slurp(f), test::slurp(tmp / "again.h5"));
@@ -66,6 +76,17 @@ TEST(Hdf5Tables, BadInputNamesItAndWritesNothing) {
   }
   const std::vector<io::NamedTable> no_header = {{"t", ""}};
   EXPECT_THROW(io::write_tables_hdf5(f, no_header), InputError);
+  const std::vector<io::NamedTable> text_in_numbers = {{"t", "a,b\n1,x\n"}};
+  try {
+    io::write_tables_hdf5(f, text_in_numbers);
+    FAIL() << "text in a number column was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("column 'b' row 1: 'x'"), std::string::npos) << e.what();
+  }
+  const std::vector<io::NamedTable> twice = {{"t", "a\n1\n"}, {"t", "b\n2\n"}};
+  EXPECT_THROW(io::write_tables_hdf5(f, twice), ParameterError);
+  const std::vector<io::NamedTable> column_twice = {{"t", "a,a\n1,2\n"}};
+  EXPECT_THROW(io::write_tables_hdf5(f, column_twice), InputError);
   EXPECT_FALSE(std::filesystem::exists(f));
   const std::vector<io::NamedTable> ok = {{"t", "a\n1\n"}};
   EXPECT_THROW(io::write_tables_hdf5(tmp / "no" / "such" / "dir.h5", ok), ResourceError);

@@ -26,14 +26,15 @@ void add_analyze(CLI::App& app) {
                   "report.json, particles.vtk, contacts.vtk (and slice_*.png with --pictures)")
       ->required();
   add_analyze_options(*cmd, a->an);
-  cmd->callback([a] {
+  on_run(cmd, [a] {
     const AnalyzeParams p = a->an.params();
     auto reader = io::open_volume(a->volume, a->an.vol.open_options());
     const std::filesystem::path out = a->out;
     make_output_dir(out);
     RunReport report;
     const Analysis an = analyze(*reader, p, report);
-    write_scan_outputs(out, an, p, report, nlohmann::json::object(), a->an.pictures ? reader.get() : nullptr);
+    write_scan_outputs(out, an, p, report, nlohmann::json::object(), a->an.pictures ? reader.get() : nullptr,
+                       a->an.write_labels);
     fmt::print("{}", report.table());
     fmt::print("{} particles → {}\n", an.particles.size(), (out / "particles.csv").string());
   });

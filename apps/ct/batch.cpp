@@ -20,6 +20,7 @@ namespace ct::app {
 namespace {
 
 std::atomic<bool> g_stop{false};
+static_assert(std::atomic<bool>::is_always_lock_free, "the signal handler stores to g_stop");
 
 extern "C" void on_stop_signal(int) { g_stop.store(true); }
 
@@ -72,7 +73,7 @@ void add_batch(CLI::App& app) {
       ->capture_default_str()
       ->group("Series");
   add_analyze_options(*cmd, a->an);
-  cmd->callback([a] {
+  on_run(cmd, [a] {
     const AnalyzeParams p = a->an.params();
     const std::vector<std::filesystem::path> args(a->scans.begin(), a->scans.end());
     const auto scans = expand_scans(args);
@@ -84,6 +85,7 @@ void add_batch(CLI::App& app) {
     BatchOptions o;
     o.force = a->force;
     o.pictures = a->an.pictures;
+    o.write_labels = a->an.write_labels;
     o.stop = &g_stop;
     o.extra = {{"scans_given", a->scans}, {"out", out.string()}};
     o.progress = [tty](const BatchProgress& e) {
@@ -95,11 +97,20 @@ void add_batch(CLI::App& app) {
       }
       std::fflush(stderr);
     };
+    if (!a->strain.empty())
+      for (const auto& s : scans)
+        if (scan_stem(s) == "series")
+          throw ParameterError(fmt::format("{}: a scan named 'series' would share OUT/series with --strain's series "
+                                           "analysis; rename it",
+                                           s.string()));
     install_stop_handler();
-    const BatchResult r = run_batch(scans, out, p, a->an.vol.open_options(), o);
+    BatchResult r = run_batch(scans, out, p, a->an.vol.open_options(), o);
+    signal(SIGINT, SIG_DFL);  // from here on Ctrl-C stops at once (the series writes its files atomically)
+    signal(SIGTERM, SIG_DFL);
+    if (g_stop.load()) r.interrupted = true;  // a signal after the last stage of the last scan
     fmt::print("{}", batch_table(r));
     fmt::print("→ {}\n", (out / "batch.json").string());
-    if (!a->strain.empty() && r.status() == "done") {
+    if (!a->strain.empty() && r.status() == "done" && !r.interrupted) {
       std::vector<std::filesystem::path> dirs;
       for (const auto& e : r.scans) dirs.push_back(out / e.name);
       run_series(dirs, a->strain, a->max_move_d, a->an.shear_plane_z_vox, out / "series");

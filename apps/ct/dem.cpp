@@ -124,7 +124,7 @@ void add_dem(CLI::App& app) {
   cmd->add_option("--piston-n", a->piston_n, "constant downward force of a piston on the bed while shearing, N")
       ->capture_default_str();
   cmd->add_option("--snapshot-mm", a->snapshot_mm, "shear displacements (mm) at which a scene is written");
-  cmd->callback([a, d_opt, n_opt] {
+  on_run(cmd, [a, d_opt, n_opt] {
     if (a->shape == "sphere" && d_opt->count() == 0) a->d_mm = 9.5;  // the paper's acrylic spheres
     if (n_opt->count() == 0) a->per_release = a->shape == "sphere" ? 85 : a->L_mm <= 5 * a->d_mm ? 115 : 5;
     if (!(a->softening > 0 && a->softening <= 1))

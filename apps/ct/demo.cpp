@@ -43,7 +43,7 @@ void add_demo(CLI::App& app) {
   cmd->add_option("--seed", a->seed, "random seed (pour and noise)")->capture_default_str();
   cmd->add_option("--out", a->out,
                   "also write scene.json, volume.raw (+ .json), the analysis tables, score.json and report.json here");
-  cmd->callback([a] {
+  on_run(cmd, [a] {
     if (a->count < 1) throw ParameterError(fmt::format("--count {} must be ≥ 1", a->count));
     if (!(a->voxel_mm > 0)) throw ParameterError(fmt::format("--voxel-mm {} must be > 0", a->voxel_mm));
     if (!(a->d_mm > 0 && a->L_mm > a->d_mm))

@@ -1,5 +1,6 @@
 // ct — the command-line front of libct. Subcommands live in one file each; this file only dispatches and turns
 // library errors into a message naming the culprit and a non-zero exit (2 input, 3 parameter, 4 resource).
+#include <malloc.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -14,6 +15,11 @@
 #include "ct/error.hpp"
 #include "ct/report.hpp"
 
+bool& ct::app::print_config_only() {
+  static bool only = false;
+  return only;
+}
+
 int main(int argc, char** argv) {
   // OpenMP threads that spin while waiting at a barrier steal the core from the thread doing the work whenever the
   // machine is shared (measured here: erosion of 256³ 5.9 s spinning vs 0.29 s passive on a loaded 2-core machine).
@@ -23,6 +29,10 @@ int main(int argc, char** argv) {
     setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
     execv("/proc/self/exe", argv);  // returns only on failure: then carry on with the default policy
   }
+  // libhdf5 1.10.8 reads freed memory on some corrupt files; with these thresholds (glibc's own after one large free)
+  // that memory is still mapped and the file is refused instead of crashing ct (see ct/io/hdf5.hpp).
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 64 << 20);
   CLI::App app{"ct — X-ray micro-CT analysis of granular packings of hexapods and spheres (libct)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "ct " + ct::version());
@@ -46,10 +56,9 @@ int main(int argc, char** argv) {
   ct::app::add_slices(app);
   ct::app::add_stress(app);
   ct::app::add_batch(app);
-  // With --print-config the commands' callbacks are replaced by nothing before parsing: only the values are wanted.
+  // With --print-config the commands do not run (on_run): only their values are wanted.
   for (int k = 1; k < argc; ++k)
-    if (std::string_view(argv[k]) == "--print-config")
-      for (CLI::App* sub : app.get_subcommands([](CLI::App*) { return true; })) sub->callback([] {});
+    if (std::string_view(argv[k]) == "--print-config") ct::app::print_config_only() = true;
   try {
     app.parse(argc, argv);
     if (print_config)

@@ -120,12 +120,25 @@ void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a) {
                "also slice_xy.png, slice_xz.png, slice_yz.png: orthogonal slices through the volume centre with the "
                "fitted models, arms and contacts drawn (one more pass over the volume)")
       ->group("Output");
+  cmd.add_option("--write-labels", a.write_labels,
+                 "also write the components (eroded cores; particles.csv's label column) as a label volume to this "
+                 "file in the output folder (.h5, .tif or .raw; uint16 up to 65535 components, else uint32)")
+      ->group("Output");
   cmd.add_option("--shear-plane-z-vox", a.shear_plane_z_vox,
                   "height z0 of the shear plane for the theta profile (default: mid-height of the particle centres)")
       ->group("Analyses");
 }
 
 AnalyzeParams AnalyzeArgs::params() const {
+  if (!write_labels.empty()) {  // checked before the analysis, not after it
+    const std::filesystem::path f(write_labels);
+    const std::string ext = f.extension().string();
+    if (f.has_parent_path() || f.filename() != f ||
+        !(ext == ".h5" || ext == ".hdf5" || ext == ".tif" || ext == ".tiff" || ext == ".raw"))
+      throw ParameterError(fmt::format("--write-labels '{}' must be a file name (no folder) ending in .h5, .hdf5, "
+                                       ".tif, .tiff or .raw",
+                                       write_labels));
+  }
   AnalyzeParams p;
   p.segment = seg.params();
   p.match.psf_sigma_vox = psf_sigma_vox;

@@ -20,7 +20,7 @@ void add_score(CLI::App& app) {
   cmd->add_option("scene", a->scene, "the scene file (scene.json, ct-scene format)")->required();
   cmd->add_option("results", a->dir, "the ct analyze output folder (particles.csv, contacts.csv)")->required();
   cmd->add_option("--json", a->json, "also write the score here (JSON)");
-  cmd->callback([a] {
+  on_run(cmd, [a] {
     const std::filesystem::path dir = a->dir;
     if (!std::filesystem::exists(dir / "particles.csv"))
       throw InputError(fmt::format("{}: no particles.csv (not a ct analyze output?)", dir.string()));

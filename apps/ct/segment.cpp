@@ -29,7 +29,7 @@ void add_segment(CLI::App& app) {
   cmd->add_option("--write-labels", a->labels_file,
                   "also write the label volume (uint16 if ≤ 65535 components, else uint32) to this file in --out "
                   "(.h5, .tif or .raw)");
-  cmd->callback([a] {
+  on_run(cmd, [a] {
     const SegmentParams p = a->seg.params();
     p.validate();
     auto reader = io::open_volume(a->volume, a->vol.open_options());
@@ -39,13 +39,7 @@ void add_segment(CLI::App& app) {
     Segmentation s = segment(*reader, p, report);
     write_text_file(out / "components.csv", components_csv(s.components));
     if (!a->labels_file.empty()) {
-      report.run("write-labels", [&] {
-        const auto path = out / a->labels_file;
-        if (s.components.n_components <= 65535)
-          io::write_volume(path, label_volume<std::uint16_t>(s.components));
-        else
-          io::write_volume(path, label_volume<std::uint32_t>(s.components));
-      });
+      report.run("write-labels", [&] { write_label_volume(out / a->labels_file, s.components); });
     }
     nlohmann::json j = segmentation_json(s, p);
     j["report"] = report.to_json();

@@ -28,7 +28,7 @@ void add_series(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--shear-plane-z-vox", a->shear_plane_z_vox,
                   "height of the shear plane for the profiles (default: mid-height of the first scan's particles)");
-  cmd->callback([a] {
+  on_run(cmd, [a] {
     run_series(std::vector<std::filesystem::path>(a->scans.begin(), a->scans.end()), a->strain, a->max_move_d,
                a->shear_plane_z_vox, a->out);
   });

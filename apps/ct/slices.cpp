@@ -52,7 +52,7 @@ void add_slices(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--slab", a->slab, "slices per read")->capture_default_str();
   add_volume_options(*cmd, a->vol);
-  cmd->callback([a] {
+  on_run(cmd, [a] {
     if (!(a->scale > 0)) throw ParameterError(fmt::format("--scale {} must be > 0 (pixels per voxel)", a->scale));
     if (a->slab < 1) throw ParameterError(fmt::format("--slab {} must be ≥ 1", a->slab));
     const fs::path dir = a->dir, report = dir / "report.json", particles_csv = dir / "particles.csv",

@@ -39,7 +39,7 @@ void add_stress(CLI::App& app) {
   cmd->add_option("--L-mm", a->L_mm, "particle span L for the regions (window 4L, regions of height L), mm "
                                      "(default: the scene's shape)");
   cmd->add_flag("--no-walls", a->no_walls, "leave the wall, floor and piston forces out of σ, φ and Θ_i");
-  cmd->callback([a] {
+  on_run(cmd, [a] {
     if (a->L_mm && !(*a->L_mm > 0)) throw ParameterError(fmt::format("--L-mm {} must be > 0", *a->L_mm));
     SceneStressParams p;
     p.shear_plane_mm = a->shear_plane_mm;

@@ -70,7 +70,7 @@ void add_synth(CLI::App& app) {
   cmd->add_option("--bend-clamp-mm", a->bend_clamp_mm,
                   "with --bend-modulus-pa: where each arm is clamped, from the centre (default d/2)")
       ->capture_default_str();
-  cmd->callback([a] {
+  on_run(cmd, [a] {
     RunReport report;
     synth::Scene scene;
     if (a->random >= 0) {

@@ -239,6 +239,38 @@ std::string batch_table(const BatchResult& r) {
   return s;
 }
 
+namespace {
+
+// What an output was made from, so that a re-run does not take another scan of the same name (or a scan rewritten
+// since) for done: the scan's canonical path, its size and modification time (a TIFF-slice folder: its files' total
+// size, count and latest time), and the libct version.
+nlohmann::json source_record(const fs::path& scan) {
+  std::error_code ec;
+  const fs::path canon = fs::weakly_canonical(scan, ec);
+  std::uintmax_t bytes = 0, files = 0;
+  std::int64_t mtime_ns = 0;
+  const auto take = [&](const fs::path& f) {
+    std::error_code e2;
+    const auto sz = fs::file_size(f, e2);
+    if (!e2) bytes += sz;
+    const auto t = fs::last_write_time(f, e2);
+    if (!e2)
+      mtime_ns = std::max<std::int64_t>(
+          mtime_ns, std::chrono::duration_cast<std::chrono::nanoseconds>(t.time_since_epoch()).count());
+    ++files;
+  };
+  if (fs::is_directory(scan, ec)) {
+    for (const auto& e : fs::directory_iterator(scan, ec))
+      if (e.is_regular_file()) take(e.path());
+  } else {
+    take(scan);
+  }
+  return {{"path", (ec ? scan : canon).string()}, {"bytes", bytes}, {"files", files}, {"mtime_ns", mtime_ns},
+          {"libct_version", version()}};
+}
+
+}  // namespace
+
 BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, const AnalyzeParams& p,
                       const io::OpenOptions& open, const BatchOptions& options) {
   using clock = std::chrono::steady_clock;
@@ -246,7 +278,8 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
   const auto since = [](clock::time_point t) { return std::chrono::duration<double>(clock::now() - t).count(); };
   p.validate();
   nlohmann::json params = analyze_parameters_json(p, open);
-  params["pictures"] = options.pictures;  // a re-run that asks for pictures analyses again
+  params["pictures"] = options.pictures;  // a re-run that asks for pictures (or labels) analyses again
+  params["write_labels"] = options.write_labels;
   const std::string hash = parameters_hash(params);
   {
     std::error_code ec;
@@ -254,9 +287,20 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
     if (ec || !fs::is_directory(out))
       throw ResourceError(fmt::format("cannot create the output folder '{}': {}", out.string(),
                                       ec ? ec.message() : "not a folder"));
-    for (const auto& e : fs::directory_iterator(out, ec)) {  // what an interrupted run left
+    std::vector<fs::path> left;  // what an interrupted run left
+    for (const auto& e : fs::directory_iterator(out, ec)) {
       const std::string n = e.path().filename().string();
-      if (n.size() > 1 && n[0] == '.' && (n.ends_with(".partial") || n.ends_with(".old"))) remove_folder(e.path());
+      if (n.size() > 1 && n[0] == '.' && (n.ends_with(".partial") || n.ends_with(".old"))) left.push_back(e.path());
+    }
+    for (const fs::path& f : left) {
+      const std::string n = f.filename().string();
+      // a run that died between its two renames left the only complete copy in .<name>.old: put it back
+      const fs::path back = out / n.substr(1, n.size() - 5);
+      if (n.ends_with(".old") && !fs::exists(back, ec)) {
+        fs::rename(f, back, ec);
+        if (!ec) continue;
+      }
+      remove_folder(f);
     }
   }
   const auto stopping = [&] { return options.stop && options.stop->load(); };
@@ -271,13 +315,17 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
     bool run = true;
     if (options.force) {
       e.note = old ? "--force: analysed again" : "";
-    } else if (old && old->contains("batch") && (*old)["batch"].value("parameters", nlohmann::json()) == params) {
+    } else if (old && old->contains("batch") && (*old)["batch"].value("parameters", nlohmann::json()) == params &&
+               (*old)["batch"].value("source", nlohmann::json()) == source_record(s)) {
       run = false;
       e.note = "complete with the same parameters";
       take_counts(*old, e);
       e.wall_s = (*old)["batch"].value("wall_s", 0.0);
     } else if (old && !old->contains("batch")) {
       e.note = "analysed again: the existing output has no recorded parameters (not made by ct batch)";
+    } else if (old && (*old)["batch"].value("parameters", nlohmann::json()) == params) {
+      e.note = "analysed again: the existing output was made from another scan file (or an older one, or another "
+               "libct version)";
     } else if (old) {
       e.note = "analysed again: the existing output was made with other parameters";
     } else if (fs::exists(out / e.name)) {
@@ -343,11 +391,12 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
       });
       const Analysis an = analyze(*reader, p, report);
       const nlohmann::json batch_record = {{"scan", e.scan.string()},
+                                           {"source", source_record(e.scan)},
                                            {"parameters", params},
                                            {"parameters_hash", hash},
                                            {"wall_s", since(t_scan)}};
       const nlohmann::json j = write_scan_outputs(partial, an, p, report, nlohmann::json{{"batch", batch_record}},
-                                                 options.pictures ? reader.get() : nullptr);
+                                                 options.pictures ? reader.get() : nullptr, options.write_labels);
       // complete: into place (an older output, made with other parameters or --force, replaced only now)
       std::error_code ec;
       if (fs::exists(final_dir, ec)) {

@@ -1,10 +1,14 @@
 #include "ct/outputs.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include <fmt/core.h>
+
+#include "ct/error.hpp"
 #include "ct/io/hdf5_tables.hpp"
 #include "ct/paraview.hpp"
 #include "ct/score_analysis.hpp"
@@ -56,10 +60,47 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
   return j;
 }
 
+namespace {
+
+template <class T>
+void stream_labels(io::SlabWriter& w, const RunLabels& rl) {
+  const Shape& s = rl.shape;
+  for (index_t z = 0; z < s.nz; z += 16) {
+    const index_t n = std::min<index_t>(16, s.nz - z);
+    w.write(label_volume<T>(rl, Offset{z, 0, 0}, Shape{n, s.ny, s.nx}));
+  }
+}
+
+}  // namespace
+
+void write_label_volume(const std::filesystem::path& file, const RunLabels& labels) {
+  const bool small = labels.n_components <= 65535;
+  auto w = io::open_writer(file, labels.shape, small ? DType::u16 : DType::u32, labels.spacing);
+  if (small)
+    stream_labels<std::uint16_t>(*w, labels);
+  else
+    stream_labels<std::uint32_t>(*w, labels);
+  w->commit();
+}
+
 nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analysis& an, const AnalyzeParams& p,
-                                  const RunReport& report, const nlohmann::json& extra, io::SlabReader* pictures_from) {
+                                  const RunReport& report, const nlohmann::json& extra, io::SlabReader* pictures_from,
+                                  const std::string& write_labels) {
+  // A folder written before with other options: the optional files this run does not write would be read as its
+  // own (ct slices, ct series read contacts.csv): removed first.
+  {
+    std::vector<std::string> stale;
+    if (!an.contacts) stale.insert(stale.end(), {"contacts.csv", "contacts.vtk"});
+    if (!an.analyses) stale.insert(stale.end(), {"clusters.csv", "profile.csv"});
+    if (!pictures_from) stale.insert(stale.end(), {"slice_xy.png", "slice_xz.png", "slice_yz.png"});
+    for (const std::string& f : stale) {
+      std::error_code ec;
+      std::filesystem::remove(dir / f, ec);
+      if (ec) throw ResourceError(fmt::format("cannot remove the stale '{}': {}", (dir / f).string(), ec.message()));
+    }
+  }
   std::vector<io::NamedTable> tables;
-  tables.push_back({"particles", particles_csv(an)});
+  tables.push_back({"particles", particles_csv(an), {"flags"}});
   write_text_file(dir / "particles.csv", tables.back().csv);
   nlohmann::json j = segmentation_json(an.segmentation, p.segment);
   j["parameters"]["arm_points"] = std::string(arm_points_name(p.arm_points));
@@ -78,7 +119,7 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
   write_text_file(dir / "particles.vtk", particles_vtk(an, shape, an.segmentation.input.spacing.x_mm));
   if (an.contacts) {
     const ContactResult& c = *an.contacts;
-    tables.push_back({"contacts", contacts_csv(c.contacts, c.thresholds, c.primary)});
+    tables.push_back({"contacts", contacts_csv(c.contacts, c.thresholds, c.primary), {"id_b", "holds_at"}});
     write_text_file(dir / "contacts.csv", tables.back().csv);
     write_text_file(dir / "contacts.vtk", contacts_vtk(an));
     nlohmann::json t = nlohmann::json::array();
@@ -106,6 +147,10 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
     tables.push_back({"profile", profile_csv(*an.analyses)});
     write_text_file(dir / "profile.csv", tables.back().csv);
     j["analyses"] = scan_analyses_json(*an.analyses);
+  }
+  if (!write_labels.empty()) {
+    write_label_volume(dir / write_labels, an.segmentation.components);
+    j["labels"] = {{"file", write_labels}, {"components", an.segmentation.components.n_components}};
   }
   if (pictures_from) {
     SliceOptions so;

@@ -3,10 +3,12 @@
 //
 // Complete or absent: a scan is written into OUT/.<stem>.partial and renamed to OUT/<stem> once every file is there,
 // so a final folder with its report.json is complete. Its report.json also holds "batch": the scan, the parameters
-// (analyze_parameters_json) and their hash, against which a later run decides whether the scan is complete for the
-// same parameters (skipped) or was made with other ones (analysed again, the old folder replaced only once the new
-// one is complete). `force` analyses every scan again. Left-over .partial (and .old) folders of an interrupted run
-// are removed at the start.
+// (analyze_parameters_json, with the pictures / labels asked for) and their hash, and the source (the scan's
+// canonical path, size, modification time, libct version), against which a later run decides whether the scan is
+// complete (same parameters, same source: skipped) or not (analysed again, the old folder replaced only once the
+// new one is complete). `force` analyses every scan again. Left-over .partial folders of an interrupted run are
+// removed at the start; a .<stem>.old left without its <stem> (a run that died between its two renames) is renamed
+// back, otherwise removed.
 // Failure isolation: a scan that throws (a truncated file, a bad shape, no voxel size, …) is recorded with its
 // message, its .partial removed, and the batch goes on. OUT/batch.json lists every scan and is rewritten after each.
 // Stopping: when *stop becomes true the batch stops at the next stage boundary (through RunReport's stage hook) or
@@ -61,6 +63,7 @@ struct BatchProgress {
 struct BatchOptions {
   bool force = false;                                    // analyse complete scans again
   bool pictures = false;                                 // also the slice pictures (write_scan_outputs)
+  std::string write_labels;                              // also the label volume, this file name in each folder
   const std::atomic<bool>* stop = nullptr;               // set (e.g. by a signal handler) to stop the batch
   std::function<void(const BatchProgress&)> progress;    // optional
   nlohmann::json extra = nlohmann::json::object();       // added to batch.json (e.g. the command line)

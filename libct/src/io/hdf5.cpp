@@ -3,7 +3,6 @@
 #include <fcntl.h>
 #include <fmt/core.h>
 #include <hdf5.h>
-#include <malloc.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -160,25 +159,9 @@ std::optional<Spacing> read_spacing_attribute(hid_t dset, const std::string& whe
   return Spacing{v[0], v[1], v[2]};
 }
 
-// libhdf5 1.10.8 reads a freed block (≈ 1.4 MB) while it decodes the attribute messages of some corrupt object
-// headers (tests/data/io/hdf5_attr_use_after_free.h5; valgrind: "inside an unallocated block"). Whether that read
-// faults depends on glibc: a block above the mmap threshold (128 KiB until the process first frees a large mmapped
-// block, then up to 32 MiB) is unmapped when freed and the read crashes; a heap block is still readable, and libhdf5
-// then fails cleanly on the garbage, which the reader reports as an InputError. So the first open sets the state
-// glibc reaches by itself after one large free: mmap threshold 32 MiB (its dynamic maximum) and trim threshold
-// 64 MiB. Volumes (hundreds of MB) are still mmapped and returned to the system.
-void keep_freed_metadata_blocks_mapped() {
-  static std::once_flag once;
-  std::call_once(once, [] {
-    mallopt(M_MMAP_THRESHOLD, 32 << 20);
-    mallopt(M_TRIM_THRESHOLD, 64 << 20);
-  });
-}
-
 }  // namespace
 
 std::unique_ptr<SlabReader> open_hdf5(const fs::path& file, const OpenOptions& opts) {
-  keep_freed_metadata_blocks_mapped();
   const std::string src = file.string();
   std::error_code ec;
   if (!fs::exists(file, ec)) throw InputError("'" + src + "' does not exist");

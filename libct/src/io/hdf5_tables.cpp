@@ -3,11 +3,12 @@
 
 #include <fmt/core.h>
 
+#include <algorithm>
 #include <cctype>
-#include <cerrno>
 #include <cmath>
 #include <cstdlib>
 #include <limits>
+#include <set>
 #include <sstream>
 
 #include "ct/error.hpp"
@@ -54,13 +55,6 @@ std::vector<Column> parse(const NamedTable& t) {
   return cols;
 }
 
-bool as_int(const std::string& s, long long& v) {
-  if (s.empty()) return false;
-  char* end = nullptr;
-  errno = 0;
-  v = std::strtoll(s.c_str(), &end, 10);
-  return errno == 0 && end == s.c_str() + s.size();
-}
 bool as_double(const std::string& s, double& v) {
   if (s.empty() || s == "nan" || s == "NaN") {
     v = std::numeric_limits<double>::quiet_NaN();
@@ -85,26 +79,18 @@ void write_string_attribute(hid_t obj, const std::string& name, const std::strin
   check(H5Awrite(a.get(), type.get(), value.empty() ? "" : value.data()), "attribute " + name, file);
 }
 
-void write_column(hid_t group, hid_t dcpl, const Column& c, const std::string& where, const fs::path& file) {
+void write_column(hid_t group, hid_t dcpl, const Column& c, bool text, const std::string& where,
+                  const fs::path& file) {
   const hsize_t n = c.cells.size();
   Id space(H5Screate_simple(1, &n, nullptr), H5Sclose);
-  bool ints = true, nums = true;
-  std::vector<long long> iv(n);
-  std::vector<double> dv(n);
-  for (hsize_t k = 0; k < n; ++k) {
-    ints = ints && as_int(c.cells[k], iv[k]);
-    nums = nums && as_double(c.cells[k], dv[k]);
-  }
   const std::string what = "column " + where + "/" + c.name;
   Id d;
-  if (ints || nums) {
-    d = Id(H5Dcreate2(group, c.name.c_str(), ints ? H5T_STD_I64LE : H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, dcpl,
-                      H5P_DEFAULT),
-           H5Dclose);
+  if (!text) {
+    std::vector<double> dv(n);
+    for (hsize_t k = 0; k < n; ++k) as_double(c.cells[k], dv[k]);  // checked before the file was created
+    d = Id(H5Dcreate2(group, c.name.c_str(), H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose);
     if (!d) check(-1, what, file);
-    check(ints ? H5Dwrite(d.get(), H5T_NATIVE_LLONG, H5S_ALL, H5S_ALL, H5P_DEFAULT, iv.data())
-               : H5Dwrite(d.get(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, dv.data()),
-          what, file);
+    check(H5Dwrite(d.get(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, dv.data()), what, file);
     return;
   }
   Id type(H5Tcopy(H5T_C_S1), H5Tclose);
@@ -115,6 +101,10 @@ void write_column(hid_t group, hid_t dcpl, const Column& c, const std::string& w
   std::vector<const char*> p(n);
   for (hsize_t k = 0; k < n; ++k) p[k] = c.cells[k].c_str();
   check(H5Dwrite(d.get(), type.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, p.data()), what, file);
+}
+
+bool is_text(const NamedTable& t, const std::string& column) {
+  return std::find(t.string_columns.begin(), t.string_columns.end(), column) != t.string_columns.end();
 }
 
 bool valid_name(const std::string& s) {
@@ -130,10 +120,24 @@ void write_tables_hdf5(const fs::path& file, std::span<const NamedTable> tables,
                        std::span<const std::pair<std::string, std::string>> attributes) {
   std::vector<std::vector<Column>> parsed;
   std::uint64_t bytes = 0;
+  std::set<std::string> names;
   for (const NamedTable& t : tables) {
     if (!valid_name(t.name))
       throw ParameterError(fmt::format("table name '{}': letters, digits and '_' only", t.name));
+    if (!names.insert(t.name).second) throw ParameterError(fmt::format("table name '{}' given twice", t.name));
     parsed.push_back(parse(t));
+    std::set<std::string> cols;
+    for (const Column& c : parsed.back()) {
+      if (c.name.empty() || c.name.find('/') != std::string::npos || c.name == ".")
+        throw InputError(fmt::format("table '{}': column name '{}' cannot name a dataset", t.name, c.name));
+      if (!cols.insert(c.name).second) throw InputError(fmt::format("table '{}': column '{}' twice", t.name, c.name));
+      if (is_text(t, c.name)) continue;
+      double v;
+      for (std::size_t r = 0; r < c.cells.size(); ++r)
+        if (!as_double(c.cells[r], v))
+          throw InputError(fmt::format("table '{}' column '{}' row {}: '{}' is not a number", t.name, c.name, r + 1,
+                                       c.cells[r]));
+    }
     bytes += t.csv.size();
   }
   for (const auto& [k, v] : attributes) bytes += v.size();
@@ -147,8 +151,7 @@ void write_tables_hdf5(const fs::path& file, std::span<const NamedTable> tables,
     if (!f) throw ResourceError("cannot write '" + file.string() + "'" + hdf5_says());
     // Numbers as 8 bytes and strings as heap objects: a generous bound is 4× the text plus the metadata.
     reserve_file_space(out.temp_path(), 4 * bytes + (std::uint64_t(4) << 20), file.string());
-    Id ocpl(H5Pcreate(H5P_OBJECT_CREATE), H5Pclose);
-    H5Pset_obj_track_times(ocpl.get(), 0);  // no time stamps: the same tables give the same bytes
+    // no time stamps: the same tables give the same bytes
     Id gcpl(H5Pcreate(H5P_GROUP_CREATE), H5Pclose);
     H5Pset_obj_track_times(gcpl.get(), 0);
     Id dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
@@ -160,11 +163,8 @@ void write_tables_hdf5(const fs::path& file, std::span<const NamedTable> tables,
       std::string header;
       for (const Column& c : parsed[t]) header += (header.empty() ? "" : ",") + c.name;
       write_string_attribute(g.get(), "columns", header, file);
-      for (const Column& c : parsed[t]) {
-        if (c.name.empty() || c.name.find('/') != std::string::npos || c.name == ".")
-          throw InputError(fmt::format("table '{}': column name '{}' cannot name a dataset", tables[t].name, c.name));
-        write_column(g.get(), dcpl.get(), c, tables[t].name, file);
-      }
+      for (const Column& c : parsed[t])
+        write_column(g.get(), dcpl.get(), c, is_text(tables[t], c.name), tables[t].name, file);
     }
     check(H5Fflush(f.get(), H5F_SCOPE_GLOBAL), "the file", file);
     check(f.reset(), "the file", file);

@@ -17,9 +17,13 @@
 // uncompressed size free even when the file will be smaller.
 //
 // The HDF5 library of Debian is not thread-safe: every call here holds one process-wide mutex.
-// Side effect: the first open_hdf5 fixes glibc's malloc mmap threshold at 32 MiB and trim threshold at 64 MiB (the
-// state glibc reaches after one large free), so that a libhdf5 1.10 read of freed metadata on a corrupt file fails
-// cleanly instead of crashing (see hdf5.cpp).
+// Known upstream bug: libhdf5 1.10.8 reads a freed block (≈ 1.4 MB) while it decodes the attribute messages of some
+// corrupt object headers (tests/data/io/hdf5_attr_use_after_free.h5). Whether that read faults depends on glibc: a
+// block above the mmap threshold (128 KiB until the process first frees a large mmapped block, then up to 32 MiB) is
+// unmapped when freed and the read crashes; a heap block is still readable and libhdf5 then fails on the garbage,
+// which the reader reports as an InputError. The library leaves malloc alone; `ct` (apps/ct/main.cpp) starts with
+// mallopt(M_MMAP_THRESHOLD, 32 MiB) and mallopt(M_TRIM_THRESHOLD, 64 MiB) — the state glibc reaches by itself after
+// one large free — and a program of yours that opens untrusted .h5 files may do the same.
 #pragma once
 #include "ct/io/reader.hpp"
 

@@ -2,10 +2,13 @@
 //
 // Each table is given as the CSV text libct writes (a header line of column names, then rows; no quoting — libct's
 // cells never hold a comma) and becomes a group "/<name>" holding one 1-D dataset per column, in column order, named
-// after the column, and the group attribute "columns" (the header line, for the order). A column's type: int64 when
-// every non-empty cell is an integer and no cell is empty; float64 when every non-empty cell is a number (empty
-// cells and "nan" → NaN, "inf"/"-inf" → ±∞); otherwise variable-length UTF-8 strings, cells as written. Rows with
-// fewer cells than the header are padded with empty cells; more cells is an InputError naming the table and line.
+// after the column, and the group attribute "columns" (the header line, for the order). A column's type is fixed by
+// the table, not by its cells, so every file of a series has the same types: the columns named in `string_columns`
+// are variable-length UTF-8 strings (cells as written), every other column float64 (integers exact up to 2^53; empty
+// cells and "nan" → NaN, "inf"/"-inf" → ±∞; any other non-number is an InputError naming the table, column and
+// row). Rows with fewer cells than the header are padded with empty cells; more cells is an InputError.
+// Table names (letters, digits, '_') and column names (no '/', not empty) must be unique: all of this is checked
+// before the file is created.
 // `attributes`: string attributes of the root group (e.g. "report_json" = report.json's text).
 // Written to a temporary file renamed into place (io::AtomicFile, with the disk-space reservation of hdf5.hpp), no
 // object time stamps (the same tables give the same bytes). Read back with h5py: f["particles"]["x"][...].
@@ -21,6 +24,7 @@ namespace ct::io {
 struct NamedTable {
   std::string name;  // group name: letters, digits, '_' (ParameterError otherwise)
   std::string csv;
+  std::vector<std::string> string_columns = {};  // the text columns; the others are numbers
 };
 
 void write_tables_hdf5(const std::filesystem::path& file, std::span<const NamedTable> tables,
