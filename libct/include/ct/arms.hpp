@@ -107,7 +107,7 @@ struct BendResult {
 // The fit of one particle. `points_vox`: its skeleton or core voxels (any order; any other points, e.g. of a
 // neighbour, should be left out by the caller); `weights`: empty (all 1) or one non-negative weight per point (e.g.
 // a partial-volume fraction). `centre_vox`, `R`: the pose. Throws ParameterError for bad options, a weight count
-// that does not match, or a non-finite centre.
+// that does not match, a non-finite centre or R, a spacing not > 0, or a bin_vox giving more than 10⁷ bins.
 BendResult fit_arms(const std::vector<Eigen::Vector3d>& points_vox, const Eigen::Vector3d& centre_vox,
                     const Eigen::Matrix3d& R, const StarShape& shape, const Spacing& spacing,
                     const ArmOptions& options = {}, std::span<const double> weights = {});
@@ -138,6 +138,9 @@ std::vector<Eigen::Vector3d> label_points_vox(VolumeView<const std::uint32_t> la
 // Levels: given, or (NaN) estimated from the crop — particle = mean grey of the core voxels, background = median
 // grey of the crop voxels farther than margin_vox + 2 from every core (ParameterError if the crop has none: pad it
 // or give the levels). Memory: one or two float distance maps of the crop (4-8 B/voxel); O(crop voxels).
+// ParameterError also when `grey`, `core` (and `others`, when given) differ in shape, margin_vox is not finite and
+// ≥ 0, or the levels are not finite or equal. An empty core gives no points. Points in voxels of the whole volume
+// (the grey crop's offset), raster order; a voxel as near to another core as to this one is kept.
 struct WeightedPoints {
   std::vector<Eigen::Vector3d> points_vox;
   std::vector<double> weights;
@@ -164,6 +167,9 @@ WeightedPoints particle_grey_points(VolumeView<const std::uint16_t> grey, Volume
 // another label are left out — only their cores, not their surfaces within the radius: where another core is within
 // radius_vox + d/3 of this arm, use particle_grey_points with the labels (exact Voronoi split) instead. `exclude`
 // (same shape and offset as the grey crop, non-zero = leave out; empty = none): e.g. the crop's foreign mask.
+// A sphere, no core point or an empty crop gives no points. ParameterError for bad options, radius_vox not finite
+// and > 0, a non-finite pose, `labels` / `exclude` whose shape or offset differ from the grey crop's, no core point
+// inside the crop when the particle level is estimated, or levels that are not finite or equal.
 WeightedPoints arm_grey_points(VolumeView<const std::uint16_t> grey,
                                const std::vector<Eigen::Vector3d>& core_points_vox, const Eigen::Vector3d& centre_vox,
                                const Eigen::Matrix3d& R, const StarShape& shape, const Spacing& spacing,

@@ -46,16 +46,20 @@ struct CropOptions {
   std::size_t max_batch = 0;         // at most this many crops at once (a batch is split beyond it); 0: 2 × threads
 };
 
-// The padded box of a component, clipped to the volume: {lo, shape}.
+// The padded box of a component, clipped to the volume: {lo, shape} (label in 1..N: rl.component's std::out_of_range
+// otherwise).
 std::pair<Offset, Shape> crop_box(const RunLabels& rl, std::uint32_t label, index_t pad_vox);
 
 // One pass over `reader` (the volume `rl` was labelled from: same shape, rl.origin = 0); `fn` receives the crops
-// of each batch (it may process them in parallel) and may move from them. ParameterError for a shape mismatch.
+// of each batch (it may process them in parallel) and may move from them. ParameterError for a shape mismatch or
+// options out of range (pad_vox, foreign_reach_vox < 0, slab_slices < 1); ResourceError when the window's address
+// range cannot be reserved; the reader's InputError passes through. No component: `fn` is never called.
 void for_each_crop(io::SlabReader& reader, const RunLabels& rl, const CropOptions& options,
                    const std::function<void(std::vector<ParticleCrop>&)>& fn);
 
 // Binary dilation by a cube of side 2·r + 1 (Chebyshev distance ≤ r), in place (input 0/1); separable, O(voxels)
 // per axis; the y and z sweeps run over whole rows (contiguous, vectorised), with saturating byte distances.
+// r ≤ 0 (or an empty view) leaves the mask as it is. Outside the view counts as background.
 void dilate_cube(VolumeView<std::uint8_t> mask, index_t r);
 
 }  // namespace ct

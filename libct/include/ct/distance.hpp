@@ -14,7 +14,10 @@
 //   * background voxels have distance 0.
 //   * a mask with no background voxel at all: every voxel gets +infinity. (scipy returns, there, distances to a
 //     fictitious background voxel at index (-1, ..., -1); we do not copy that.)
-//   * empty shapes (any extent 0) give an empty result of the same shape; nothing throws.
+//   * empty shapes (any extent 0) give an empty result of the same shape.
+//   * errors: ParameterError for a spacing that is not finite and > 0 on every axis (distance_transform*, and
+//     erode / Eroder with a radius in mm; checked before the shape, so also for an empty mask), a radius < 0 or NaN,
+//     a radius whose reach along z exceeds 32766 slices, and Eroder misuse (see Eroder).
 //   * results are identical for any number of OpenMP threads (each line is computed by one thread, in order).
 //   * precision: squared distances are computed in double along each line and stored as float32 between passes. They
 //     are held in units of the smallest spacing squared, so for isotropic spacing (or spacings in integer ratios whose
@@ -94,9 +97,12 @@ inline Mask erode(MaskView mask, Radius r) { return erode(mask, r, mask.spacing(
 // Each returned Mask holds consecutive slices; its offset().z is the index of its first slice (it may hold 0 slices).
 class Eroder {
  public:
+  // ParameterError for a negative extent, or the radius / spacing errors listed in the header comment.
   Eroder(Shape shape, Radius r, Spacing spacing);
 
-  // The next slab.shape().nz slices (ny, nx must match the shape; the total must not exceed shape.nz).
+  // The next slab.shape().nz slices (ny, nx must match the shape; the total must not exceed shape.nz:
+  // ParameterError otherwise). Returns the slices that became final (offset {first slice, 0, 0}, the Eroder's
+  // spacing; possibly 0 slices).
   Mask push(MaskView slab);
   // After the last slice (shape.nz slices in all, else ParameterError): the remaining eroded slices.
   Mask finish();

@@ -136,8 +136,9 @@ struct RunLabels {
   std::size_t bytes() const;  // memory held by the vectors
 };
 
-// Labels the foreground of `mask` into runs with statistics. Throws ParameterError when nx > 2³¹ − 1 and
-// ResourceError, naming the count, when the component count would not fit the uint32 label.
+// Labels the foreground of `mask` into runs with statistics. Throws ParameterError when nx > 2³¹ − 1 or `c` is not
+// 6, 18 or 26, and ResourceError when the runs cannot be allocated or, naming the count, when the component count
+// would not fit the uint32 label.
 RunLabels label_runs(MaskView mask, Connectivity c = Connectivity::c26);
 
 // A label volume with its count and statistics.
@@ -161,14 +162,16 @@ Volume<T> label_volume(const RunLabels& rl);
 template <class T = std::uint32_t>
 Volume<T> label_volume(const RunLabels& rl, Offset box_lo, Shape box);
 // The indicator (1 inside, 0 elsewhere) of component `label` over the box [box_lo, box_lo + out.shape()).
+// ParameterError when the box does not fit; a label outside 1..N paints all 0.
 void paint_component(const RunLabels& rl, std::uint32_t label, VolumeView<std::uint8_t> out, Offset box_lo);
 // Component `label` alone on its bounding box grown by pad_vox on every side (clipped to the volume);
 // offset = origin + box corner. Throws ParameterError for a label outside 1..N or pad_vox < 0.
 Mask component_mask(const RunLabels& rl, std::uint32_t label, index_t pad_vox = 0);
 
 // Drops the components with fewer than min_voxels voxels and renumbers the rest 1..M in their previous order.
+// ParameterError when min_voxels < 0.
 RunLabels remove_small_components(const RunLabels& rl, index_t min_voxels);
-// The same on a label volume (labels 1..n_components, in place); returns M.
+// The same on a label volume (labels 1..n_components, in place); returns M. ParameterError as component_stats.
 index_t remove_small_components(VolumeView<std::uint32_t> labels, index_t n_components, index_t min_voxels);
 
 // Statistics of labels 1..n_components of a label volume (labels above n_components throw ParameterError).

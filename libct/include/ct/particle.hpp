@@ -27,7 +27,7 @@ struct StarShape {
   std::vector<Eigen::Vector3d> arms;   // unit arm directions in the body frame; empty for a sphere
 
   static StarShape hexapod(double d_mm, double L_mm);  // throws ParameterError unless 0 < d ≤ L
-  static StarShape sphere(double d_mm);                // α = 1, no arms
+  static StarShape sphere(double d_mm);                // α = 1 (L = d), no arms; ParameterError unless finite d > 0
   bool is_sphere() const { return arms.empty(); }
   int n_arms() const { return static_cast<int>(arms.size()); }
   double radius_mm() const { return 0.5 * d_mm; }
@@ -38,9 +38,14 @@ struct StarShape {
 inline constexpr std::array<std::pair<int, int>, 12> kHexapodArmPairs{{{0, 2}, {0, 3}, {0, 4}, {0, 5}, {1, 2}, {1, 3},
                                                                        {1, 4}, {1, 5}, {2, 4}, {2, 5}, {3, 4}, {3, 5}}};
 
-// The exact volume of the union of the arms' capsules (the overlapping core counted once), in mm³.
+// The volume of the union of the arms' capsules (the overlapping core counted once), in mm³: exact for a sphere and
+// for a hexapod whose arms are exactly (+x, −x, +y, −y, +z, −z) in that order (inclusion–exclusion when L ≥ 2d,
+// else the quadrature below); any other arm set (other stars, or a hexapod along other axes) uses a fixed
+// 400 × 800 Gauss–Legendre × uniform grid over the sphere of directions (∫ ρ³/3 dΩ of the union's radial function,
+// exact only to the grid's resolution of the capsules' edges).
 double volume_mm3(const StarShape& s);
-// The inertia tensor about the centre, in the body frame, of the union at unit density (mm⁵; × density → mass·mm²).
+// The inertia tensor about the centre, in the body frame, of the union at unit density (mm⁵; × density → mass·mm²);
+// exact for spheres and (+x, −x, …) hexapods (isotropic), the same direction grid as volume_mm3 otherwise.
 Eigen::Matrix3d inertia_unit_density_mm5(const StarShape& s);
 // Mass (kg) of the union at the given density (kg/m³): volume_mm3 × 1e-9 × density.
 double mass_kg(const StarShape& s, double density_kg_m3);
@@ -51,7 +56,8 @@ double bounding_radius_mm(const StarShape& s);
 // tanh-sinh quadrature (any 0 < d ≤ L; ≈ 1e-13 relative).
 double hexapod_volume_inclusion_exclusion_mm3(double d_mm, double L_mm);
 double hexapod_volume_quadrature_mm3(double d_mm, double L_mm);
-// Signed distance (mm, negative inside) from a body-frame point (mm) to the straight (unbent) particle's surface.
+// Signed distance (mm, negative inside) from a body-frame point (mm) to the straight (unbent) particle's surface:
+// min over the arms' axis segments [0, h·arm] (and the centre) of the distance, minus d/2. Arms are assumed unit.
 double signed_distance_mm(const StarShape& s, const Eigen::Vector3d& p_body_mm);
 
 }  // namespace ct

@@ -43,12 +43,13 @@ struct InitialPoseOptions {
   int rounds = 6;             // clustering / orthonormalisation rounds
 };
 
-// True when the shape's arms are ± three orthonormal body axes (the hexapod, whatever the order).
+// True when the shape has six arms in opposite pairs (arm 2k + 1 = −arm 2k) along three mutually orthogonal
+// directions (tolerance 1e-9; any axes and any order of the pairs, but each pair adjacent, as StarShape::hexapod).
 bool is_hexapod_arm_set(const StarShape& s);
 
 // The pose estimate from the eroded core of ONE particle: `core_crop` holds 1 on that particle's core voxels
 // (other labels 0), `crop_lo` is the crop's corner in the volume. Throws ParameterError for an empty core, a
-// non-positive spacing, or a star shape with more than 8 arms that is not a hexapod.
+// non-positive spacing, far_fraction outside [0, 1), or a star shape with more than 8 arms that is not a hexapod.
 Pose initial_pose(MaskView core_crop, Offset crop_lo, const StarShape& shape, const Spacing& spacing,
                   const InitialPoseOptions& opt = {});
 

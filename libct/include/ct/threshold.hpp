@@ -30,8 +30,10 @@ namespace ct {
 struct Histogram {
   std::vector<std::int64_t> counts;  // 256 bins (uint8) or 65 536 bins (uint16)
   std::int64_t total() const;
-  void add(const Histogram& other);  // bin-wise sum (slab-wise accumulation)
+  void add(const Histogram& other);  // bin-wise sum (slab-wise accumulation); an empty histogram takes other's size,
+                                     // otherwise a different bin count is a ParameterError
 };
+// Parallel (per-thread histograms summed in integers: the same counts for any thread count).
 Histogram histogram(VolumeView<const std::uint16_t> vol);
 Histogram histogram(VolumeView<const std::uint8_t> vol);
 
@@ -39,8 +41,10 @@ struct OtsuResult {
   std::int64_t threshold = 0;   // foreground = value > threshold
   double effectiveness = 0.0;   // η = σ_B²/σ_T² in [0, 1]; 0 for constant or empty data
 };
+// Otsu on any histogram (bins = values; see the header comment for ties and degenerate cases).
 OtsuResult otsu(const Histogram& h);
 
+// otsu(histogram(vol)).threshold.
 std::uint16_t otsu_threshold(VolumeView<const std::uint16_t> vol);
 std::uint8_t otsu_threshold(VolumeView<const std::uint8_t> vol);
 
@@ -49,7 +53,8 @@ struct PerSliceOtsuOptions {
 };
 // The raw Otsu result of each z-slice (index = slice), single pass, parallel over slices.
 std::vector<OtsuResult> otsu_slices(VolumeView<const std::uint16_t> vol);
-// Per-slice thresholds from raw results: weak or constant slices take `global_threshold`.
+// Per-slice thresholds from raw results: weak (η < min_effectiveness) or constant (η = 0) slices take
+// `global_threshold`. ParameterError when min_effectiveness is outside [0, 1].
 std::vector<std::uint16_t> resolve_slice_thresholds(const std::vector<OtsuResult>& slices,
                                                     std::uint16_t global_threshold,
                                                     const PerSliceOtsuOptions& opt = {});
@@ -62,7 +67,8 @@ Mask binarize(VolumeView<const std::uint16_t> vol, std::uint16_t t);
 Mask binarize(VolumeView<const std::uint8_t> vol, std::uint8_t t);
 // Slice i uses thresholds[i]; thresholds.size() must equal vol.nz() (ParameterError otherwise).
 Mask binarize_per_slice(VolumeView<const std::uint16_t> vol, const std::vector<std::uint16_t>& thresholds);
-// Into an existing mask of the same shape (slab-wise pipelines reuse one buffer).
+// Into an existing mask of the same shape (slab-wise pipelines reuse one buffer); ParameterError when the shapes
+// differ. The other binarize functions return a mask with the input's shape, spacing and offset.
 void binarize_into(VolumeView<const std::uint16_t> vol, std::uint16_t t, VolumeView<std::uint8_t> out);
 
 }  // namespace ct

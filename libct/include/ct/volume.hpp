@@ -49,8 +49,8 @@ std::string to_string(const Shape& s);  // "(nz, ny, nx)"
 // The element types a volume file may hold.
 enum class DType { u8, u16, u32, f32 };
 std::string_view dtype_name(DType t);         // "uint8", "uint16", "uint32", "float32"
-DType parse_dtype(std::string_view name);     // accepts the names above (and u8/u16/u32/f32); throws ParameterError
-std::size_t dtype_size(DType t);
+DType parse_dtype(std::string_view name);     // accepts the names above (and u8/u16/u32/f32, float); throws ParameterError
+std::size_t dtype_size(DType t);              // bytes per element: 1, 2, 4, 4
 
 template <class T> struct dtype_of;
 template <> struct dtype_of<std::uint8_t> { static constexpr DType value = DType::u8; };
@@ -81,6 +81,7 @@ class VolumeView {
   const Offset& offset() const { return offset_; }
   bool contiguous() const { return stride_y_ == shape_.nx && stride_z_ == shape_.nx * shape_.ny; }
 
+  // Element [i, j, k] (z, y, x); no bounds check (in_bounds tests).
   T& operator()(index_t i, index_t j, index_t k) const { return data_[i * stride_z_ + j * stride_y_ + k]; }
   T* row(index_t i, index_t j) const { return data_ + i * stride_z_ + j * stride_y_; }
   bool in_bounds(index_t i, index_t j, index_t k) const {
@@ -123,7 +124,8 @@ class Volume {
  public:
   using value_type = T;
   Volume() = default;
-  // Zero-filled volume.
+  // Zero-filled volume. Every constructor: ParameterError for a negative extent, ResourceError when the memory
+  // cannot be allocated (the message gives the shape and GiB).
   explicit Volume(Shape shape, Spacing spacing = {}, Offset offset = {}) : Volume(uninitialized(shape, spacing, offset)) {
     if (size() > 0) std::memset(static_cast<void*>(buf_.get()), 0, static_cast<std::size_t>(size()) * sizeof(T));
   }
@@ -147,7 +149,8 @@ class Volume {
     }
     return v;
   }
-  // A contiguous copy of any view (a crop becomes a volume of its own, keeping its offset and spacing).
+  // A contiguous copy of any view (a crop becomes a volume of its own, keeping its offset and spacing); elements are
+  // converted by static_cast<T> (no rounding or clamping).
   template <class U>
   static Volume copy_of(const VolumeView<U>& v) {
     Volume out = uninitialized(v.shape(), v.spacing(), v.offset());
