@@ -28,7 +28,9 @@ struct StageRecord {
 
 class RunReport {
  public:
-  // Times `f()` as stage `name` and records it; returns what f returns.
+  // Times `f()` as stage `name` (steady clock) and records it; returns what f returns. The record is appended before
+  // f runs: when f throws, the exception passes through and the record stays with ran = true, wall_s = 0,
+  // peak_rss_bytes = 0 (and the hook's finished call is not made).
   template <class F>
   auto run(const std::string& name, F&& f) {
     const std::size_t idx = begin(name);  // recorded first, so f may attach a note()
@@ -47,10 +49,13 @@ class RunReport {
   // exception leaves run(). Unset (the default): nothing is called.
   using StageHook = std::function<void(const StageRecord& stage, bool finished)>;
   void set_stage_hook(StageHook hook) { hook_ = std::move(hook); }
-  void skip(const std::string& name, const std::string& why);
-  void note(const std::string& name, const std::string& text);  // attach a note to the last record of that name
+  void skip(const std::string& name, const std::string& why);  // records a stage not run (the hook is not called)
+  // Attaches (replaces) the note of the last record of that name; nothing when there is none.
+  void note(const std::string& name, const std::string& text);
   const std::vector<StageRecord>& stages() const { return stages_; }
-  double total_wall_s() const;
+  double total_wall_s() const;  // Σ wall_s of the records
+  // {"libct_version", "stages": [{"stage", "ran", "note", "wall_s", "peak_rss_bytes"}...], "total_wall_s",
+  //  "peak_rss_bytes" (the process's, now)}
   nlohmann::json to_json() const;
   std::string table() const;  // a plain text table for the terminal
 

@@ -71,7 +71,8 @@ struct ClusterShape {
 };
 // masses empty: unit masses; else one per point, > 0 (ParameterError). No point: ParameterError.
 ClusterShape cluster_shape(std::span<const Eigen::Vector3d> points, std::span<const double> masses = {});
-// The centres of the particles with member == Member::cluster (convenience for cluster_shape).
+// The centres of the particles with member == Member::cluster, in input order (convenience for cluster_shape);
+// ParameterError when the two spans differ in length.
 std::vector<Eigen::Vector3d> cluster_points(std::span<const Eigen::Vector3d> centres, std::span<const Member> member);
 
 struct ProfileBin {
@@ -79,10 +80,12 @@ struct ProfileBin {
   std::size_t count = 0;
   double mean = 0;  // ⟨θ_i⟩ (NaN when empty)
 };
-// Windows of width window (> 0; paper 0.5 L) centred at window_centres (heights relative to plane_z).
+// Windows of width window (> 0; paper 0.5 L) centred at window_centres (heights relative to plane_z), one bin per
+// centre in that order. z and theta the same length. ParameterError otherwise.
 std::vector<ProfileBin> theta_profile(std::span<const double> z, std::span<const double> theta, double plane_z,
                                       double window, std::span<const double> window_centres);
-// Centres −half_range, −half_range + step, …, ≤ half_range (step > 0).
+// Centres −half_range, −half_range + step, …, ≤ half_range (+1e-9 step of slack); step > 0, half_range ≥ 0, else
+// ParameterError.
 std::vector<double> profile_centres(double half_range, double step);
 
 struct Fabric {
@@ -93,6 +96,7 @@ struct Fabric {
   Eigen::Matrix3d axes = Eigen::Matrix3d::Identity();
   double anisotropy = 0;  // sqrt(3/2 D:D)
 };
+// No usable normal (n = 0): every field stays zero (axes identity).
 Fabric fabric_tensor(std::span<const Eigen::Vector3d> normals);
 
 }  // namespace ct

@@ -62,8 +62,9 @@ struct ScanAnalyses {
 };
 
 // `contacts`: the scan's contact candidates (body ids = particle ids), `contacts_measured` false when contacts did
-// not run (then `contacts` is ignored); `L_vox` the particle span in voxels (> 0). ParameterError on bad parameters
-// or a contact naming an id that is not in `particles`.
+// not run (then `contacts` is ignored); `L_vox` the particle span in voxels (> 0). ParameterError on bad parameters,
+// an id that appears twice in `particles`, or a contact holding at `threshold` that names an id not in `particles`.
+// Per-particle outputs are in the order of `particles`.
 ScanAnalyses scan_analyses(std::span<const ScanParticle> particles, std::span<const Contact> contacts,
                            bool contacts_measured, std::int64_t threshold, double L_vox,
                            const ScanAnalysesParams& params = {});

@@ -32,7 +32,7 @@ struct Tracking {
   std::vector<int> prev_of_next;  // per particle of the later scan: index in the earlier one, −1 = new
   double total_move_vox = 0;      // Σ displacement over the matched pairs
 };
-// ParameterError unless max_move_vox > 0.
+// ParameterError unless max_move_vox is finite and > 0. A pair is matched only when its distance is < max_move_vox.
 Tracking track_particles(std::span<const FoundParticle> earlier, std::span<const FoundParticle> later,
                          double max_move_vox);
 
@@ -52,12 +52,14 @@ struct SeriesStep {
 struct Series {
   std::vector<SeriesStep> steps;
 };
-// `max_move_vox`: the tracking's limit; `L_vox` the particle span (profiles). ParameterError on fewer than one scan.
+// `max_move_vox`: the tracking's limit; `L_vox` the particle span (profiles). ParameterError on no scan or bad
+// parameters (as track_particles, scan_analyses); InputError when a scan's contact names a particle id that is not
+// among its particles. Particles without bend angles get θ_i = NaN.
 Series series_analysis(std::span<const SeriesScan> scans, double max_move_vox, double L_vox,
                        const ScanAnalysesParams& params = {});
 
-// series.csv: step,name,strain,particles,matched,lost,new,theta_total_deg, then per cut q: n_c<q>, mean_z,
-// mean_z_c<q>, mean_z_o<q>, i2_over_i1_c<q>, i3_over_i1_c<q> (mean_z once), and cluster_changed (first cut).
+// series.csv: step,name,strain,particles,matched,lost,new,theta_total_deg,mean_z, then per cut q: n_c<q>,
+// mean_z_c<q>, mean_z_o<q>, i2_over_i1_c<q>, i3_over_i1_c<q>, and cluster_changed (first cut). Non-finite → empty.
 std::string series_csv(std::span<const SeriesScan> scans, const Series& s);
 // tracks.csv: step,id,track,theta_deg,in_cluster (first cut: 1, 0, empty = unranked).
 std::string tracks_csv(std::span<const SeriesScan> scans, const Series& s);
@@ -67,7 +69,8 @@ std::string profiles_csv(std::span<const SeriesScan> scans, const Series& s);
 // ct analyze output folders as the scans of a series, in the order given: particles.csv, contacts.csv when there,
 // and from report.json the particle size and the voxel size, which every scan must share with the first (with the
 // volume shape). `strain`: one value per folder, or empty for 0, 1, 2, …. InputError naming the file or folder;
-// ParameterError when the strain count differs.
+// ParameterError when the strain count differs. (A report.json lacking parameters.d_mm / L_mm, input.voxel_mm_zyx or
+// input.shape_zyx raises nlohmann::json's exception, not InputError.) d_vox, L_vox use the x voxel size.
 struct SeriesInput {
   std::vector<SeriesScan> scans;
   double d_vox = 0, L_vox = 0;  // from the first scan
@@ -75,7 +78,8 @@ struct SeriesInput {
 };
 SeriesInput read_series_scans(std::span<const std::filesystem::path> dirs, std::span<const double> strain = {});
 
-// series.csv, tracks.csv, profiles.csv written into `dir` (which must exist).
+// series.csv, tracks.csv, profiles.csv written into `dir` (which must exist), each atomically (write_text_file:
+// ResourceError naming the file).
 void write_series_tables(const std::filesystem::path& dir, std::span<const SeriesScan> scans, const Series& s);
 
 }  // namespace ct

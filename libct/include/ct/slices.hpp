@@ -61,7 +61,8 @@ struct SliceOptions {
   double fill_alpha = 0.35;                           // weight of the particle colour inside a model
   index_t slab_slices = 16;                           // slices per read
   std::array<bool, 3> planes{true, true, true};       // which of xy, xz, yz to make
-  void validate(const io::VolumeInfo& info) const;    // ParameterError naming the parameter (or the point)
+  void validate(const io::VolumeInfo& info) const;    // ParameterError naming the parameter (or the point);
+                                                      // InputError for an empty volume
 };
 
 struct SlicePicture {
@@ -79,13 +80,15 @@ inline const cv::Vec3b kContactColour{0, 255, 255};      // yellow: particle–p
 inline const cv::Vec3b kWallContactColour{255, 0, 255};  // magenta: particle–tube contact
 
 // The pictures requested in options.planes, in the order xy, xz, yz. Contacts with id_b = kContactWall are wall
-// contacts. ParameterError for bad options or a point outside the volume; InputError from the reader.
+// contacts. ParameterError for bad options (SliceOptions::validate: scale, voxel_mm, the shape, the percentiles,
+// fill_alpha, slab_slices, a picture side beyond the limit) or a point outside the volume; InputError for an empty
+// volume and from the reader.
 std::vector<SlicePicture> make_slices(io::SlabReader& reader, std::span<const FoundParticle> particles,
                                       std::span<const FoundContact> contacts, const SliceOptions& options);
 
 // Writes one image as PNG through a temporary file renamed into place (ResourceError naming the file).
 void write_png(const std::filesystem::path& path, const cv::Mat& image);
-// Writes each picture's image as dir / slice_file_name(plane); returns the paths written.
+// Writes each picture's image as dir / slice_file_name(plane) (write_png: ResourceError); returns the paths written.
 std::vector<std::filesystem::path> write_slices(const std::filesystem::path& dir, std::span<const SlicePicture> pictures);
 
 }  // namespace ct

@@ -74,7 +74,8 @@ PrincipalStress principal_stress(const Eigen::Matrix3d& sigma_pa);
 // particles of the region). V > 0 (ParameterError).
 Eigen::Matrix3d stress_tensor_pa(std::span<const ContactForce> contacts, std::span<const ParticleCentre> centres,
                                  double volume_m3);
-// Per particle (in the order of `centres`): σ_i = (1/V_i) Σ_k f ⊗ r with V_i = particle_volume_m3.
+// Per particle (in the order of `centres`): σ_i = (1/V_i) Σ_k f ⊗ r with V_i = particle_volume_m3 (> 0, finite:
+// ParameterError). A particle without contacts gets 0.
 std::vector<Eigen::Matrix3d> particle_stresses_pa(std::span<const ContactForce> contacts,
                                                   std::span<const ParticleCentre> centres, double particle_volume_m3);
 
@@ -90,9 +91,11 @@ struct ShearGeometry {
   Eigen::Vector2d top_axis_offset_m = Eigen::Vector2d::Zero();  // top tube axis − axis (z ≥ z0)
   void validate() const;                                 // ParameterError: R, L > 0, shear_dir unit
 };
+// Membership by the centre (see the header comment; no validation of g here).
 bool in_region(const Eigen::Vector3d& centre_m, const ShearGeometry& g, ShearRegion r);
+// π R² 4L for window4L, π R² L / 2 for the four half regions. ParameterError from g.validate().
 double region_volume_m3(const ShearGeometry& g, ShearRegion r);
-// The particles whose centres lie in the region.
+// The particles whose centres lie in the region, in input order. ParameterError from g.validate().
 std::vector<ParticleCentre> particles_in_region(std::span<const ParticleCentre> centres, const ShearGeometry& g,
                                                 ShearRegion r);
 struct RegionStress {
@@ -102,12 +105,14 @@ struct RegionStress {
   Eigen::Matrix3d sigma_pa = Eigen::Matrix3d::Zero();
   PrincipalStress principal{};
 };
+// σ of the region: stress_tensor_pa over particles_in_region, V = region_volume_m3.
 RegionStress region_stress(std::span<const ContactForce> contacts, std::span<const ParticleCentre> centres,
                            const ShearGeometry& g, ShearRegion r);
 
 // φ of each contact (degrees, in the order of `contacts`; contacts whose particle is not in `centres` get NaN).
 std::vector<double> contact_phi_deg(std::span<const ContactForce> contacts, std::span<const ParticleCentre> centres);
-// Histogram of φ over [0°, 90°] in `bins` equal bins (the last bin closed), NaN skipped; counts.
+// Histogram of φ over [0°, 90°] in `bins` equal bins (the last bin closed), NaN skipped; counts. Values outside
+// [0°, 90°] are counted in the first or last bin. ParameterError when bins < 1.
 std::vector<std::int64_t> phi_histogram(std::span<const double> phi_deg, int bins = 18);
 struct PhiDecomposition {
   double phi_th_deg = 0;

@@ -70,8 +70,9 @@ struct SceneStress {
   std::vector<RegionStressRow> regions;  // kStressRegionNames order
 };
 
-// The whole analysis of one scene; `name` labels it. ParameterError for a missing plane, L ≤ 0, several L without
-// L_mm, no tube; InputError for a contact naming an unknown particle.
+// The whole analysis of one scene; `name` labels it. ParameterError for a missing or non-finite plane, L ≤ 0,
+// several L without L_mm, no tube or a first tube that is not vertical; InputError for no particles, a contact
+// naming an unknown particle, or a scene meta value (shear_*) of the wrong type.
 SceneStress scene_stress(const synth::Scene& scene, const SceneStressParams& p, const std::string& name);
 
 // stress_particles.csv: id,x_mm,y_mm,z_mm,volume_m3,sigma_xx_pa,…,sigma_zz_pa (σ_ab = (1/V) Σ f_a r_b, row by
