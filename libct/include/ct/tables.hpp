@@ -9,11 +9,12 @@
 
 namespace ct {
 
-// components.csv: id,voxels,x,y,z,box_x0,box_y0,box_z0,box_x1,box_y1,box_z1 (centroid in voxels, box exclusive end).
+// components.csv: id,voxels,x,y,z,box_x0,box_y0,box_z0,box_x1,box_y1,box_z1 (centroid in voxels, 4 decimals; box
+// exclusive end), one row per label 1..N in label order; coordinates in the parent volume (rl.origin added).
 std::string components_csv(const RunLabels& rl);
 
 // Writes `text` to `path` through a temporary file in the same folder, renamed on success.
-// ResourceError naming the file when the folder cannot be written.
+// ResourceError naming the file when the folder cannot be written (or the write, fsync or rename fails).
 void write_text_file(const std::filesystem::path& path, const std::string& text);
 
 }  // namespace ct

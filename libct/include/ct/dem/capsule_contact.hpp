@@ -49,6 +49,7 @@ struct BodyCapsules {
   double radius_m = 0.0;
   double bounding_radius_m = 0.0;  // max distance of any surface point from the centre
 };
+// ParameterError unless 0 < d ≤ L.
 BodyCapsules body_capsules_m(const StarShape& shape);
 
 }  // namespace ct::dem

@@ -62,6 +62,7 @@ struct ContactLaw {
   bool linear = false;     // linear spring F_n = k_lin δ (the paper's treatment of the support); no friction
   double k_lin_n_m = 0.0;  // used when linear
 };
+// E* and G* scaled by modulus_softening; ParameterError unless modulus_softening ∈ (0, 1], mu ≥ 0 and 0 < e ≤ 1.
 ContactLaw make_contact_law(const Material& a, const Material& b, double restitution, double mu,
                             double modulus_softening = 1.0);
 

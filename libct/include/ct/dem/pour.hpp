@@ -72,7 +72,9 @@ struct PourResult {
   double max_overlap_m = 0.0;
 };
 
-// Sets up the system (types, laws, walls, time step) for the pour options — no particles yet.
+// Sets up the system (types, laws, walls, time step) for the pour options — no particles yet. ParameterError for
+// n_target or n_per_release < 1, a non-positive tube radius, release height or interval, a particle wider than the
+// tube, or the errors of make_particle_type / choose_time_step.
 System make_pour_system(const PourOptions& opt, TimeStepReport* ts = nullptr);
 // Runs the whole protocol on a fresh system; the final system is returned through `out_system` when given.
 PourResult pour(const PourOptions& opt, System* out_system = nullptr);
@@ -97,6 +99,7 @@ PackingFraction packing_fraction(const System& sys, double tube_radius_m, std::i
 // The DEM → scene edge (mm): shapes, particles (ids = body index), the tube(s) and the floor of `walls`, and the
 // contacts (scene convention: normal from a to b, force on b by a; walls: b = kWallId with arm_b = tube index, or
 // kFloorId). The volume geometry covers the tube (or the particles) at voxel_mm with a 2-voxel margin.
+// ParameterError unless voxel_mm > 0.
 synth::Scene to_scene(const System& sys, double voxel_mm, const std::vector<ContactRecord>& contacts);
 
 }  // namespace ct::dem

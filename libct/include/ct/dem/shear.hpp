@@ -61,12 +61,15 @@ struct ShearResult {
 
 void install_shear_cell(System& sys, const ShearCell& cell);
 double top_tube_shear_force_n(const std::vector<ContactRecord>& contacts);
-// Adds the piston (see above) and returns its wall index; mass_kg ≤ 0: the particles' total mass.
+// Adds the piston (see above) and returns its wall index; mass_kg ≤ 0: the particles' total mass. ParameterError
+// unless force_n > 0, and when there is neither a particle nor a mass.
 int install_piston(System& sys, double force_n, double mass_kg, double gap_m = 1e-3);
 // The piston's height (its plane's z).
 double wall_height_m(const Wall& w);
-// I of the system's present state (see above), with opt's cell, speed and piston force.
+// I of the system's present state (see above), with opt's cell, speed and piston force; +∞ when P = 0.
 double inertial_number(const System& sys, const ShearOptions& opt);
+// Installs the shear cell first when sys's walls are not one (fewer than 4 walls, or wall kShearTopTube not a tube).
+// ParameterError for piston_force_n < 0, speed_m_s = 0, displacement_m ≤ 0 or record_every_m ≤ 0.
 ShearResult shear(System& sys, const ShearOptions& opt);
 
 }  // namespace ct::dem

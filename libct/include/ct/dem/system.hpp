@@ -57,9 +57,11 @@ struct ParticleType {
   Eigen::Vector3d inertia_kg_m2{0, 0, 0};  // principal moments
   Eigen::Matrix3d principal_axes = Eigen::Matrix3d::Identity();  // P: columns = principal axes in the body frame
 };
-// Mass and inertia from the union's true volume and inertia (ct::volume_mm3, ct::inertia_unit_density_mm5).
+// Mass and inertia from the union's volume and inertia (ct::volume_mm3, ct::inertia_unit_density_mm5).
+// ParameterError for a bad shape (body_capsules_m), a mass not > 0, a non-finite inertia or a principal moment ≤ 0.
 ParticleType make_particle_type(const StarShape& shape, const Material& material);
-// The same with a given mass and body-frame inertia tensor (kg, kg m²).
+// The same with a given mass and body-frame inertia tensor (kg, kg m²); a diagonal tensor (off-diagonal ≤ 1e-12 ×
+// its largest entry) keeps P = I, otherwise P = its eigenvectors (det +1).
 ParticleType make_particle_type(const StarShape& shape, const Material& material, double mass_kg,
                                 const Eigen::Matrix3d& inertia_body_kg_m2);
 
@@ -146,13 +148,14 @@ struct System {
 // materials' μ) and against the walls (wall_material, wall restitution/μ).
 int add_type(System& sys, const ParticleType& t, double restitution, const Material& wall_material,
              double wall_restitution, double wall_mu, double modulus_softening = 1.0);
+// ParameterError for an undefined type or a non-finite position or velocity.
 void add_body(System& sys, const Body& b);
 
 Eigen::Matrix3d pose_rotation(const System& sys, const Body& b);  // columns = the shape's body axes
 Eigen::Vector3d angular_velocity_lab(const System& sys, const Body& b);
 
 void compute_forces(System& sys);       // forces at the current positions (and neighbour list if needed)
-void advance(System& sys, std::int64_t n_steps);
+void advance(System& sys, std::int64_t n_steps);  // n_steps of sys.dt_s (ParameterError unless dt_s > 0)
 
 double kinetic_energy_j(const System& sys);
 double potential_energy_j(const System& sys);  // gravity (relative to z = 0) + elastic normal energy of contacts

@@ -33,7 +33,9 @@ struct TimeStepReport {
 
 double rayleigh_time_s(double radius_m, const Material& m, double modulus_softening = 1.0);
 double hertz_collision_time_s(double E_eff_pa, double R_eff_m, double m_eff_kg, double v_m_s);
-// radius_m: contact radius; m_eff_kg, R_eff_m: the stiffest-lightest expected pair (e.g. two particles).
+// radius_m: contact radius; m_eff_kg, R_eff_m: the stiffest-lightest expected pair (e.g. two particles); the
+// collision time uses E* of the material against itself. ParameterError unless rayleigh_fraction,
+// steps_per_collision, v_max_m_s > 0 and modulus_softening ∈ (0, 1]. limited_by = "rayleigh" on a tie.
 TimeStepReport choose_time_step(const Material& mat, double radius_m, double R_eff_m, double m_eff_kg,
                                 const TimeStepOptions& opt = {});
 

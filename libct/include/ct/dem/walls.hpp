@@ -6,7 +6,7 @@
 //   plane (point o, unit normal n into the particle side):  δ = r − (p − o)·n,          normal n
 //   tube (vertical axis through c = (c_x, c_y), radius R):   δ = |p_xy − c| + r − R,     normal −(p_xy − c)/|p_xy − c|
 //   contact point: p − (r − δ/2) n
-// A tube acts only on points with z_lo ≤ p_z ≤ z_hi; a plane with exclude_radius_m > 0 acts only on points whose
+// A tube acts only on points with z_lo + offset_z ≤ p_z ≤ z_hi + offset_z; a plane with exclude_radius_m > 0 acts only on points whose
 // horizontal distance from exclude_centre_m (fixed in the lab) is larger than that radius (the shear cell's support, which is there
 // only where the top tube overhangs the bottom one). Walls translate rigidly by offset_m (advanced by
 // velocity_m_s each step); the velocity enters the contact's relative velocity. A free wall (mass_kg > 0) moves along
@@ -55,12 +55,17 @@ struct WallHit {
   Eigen::Vector3d normal{0, 0, 1};  // into the particle
   Eigen::Vector3d point_m{0, 0, 0};
 };
+// The contact of an end point p_m (lab, m) of a capsule of radius r_m with w at its current offset (formulas above);
+// touching = overlap > 0. A point on a tube's axis gets the normal +x.
 WallHit wall_contact(const Wall& w, const Eigen::Vector3d& p_m, double r_m);
 
 // A floor at z = 0 and a tube of the given radius (z from 0 to height_m).
 Walls tube_with_floor(double radius_m, double height_m, bool tube_frictionless = false);
-// The shear cell: floor, bottom tube [0, bottom_height_m], top tube [bottom_height_m + gap_m, top_height_m]
-// (offset along x by the shear displacement), and the frictionless linear support plane at the top tube's lower rim.
+// The shear cell, in this order: floor (z = 0), bottom tube acting on z ∈ [0, z_mid], top tube acting on
+// z ∈ [z_mid, top_height_m], z_mid = bottom_height_m + gap_m/2 (the gap's mid-plane, see the header), and the
+// frictionless linear support plane at the top tube's lower rim z = bottom_height_m + gap_m, active outside the
+// bottom tube's footprint (radius_m about the lab axis). Every offset starts at 0: the caller (shear) moves the top
+// tube and the support along x by the shear displacement.
 struct ShearCell {
   double radius_m = 0.048;
   double bottom_height_m = 0.085;

@@ -5,7 +5,9 @@
 // after the column, and the group attribute "columns" (the header line, for the order). A column's type: int64 when
 // every non-empty cell is an integer and no cell is empty; float64 when every non-empty cell is a number (empty
 // cells and "nan" → NaN, "inf"/"-inf" → ±∞); otherwise variable-length UTF-8 strings, cells as written. Rows with
-// fewer cells than the header are padded with empty cells; more cells is an InputError naming the table and line.
+// fewer cells than the header are padded with empty cells (empty lines are skipped); more cells is an InputError
+// naming the table and line, as are a table without a header line and a column name that cannot name a dataset
+// (empty, ".", or holding '/').
 // `attributes`: string attributes of the root group (e.g. "report_json" = report.json's text).
 // Written to a temporary file renamed into place (io::AtomicFile, with the disk-space reservation of hdf5.hpp), no
 // object time stamps (the same tables give the same bytes). Read back with h5py: f["particles"]["x"][...].
@@ -23,6 +25,7 @@ struct NamedTable {
   std::string csv;
 };
 
+// ResourceError naming the file when it cannot be created, reserved or written.
 void write_tables_hdf5(const std::filesystem::path& file, std::span<const NamedTable> tables,
                        std::span<const std::pair<std::string, std::string>> attributes = {});
 

@@ -7,7 +7,8 @@ namespace ct::io {
 
 class MemoryReader final : public SlabReader {
  public:
-  // The view must outlive the reader. `name` stands for the source in messages and reports.
+  // The view must outlive the reader. `name` stands for the source in messages and reports. info(): the view's
+  // shape, dtype and spacing (spacing_known = true), format automatic, detail "in memory".
   template <class T>
   explicit MemoryReader(VolumeView<T> v, std::string name = "<memory>")
       : SlabReader(make_info(v.shape(), dtype_of<std::remove_const_t<T>>::value, v.spacing(), std::move(name))),

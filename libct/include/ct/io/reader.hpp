@@ -96,7 +96,8 @@ class SlabReader {
   // The whole volume, of the file's dtype.
   AnyVolume read_all();
 
-  void set_spacing(Spacing s);  // imposes a voxel size (spacing_known becomes true)
+  void set_spacing(Spacing s);  // imposes a voxel size (spacing_known becomes true); ParameterError unless every
+                                // axis is finite and > 0
   void set_reject_nan(bool on) { reject_nan_ = on; }
 
  protected:
@@ -111,9 +112,9 @@ class SlabReader {
 // file for any other dtype. For the stages that take integer CT data of either width.
 Volume<std::uint16_t> read_slab_u16(SlabReader& r, index_t z0, index_t n);
 
-// The format of a path: a folder is a TIFF stack; otherwise the extension (.raw/.bin/.json -> raw, .tif/.tiff ->
-// tiff, .h5/.hdf5/.hdf -> hdf5, .vol/.xtekVolume/.vgi -> nikon), and for other extensions the magic bytes (TIFF,
-// HDF5), else raw. InputError when the path does not exist.
+// The format of a path: a folder is a TIFF stack; otherwise the extension, case-insensitive (.raw/.bin/.json -> raw,
+// .tif/.tiff -> tiff, .h5/.hdf5/.hdf/.he5 -> hdf5, .vol/.xtekVolume/.vgi -> nikon), and for other extensions the
+// magic bytes (TIFF, HDF5), else raw. InputError when the path does not exist.
 Format detect_format(const fs::path& path);
 
 // Opens any supported volume file (see detect_format; opts.format forces one). Applies opts.spacing and
@@ -199,8 +200,9 @@ class SlabWriter {
   bool failed_ = false, committed_ = false;
 };
 
-// A streaming writer chosen by extension: .raw (+ "<file>.json" sidecar), .tif/.tiff, .h5/.hdf5/.hdf.
-// ParameterError for another extension; ResourceError when the folder cannot be written.
+// A streaming writer chosen by extension (case-insensitive): .raw/.bin (+ "<file>.json" sidecar), .tif/.tiff,
+// .h5/.hdf5/.hdf. ParameterError for another extension, an empty shape or a voxel size not finite and > 0;
+// ResourceError when the folder cannot be written.
 std::unique_ptr<SlabWriter> open_writer(const fs::path& path, Shape shape, DType dtype, Spacing spacing,
                                         const WriteOptions& opts = {});
 // Writes a whole volume (spacing taken from the view), format by extension as open_writer.

@@ -59,7 +59,10 @@ struct RenderParams {
   std::uint64_t seed = 0;
 };
 
-// Throws ParameterError for a negative σ / amplitude-width / count, k < 1, or z range outside the volume.
+// Throws ParameterError for a blur σ, noise σ, photons_per_level, cupping_radius_vox or ring_fraction that is
+// negative or not finite, ring_width_vox ≤ 0, k outside [1, 64], or a non-finite amplitude or gradient (amplitudes
+// may be negative). The render functions call it, and throw ParameterError too for a z range [z0, z0 + n) outside
+// the volume.
 void validate_render_params(const RenderParams& p);
 
 // Slices [z0, z0 + n) of the rendered volume (steps 1–7), shape (n, ny, nx), offset {z0, 0, 0}, spacing voxel_mm.
@@ -78,6 +81,7 @@ Volume<std::uint32_t> render_labels(const Scene& scene, index_t z0, index_t n);
 // to a writer. Peak memory ≈ two float copies of the halo'd slab ((slab + 2R) × (ny + 2R) × (nx + 2R), R = ⌈3σ⌉)
 // plus the slab's float and uint16 output: e.g. 1500² × 16 slices, σ = 1 → about 0.7 GB by this count, 0.93 GB
 // peak RSS measured (whole process, 30 hexapods and a tube).
+// ParameterError for slab_slices < 1.
 void render_volume(const Scene& scene, const RenderParams& params, index_t slab_slices,
                    const std::function<void(const Volume<std::uint16_t>&)>& sink);
 

@@ -124,7 +124,8 @@ struct Scene {
 void validate_scene(const Scene& s);
 
 nlohmann::json scene_to_json(const Scene& s);
-// `source` names the origin in error messages (a file name).
+// `source` names the origin in error messages (a file name). The checks of read_scene (InputError naming `source`
+// and the key).
 Scene scene_from_json(const nlohmann::json& j, const std::string& source = "<json>");
 
 // Reads a scene file; throws InputError (naming the file and the key) on a missing/garbled file or bad content.
@@ -132,7 +133,8 @@ Scene read_scene(const std::filesystem::path& path);
 // The file's JSON, not yet checked as a scene (InputError naming the file when it is missing or not JSON);
 // read_scene = scene_from_json(read_scene_json(path), path).
 nlohmann::json read_scene_json(const std::filesystem::path& path);
-// Writes atomically (a temporary file beside `path`, then rename); throws ResourceError when it cannot write.
+// Writes atomically (a temporary file beside `path`, then rename); validate_scene first (ParameterError), then
+// ResourceError when it cannot write.
 void write_scene(const std::filesystem::path& path, const Scene& s);
 
 // The lab-frame unit direction of arm `a` of particle p (straight part), = R · shape.arms[a].
@@ -168,7 +170,8 @@ ArmCurve arm_curve(const StarShape& shape, int a, const ArmBend* bend);
 // the summed slope (same tip slope as the cantilever; arc tip deflection φℓ/2 vs the cantilever's φ·2a/3 for a
 // tip load). Arms without load keep the scene's bend; spheres are left alone. Tip angles are capped at
 // `max_tip_deg` (linear theory is far out of range there); the number of capped arms goes to
-// meta["cantilever_capped_arms"]. Throws ParameterError for E ≤ 0.
+// meta["cantilever_capped_arms"]. Throws ParameterError for E ≤ 0 or max_tip_deg outside (0, 180), and
+// validate_scene's errors for the input scene.
 Scene with_cantilever_bends(const Scene& s, double youngs_modulus_pa, double clamp_mm = -1.0, double max_tip_deg = 60.0);
 
 // Signed distance (mm, negative inside) from a body point to the bent particle (union of the arms' solids; a sphere

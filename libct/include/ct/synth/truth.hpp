@@ -78,19 +78,21 @@ struct Truth {
 };
 
 // Outward TLS line direction of arm `a` (body frame) fitted to its centreline part with centre distance in
-// [from_mm, to_mm]; throws ParameterError when that part is empty.
+// [from_mm, to_mm]; throws ParameterError when that part is empty or samples < 2.
 Eigen::Vector3d fit_arm_direction(const StarShape& shape, int a, const ArmBend* bend, double from_mm, double to_mm,
                                   int samples);
-// θ for the 12 kHexapodArmPairs of a hexapod with these bends (empty = straight), degrees.
+// θ for the 12 kHexapodArmPairs of a hexapod with these bends (empty = straight), degrees; ParameterError for a
+// shape without six arms, and fit_arm_direction's.
 std::array<double, 12> true_bend_angles_deg(const StarShape& hexapod, const std::vector<ArmBend>& bends,
                                             double from_mm, double to_mm, int samples);
 
+// Particles in scene order; ParameterError from validate_scene, for near_gap_vox < 0 or samples_per_arm < 2.
 Truth compute_truth(const Scene& scene, const TruthParams& params = {});
 
 // Writes dir/truth.json, dir/particles.csv, dir/contacts.csv (gap ≤ 0), dir/near_pairs.csv (all of `pairs`), each
 // atomically. particles.csv: id,x,y,z,r00,r01,r02,r10,r11,r12,r20,r21,r22,overlap,bend_0..bend_11,theta_sum,flags
 // (overlap = 1); contacts.csv: id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b (id_b = `wall` / `floor` for walls);
-// near_pairs.csv: the same columns + gap_vox.
+// near_pairs.csv: the same columns + gap_vox. ResourceError when the folder cannot be created or a file written.
 void write_truth(const std::filesystem::path& dir, const Truth& truth);
 
 }  // namespace ct::synth
