@@ -97,8 +97,8 @@ struct CylinderFitOptions {
 // around it as straight capsule bodies (ct::body_from_pose at their fitted poses, voxel coordinates): they join the
 // model wherever they are nearer than this particle's arms — the halo of a touching neighbour left unmasked, or its
 // whole body when it is not masked at all. `range`: the fit range options
-// (fit_from / fit_to; the binning and trimming fields are unused). Throws ParameterError on bad options, shapes or
-// a non-finite pose.
+// (fit_from / fit_to; the binning and trimming fields are unused). Throws ParameterError on bad options, shapes, a
+// non-finite pose, a spacing not positive and finite, or levels that are not finite or equal.
 BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView foreign, const Eigen::Vector3d& centre_vox,
                              const Eigen::Matrix3d& R, const StarShape& shape, const Spacing& spacing,
                              double background, double particle, const ArmOptions& range = {},
@@ -106,7 +106,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
 
 // The rotation that carries the shape's arm directions closest to the fitted ones (Kabsch: R = argmin Σ_a |R e_a −
 // u_a|² over the fitted arms, SVD of Σ u_a e_aᵀ with the determinant fixed to +1); `fallback` when fewer than two
-// arms were fitted.
+// arms were fitted (or the result is not finite).
 Eigen::Matrix3d rotation_from_arms(const BendResult& fit, const StarShape& shape, const Eigen::Matrix3d& fallback);
 
 }  // namespace ct

@@ -31,12 +31,16 @@ namespace ct {
 
 // The scans named by `args`: a file as it is; a folder of TIFF slices (its first .tif/.tiff file in natural order
 // is a single page) as one scan; any other folder expanded to the volume files (.raw, .tif, .tiff, .h5, .hdf5,
-// .vol; not hidden) and TIFF-slice folders in it, in natural order of their names (scan2 before scan10).
+// .vol, case-insensitive; not hidden) and TIFF-slice folders in it, in natural order of their names (scan2 before
+// scan10); arguments keep their order.
 // InputError naming the path when it does not exist or a folder holds no scan; InputError naming both when two
 // scans have the same stem (they would write the same output folder).
 std::vector<std::filesystem::path> expand_scans(std::span<const std::filesystem::path> args);
+// True for a folder whose first .tif/.tiff file (natural order) opens as a single-page volume; false for anything
+// else, including a first file that cannot be opened (never throws a ct::Error).
 bool is_tiff_slice_folder(const std::filesystem::path& folder);
-// The output folder's name of a scan: the file name without its extension, or the folder's name.
+// The output folder's name of a scan: the file name without its last extension, or the folder's name (a trailing
+// '/' ignored).
 std::string scan_stem(const std::filesystem::path& scan);
 
 // Every parameter of the analysis of one scan (AnalyzeParams and the opening options), as recorded in report.json

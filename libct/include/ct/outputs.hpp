@@ -29,7 +29,8 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p);
 // Writes the files above into `dir` (which must exist) and returns report.json's content. `extra`'s keys are added
 // at the top level of report.json (replacing any of the same name). ResourceError naming the file when one
 // cannot be written.
-// `pictures_from`: the volume the analysis read, to draw the slice pictures from (nullptr: no pictures).
+// `pictures_from`: the volume the analysis read, to draw the slice pictures from (nullptr: no pictures; with it,
+// make_slices' ParameterError / InputError too).
 nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analysis& an, const AnalyzeParams& p,
                                   const RunReport& report, const nlohmann::json& extra = nlohmann::json::object(),
                                   io::SlabReader* pictures_from = nullptr);

@@ -74,7 +74,8 @@ struct SkeletonOptions {
 Mask skeletonize(MaskView mask, const SkeletonOptions& options = {});
 
 // skeletonize() of each crop, in parallel over crops (OpenMP, one crop per thread at a time, dynamic schedule).
-// result[n] == skeletonize(crops[n], options) whatever the thread count.
+// result[n] == skeletonize(crops[n], options) whatever the thread count. When a crop throws, the others still run
+// and one of the exceptions (the first caught, in time) is rethrown at the end.
 std::vector<Mask> skeletonize_each(const std::vector<MaskView>& crops, const SkeletonOptions& options = {});
 
 }  // namespace ct

@@ -29,9 +29,11 @@ struct Sidecar {
 };
 // Parses sidecar JSON text; InputError naming `source` for invalid JSON, a wrong key type or an invalid value.
 Sidecar parse_sidecar(std::string_view json_text, const std::string& source);
-// Reads and parses a sidecar file (at most 1 MiB).
+// Reads and parses a sidecar file (at most 1 MiB); InputError naming it when it is missing, not a regular file,
+// larger, or invalid (parse_sidecar).
 Sidecar read_sidecar(const fs::path& json_file);
-// The sidecar of a data file or folder, if one exists: "<path>.json", then "<stem>.json" (files only).
+// The sidecar of a data file or folder, if one exists: "<path>.json", then for a folder "<folder>/volume.json", for a
+// file with an extension "<stem>.json".
 std::optional<fs::path> find_sidecar(const fs::path& data_path);
 // The sidecar name write_raw_json uses: "<raw_file>.json".
 fs::path sidecar_path_for(const fs::path& raw_file);
