@@ -2,7 +2,8 @@
 // model, its arm axes, its id and the contacts drawn over it — for looking at a result, not for measuring.
 //
 // Three planes through a point p = (x, y, z) in voxels (default the volume centre ((nx−1)/2, (ny−1)/2, (nz−1)/2)),
-// each at the voxel index nearest to p along its normal (i = round(z), j = round(y), k = round(x)):
+// each at the voxel index nearest to p along its normal (i = round(z), j = round(y), k = round(x), halves rounded
+// up, i.e. ⌊c + 1/2⌋):
 //   xy — the slice z = i:  image column u ↔ x (left to right), image row v ↔ y (top to bottom): the slice as it is
 //        in memory, origin (x, y) = (0, 0) at the top-left corner. Size nx × ny pixels (× scale).
 //   xz — the plane y = j:  column u ↔ x (left to right), row v ↔ z with z UP: row 0 is the top slice z = nz − 1,
@@ -11,7 +12,7 @@
 // Scale s (pixels per voxel, > 0, e.g. 2–4 for small volumes): pixel u covers voxel coordinates
 // [u/s − 1/2, (u+1)/s − 1/2), its centre is at (u + 1/2)/s − 1/2; the grey is the nearest voxel's (no smoothing),
 // the models are rasterised at the pixel centres (smooth outlines when upscaled). The picture is round(n·s) pixels
-// along a volume axis of n voxels.
+// (at least 1) along a volume axis of n voxels.
 //
 // What is drawn, in this order (BGR, CV_8UC3):
 //   1. grey: each picture windowed on its own voxels' robust range — the low_percentile and high_percentile values

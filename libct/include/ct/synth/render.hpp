@@ -74,7 +74,8 @@ Volume<float> render_coverage(const Scene& scene, const RenderParams& params, in
 // Wall coverage f_w only (step 1).
 Volume<float> render_wall_coverage(const Scene& scene, const RenderParams& params, index_t z0, index_t n);
 // Ground-truth labels: 1 + the index in scene.particles of the particle whose solid contains the voxel centre
-// (the one with the smallest signed distance when several do), 0 for none.
+// (strictly: signed distance < 0; the one with the smallest signed distance when several do, the first found on an
+// exact tie), 0 for none. ParameterError for a z range outside the volume.
 Volume<std::uint32_t> render_labels(const Scene& scene, index_t z0, index_t n);
 
 // Renders the whole volume in slabs of `slab_slices` and hands each (in z order) to `sink`; the caller streams it
