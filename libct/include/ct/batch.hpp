@@ -93,6 +93,9 @@ struct BatchResult {
 BatchResult run_batch(std::span<const std::filesystem::path> scans, const std::filesystem::path& out,
                       const AnalyzeParams& p, const io::OpenOptions& open, const BatchOptions& options = {});
 
+// batch.json's content: libct_version, status, counts per status, wall_s, `parameters` and parameters_hash, and
+// one object per scan (scan, name, status, error, note, particles, contacts, wall_contacts — null when unknown —,
+// wall_s).
 nlohmann::json batch_json(const BatchResult& r, const nlohmann::json& parameters);
 // One row per scan: name, status, particles, contacts, wall time, error or note.
 std::string batch_table(const BatchResult& r);

@@ -69,10 +69,12 @@ AnalysisScore score_analysis(const synth::Scene& scene, const synth::Truth& trut
 
 // From a pipeline result (contacts at the primary threshold).
 std::vector<FoundParticle> found_particles(const Analysis& a);
+// The contacts holding at the primary threshold, in the pipeline's order; none when contacts did not run.
 std::optional<std::vector<FoundContact>> found_contacts(const Analysis& a);
 // From `ct analyze`'s files (particles.csv, contacts.csv; columns by name). InputError naming the file and line on a
 // missing column or a bad number.
 std::vector<FoundParticle> read_found_particles(const std::filesystem::path& particles_csv);
+// contacts.csv: id_b "wall" → kContactWall.
 std::vector<FoundContact> read_found_contacts(const std::filesystem::path& contacts_csv);
 
 // A short table of the errors against the issues' targets (plain text, one line per measure).

@@ -79,6 +79,7 @@ System make_pour_system(const PourOptions& opt, TimeStepReport* ts = nullptr);
 // Runs the whole protocol on a fresh system; the final system is returned through `out_system` when given.
 PourResult pour(const PourOptions& opt, System* out_system = nullptr);
 
+// Each body's pose in mm (centre) with the shape's rotation (pose_rotation), in body order.
 std::vector<Pose> poses(const System& sys);
 // Particle ↔ wall checks used by pour (and the tests): escaped count, any non-finite state.
 int count_escaped(const System& sys, double tube_radius_m);
