@@ -55,12 +55,14 @@ Pose initial_pose(MaskView core_crop, Offset crop_lo, const StarShape& shape, co
 
 // The angle (degrees, in [0, 180]) of the relative rotation A·Bᵀ (the one taking B to A).
 double rotation_angle_deg(const Eigen::Matrix3d& A, const Eigen::Matrix3d& B);
-// Hexapod orientation error (degrees): min over the 48 signed permutation matrices P (octahedral group) of the
-// rotation angle between R_found·P and R_true; products with det −1 (improper, only when exactly one of the two
-// inputs is improper) are skipped. Both inputs are expected to be rotations.
+// Hexapod orientation error (degrees): min over the signed permutation matrices P (octahedral group) of the
+// rotation angle between R_found·P and R_true, P restricted to those with det(R_found·P) = det(R_true) (the 24 with
+// det P = +1 when both are rotations, the 24 with det P = −1 when exactly one is improper). Both inputs are expected
+// to be rotations (or reflections): the angle is that of R_found·P·R_trueᵀ.
 double orientation_error_deg(const Eigen::Matrix3d& R_found, const Eigen::Matrix3d& R_true);
-// R_found·P for the signed permutation P (det +1) that brings it closest to R_ref: the same hexapod pose, its
-// columns relabelled like R_ref's (to compare arm by arm with a truth, or to keep arm numbers across scans).
+// R_found·P for the signed permutation P (det P = +1 for two rotations; see orientation_error_deg) that brings it
+// closest to R_ref: the same hexapod pose, its columns relabelled like R_ref's (to compare arm by arm with a truth,
+// or to keep arm numbers across scans). Ties: the first P in a fixed enumeration order.
 Eigen::Matrix3d align_hexapod_axes(const Eigen::Matrix3d& R_found, const Eigen::Matrix3d& R_ref);
 
 // Closest rotation (det +1) to a 3×3 matrix, by SVD (Kabsch): U·diag(1, 1, det(U Vᵀ))·Vᵀ.

@@ -10,7 +10,8 @@
 // wrong type raise InputError naming the file.
 //
 // Writing: chunks of (min(nz, 16), min(ny, 256), min(nx, 256)), deflate (level WriteOptions::deflate_level,
-// default 1, with byte shuffle) when > 0, attribute voxel_size_mm = [z, y, x] as float64. The streaming writer
+// default 1, with byte shuffle) when > 0 (a level outside 0..9 is a ParameterError), attribute voxel_size_mm =
+// [z, y, x] as float64. The streaming writer
 // buffers one chunk layer (16 slices) and writes it whole. The uncompressed size (+1.6 % + 4 MiB) is reserved on disk
 // before writing and given back at the end: libhdf5 1.10 cannot recover from a failed write (its half-closed file
 // crashes the process at exit), so a disk that is too small must fail before HDF5 writes — it needs the
