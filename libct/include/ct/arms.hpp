@@ -106,8 +106,9 @@ struct BendResult {
 
 // The fit of one particle. `points_vox`: its skeleton or core voxels (any order; any other points, e.g. of a
 // neighbour, should be left out by the caller); `weights`: empty (all 1) or one non-negative weight per point (e.g.
-// a partial-volume fraction; points of weight ≤ 0 or NaN are ignored). `centre_vox`, `R`: the pose. Throws ParameterError for bad options, a weight count
-// that does not match, a non-finite centre or R, a spacing not > 0, or a bin_vox giving more than 10⁷ bins.
+// a partial-volume fraction; points of weight ≤ 0 or NaN are ignored). `centre_vox`, `R`: the pose. Throws
+// ParameterError for bad options, a weight count that does not match, a non-finite centre or R, a spacing not > 0,
+// or a bin_vox giving more than 10⁷ bins.
 BendResult fit_arms(const std::vector<Eigen::Vector3d>& points_vox, const Eigen::Vector3d& centre_vox,
                     const Eigen::Matrix3d& R, const StarShape& shape, const Spacing& spacing,
                     const ArmOptions& options = {}, std::span<const double> weights = {});

@@ -18,7 +18,8 @@
 //   DESCENDING I1 ≥ I2 ≥ I3 (I1 the major moment, the paper's normaliser: ratios I2/I1 and I3/I1 ∈ [0, 1]; I3 = 0
 //   for collinear points, NaN ratios when I1 = 0, e.g. one point); axes = the unit eigenvectors (column k ↔ I_{k+1};
 //   sign: the largest |component| made positive). A uniform solid ellipsoid of mass M and semi-axes a, b, c has
-//   moments M(b²+c²)/5, M(a²+c²)/5, M(a²+b²)/5: prolate (a > b = c) → I2/I1 = 1, I3/I1 < 1; oblate (a = b > c) → I2/I1 < 1, I3/I1 = I2/I1 … see the paper's Fig. clusterShape.
+//   moments M(b²+c²)/5, M(a²+c²)/5, M(a²+b²)/5: prolate (a > b = c) → I2/I1 = 1, I3/I1 < 1; oblate (a = b > c)
+//   → I2/I1 < 1, I3/I1 = I2/I1 … see the paper's Fig. clusterShape.
 // Profiles (theta_profile): ⟨θ_i⟩ over the particles whose centre height relative to the shear plane, h = z − z0,
 //   lies in the window [z_k − w/2, z_k + w/2) (half-open, so adjacent windows spaced by w never share a particle);
 //   paper: w = 0.5 L. NaN θ_i are skipped; an empty window has mean NaN.

@@ -49,7 +49,8 @@ std::string to_string(const Shape& s);  // "(nz, ny, nx)"
 // The element types a volume file may hold.
 enum class DType { u8, u16, u32, f32 };
 std::string_view dtype_name(DType t);         // "uint8", "uint16", "uint32", "float32"
-DType parse_dtype(std::string_view name);     // accepts the names above (and u8/u16/u32/f32, float); throws ParameterError
+// Accepts the names above (and u8/u16/u32/f32, float); throws ParameterError for any other.
+DType parse_dtype(std::string_view name);
 std::size_t dtype_size(DType t);              // bytes per element: 1, 2, 4, 4
 
 template <class T> struct dtype_of;

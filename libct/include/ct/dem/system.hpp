@@ -157,7 +157,8 @@ Eigen::Vector3d angular_velocity_lab(const System& sys, const Body& b);
 void compute_forces(System& sys);       // forces at the current positions (and neighbour list if needed)
 void advance(System& sys, std::int64_t n_steps);  // n_steps of sys.dt_s (ParameterError unless dt_s > 0)
 
-double kinetic_energy_j(const System& sys);     // Σ ½ m v² + ½ Σ_k L_k²/I_k (translation + rotation); free walls not counted
+// Σ ½ m v² + ½ Σ_k L_k²/I_k over the particles (translation + rotation); free walls not counted.
+double kinetic_energy_j(const System& sys);
 double potential_energy_j(const System& sys);  // gravity (relative to z = 0) + elastic normal energy of contacts
 std::vector<ContactRecord> contacts(const System& sys);  // the contacts of the last force evaluation
 

@@ -6,8 +6,8 @@
 //   plane (point o, unit normal n into the particle side):  δ = r − (p − o)·n,          normal n
 //   tube (vertical axis through c = (c_x, c_y), radius R):   δ = |p_xy − c| + r − R,     normal −(p_xy − c)/|p_xy − c|
 //   contact point: p − (r − δ/2) n
-// A tube acts only on points with z_lo + offset_z ≤ p_z ≤ z_hi + offset_z; a plane with exclude_radius_m > 0 acts only on points whose
-// horizontal distance from exclude_centre_m (fixed in the lab) is larger than that radius (the shear cell's support, which is there
+// A tube acts only on points with z_lo + offset_z ≤ p_z ≤ z_hi + offset_z; a plane with exclude_radius_m > 0 acts
+// only on points whose horizontal distance from exclude_centre_m (fixed in the lab) is larger than that radius (the shear cell's support, which is there
 // only where the top tube overhangs the bottom one). Walls translate rigidly by offset_m (advanced by
 // velocity_m_s each step); the velocity enters the contact's relative velocity. A free wall (mass_kg > 0) moves along
 // z under its applied force and its contacts' reaction (the piston of the shear mode, ct/dem/shear.hpp).
