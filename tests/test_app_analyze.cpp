@@ -214,14 +214,14 @@ TEST(AppAnalyze, AsksForLessRunsLess) {
     EXPECT_EQ(be32(20), std::string(f) == "slice_xy.png" ? 126u : 83u) << f;  // IHDR height
   }
   EXPECT_EQ(nlohmann::json::parse(test::slurp(tmp / "a" / "report.json"))["pictures"].size(), 3u);
+  EXPECT_FALSE(fs::exists(tmp / "a" / "clusters.csv"));
+  EXPECT_FALSE(fs::exists(tmp / "a" / "profile.csv"));
   // the same folder again with less asked for: the optional files of the first run are gone, not left stale
   ASSERT_EQ(test::ct_cli("analyze " + kScene + " --out " + (tmp / "a").string() + kShape + " --no-contacts", &log), 0)
       << log;
   for (const char* f : {"contacts.csv", "contacts.vtk", "slice_xy.png", "slice_xz.png", "slice_yz.png"})
     EXPECT_FALSE(fs::exists(tmp / "a" / f)) << f;
   EXPECT_TRUE(fs::exists(tmp / "a" / "clusters.csv"));
-  EXPECT_FALSE(fs::exists(tmp / "a" / "clusters.csv"));
-  EXPECT_FALSE(fs::exists(tmp / "a" / "profile.csv"));
   // without contacts the analyses still rank the particles; Z is empty
   ASSERT_EQ(test::ct_cli("analyze " + kScene + " --out " + (tmp / "b").string() + kShape + " --no-contacts", &log), 0)
       << log;

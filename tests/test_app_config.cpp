@@ -57,6 +57,10 @@ TEST(AppConfig, BadConfigNamesTheCulprit) {
   write(tmp / "typo.toml", "[analyze]\nd-mmm = 3.0\n");
   EXPECT_NE(test::ct_cli("--config " + (tmp / "typo.toml").string() + run, &log), 0);
   EXPECT_NE(log.find("d-mmm"), std::string::npos) << log;
+  write(tmp / "section.toml", "[frobnicate]\nx = 1\n");  // a section no command has: the file is named
+  EXPECT_NE(test::ct_cli("--config " + (tmp / "section.toml").string() + run, &log), 0);
+  EXPECT_NE(log.find("section.toml"), std::string::npos) << log;
+  EXPECT_NE(log.find("frobnicate"), std::string::npos) << log;
   write(tmp / "type.toml", "[analyze]\nd-mm = \"three\"\n");
   EXPECT_NE(test::ct_cli("--config " + (tmp / "type.toml").string() + run, &log), 0);
   EXPECT_NE(log.find("d-mm"), std::string::npos) << log;

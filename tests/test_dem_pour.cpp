@@ -1,6 +1,6 @@
 // The pour protocol on extreme shapes (α = 1.2: 16 in a 10 mm tube; α = 20: 12 in the paper's 96 mm tube; the real
 // modulus, the paper's release height): no NaN, none lost or escaped, every particle inserted, overlaps below 5 % of
-// d, a pile (at least n/2 particle–particle contacts at the end, so the particles did meet each other), and
+// d, a pile (at least half of the particles touching another particle at the end, so they did meet), and
 // (α = 20) settled by the protocol's kinetic-energy criterion with every particle touching something. The DEM → scene
 // edge round-trips through write_scene / read_scene.
 #include "ct/dem/pour.hpp"
@@ -48,11 +48,14 @@ void run_extreme(double L_mm, int n, int per_release, double tube_radius_m, doub
     EXPECT_GT(b.x_m.z(), 0.0);
     EXPECT_LT(b.x_m.z(), 0.18 - rb);           // fallen
   }
-  // A pile, not particles side by side on the floor: most touch another particle.
+  // A pile, not particles side by side on the floor: at least half of the particles touch another particle.
   const auto cs = contacts(sys);
+  std::vector<int> touches_particle(n, 0);
+  for (const auto& c : cs)
+    if (c.j >= 0) touches_particle[c.i] = touches_particle[c.j] = 1;
   int pp = 0;
-  for (const auto& c : cs) pp += c.j >= 0;
-  std::printf("  %d particle-particle contacts of %zu\n", pp, cs.size());
+  for (int v : touches_particle) pp += v;
+  std::printf("  %d of %d particles touch another particle (%zu contacts)\n", pp, n, cs.size());
   EXPECT_GE(pp, n / 2);
   if (!r.settled) return;
   // A settled pile: every particle touches something (floor, wall or another particle).

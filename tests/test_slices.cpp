@@ -292,6 +292,8 @@ TEST(Slices, BadParametersAreRefused) {
   refused(o, "scale");
   o = f.options(-2);
   refused(o, "scale");
+  o = f.options(200);  // 80 × 80 voxels → 16000 × 16000 pixels: 2.6e8 pixels, over the 2^26 limit
+  refused(o, "lower the scale");
   o = f.options(1);
   o.slab_slices = 0;
   refused(o, "slab_slices");

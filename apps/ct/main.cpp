@@ -63,6 +63,11 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
     if (print_config)
       for (const CLI::App* sub : app.get_subcommands()) fmt::print("{}", ct::app::config_section(*sub));
+  } catch (const CLI::ConfigError& e) {  // CLI11 says "INI was not able to parse analyze.d-mmm": name the file too
+    const CLI::Option* cfg = app.get_config_ptr();
+    fmt::print(stderr, "ct: config file '{}': {} (no option or command of that name, or a wrong value)\n",
+               cfg && cfg->count() ? cfg->as<std::string>() : std::string("?"), e.what());
+    return e.get_exit_code();
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   } catch (const ct::InputError& e) {

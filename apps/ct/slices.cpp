@@ -73,7 +73,7 @@ void add_slices(CLI::App& app) {
     if (!vz.is_array() || vz.size() != 3) throw InputError(fmt::format("{}: 'input.voxel_mm_zyx' is not 3 numbers", report.string()));
     SliceOptions o;
     o.voxel_mm = positive_number(vz[2], "input.voxel_mm_zyx", report);
-    o.shape = L_mm <= d_mm ? StarShape::sphere(d_mm) : StarShape::hexapod(d_mm, L_mm);  // as ct analyze
+    o.shape = StarShape::from_d_L(d_mm, L_mm);  // as ct analyze
     o.scale = a->scale;
     o.slab_slices = a->slab;
     if (!a->at.empty()) o.at_vox = Eigen::Vector3d(a->at[0], a->at[1], a->at[2]);

@@ -54,7 +54,8 @@ void add_stress(CLI::App& app) {
         if (a->scenes.size() > 1 && !stems.emplace(stem, file).second)
           throw InputError(fmt::format("{} and {} have the same stem '{}' (one output folder per stem)", stems[stem],
                                        file, stem));
-        results.push_back(scene_stress(read_scene_with_forces(file), p, stem));
+        results.push_back(scene_stress(read_scene_with_forces(file), p, file));  // messages name the file
+        results.back().name = stem;                                              // the folder: the stem
       }
       return 0;
     });

@@ -78,7 +78,7 @@ void add_synth(CLI::App& app) {
       synth::RandomPackingParams pp;
       pp.volume_shape = {a->size, a->size, a->size};
       pp.voxel_mm = a->voxel_mm;
-      pp.shape = a->L_mm <= a->d_mm ? StarShape::sphere(a->d_mm) : StarShape::hexapod(a->d_mm, a->L_mm);
+      pp.shape = StarShape::from_d_L(a->d_mm, a->L_mm);
       pp.count = a->random;
       pp.min_gap_mm = a->min_gap_mm;
       pp.margin_mm = 2 * a->voxel_mm;

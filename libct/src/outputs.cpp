@@ -107,8 +107,7 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
   j["parameters"]["bends"] = p.bends;
   j["parameters"]["split"] = p.split;
   j["parameters"]["psf_sigma_vox"] = p.match.psf_sigma_vox;
-  const StarShape shape = p.segment.L_mm <= p.segment.d_mm ? StarShape::sphere(p.segment.d_mm)
-                                                           : StarShape::hexapod(p.segment.d_mm, p.segment.L_mm);
+  const StarShape shape = StarShape::from_d_L(p.segment.d_mm, p.segment.L_mm);
   if (!shape.is_sphere() && p.bends) {
     const FitRange fr = arm_fit_range(shape, p.arms);
     j["arm_fit_range_mm"] = {fr.from_mm, fr.to_mm};

@@ -193,6 +193,10 @@ StarShape StarShape::hexapod(double d_mm, double L_mm) {
   return s;
 }
 
+StarShape StarShape::from_d_L(double d_mm, double L_mm) {
+  return L_mm <= d_mm ? sphere(d_mm) : hexapod(d_mm, L_mm);
+}
+
 StarShape StarShape::sphere(double d_mm) {
   if (!(d_mm > 0) || !std::isfinite(d_mm))
     throw ParameterError(fmt::format("sphere needs a finite d_mm > 0, found {}", d_mm));

@@ -486,7 +486,7 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
   const Segmentation& seg = a.segmentation;
   const Spacing sp = seg.input.spacing;
   const bool sphere = p.segment.L_mm <= p.segment.d_mm;
-  const StarShape shape = sphere ? StarShape::sphere(p.segment.d_mm) : StarShape::hexapod(p.segment.d_mm, p.segment.L_mm);
+  const StarShape shape = StarShape::from_d_L(p.segment.d_mm, p.segment.L_mm);
 
   report.run("candidates", [&] {
     CandidateParams cp = candidate_params(p.segment, seg, seg.tube ? p.segment.tube_margin_vox : 0.0);

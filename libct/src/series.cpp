@@ -256,10 +256,20 @@ SeriesInput read_series_scans(std::span<const std::filesystem::path> dirs, std::
     } catch (const std::exception& e) {
       throw InputError(fmt::format("{}: not JSON ({})", rj.string(), e.what()));
     }
-    const double d = j.at("parameters").at("d_mm"), L = j.at("parameters").at("L_mm");
-    const double vox = j.at("input").at("voxel_mm_zyx").at(2);
-    const std::string key =
-        fmt::format("d = {} mm, L = {} mm, voxel {} mm, volume {}", d, L, vox, j.at("input").at("shape_zyx").dump());
+    double d = 0, L = 0, vox = 0;
+    std::string key;
+    try {
+      d = j.at("parameters").at("d_mm").get<double>();
+      L = j.at("parameters").at("L_mm").get<double>();
+      vox = j.at("input").at("voxel_mm_zyx").at(2).get<double>();
+      key = fmt::format("d = {} mm, L = {} mm, voxel {} mm, volume {}", d, L, vox, j.at("input").at("shape_zyx").dump());
+    } catch (const nlohmann::json::exception& e) {
+      throw InputError(fmt::format("{}: not a ct analyze report (parameters.d_mm, parameters.L_mm, input.voxel_mm_zyx, "
+                                   "input.shape_zyx: {})",
+                                   rj.string(), e.what()));
+    }
+    if (!(d > 0 && L > 0 && vox > 0))
+      throw InputError(fmt::format("{}: d_mm, L_mm and the voxel size must be > 0", rj.string()));
     if (k == 0) {
       in.geometry = key;
       in.d_vox = d / vox;

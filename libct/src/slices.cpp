@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <utility>
 
 #include <fmt/format.h>
 #include <opencv2/imgcodecs.hpp>
@@ -17,6 +18,8 @@ namespace ct {
 namespace {
 
 constexpr index_t kMaxPictureSide = 65535;  // PNG and cv::Mat are happy far beyond; a picture this big is a mistake
+// ~16 bytes per pixel while a picture is drawn (label, depth, BGR, grey): 2^26 pixels ≈ 1 GiB
+constexpr index_t kMaxPicturePixels = index_t(1) << 26;
 
 index_t nearest_index(double c) { return static_cast<index_t>(std::floor(c + 0.5)); }
 
@@ -284,6 +287,11 @@ void SliceOptions::validate(const io::VolumeInfo& info) const {
     if (picture_side(n, scale) > kMaxPictureSide)
       throw ParameterError(fmt::format("slices: scale {} makes a picture side of {} pixels (limit {})", scale,
                                        picture_side(n, scale), kMaxPictureSide));
+  for (const auto& [w, h] : {std::pair{sh.nx, sh.ny}, std::pair{sh.nx, sh.nz}, std::pair{sh.ny, sh.nz}})
+    if (picture_side(w, scale) * picture_side(h, scale) > kMaxPicturePixels)
+      throw ParameterError(fmt::format("slices: scale {} makes a picture of {} × {} pixels (limit {} pixels, ~1 GiB "
+                                       "while drawing): lower the scale",
+                                       scale, picture_side(w, scale), picture_side(h, scale), kMaxPicturePixels));
   if (at_vox) {
     const Eigen::Vector3d& p = *at_vox;
     const std::array<index_t, 3> n{sh.nx, sh.ny, sh.nz};

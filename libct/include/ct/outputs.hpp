@@ -40,7 +40,8 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p);
 void write_label_volume(const std::filesystem::path& file, const RunLabels& labels);
 
 // `write_labels`: a file name (in `dir`) for the label volume, empty for none.
-// `pictures_from`: the volume the analysis read, to draw the slice pictures from (nullptr: no pictures).
+// `pictures_from`: the volume the analysis read, to draw the slice pictures from (nullptr: no pictures; with it,
+// make_slices' ParameterError / InputError too).
 nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analysis& an, const AnalyzeParams& p,
                                   const RunReport& report, const nlohmann::json& extra = nlohmann::json::object(),
                                   io::SlabReader* pictures_from = nullptr, const std::string& write_labels = {});

@@ -15,10 +15,11 @@
 // ⟨Z⟩ = mean over ranked particles (C ∪ O), ⟨Z⟩_C, ⟨Z⟩_O over each (NaN when empty); Σθ_C, Σθ_O, θ_total = Σθ_C + Σθ_O.
 // Shape (cluster_shape): point masses m_j at the particle centres x_j (unit masses by default); centre of mass
 //   c = Σ m x / Σ m; inertia tensor I = Σ m_j (|r_j|² 1 − r_j r_jᵀ), r_j = x_j − c; principal moments ORDERED
-//   DESCENDING I1 ≥ I2 ≥ I3 (I1 the major moment, the paper's normaliser: ratios I2/I1 and I3/I1 ∈ (0, 1]); axes =
-//   the unit eigenvectors (column k ↔ I_{k+1}; sign: the largest |component| made positive). A uniform solid
-//   ellipsoid of mass M and semi-axes a, b, c has moments M(b²+c²)/5, M(a²+c²)/5, M(a²+b²)/5: prolate (a > b = c)
-//   → I2/I1 = 1, I3/I1 < 1; oblate (a = b > c) → I2/I1 < 1, I3/I1 = I2/I1 … see the paper's Fig. clusterShape.
+//   DESCENDING I1 ≥ I2 ≥ I3 (I1 the major moment, the paper's normaliser: ratios I2/I1 and I3/I1 ∈ [0, 1]; I3 = 0
+//   for collinear points, NaN ratios when I1 = 0, e.g. one point); axes = the unit eigenvectors (column k ↔ I_{k+1};
+//   sign: the largest |component| made positive). A uniform solid ellipsoid of mass M and semi-axes a, b, c has
+//   moments M(b²+c²)/5, M(a²+c²)/5, M(a²+b²)/5: prolate (a > b = c) → I2/I1 = 1, I3/I1 < 1; oblate (a = b > c)
+//   → I2/I1 < 1, I3/I1 = I2/I1 … see the paper's Fig. clusterShape.
 // Profiles (theta_profile): ⟨θ_i⟩ over the particles whose centre height relative to the shear plane, h = z − z0,
 //   lies in the window [z_k − w/2, z_k + w/2) (half-open, so adjacent windows spaced by w never share a particle);
 //   paper: w = 0.5 L. NaN θ_i are skipped; an empty window has mean NaN.
@@ -71,7 +72,8 @@ struct ClusterShape {
 };
 // masses empty: unit masses; else one per point, > 0 (ParameterError). No point: ParameterError.
 ClusterShape cluster_shape(std::span<const Eigen::Vector3d> points, std::span<const double> masses = {});
-// The centres of the particles with member == Member::cluster (convenience for cluster_shape).
+// The centres of the particles with member == Member::cluster, in input order (convenience for cluster_shape);
+// ParameterError when the two spans differ in length.
 std::vector<Eigen::Vector3d> cluster_points(std::span<const Eigen::Vector3d> centres, std::span<const Member> member);
 
 struct ProfileBin {
@@ -79,10 +81,12 @@ struct ProfileBin {
   std::size_t count = 0;
   double mean = 0;  // ⟨θ_i⟩ (NaN when empty)
 };
-// Windows of width window (> 0; paper 0.5 L) centred at window_centres (heights relative to plane_z).
+// Windows of width window (> 0; paper 0.5 L) centred at window_centres (heights relative to plane_z), one bin per
+// centre in that order. z and theta the same length. ParameterError otherwise.
 std::vector<ProfileBin> theta_profile(std::span<const double> z, std::span<const double> theta, double plane_z,
                                       double window, std::span<const double> window_centres);
-// Centres −half_range, −half_range + step, …, ≤ half_range (step > 0).
+// Centres −half_range, −half_range + step, …, ≤ half_range (+1e-9 step of slack); step > 0, half_range ≥ 0, else
+// ParameterError.
 std::vector<double> profile_centres(double half_range, double step);
 
 struct Fabric {
@@ -93,6 +97,7 @@ struct Fabric {
   Eigen::Matrix3d axes = Eigen::Matrix3d::Identity();
   double anisotropy = 0;  // sqrt(3/2 D:D)
 };
+// No usable normal (n = 0): every field stays zero (axes identity).
 Fabric fabric_tensor(std::span<const Eigen::Vector3d> normals);
 
 }  // namespace ct

@@ -2,7 +2,8 @@
 // model, its arm axes, its id and the contacts drawn over it — for looking at a result, not for measuring.
 //
 // Three planes through a point p = (x, y, z) in voxels (default the volume centre ((nx−1)/2, (ny−1)/2, (nz−1)/2)),
-// each at the voxel index nearest to p along its normal (i = round(z), j = round(y), k = round(x)):
+// each at the voxel index nearest to p along its normal (i = round(z), j = round(y), k = round(x), halves rounded
+// up, i.e. ⌊c + 1/2⌋):
 //   xy — the slice z = i:  image column u ↔ x (left to right), image row v ↔ y (top to bottom): the slice as it is
 //        in memory, origin (x, y) = (0, 0) at the top-left corner. Size nx × ny pixels (× scale).
 //   xz — the plane y = j:  column u ↔ x (left to right), row v ↔ z with z UP: row 0 is the top slice z = nz − 1,
@@ -11,7 +12,7 @@
 // Scale s (pixels per voxel, > 0, e.g. 2–4 for small volumes): pixel u covers voxel coordinates
 // [u/s − 1/2, (u+1)/s − 1/2), its centre is at (u + 1/2)/s − 1/2; the grey is the nearest voxel's (no smoothing),
 // the models are rasterised at the pixel centres (smooth outlines when upscaled). The picture is round(n·s) pixels
-// along a volume axis of n voxels.
+// (at least 1) along a volume axis of n voxels.
 //
 // What is drawn, in this order (BGR, CV_8UC3):
 //   1. grey: each picture windowed on its own voxels' robust range — the low_percentile and high_percentile values
@@ -61,7 +62,8 @@ struct SliceOptions {
   double fill_alpha = 0.35;                           // weight of the particle colour inside a model
   index_t slab_slices = 16;                           // slices per read
   std::array<bool, 3> planes{true, true, true};       // which of xy, xz, yz to make
-  void validate(const io::VolumeInfo& info) const;    // ParameterError naming the parameter (or the point)
+  void validate(const io::VolumeInfo& info) const;    // ParameterError naming the parameter (or the point);
+                                                      // InputError for an empty volume
 };
 
 struct SlicePicture {
@@ -79,13 +81,15 @@ inline const cv::Vec3b kContactColour{0, 255, 255};      // yellow: particle–p
 inline const cv::Vec3b kWallContactColour{255, 0, 255};  // magenta: particle–tube contact
 
 // The pictures requested in options.planes, in the order xy, xz, yz. Contacts with id_b = kContactWall are wall
-// contacts. ParameterError for bad options or a point outside the volume; InputError from the reader.
+// contacts. ParameterError for bad options (SliceOptions::validate: scale, voxel_mm, the shape, the percentiles,
+// fill_alpha, slab_slices, a picture side beyond the limit) or a point outside the volume; InputError for an empty
+// volume and from the reader.
 std::vector<SlicePicture> make_slices(io::SlabReader& reader, std::span<const FoundParticle> particles,
                                       std::span<const FoundContact> contacts, const SliceOptions& options);
 
 // Writes one image as PNG through a temporary file renamed into place (ResourceError naming the file).
 void write_png(const std::filesystem::path& path, const cv::Mat& image);
-// Writes each picture's image as dir / slice_file_name(plane); returns the paths written.
+// Writes each picture's image as dir / slice_file_name(plane) (write_png: ResourceError); returns the paths written.
 std::vector<std::filesystem::path> write_slices(const std::filesystem::path& dir, std::span<const SlicePicture> pictures);
 
 }  // namespace ct

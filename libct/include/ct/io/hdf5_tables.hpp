@@ -6,7 +6,8 @@
 // the table, not by its cells, so every file of a series has the same types: the columns named in `string_columns`
 // are variable-length UTF-8 strings (cells as written), every other column float64 (integers exact up to 2^53; empty
 // cells and "nan" → NaN, "inf"/"-inf" → ±∞; any other non-number is an InputError naming the table, column and
-// row). Rows with fewer cells than the header are padded with empty cells; more cells is an InputError.
+// row). Rows with fewer cells than the header are padded with empty cells (empty lines are skipped); more cells,
+// or a table without a header line, is an InputError naming the table.
 // Table names (letters, digits, '_') and column names (no '/', not empty) must be unique: all of this is checked
 // before the file is created.
 // `attributes`: string attributes of the root group (e.g. "report_json" = report.json's text).
@@ -27,6 +28,7 @@ struct NamedTable {
   std::vector<std::string> string_columns = {};  // the text columns; the others are numbers
 };
 
+// ResourceError naming the file when it cannot be created, reserved or written.
 void write_tables_hdf5(const std::filesystem::path& file, std::span<const NamedTable> tables,
                        std::span<const std::pair<std::string, std::string>> attributes = {});
 
