@@ -1,7 +1,5 @@
 #include "options.hpp"
 
-#include <unistd.h>
-
 #include <fmt/core.h>
 
 #include "ct/plot.hpp"
@@ -184,16 +182,6 @@ void run_series(const std::vector<std::filesystem::path>& dirs, const std::vecto
   write_text_file(out / "report.json", j.dump(2) + "\n");
   fmt::print("{}", report.table());
   fmt::print("{}", series_csv(in.scans, s));
-}
-
-void make_output_dir(const std::filesystem::path& dir) {
-  std::error_code ec;
-  std::filesystem::create_directories(dir, ec);
-  if (ec || !std::filesystem::is_directory(dir))
-    throw ResourceError(fmt::format("cannot create the output folder '{}': {}", dir.string(),
-                                    ec ? ec.message() : "not a folder"));
-  if (access(dir.c_str(), W_OK) != 0)
-    throw ResourceError(fmt::format("the output folder '{}' is not writable", dir.string()));
 }
 
 std::string config_section(const CLI::App& sub) {

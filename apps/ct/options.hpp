@@ -10,6 +10,7 @@
 
 #include "ct/io/reader.hpp"
 #include "ct/pipeline.hpp"
+#include "ct/tables.hpp"  // make_output_dir
 
 namespace ct::app {
 
@@ -45,8 +46,6 @@ std::string config_section(const CLI::App& sub);
 void run_series(const std::vector<std::filesystem::path>& dirs, const std::vector<double>& strain, double max_move_d,
                 std::optional<double> shear_plane_z_vox, const std::filesystem::path& out);
 
-// Creates the folder (and parents); ResourceError naming it when that fails or it is not writable.
-void make_output_dir(const std::filesystem::path& dir);
 // `ct analyze`'s options (and `ct batch`'s, which takes the same): the input, the segmentation, the measurement,
 // the contacts and the analyses.
 struct AnalyzeArgs {

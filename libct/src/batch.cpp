@@ -282,11 +282,8 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
   params["write_labels"] = options.write_labels;
   const std::string hash = parameters_hash(params);
   {
+    make_output_dir(out);
     std::error_code ec;
-    fs::create_directories(out, ec);
-    if (ec || !fs::is_directory(out))
-      throw ResourceError(fmt::format("cannot create the output folder '{}': {}", out.string(),
-                                      ec ? ec.message() : "not a folder"));
     std::vector<fs::path> left;  // what an interrupted run left
     for (const auto& e : fs::directory_iterator(out, ec)) {
       const std::string n = e.path().filename().string();

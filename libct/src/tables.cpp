@@ -1,7 +1,10 @@
 #include "ct/tables.hpp"
 
+#include <unistd.h>
+
 #include <fmt/core.h>
 
+#include "ct/error.hpp"
 #include "ct/io/atomic_file.hpp"
 
 namespace ct {
@@ -23,6 +26,16 @@ void write_text_file(const std::filesystem::path& path, const std::string& text)
   io::AtomicFile f(path);
   f.write_all(text.data(), text.size());
   f.commit();
+}
+
+void make_output_dir(const std::filesystem::path& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec || !std::filesystem::is_directory(dir))
+    throw ResourceError(fmt::format("cannot create the output folder '{}': {}", dir.string(),
+                                    ec ? ec.message() : "not a folder"));
+  if (access(dir.c_str(), W_OK) != 0)
+    throw ResourceError(fmt::format("the output folder '{}' is not writable", dir.string()));
 }
 
 }  // namespace ct

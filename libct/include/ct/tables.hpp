@@ -16,5 +16,7 @@ std::string components_csv(const RunLabels& rl);
 // Writes `text` to `path` through a temporary file in the same folder, renamed on success.
 // ResourceError naming the file when the folder cannot be written (or the write, fsync or rename fails).
 void write_text_file(const std::filesystem::path& path, const std::string& text);
+// Creates the output folder (and parents); ResourceError naming it when that fails or it is not writable.
+void make_output_dir(const std::filesystem::path& dir);
 
 }  // namespace ct
