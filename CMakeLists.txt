@@ -13,6 +13,7 @@ option(CT_BUILD_TESTS "Build the test suite" ON)
 option(CT_BUILD_BENCH "Build the benchmarks" ON)
 option(CT_BUILD_FUZZ "Build the libFuzzer targets (needs clang)" OFF)
 option(CT_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(CT_MPI "ct batch shares its scans between the processes of mpirun (Open MPI)" OFF)
 
 if(CT_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
@@ -31,6 +32,9 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)   # 2D image I/O
 find_package(nlohmann_json 3 REQUIRED)                            # JSON sidecars, reports
 find_package(fmt REQUIRED)                                        # formatting of messages and tables
 find_package(CLI11 REQUIRED)                                      # command-line parsing (apps only)
+if(CT_MPI)
+  find_package(MPI REQUIRED COMPONENTS C)                         # ct batch over the ranks of mpirun (app only)
+endif()
 
 add_subdirectory(libct)
 add_subdirectory(apps)

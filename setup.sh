@@ -11,12 +11,13 @@ mode=${1:-build}
 case "$mode" in run|test|build) ;; *) echo "usage: $0 run|test|build" >&2; exit 2;; esac
 
 # Each package has one job: see CMakeLists.txt. python3-scipy/skimage/tifffile/h5py produce the tests' peer
-# references; matplotlib draws the benchmark plots.
+# references; matplotlib draws the benchmark plots; Open MPI lets `mpirun -n N ct batch` share the scans (CT_MPI).
 packages=(
   cmake ninja-build g++ pkg-config git
   libeigen3-dev libopencv-dev libhdf5-dev libtiff-dev libcgal-dev libgmp-dev libmpfr-dev
   libomp-dev libgtest-dev libgmock-dev libbenchmark-dev
   libcli11-dev nlohmann-json3-dev libfmt-dev
+  libopenmpi-dev openmpi-bin
   python3 python3-numpy python3-scipy python3-skimage python3-tifffile python3-h5py python3-matplotlib
 )
 missing=()
@@ -36,7 +37,7 @@ jobs=${JOBS:-$(nproc)}
 # The test run needs no benchmarks (they are run by hand, see bench/RESULTS.md): leaving them out keeps CI short.
 bench=ON
 [ "$mode" = test ] && bench=OFF
-cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCT_BUILD_BENCH=$bench
+cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCT_BUILD_BENCH=$bench -DCT_MPI=ON
 cmake --build "$build" -j "$jobs"
 
 case "$mode" in

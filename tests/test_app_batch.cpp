@@ -191,6 +191,13 @@ TEST(AppBatch, BadArgumentsNameTheCulprit) {
                          &log),
             3);
   EXPECT_NE(log.find("--strain has 2 values for 1 scans"), std::string::npos) << log;
+#ifndef CT_TEST_MPI
+  // built without MPI but launched as several MPI processes: refused (each would analyse every scan into OUT)
+  setenv("OMPI_COMM_WORLD_SIZE", "2", 1);
+  EXPECT_EQ(test::ct_cli("batch " + (tmp / "a").string() + " --out " + (tmp / "o").string() + kShape, &log), 3);
+  unsetenv("OMPI_COMM_WORLD_SIZE");
+  EXPECT_NE(log.find("built without MPI"), std::string::npos) << log;
+#endif
   EXPECT_FALSE(fs::exists(tmp / "o" / "s"));
 }
 

@@ -131,3 +131,66 @@ TEST(Batch, StopBeforeTheStartRunsNothingAndSaysSo) {
   EXPECT_FALSE(fs::exists(tmp / "out" / "a"));
   EXPECT_FALSE(fs::exists(tmp / "out" / ".a.partial"));
 }
+
+// A batch shared between processes (what ct batch does under mpirun), run here as three parts one after another:
+// each part analyses its scans only (k mod 3 == rank), cleans only its own left-overs (rank 0 also unknown names),
+// writes no batch.json; the parts round-trip through their JSON and merge to the single-process result.
+TEST(Batch, SharedPartsMergeToTheSingleProcessResult) {
+  test::TempDir tmp;
+  for (const char* f : {"a.raw", "b.raw", "c.raw", "d.raw"}) touch(tmp / "scans" / f);
+  const std::vector<fs::path> args = {tmp / "scans"};
+  const auto scans = expand_scans(args);
+  const fs::path out = tmp / "out";
+  for (const char* f : {".a.partial", ".b.partial", ".zzz.partial", ".yyy.old"}) fs::create_directories(out / f);
+  std::vector<BatchResult> parts;
+  for (int rank : {1, 0, 2}) {
+    BatchOptions o;
+    o.share = {rank, 3};
+    BatchResult part = run_batch(scans, out, AnalyzeParams{}, io::OpenOptions{}, o);
+    ASSERT_EQ(part.scans.size(), 4u);
+    for (std::size_t k = 0; k < 4; ++k)
+      EXPECT_EQ(part.scans[k].status, static_cast<int>(k % 3) == rank ? "failed" : "elsewhere") << rank << " " << k;
+    EXPECT_FALSE(fs::exists(out / "batch.json"));
+    if (rank == 1) {  // its own (b) cleaned; a's (rank 0's) and the unknown names' (rank 0's) left alone
+      EXPECT_FALSE(fs::exists(out / ".b.partial"));
+      EXPECT_TRUE(fs::exists(out / ".a.partial"));
+      EXPECT_TRUE(fs::exists(out / ".zzz.partial"));
+    }
+    if (rank == 0) {
+      EXPECT_FALSE(fs::exists(out / ".a.partial"));
+      EXPECT_FALSE(fs::exists(out / ".zzz.partial"));
+      EXPECT_TRUE(fs::exists(out / "yyy"));  // a lone .old is put back, as in a single run
+    }
+    // what travels to rank 0
+    const BatchResult back = batch_result_from_json(nlohmann::json::parse(batch_json(part, {}).dump()));
+    EXPECT_EQ(batch_json(back, {}), batch_json(part, {}));
+    parts.push_back(back);
+  }
+  std::swap(parts[0], parts[1]);  // rank order 0, 1, 2
+  const BatchResult merged = merge_batch_parts(parts);
+  const BatchResult single = run_batch(scans, tmp / "single", AnalyzeParams{}, io::OpenOptions{}, BatchOptions{});
+  ASSERT_EQ(merged.scans.size(), single.scans.size());
+  for (std::size_t k = 0; k < merged.scans.size(); ++k) {
+    EXPECT_EQ(merged.scans[k].name, single.scans[k].name);
+    EXPECT_EQ(merged.scans[k].status, "failed");
+    EXPECT_EQ(merged.scans[k].error, single.scans[k].error);
+  }
+  EXPECT_EQ(merged.status(), "failed");
+  write_batch_json(out, merged, {{"x", 1}}, {{"processes", 3}});
+  const auto j = nlohmann::json::parse(test::slurp(out / "batch.json"));
+  EXPECT_EQ(j["counts"]["failed"], 4);
+  EXPECT_EQ(j["processes"], 3);
+  EXPECT_EQ(j["parameters"]["x"], 1);
+
+  // parts that disagree, a bad record, a bad share
+  std::vector<BatchResult> bad = parts;
+  bad[1].scans.pop_back();
+  EXPECT_THROW(merge_batch_parts(bad), InputError);
+  bad = parts;
+  bad[2].scans[0].scan = "other.raw";
+  EXPECT_THROW(merge_batch_parts(bad), InputError);
+  EXPECT_THROW(batch_result_from_json(nlohmann::json{{"status", "done"}}), InputError);
+  BatchOptions o;
+  o.share = {2, 2};
+  EXPECT_THROW(run_batch(scans, out, AnalyzeParams{}, io::OpenOptions{}, o), ParameterError);
+}

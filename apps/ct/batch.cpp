@@ -1,6 +1,7 @@
 // ct batch SCANS... --out DIR: every scan analysed as ct analyze does it, each into DIR/<stem>/ (ct/batch.hpp):
 // progress per stage, a failed scan recorded and the rest done, complete scans skipped on a re-run, Ctrl-C stopping
-// at the next stage boundary with nothing half-written in a final folder.
+// at the next stage boundary with nothing half-written in a final folder. Under mpirun the scans are shared out
+// between the processes (mpi_share.hpp) and rank 0 writes the one batch.json and runs the series.
 #include <unistd.h>
 
 #include <atomic>
@@ -13,6 +14,7 @@
 #include "commands.hpp"
 #include "ct/batch.hpp"
 #include "ct/error.hpp"
+#include "mpi_share.hpp"
 #include "options.hpp"
 
 namespace ct::app {
@@ -74,51 +76,83 @@ void add_batch(CLI::App& app) {
       ->group("Series");
   add_analyze_options(*cmd, a->an);
   on_run(cmd, [a] {
+    const MpiShare mpi;  // under mpirun: this process's share of the scans (ct/batch.hpp, BatchShare)
     const AnalyzeParams p = a->an.params();
     const std::vector<std::filesystem::path> args(a->scans.begin(), a->scans.end());
     const auto scans = expand_scans(args);
     if (!a->strain.empty() && a->strain.size() != scans.size())
       throw ParameterError(fmt::format("--strain has {} values for {} scans", a->strain.size(), scans.size()));
-    const std::filesystem::path out = a->out;
-    make_output_dir(out);
-    const bool tty = isatty(STDERR_FILENO) != 0;
-    BatchOptions o;
-    o.force = a->force;
-    o.pictures = a->an.pictures;
-    o.write_labels = a->an.write_labels;
-    o.stop = &g_stop;
-    o.extra = {{"scans_given", a->scans}, {"out", out.string()}};
-    o.progress = [tty](const BatchProgress& e) {
-      using E = BatchProgress::Event;
-      if (tty) {
-        fmt::print(stderr, "\r\033[K{}{}", progress_line(e), e.event == E::scan_finished ? "\n" : "");
-      } else if (e.event != E::stage_finished) {
-        fmt::print(stderr, "{}\n", progress_line(e));
-      }
-      std::fflush(stderr);
-    };
     if (!a->strain.empty())
       for (const auto& s : scans)
         if (scan_stem(s) == "series")
           throw ParameterError(fmt::format("{}: a scan named 'series' would share OUT/series with --strain's series "
                                            "analysis; rename it",
                                            s.string()));
+    const std::filesystem::path out = a->out;
+    make_output_dir(out);
+    const bool shared = mpi.ranks() > 1;
+    const bool tty = isatty(STDERR_FILENO) != 0 && !shared;  // the processes' lines interleave: plain lines
+    const std::string who = shared ? fmt::format("rank {}/{} ", mpi.rank(), mpi.ranks()) : "";
+    BatchOptions o;
+    o.force = a->force;
+    o.pictures = a->an.pictures;
+    o.write_labels = a->an.write_labels;
+    o.stop = &g_stop;
+    o.extra = {{"scans_given", a->scans}, {"out", out.string()}, {"processes", mpi.ranks()}};
+    o.share = {mpi.rank(), mpi.ranks()};
+    o.progress = [tty, who](const BatchProgress& e) {
+      using E = BatchProgress::Event;
+      if (tty) {
+        fmt::print(stderr, "\r\033[K{}{}", progress_line(e), e.event == E::scan_finished ? "\n" : "");
+      } else if (e.event != E::stage_finished) {
+        fmt::print(stderr, "{}{}\n", who, progress_line(e));
+      }
+      std::fflush(stderr);
+    };
     install_stop_handler();
-    BatchResult r = run_batch(scans, out, p, a->an.vol.open_options(), o);
+    // Every process reaches the gather, whatever happened to its share (a process stuck in a collective call would
+    // hang the others): its error travels as the part's text.
+    std::string part;
+    try {
+      part = batch_json(run_batch(scans, out, p, a->an.vol.open_options(), o), nlohmann::json()).dump();
+    } catch (const std::exception& e) {
+      if (!shared) throw;
+      part = fmt::format("!rank {}: {}", mpi.rank(), e.what());
+    }
     signal(SIGINT, SIG_DFL);  // from here on Ctrl-C stops at once (the series writes its files atomically)
     signal(SIGTERM, SIG_DFL);
-    if (g_stop.load()) r.interrupted = true;  // a signal after the last stage of the last scan
-    fmt::print("{}", batch_table(r));
-    fmt::print("→ {}\n", (out / "batch.json").string());
-    if (!a->strain.empty() && r.status() == "done" && !r.interrupted) {
-      std::vector<std::filesystem::path> dirs;
-      for (const auto& e : r.scans) dirs.push_back(out / e.name);
-      run_series(dirs, a->strain, a->max_move_d, a->an.shear_plane_z_vox, out / "series");
-    } else if (!a->strain.empty()) {
-      fmt::print("series not run: not every scan is complete\n");
+    const std::vector<std::string> parts = mpi.gather(part);
+    int code = 0;
+    std::exception_ptr failure;
+    if (mpi.rank() == 0) {
+      try {
+        std::vector<BatchResult> results;
+        for (const std::string& t : parts) {
+          if (t.starts_with("!")) throw ResourceError(t.substr(1));
+          results.push_back(batch_result_from_json(nlohmann::json::parse(t)));
+        }
+        BatchResult r = merge_batch_parts(results);
+        if (g_stop.load()) r.interrupted = true;  // a signal after the last stage of the last scan
+        if (shared) write_batch_json(out, r, batch_parameters_json(p, a->an.vol.open_options(), o), o.extra);
+        fmt::print("{}", batch_table(r));
+        fmt::print("→ {}\n", (out / "batch.json").string());
+        if (!a->strain.empty() && r.status() == "done" && !r.interrupted) {
+          std::vector<std::filesystem::path> dirs;
+          for (const auto& e : r.scans) dirs.push_back(out / e.name);
+          run_series(dirs, a->strain, a->max_move_d, a->an.shear_plane_z_vox, out / "series");
+        } else if (!a->strain.empty()) {
+          fmt::print("series not run: not every scan is complete\n");
+        }
+        code = r.interrupted ? 130 : r.count("failed") > 0 ? 2 : 0;
+      } catch (...) {
+        failure = std::current_exception();
+        code = -1;
+      }
     }
-    if (r.interrupted) throw CLI::RuntimeError(130);
-    if (r.count("failed") > 0) throw CLI::RuntimeError(2);
+    code = mpi.broadcast(code);  // every process exits with rank 0's verdict
+    if (failure) std::rethrow_exception(failure);
+    if (code == -1) throw CLI::RuntimeError(1);  // rank 0 said why
+    if (code != 0) throw CLI::RuntimeError(code);
   });
 }
 

@@ -206,24 +206,94 @@ std::string BatchResult::status() const {
   return count("failed") > 0 ? "failed" : "done";
 }
 
-nlohmann::json batch_json(const BatchResult& r, const nlohmann::json& parameters) {
+nlohmann::json batch_entry_json(const BatchEntry& e) {
   const auto opt = [](const auto& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
+  return {{"scan", e.scan.string()},
+          {"name", e.name},
+          {"status", e.status},
+          {"error", e.error},
+          {"note", e.note},
+          {"particles", opt(e.particles)},
+          {"contacts", opt(e.contacts)},
+          {"wall_contacts", opt(e.wall_contacts)},
+          {"wall_s", e.wall_s}};
+}
+
+nlohmann::json batch_json(const BatchResult& r, const nlohmann::json& parameters) {
   nlohmann::json scans = nlohmann::json::array();
-  for (const BatchEntry& e : r.scans)
-    scans.push_back({{"scan", e.scan.string()},
-                     {"name", e.name},
-                     {"status", e.status},
-                     {"error", e.error},
-                     {"note", e.note},
-                     {"particles", opt(e.particles)},
-                     {"contacts", opt(e.contacts)},
-                     {"wall_contacts", opt(e.wall_contacts)},
-                     {"wall_s", e.wall_s}});
+  for (const BatchEntry& e : r.scans) scans.push_back(batch_entry_json(e));
   nlohmann::json counts;
   for (const char* s : {"done", "skipped", "failed", "interrupted", "pending"}) counts[s] = r.count(s);
   return {{"libct_version", version()}, {"status", r.status()},     {"counts", counts},
           {"wall_s", r.wall_s},         {"parameters", parameters}, {"parameters_hash", parameters_hash(parameters)},
           {"scans", scans}};
+}
+
+BatchResult batch_result_from_json(const nlohmann::json& j) {
+  const auto need = [](const nlohmann::json& o, const char* key, bool (nlohmann::json::*is)() const noexcept,
+                       const char* what) -> const nlohmann::json& {
+    if (!o.is_object() || !o.contains(key) || !(o[key].*is)())
+      throw InputError(fmt::format("batch record: '{}' missing or not {}", key, what));
+    return o[key];
+  };
+  const auto count = [](const nlohmann::json& v) {
+    return v.is_null() ? std::optional<std::int64_t>{} : std::optional<std::int64_t>{v.get<std::int64_t>()};
+  };
+  BatchResult r;
+  r.interrupted = need(j, "status", &nlohmann::json::is_string, "a string").get<std::string>() == "interrupted";
+  r.wall_s = need(j, "wall_s", &nlohmann::json::is_number, "a number").get<double>();
+  for (const auto& o : need(j, "scans", &nlohmann::json::is_array, "an array")) {
+    BatchEntry e;
+    e.scan = need(o, "scan", &nlohmann::json::is_string, "a string").get<std::string>();
+    e.name = need(o, "name", &nlohmann::json::is_string, "a string").get<std::string>();
+    e.status = need(o, "status", &nlohmann::json::is_string, "a string").get<std::string>();
+    e.error = need(o, "error", &nlohmann::json::is_string, "a string").get<std::string>();
+    e.note = need(o, "note", &nlohmann::json::is_string, "a string").get<std::string>();
+    for (auto [key, field] : {std::pair{"particles", &e.particles}, std::pair{"contacts", &e.contacts},
+                              std::pair{"wall_contacts", &e.wall_contacts}}) {
+      if (!o.contains(key) || !(o[key].is_null() || o[key].is_number_integer()))
+        throw InputError(fmt::format("batch record: '{}' missing or not an integer or null", key));
+      *field = count(o[key]);
+    }
+    e.wall_s = need(o, "wall_s", &nlohmann::json::is_number, "a number").get<double>();
+    r.scans.push_back(std::move(e));
+  }
+  return r;
+}
+
+BatchResult merge_batch_parts(std::span<const BatchResult> parts) {
+  if (parts.empty()) throw InputError("merge_batch_parts: no part");
+  BatchResult r;
+  for (const BatchResult& part : parts) {
+    if (part.scans.size() != parts[0].scans.size())
+      throw InputError(fmt::format("the batch's processes list different scans ({} and {})", parts[0].scans.size(),
+                                   part.scans.size()));
+    r.interrupted = r.interrupted || part.interrupted;
+    r.wall_s = std::max(r.wall_s, part.wall_s);
+  }
+  for (std::size_t k = 0; k < parts[0].scans.size(); ++k) {
+    const BatchEntry& e = parts[k % parts.size()].scans[k];
+    for (const BatchResult& part : parts)
+      if (part.scans[k].scan != e.scan)
+        throw InputError(fmt::format("the batch's processes list different scans: '{}' and '{}' at position {}",
+                                     e.scan.string(), part.scans[k].scan.string(), k + 1));
+    r.scans.push_back(e);
+  }
+  return r;
+}
+
+void write_batch_json(const fs::path& out, const BatchResult& r, const nlohmann::json& parameters,
+                      const nlohmann::json& extra) {
+  nlohmann::json j = batch_json(r, parameters);
+  for (const auto& [k, v] : extra.items()) j[k] = v;
+  write_text_file(out / "batch.json", j.dump(2) + "\n");
+}
+
+nlohmann::json batch_parameters_json(const AnalyzeParams& p, const io::OpenOptions& open, const BatchOptions& options) {
+  nlohmann::json params = analyze_parameters_json(p, open);
+  params["pictures"] = options.pictures;
+  params["write_labels"] = options.write_labels;
+  return params;
 }
 
 std::string batch_table(const BatchResult& r) {
@@ -277,17 +347,27 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
   const auto t_batch = clock::now();
   const auto since = [](clock::time_point t) { return std::chrono::duration<double>(clock::now() - t).count(); };
   p.validate();
-  nlohmann::json params = analyze_parameters_json(p, open);
-  params["pictures"] = options.pictures;  // a re-run that asks for pictures (or labels) analyses again
-  params["write_labels"] = options.write_labels;
+  const BatchShare& share = options.share;
+  if (share.ranks < 1 || share.rank < 0 || share.rank >= share.ranks)
+    throw ParameterError(fmt::format("batch share: rank {} of {} (expected 0 <= rank < ranks)", share.rank, share.ranks));
+  const nlohmann::json params = batch_parameters_json(p, open, options);
   const std::string hash = parameters_hash(params);
   {
     make_output_dir(out);
+    // the left-overs this process may clean: its own scans', and (rank 0) those of names no scan of the batch has
+    std::map<std::string, bool> mine;
+    for (std::size_t k = 0; k < scans.size(); ++k) mine[scan_stem(scans[k])] = share.owns(k);
+    const auto may_clean = [&](const std::string& name) {
+      const auto it = mine.find(name);
+      return it == mine.end() ? share.rank == 0 : it->second;
+    };
     std::error_code ec;
     std::vector<fs::path> left;  // what an interrupted run left
     for (const auto& e : fs::directory_iterator(out, ec)) {
       const std::string n = e.path().filename().string();
-      if (n.size() > 1 && n[0] == '.' && (n.ends_with(".partial") || n.ends_with(".old"))) left.push_back(e.path());
+      if (n.size() > 1 && n[0] == '.' && (n.ends_with(".partial") || n.ends_with(".old")) &&
+          may_clean(n.substr(1, n.size() - (n.ends_with(".old") ? 5 : 9))))
+        left.push_back(e.path());
     }
     for (const fs::path& f : left) {
       const std::string n = f.filename().string();
@@ -308,6 +388,12 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
     BatchEntry e;
     e.scan = s;
     e.name = scan_stem(s);
+    if (!share.owns(r.scans.size())) {
+      e.status = "elsewhere";
+      to_run.push_back(false);
+      r.scans.push_back(std::move(e));
+      continue;
+    }
     const auto old = read_report(out / e.name);
     bool run = true;
     if (options.force) {
@@ -332,9 +418,7 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
     r.scans.push_back(std::move(e));
   }
   const auto write_json = [&] {
-    nlohmann::json j = batch_json(r, params);
-    for (const auto& [k, v] : options.extra.items()) j[k] = v;
-    write_text_file(out / "batch.json", j.dump(2) + "\n");
+    if (share.ranks == 1) write_batch_json(out, r, params, options.extra);
   };
 
   double analysed_s = 0;  // wall time of the scans analysed completely in this run
@@ -359,6 +443,7 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
       }
       options.progress(ev);
     };
+    if (e.status == "elsewhere") continue;
     if (stopping()) {
       r.interrupted = true;
       break;

@@ -144,9 +144,8 @@ Mask blob_mask(Shape s, int n_blobs, double r_min, double r_max, std::uint64_t s
   return m;
 }
 
-int ct_cli(const std::string& args, std::string* output) {
-  const std::string cmd = std::string(CT_BINARY_DIR) + "/apps/ct " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
+int run_command(const std::string& command, std::string* output) {
+  FILE* p = popen((command + " 2>&1").c_str(), "r");
   if (!p) return -1;
   std::string s;
   char buf[4096];
@@ -155,6 +154,10 @@ int ct_cli(const std::string& args, std::string* output) {
   const int st = pclose(p);
   if (output) *output = s;
   return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+int ct_cli(const std::string& args, std::string* output) {
+  return run_command(std::string(CT_BINARY_DIR) + "/apps/ct " + args, output);
 }
 
 std::string slurp(const fs::path& file) {

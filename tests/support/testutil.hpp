@@ -36,6 +36,8 @@ int run_python(const std::string& code, const std::vector<std::string>& args = {
 // Runs the `ct` program built beside the tests (CT_BINARY_DIR/apps/ct) with `args` (a shell-quoted string).
 // Returns the exit code (-1 when it did not exit normally); stdout+stderr go to `output` when given.
 int ct_cli(const std::string& args, std::string* output = nullptr);
+// Runs a shell command line the same way (stdout+stderr to `output`; the exit code, -1 when it did not exit).
+int run_command(const std::string& command, std::string* output = nullptr);
 // The whole file as a string (empty when it cannot be read).
 std::string slurp(const fs::path& file);
 // A uniformly distributed rotation: a normalised quaternion of four standard normal draws from rng.

@@ -13,6 +13,12 @@
 // message, its .partial removed, and the batch goes on. OUT/batch.json lists every scan and is rewritten after each.
 // Stopping: when *stop becomes true the batch stops at the next stage boundary (through RunReport's stage hook) or
 // scan boundary, removes the current .partial and records the batch as "interrupted".
+// Shared between processes (BatchShare; `mpirun -n N ct batch`): process `rank` of `ranks` analyses the scans k with
+// k mod ranks == rank (round robin over the expanded list, the same on every process), cleans the left-overs of its
+// own scans only (rank 0 also those of names no scan of the batch has), and writes no batch.json: the caller gathers
+// the parts (batch_json → batch_result_from_json), merges them (merge_batch_parts) and writes the one batch.json
+// (write_batch_json). Every scan's output folder is written by one process only, so the processes never touch the
+// same file.
 #pragma once
 #include <atomic>
 #include <cstdint>
@@ -64,6 +70,11 @@ struct BatchProgress {
   std::optional<double> eta_s;            // the batch's remaining time, from the mean of the scans done so far
 };
 
+struct BatchShare {
+  int rank = 0, ranks = 1;  // this process and how many share the batch
+  bool owns(std::size_t scan_index) const { return static_cast<int>(scan_index % static_cast<std::size_t>(ranks)) == rank; }
+};
+
 struct BatchOptions {
   bool force = false;                                    // analyse complete scans again
   bool pictures = false;                                 // also the slice pictures (write_scan_outputs)
@@ -71,12 +82,14 @@ struct BatchOptions {
   const std::atomic<bool>* stop = nullptr;               // set (e.g. by a signal handler) to stop the batch
   std::function<void(const BatchProgress&)> progress;    // optional
   nlohmann::json extra = nlohmann::json::object();       // added to batch.json (e.g. the command line)
+  BatchShare share;                                      // ranks > 1: this process's share (see the top)
 };
 
 struct BatchEntry {
   std::filesystem::path scan;
   std::string name;                       // stem = output folder name
-  std::string status = "pending";         // done, skipped, failed, interrupted, pending (not reached)
+  std::string status = "pending";         // done, skipped, failed, interrupted, pending (not reached); "elsewhere"
+                                          // in a shared batch's part: another process's scan
   std::string error;                      // failed: the message
   std::string note;                       // why it was (not) analysed again
   std::optional<std::int64_t> particles, contacts, wall_contacts;  // contacts at the primary threshold
@@ -91,15 +104,31 @@ struct BatchResult {
   std::string status() const;  // "interrupted", "failed" (some scan failed), "done"
 };
 
-// Runs the batch (see the top of this file) and writes OUT/batch.json. ParameterError from p.validate(),
-// ResourceError when OUT cannot be created or written; a scan's own errors are recorded, not thrown.
+// Runs the batch (see the top of this file) and writes OUT/batch.json (not when shared: options.share.ranks > 1).
+// ParameterError from p.validate() or a bad share, ResourceError when OUT cannot be created or written; a scan's own
+// errors are recorded, not thrown.
 BatchResult run_batch(std::span<const std::filesystem::path> scans, const std::filesystem::path& out,
                       const AnalyzeParams& p, const io::OpenOptions& open, const BatchOptions& options = {});
 
+// What a batch records as its parameters (batch.json's and each scan's report.json "batch"): analyze_parameters_json
+// plus the pictures and label file asked for (a re-run asking for them analyses again).
+nlohmann::json batch_parameters_json(const AnalyzeParams& p, const io::OpenOptions& open, const BatchOptions& options);
+
 // batch.json's content: libct_version, status, counts per status, wall_s, `parameters` and parameters_hash, and
-// one object per scan (scan, name, status, error, note, particles, contacts, wall_contacts — null when unknown —,
-// wall_s).
+// one object per scan (batch_entry_json).
 nlohmann::json batch_json(const BatchResult& r, const nlohmann::json& parameters);
+// One scan's object: scan, name, status, error, note, particles, contacts, wall_contacts (null when unknown), wall_s.
+nlohmann::json batch_entry_json(const BatchEntry& e);
+// The inverse of batch_json for the scans, interrupted (status "interrupted") and wall_s: how a shared batch's parts
+// travel to rank 0. InputError naming the key when one is missing or of the wrong type.
+BatchResult batch_result_from_json(const nlohmann::json& j);
+// The parts of a shared batch (parts[r] from rank r, each listing every scan) as one result: scan k from part
+// k mod parts.size(); interrupted if any part was; wall_s the longest. InputError when the parts do not list the
+// same scans.
+BatchResult merge_batch_parts(std::span<const BatchResult> parts);
+// OUT/batch.json: batch_json with `extra`'s keys added, written atomically.
+void write_batch_json(const std::filesystem::path& out, const BatchResult& r, const nlohmann::json& parameters,
+                      const nlohmann::json& extra = nlohmann::json::object());
 // One row per scan: name, status, particles, contacts, wall time, error or note.
 std::string batch_table(const BatchResult& r);
 
