@@ -121,4 +121,16 @@ TEST(Crops, ShapeMismatchAndBadOptionsAreRefused) {
   CropOptions o;
   o.pad_vox = -1;
   EXPECT_THROW(for_each_crop(r2, c.rl, o, [](auto&) {}), ParameterError);
+  // crop_box: a label outside 1..N (0 is background) or a negative pad names it
+  const auto n = static_cast<std::uint32_t>(c.rl.stats.size());
+  ASSERT_GT(n, 0u);
+  EXPECT_NO_THROW(crop_box(c.rl, n, 0));
+  for (std::uint32_t bad : {0u, n + 1})
+    try {
+      crop_box(c.rl, bad, 2);
+      ADD_FAILURE() << bad;
+    } catch (const ParameterError& e) {
+      EXPECT_NE(std::string(e.what()).find("label " + std::to_string(bad)), std::string::npos) << e.what();
+    }
+  EXPECT_THROW(crop_box(c.rl, 1, -1), ParameterError);
 }

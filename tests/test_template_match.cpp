@@ -388,6 +388,17 @@ TEST(TemplateMatch, TruncatedAndErrors) {
   const Mask wrong(Shape{2, 2, 2});
   EXPECT_THROW(match_template(grey.view(), {}, wrong.view(), 16000, sc.shapes[0], Spacing::isotropic(1.0), init),
                ParameterError);
+  Pose nan_pose = init;  // a NaN initial pose (a failed upstream fit) is refused, not iterated on
+  nan_pose.centre_vox.x() = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(match_template(grey.view(), {}, MaskView{}, 16000, sc.shapes[0], Spacing::isotropic(1.0), nan_pose),
+               ParameterError);
+  nan_pose = init;
+  nan_pose.R(1, 2) = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(match_template(grey.view(), {}, MaskView{}, 16000, sc.shapes[0], Spacing::isotropic(1.0), nan_pose),
+               ParameterError);
+  EXPECT_THROW(fit_sphere(grey.view(), {}, MaskView{}, 16000, StarShape::sphere(10.0), Spacing::isotropic(1.0),
+                          Eigen::Vector3d(std::numeric_limits<double>::quiet_NaN(), 1, 1)),
+               ParameterError);
   try {
     bad.levels = 2, bad.radial_samples = 0;
     bad.validate();

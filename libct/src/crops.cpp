@@ -15,6 +15,9 @@
 namespace ct {
 
 std::pair<Offset, Shape> crop_box(const RunLabels& rl, std::uint32_t label, index_t pad) {
+  if (label < 1 || label > rl.stats.size())
+    throw ParameterError(fmt::format("crop_box: label {} outside 1..{}", label, rl.stats.size()));
+  if (pad < 0) throw ParameterError(fmt::format("crop_box: pad_vox {} < 0", pad));
   const ComponentStats& c = rl.component(label);
   const Offset lo{std::max<index_t>(0, c.box_lo.z - pad), std::max<index_t>(0, c.box_lo.y - pad),
                   std::max<index_t>(0, c.box_lo.x - pad)};

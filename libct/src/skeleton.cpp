@@ -269,18 +269,18 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options) {
 
 std::vector<Mask> skeletonize_each(const std::vector<MaskView>& crops, const SkeletonOptions& options) {
   std::vector<Mask> out(crops.size());
-  std::exception_ptr err;
+  std::vector<std::exception_ptr> err(crops.size());  // one slot per crop: the same error whatever the threads
   const auto n = static_cast<std::int64_t>(crops.size());
 #pragma omp parallel for schedule(dynamic, 1) if (n > 1)
   for (std::int64_t c = 0; c < n; ++c) {
     try {
       out[std::size_t(c)] = skeletonize(crops[std::size_t(c)], options);
     } catch (...) {
-#pragma omp critical(ct_skeleton_error)
-      if (!err) err = std::current_exception();
+      err[std::size_t(c)] = std::current_exception();
     }
   }
-  if (err) std::rethrow_exception(err);
+  for (const auto& e : err)
+    if (e) std::rethrow_exception(e);
   return out;
 }
 

@@ -1,5 +1,7 @@
 #include "ct/template_match.hpp"
 
+#include <fmt/core.h>
+
 #include <algorithm>
 #include <limits>
 #include <span>
@@ -344,6 +346,9 @@ TemplateModel build_template(const StarShape& shape, const Spacing& spacing, con
 
 MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo, MaskView foreign, double threshold,
                            const TemplateModel& model, const Pose& init) {
+  if (!init.centre_vox.allFinite() || !init.R.allFinite())
+    throw ParameterError("match_template: the initial pose is not finite (centre " +
+                         fmt::format("{} {} {}", init.centre_vox.x(), init.centre_vox.y(), init.centre_vox.z()) + ")");
   const Image img(grey, crop_lo, foreign, model.spacing);
   const MatchOptions& opt = model.options;
   const Eigen::Vector3d S(model.spacing.x_mm, model.spacing.y_mm, model.spacing.z_mm);
@@ -492,6 +497,7 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
   const double vox = mean_spacing(sp);
   const double sigma = edge_sigma_mm(opt, sp);
   const double wband = opt.band_sigmas * sigma;
+  if (!init_centre_vox.allFinite()) throw ParameterError("fit_sphere: the initial centre is not finite");
   Eigen::Vector3d c = init_centre_vox.cwiseProduct(S);
   double r = shape.radius_mm(), b = 0, delta = 0;
   SphereFit out;

@@ -46,8 +46,8 @@ struct CropOptions {
   std::size_t max_batch = 0;         // at most this many crops at once (a batch is split beyond it); 0: 2 × threads
 };
 
-// The padded box of a component, clipped to the volume: {lo, shape} (label in 1..N: rl.component's std::out_of_range
-// otherwise).
+// The padded box of a component, clipped to the volume: {lo, shape}. ParameterError naming the label when it is
+// outside 1..N, or for pad_vox < 0.
 std::pair<Offset, Shape> crop_box(const RunLabels& rl, std::uint32_t label, index_t pad_vox);
 
 // One pass over `reader` (the volume `rl` was labelled from: same shape, rl.origin = 0); `fn` receives the crops

@@ -75,7 +75,7 @@ Mask skeletonize(MaskView mask, const SkeletonOptions& options = {});
 
 // skeletonize() of each crop, in parallel over crops (OpenMP, one crop per thread at a time, dynamic schedule).
 // result[n] == skeletonize(crops[n], options) whatever the thread count. When a crop throws, the others still run
-// and one of the exceptions (the first caught, in time) is rethrown at the end.
+// and the exception of the lowest-numbered crop that threw is rethrown at the end (the same for any thread count).
 std::vector<Mask> skeletonize_each(const std::vector<MaskView>& crops, const SkeletonOptions& options = {});
 
 }  // namespace ct

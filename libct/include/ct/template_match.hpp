@@ -126,7 +126,7 @@ struct MatchResult {
 // Refines `init` against the grey crop (whose voxel [0,0,0] is volume voxel crop_lo). `threshold`: foreground =
 // grey > threshold, for the overlap only and only when the levels could not be fitted (see Overlap above).
 // init.R is first replaced by its nearest rotation. The model's spacing is used (not the crop's). ParameterError
-// when `foreign` is given with another shape than the grey crop; the initial pose is not checked for finiteness.
+// when `foreign` is given with another shape than the grey crop, or when the initial pose is not finite.
 MatchResult match_template(VolumeView<const std::uint16_t> grey_crop, Offset crop_lo, MaskView foreign,
                            double threshold, const TemplateModel& model, const Pose& init);
 // Convenience: builds the template for this call (prefer building it once per scan); build_template's errors.
@@ -145,7 +145,8 @@ struct SphereFit {
   std::string flags;
 };
 // Fits centre and radius of a sphere; `shape` gives the nominal diameter (start radius and the band).
-// ParameterError for bad options, a spacing not positive and finite, or a `foreign` of another shape.
+// ParameterError for bad options, a spacing not positive and finite, a `foreign` of another shape, or an initial
+// centre that is not finite.
 SphereFit fit_sphere(VolumeView<const std::uint16_t> grey_crop, Offset crop_lo, MaskView foreign, double threshold,
                      const StarShape& shape, const Spacing& spacing, const Eigen::Vector3d& init_centre_vox,
                      const MatchOptions& opt = {});
