@@ -4,12 +4,14 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
 #include <functional>
 #include <limits>
 #include <random>
 
 #include "ct/error.hpp"
 #include "ct/series.hpp"
+#include "testutil.hpp"
 
 using namespace ct;
 
@@ -133,4 +135,42 @@ TEST(Series, IdentitiesThetaAndClusterAcrossThreeScans) {
   const std::string tr = tracks_csv(scans, s);
   EXPECT_NE(tr.find("\n1,102,2,3,1\n"), std::string::npos) << tr;
   EXPECT_THROW(series_analysis({}, 5.0, 30.0), ParameterError);
+}
+
+// The report.json reader shared by ct series and ct slices: the values, and every broken report named with its key.
+TEST(Series, AnalysisGeometryIsReadAndBrokenReportsAreNamed) {
+  test::TempDir tmp;
+  const auto write = [&](const std::string& text) {
+    std::ofstream(tmp / "report.json") << text;
+    return tmp / "report.json";
+  };
+  const AnalysisGeometry g = read_analysis_geometry(write(
+      R"({"parameters": {"d_mm": 3, "L_mm": 9.9}, "input": {"voxel_mm_zyx": [0.4, 0.35, 0.3], "shape_zyx": [5, 6, 7]}})"));
+  EXPECT_EQ(g.d_mm, 3.0);
+  EXPECT_EQ(g.L_mm, 9.9);
+  EXPECT_EQ(g.voxel_mm_zyx[0], 0.4);
+  EXPECT_EQ(g.voxel_mm_zyx[2], 0.3);
+  EXPECT_TRUE(g.shape == (Shape{5, 6, 7}));
+  const auto refused = [&](const std::string& text, const std::string& word) {
+    try {
+      read_analysis_geometry(write(text));
+      ADD_FAILURE() << text;
+    } catch (const InputError& e) {
+      const std::string m = e.what();
+      EXPECT_NE(m.find("report.json"), std::string::npos) << m;
+      EXPECT_NE(m.find(word), std::string::npos) << m;
+    }
+  };
+  refused("{not json", "not JSON");
+  refused(R"({"input": {"voxel_mm_zyx": [1, 1, 1], "shape_zyx": [1, 1, 1]}})", "parameters.d_mm");
+  refused(R"({"parameters": {"d_mm": 3, "L_mm": 0}, "input": {"voxel_mm_zyx": [1, 1, 1], "shape_zyx": [1, 1, 1]}})",
+          "parameters.L_mm");
+  refused(R"({"parameters": {"d_mm": 3, "L_mm": 9}, "input": {"voxel_mm_zyx": [1, 1], "shape_zyx": [1, 1, 1]}})",
+          "input.voxel_mm_zyx");
+  refused(R"({"parameters": {"d_mm": 3, "L_mm": 9}, "input": {"voxel_mm_zyx": [1, -1, 1], "shape_zyx": [1, 1, 1]}})",
+          "input.voxel_mm_zyx");
+  refused(R"({"parameters": {"d_mm": 3, "L_mm": 9}, "input": {"voxel_mm_zyx": [1, 1, 1], "shape_zyx": [1, 0, 1]}})",
+          "input.shape_zyx");
+  refused(R"({"parameters": {"d_mm": 3, "L_mm": 9}, "input": {"voxel_mm_zyx": [1, 1, 1]}})", "input.shape_zyx");
+  EXPECT_THROW(read_analysis_geometry(tmp / "none" / "report.json"), InputError);
 }

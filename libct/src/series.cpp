@@ -241,6 +241,40 @@ std::string profiles_csv(std::span<const SeriesScan> scans, const Series& s) {
   return out;
 }
 
+AnalysisGeometry read_analysis_geometry(const std::filesystem::path& rj) {
+  std::ifstream f(rj);
+  if (!f) throw InputError(fmt::format("{}: cannot open (not a ct analyze output?)", rj.string()));
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(f);
+  } catch (const std::exception& e) {
+    throw InputError(fmt::format("{}: not JSON ({})", rj.string(), e.what()));
+  }
+  const auto at = [&](const char* section, const char* name) -> const nlohmann::json& {
+    if (!j.is_object() || !j.contains(section) || !j[section].is_object() || !j[section].contains(name))
+      throw InputError(fmt::format("{}: no key '{}.{}' (not a ct analyze report?)", rj.string(), section, name));
+    return j[section][name];
+  };
+  const auto positive = [&](const nlohmann::json& v, const std::string& what) {
+    if (!v.is_number() || !(v.get<double>() > 0) || !std::isfinite(v.get<double>()))
+      throw InputError(fmt::format("{}: '{}' must be a number > 0, found {}", rj.string(), what, v.dump()));
+    return v.get<double>();
+  };
+  AnalysisGeometry g;
+  g.d_mm = positive(at("parameters", "d_mm"), "parameters.d_mm");
+  g.L_mm = positive(at("parameters", "L_mm"), "parameters.L_mm");
+  const nlohmann::json& vz = at("input", "voxel_mm_zyx");
+  const nlohmann::json& sz = at("input", "shape_zyx");
+  if (!vz.is_array() || vz.size() != 3)
+    throw InputError(fmt::format("{}: 'input.voxel_mm_zyx' is not 3 numbers: {}", rj.string(), vz.dump()));
+  if (!sz.is_array() || sz.size() != 3 ||
+      !std::all_of(sz.begin(), sz.end(), [](const auto& v) { return v.is_number_integer() && v.template get<std::int64_t>() >= 1; }))
+    throw InputError(fmt::format("{}: 'input.shape_zyx' is not 3 integers ≥ 1: {}", rj.string(), sz.dump()));
+  for (int a = 0; a < 3; ++a) g.voxel_mm_zyx[a] = positive(vz[std::size_t(a)], "input.voxel_mm_zyx");
+  g.shape = Shape{sz[0].get<index_t>(), sz[1].get<index_t>(), sz[2].get<index_t>()};
+  return g;
+}
+
 SeriesInput read_series_scans(std::span<const std::filesystem::path> dirs, std::span<const double> strain) {
   if (!strain.empty() && strain.size() != dirs.size())
     throw ParameterError(fmt::format("--strain has {} values for {} scans", strain.size(), dirs.size()));
@@ -248,28 +282,10 @@ SeriesInput read_series_scans(std::span<const std::filesystem::path> dirs, std::
   for (std::size_t k = 0; k < dirs.size(); ++k) {
     const std::filesystem::path& dir = dirs[k];
     const std::filesystem::path rj = dir / "report.json";
-    std::ifstream f(rj);
-    if (!f) throw InputError(fmt::format("{}: cannot open (not a ct analyze output?)", rj.string()));
-    nlohmann::json j;
-    try {
-      j = nlohmann::json::parse(f);
-    } catch (const std::exception& e) {
-      throw InputError(fmt::format("{}: not JSON ({})", rj.string(), e.what()));
-    }
-    double d = 0, L = 0, vox = 0;
-    std::string key;
-    try {
-      d = j.at("parameters").at("d_mm").get<double>();
-      L = j.at("parameters").at("L_mm").get<double>();
-      vox = j.at("input").at("voxel_mm_zyx").at(2).get<double>();
-      key = fmt::format("d = {} mm, L = {} mm, voxel {} mm, volume {}", d, L, vox, j.at("input").at("shape_zyx").dump());
-    } catch (const nlohmann::json::exception& e) {
-      throw InputError(fmt::format("{}: not a ct analyze report (parameters.d_mm, parameters.L_mm, input.voxel_mm_zyx, "
-                                   "input.shape_zyx: {})",
-                                   rj.string(), e.what()));
-    }
-    if (!(d > 0 && L > 0 && vox > 0))
-      throw InputError(fmt::format("{}: d_mm, L_mm and the voxel size must be > 0", rj.string()));
+    const AnalysisGeometry g = read_analysis_geometry(rj);
+    const double d = g.d_mm, L = g.L_mm, vox = g.voxel_mm_zyx[2];
+    const std::string key = fmt::format("d = {} mm, L = {} mm, voxel {} mm, volume [{},{},{}]", d, L, vox, g.shape.nz,
+                                        g.shape.ny, g.shape.nx);
     if (k == 0) {
       in.geometry = key;
       in.d_vox = d / vox;

@@ -66,6 +66,16 @@ std::string tracks_csv(std::span<const SeriesScan> scans, const Series& s);
 // profiles.csv: step,strain,z_rel_vox,count,mean_theta_deg.
 std::string profiles_csv(std::span<const SeriesScan> scans, const Series& s);
 
+// What a ct analyze report.json says of the scan's geometry: parameters.d_mm, parameters.L_mm (> 0),
+// input.voxel_mm_zyx (3 numbers > 0) and input.shape_zyx (3 integers ≥ 1). InputError naming the file and the key
+// when it cannot be opened, is not JSON, or a key is missing or out of range.
+struct AnalysisGeometry {
+  double d_mm = 0, L_mm = 0;
+  double voxel_mm_zyx[3] = {0, 0, 0};
+  Shape shape;
+};
+AnalysisGeometry read_analysis_geometry(const std::filesystem::path& report_json);
+
 // ct analyze output folders as the scans of a series, in the order given: particles.csv, contacts.csv when there,
 // and from report.json the particle size and the voxel size, which every scan must share with the first (with the
 // volume shape). `strain`: one value per folder, or empty for 0, 1, 2, …. InputError naming the file or folder;
