@@ -15,6 +15,9 @@
 #include "ct/io/reader.hpp"
 #include "ct/pipeline.hpp"
 #include "ct/pose.hpp"
+#include "ct/label.hpp"
+#include "ct/skeleton.hpp"
+#include "ct/arms.hpp"
 #include "ct/score.hpp"
 #include "ct/synth/truth.hpp"
 
@@ -283,13 +286,77 @@ TEST(Analyze, SpheresHaveCentreAndRadiusOnly) {
   EXPECT_TRUE(analyses_skipped);
 }
 
+namespace {
+
+bool stage_ran(const RunReport& r, const std::string& name) {
+  for (const auto& st : r.stages())
+    if (st.name == name) return st.ran;
+  ADD_FAILURE() << "no stage " << name;
+  return false;
+}
+
+}  // namespace
+
+// With skeletons asked for, each hexapod's skeleton is skeletonize() of its own eroded core (a split piece's own
+// core, the whole component's otherwise), in volume coordinates; the arm lines through the skeleton are the same
+// whether the skeletons are kept or not; without them nothing is kept and the skeleton stage is skipped.
+TEST(Analyze, SkeletonsAreTheLeeSkeletonsOfTheOwnCores) {
+  AnalyzeParams p;
+  p.skeletons = true;
+  p.skeleton.preserve_thin = true;  // as ct analyze
+  const Scored s = run("pairs", p);
+  expect_all_found(s);
+  EXPECT_TRUE(stage_ran(s.report, "skeleton"));
+  EXPECT_TRUE(stage_ran(s.report, "pose+skeleton+bends"));  // computed in the per-particle stage
+  const Segmentation& seg = s.a.segmentation;
+  int pieces = 0;
+  for (const ParticleResult& r : s.a.particles) {
+    const Candidate& c = s.a.candidates.candidates[std::size_t(r.id)];
+    ASSERT_EQ(c.label, r.candidate.label);
+    Mask core(Shape{c.box_hi.z - c.box_lo.z, c.box_hi.y - c.box_lo.y, c.box_hi.x - c.box_lo.x}, seg.input.spacing,
+              c.box_lo);
+    if (c.mask) {
+      core = Mask::copy_of(c.mask->view());
+      ++pieces;
+    } else {
+      paint_component(seg.components, c.label, core.view(), c.box_lo);
+    }
+    const std::vector<Eigen::Vector3d> expected = mask_points_vox(skeletonize(core.view(), p.skeleton).view());
+    ASSERT_FALSE(expected.empty()) << r.id;
+    EXPECT_EQ(r.skeleton_vox, expected) << "particle " << r.id;
+  }
+  EXPECT_GE(pieces, 2);  // pairs holds a split component: the pieces' own cores are used
+  // the arm points through the skeleton: the same bends with the skeletons kept or not
+  p.arm_points = ArmPoints::skeleton;
+  const Scored kept = run("pairs", p);
+  p.skeletons = false;
+  const Scored fitted = run("pairs", p);
+  EXPECT_TRUE(stage_ran(fitted.report, "skeleton"));
+  ASSERT_EQ(kept.a.particles.size(), fitted.a.particles.size());
+  for (std::size_t i = 0; i < kept.a.particles.size(); ++i) {
+    EXPECT_EQ(kept.a.particles[i].skeleton_vox, s.a.particles[i].skeleton_vox);
+    EXPECT_TRUE(fitted.a.particles[i].skeleton_vox.empty());
+    ASSERT_TRUE(kept.a.particles[i].bends && fitted.a.particles[i].bends);
+    EXPECT_EQ(kept.a.particles[i].bends->bend_deg, fitted.a.particles[i].bends->bend_deg);
+  }
+  EXPECT_EQ(particles_csv(kept.a), particles_csv(fitted.a));
+  // nothing asked for: nothing kept, the stage skipped
+  const Scored none = run("pairs");
+  EXPECT_FALSE(stage_ran(none.report, "skeleton"));
+  for (const ParticleResult& r : none.a.particles) EXPECT_TRUE(r.skeleton_vox.empty());
+  EXPECT_EQ(skeletons_csv(none.a), "id,x,y,z\n");
+}
+
 TEST(Analyze, SameForOneAndTwoThreads) {
   AnalyzeParams p;
+  p.skeletons = true;
   omp_set_num_threads(1);
   const Scored one = run("pour-a3.3", p);
   omp_set_num_threads(2);
   const Scored two = run("pour-a3.3", p);
   EXPECT_EQ(particles_csv(one.a), particles_csv(two.a));
+  EXPECT_EQ(skeletons_csv(one.a), skeletons_csv(two.a));
+  EXPECT_GT(skeletons_csv(one.a).size(), 30u * 20);  // thirty skeletons
   ASSERT_TRUE(one.a.analyses && two.a.analyses);
   EXPECT_EQ(clusters_csv(scan_particles(one.a), *one.a.analyses), clusters_csv(scan_particles(two.a), *two.a.analyses));
   EXPECT_EQ(profile_csv(*one.a.analyses), profile_csv(*two.a.analyses));

@@ -257,6 +257,9 @@ void add_flag(std::string& flags, std::string_view f) {
   flags += f;
 }
 
+// A hexapod's skeleton is computed when the outputs keep it or the arm lines are fitted through it.
+bool needs_skeleton(const AnalyzeParams& p) { return p.skeletons || (p.bends && p.arm_points == ArmPoints::skeleton); }
+
 // Everything one particle needs from its crop, and what it gives back.
 struct ParticleJob {
   const Candidate* candidate = nullptr;
@@ -346,28 +349,34 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   r.pose = r.match.pose;
   r.overlap = r.match.overlap;
   add_flag(r.flags, r.match.flags);
-  if (!p.bends) return;
-  std::vector<Eigen::Vector3d> pts;
-  std::vector<double> w;
-  if (p.arm_points == ArmPoints::cylinder) return;  // in the second pass, with the neighbours' poses (measure_arms)
-  switch (p.arm_points) {
-    case ArmPoints::cylinder: break;
-    case ArmPoints::grey: {
-      // Voxels within d/2 + 2 of each arm's core centreline, selected row by row (no distance map of the crop:
-      // 12× faster than particle_grey_points at a paper-size crop, the same accuracy; bench/results/arms.md);
-      // neighbours' voxels left out.
-      WeightedPoints wp = arm_grey_points(crop.grey, mask_points_vox(own), r.pose.centre_vox, r.pose.R, shape, sp,
-                                          0.5 * shape.d_mm / sp.x_mm + 2.0, r.match.background_level,
-                                          r.match.particle_level, p.arms, {}, 0, foreign);
-      pts = std::move(wp.points_vox);
-      w = std::move(wp.weights);
-      break;
+  // the skeleton of its own core, once: for the outputs and/or as the arm points
+  std::vector<Eigen::Vector3d> skeleton;
+  if (needs_skeleton(p)) skeleton = mask_points_vox(skeletonize(own, p.skeleton).view());
+  // cylinder: the arms in the second pass, with the neighbours' poses (measure_arms)
+  if (p.bends && p.arm_points != ArmPoints::cylinder) {
+    std::vector<Eigen::Vector3d> pts;
+    std::vector<double> w;
+    switch (p.arm_points) {
+      case ArmPoints::cylinder:
+      case ArmPoints::skeleton: break;
+      case ArmPoints::grey: {
+        // Voxels within d/2 + 2 of each arm's core centreline, selected row by row (no distance map of the crop:
+        // 12× faster than particle_grey_points at a paper-size crop, the same accuracy; bench/results/arms.md);
+        // neighbours' voxels left out.
+        WeightedPoints wp = arm_grey_points(crop.grey, mask_points_vox(own), r.pose.centre_vox, r.pose.R, shape, sp,
+                                            0.5 * shape.d_mm / sp.x_mm + 2.0, r.match.background_level,
+                                            r.match.particle_level, p.arms, {}, 0, foreign);
+        pts = std::move(wp.points_vox);
+        w = std::move(wp.weights);
+        break;
+      }
+      case ArmPoints::core: pts = mask_points_vox(own); break;
     }
-    case ArmPoints::core: pts = mask_points_vox(own); break;
-    case ArmPoints::skeleton: pts = mask_points_vox(skeletonize(own, p.skeleton).view()); break;
+    r.bends = fit_arms(p.arm_points == ArmPoints::skeleton ? skeleton : pts, r.pose.centre_vox, r.pose.R, shape, sp,
+                       p.arms, w);
+    add_flag(r.flags, r.bends->flags);
   }
-  r.bends = fit_arms(pts, r.pose.centre_vox, r.pose.R, shape, sp, p.arms, w);
-  add_flag(r.flags, r.bends->flags);
+  if (p.skeletons) r.skeleton_vox = std::move(skeleton);
 }
 
 // The second pass of ArmPoints::cylinder, once every particle has a pose: the pose re-refined with the neighbours
@@ -511,19 +520,21 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
   else report.skip("template", "spheres: centre and radius fit, no orientation");
   if (sphere) report.skip("bends", "spheres have no arms");
   else if (!p.bends) report.skip("bends", "not asked for");
-  if (sphere || !p.bends || p.arm_points != ArmPoints::skeleton)
-    report.skip("skeleton", sphere || !p.bends ? "no bends measured" : fmt::format("arm points from {}",
-                                                                                      arm_points_name(p.arm_points)));
+  const bool skeletons = !sphere && needs_skeleton(p);
+  if (sphere)
+    report.skip("skeleton", "spheres have no arms: no skeleton");
+  else if (!skeletons)
+    report.skip("skeleton", fmt::format("skeletons not asked for, {}",
+                                        p.bends ? fmt::format("arm points from {}", arm_points_name(p.arm_points))
+                                                : std::string("no bends measured")));
 
   std::vector<std::vector<std::size_t>> by_label(static_cast<std::size_t>(seg.components.n_components) + 1);
   for (std::size_t i = 0; i < a.candidates.candidates.size(); ++i)
     by_label[a.candidates.candidates[i].label].push_back(i);
   a.particles.resize(a.candidates.candidates.size());
   const index_t reach = static_cast<index_t>(std::ceil(seg.erosion_radius_mm / sp.x_mm)) + 1;
-  const std::string stage = sphere    ? "pose (sphere fit)"
-                           : !p.bends ? "pose"
-                           : p.arm_points == ArmPoints::skeleton ? "pose+skeleton+bends"
-                                                                 : "pose+bends";
+  const std::string stage = sphere ? std::string("pose (sphere fit)")
+                                   : std::string("pose") + (skeletons ? "+skeleton" : "") + (p.bends ? "+bends" : "");
   report.run(stage, [&] {
     CropOptions co;
     co.pad_vox = reach + 4 + static_cast<index_t>(std::ceil(3 * p.match.psf_sigma_vox));
@@ -580,6 +591,14 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
                                                         p.refine_with_neighbours ? "poses re-refined, " : "")
                                           : std::string()));
   });
+  if (skeletons)  // its work was done per particle in the stage above (and its time is that stage's)
+    report.run("skeleton", [&] {
+      std::size_t voxels = 0;
+      for (const ParticleResult& r : a.particles) voxels += r.skeleton_vox.size();
+      report.note("skeleton", p.skeletons ? fmt::format("{} voxels of {} particles' cores (Lee thinning, in '{}')",
+                                                        voxels, a.particles.size(), stage)
+                                          : fmt::format("each core's, for the arm points (in '{}'; not kept)", stage));
+    });
   if (!p.contacts) {
     report.skip("contacts", "not asked for");
   } else if (a.particles.empty()) {
@@ -671,6 +690,14 @@ std::string particles_csv(const Analysis& a) {
     else
       s += ",,\n";
   }
+  return s;
+}
+
+std::string skeletons_csv(const Analysis& a) {
+  std::string s = "id,x,y,z\n";
+  for (const ParticleResult& r : a.particles)
+    for (const Eigen::Vector3d& v : r.skeleton_vox)
+      s += fmt::format("{},{:.0f},{:.0f},{:.0f}\n", r.id, v.x(), v.y(), v.z());
   return s;
 }
 

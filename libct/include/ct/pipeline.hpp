@@ -99,7 +99,9 @@ double expected_core_voxels(const SegmentParams& p, const Spacing& spacing);
 // matching on the grey crop with the neighbours masked (template_match.hpp; spheres: fit_sphere) → for hexapods,
 // by default a second pass over the crops: each pose re-refined and each arm's blurred cylinder fitted to the grey
 // image with the neighbours at their first-pass poses in the model (template_match.hpp, arm_cylinders.hpp); or, asked for, line fits (arms.hpp) through
-// the arm points (grey-level, core, or the Lee skeleton) in the first pass → the 12 bend angles. Stages nobody asked for do not run (bends = false: no arm points, no fits; spheres: no arms),
+// the arm points (grey-level, core, or the Lee skeleton) in the first pass → the 12 bend angles; the Lee skeleton of
+// each hexapod's core when the arm points or the outputs (skeletons) need it. Stages nobody asked for do not run
+// (bends = false: no arm points, no fits; spheres: no arms, no skeleton),
 // and the report says so. Results are in candidate order (label order, split pieces in place of their component)
 // and do not depend on the thread count.
 enum class ArmPoints { cylinder, grey, core, skeleton };
@@ -121,7 +123,8 @@ struct AnalyzeParams {
   ArmPoints arm_points = ArmPoints::cylinder;
   bool refine_with_neighbours = true;  // cylinder: first re-refine each pose with the neighbours in the model
   ArmOptions arms{};
-  SkeletonOptions skeleton{};       // with ArmPoints::skeleton
+  SkeletonOptions skeleton{};       // with ArmPoints::skeleton or skeletons
+  bool skeletons = false;           // hexapods: keep each particle's skeleton for the outputs (skeleton_vox)
   bool contacts = true;             // the local-threshold contact test (one more pass over the input)
   ContactOptions contact{};
   double contact_fraction = kContactFraction;  // the contrast threshold of the primary verdict (fraction of Δ)
@@ -138,6 +141,10 @@ struct ParticleResult {
   double overlap = 0;               // template (or ball) overlap with the binarized image
   MatchResult match;                // hexapods (pose = match.pose); spheres: the fitted levels only
   std::optional<BendResult> bends;  // hexapods with bends
+  // hexapods with AnalyzeParams::skeletons: the Lee skeleton of its own eroded core (a split piece's own), as
+  // mask_points_vox gives it — (x, y, z) = (k, j, i) voxel coordinates of the volume, integers, raster order; the same
+  // voxels ArmPoints::skeleton fits its lines through (computed once). Empty otherwise.
+  std::vector<Eigen::Vector3d> skeleton_vox;
   std::string flags;                // '|'-separated, from every stage
 };
 
@@ -171,5 +178,9 @@ std::vector<ScanParticle> scan_particles(const Analysis& a);
 // spheres and when bends were not asked for; contacts (particle–particle contacts at the primary threshold) and
 // wall_contacts are empty when contacts did not run.
 std::string particles_csv(const Analysis& a);
+
+// skeletons.csv: id,x,y,z — one row per skeleton voxel (ParticleResult::skeleton_vox), particle by particle in
+// particles.csv's order, id as there, (x, y, z) integer voxel coordinates. Only the header without skeletons.
+std::string skeletons_csv(const Analysis& a);
 
 }  // namespace ct
