@@ -86,12 +86,15 @@ void write_label_volume(const std::filesystem::path& file, const RunLabels& labe
 nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analysis& an, const AnalyzeParams& p,
                                   const RunReport& report, const nlohmann::json& extra, io::SlabReader* pictures_from,
                                   const std::string& write_labels) {
+  const StarShape shape = StarShape::from_d_L(p.segment.d_mm, p.segment.L_mm);
+  const bool skeletons = p.skeletons && !shape.is_sphere();
   // A folder written before with other options: the optional files this run does not write would be read as its
   // own (ct slices, ct series read contacts.csv): removed first.
   {
     std::vector<std::string> stale;
     if (!an.contacts) stale.insert(stale.end(), {"contacts.csv", "contacts.vtk"});
     if (!an.analyses) stale.insert(stale.end(), {"clusters.csv", "profile.csv"});
+    if (!skeletons) stale.insert(stale.end(), {"skeletons.csv", "skeletons.vtk"});
     if (!pictures_from) stale.insert(stale.end(), {"slice_xy.png", "slice_xz.png", "slice_yz.png"});
     for (const std::string& f : stale) {
       std::error_code ec;
@@ -107,7 +110,7 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
   j["parameters"]["bends"] = p.bends;
   j["parameters"]["split"] = p.split;
   j["parameters"]["psf_sigma_vox"] = p.match.psf_sigma_vox;
-  const StarShape shape = StarShape::from_d_L(p.segment.d_mm, p.segment.L_mm);
+  j["parameters"]["skeletons"] = p.skeletons;
   if (!shape.is_sphere() && p.bends) {
     const FitRange fr = arm_fit_range(shape, p.arms);
     j["arm_fit_range_mm"] = {fr.from_mm, fr.to_mm};
@@ -146,6 +149,14 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
     tables.push_back({"profile", profile_csv(*an.analyses)});
     write_text_file(dir / "profile.csv", tables.back().csv);
     j["analyses"] = scan_analyses_json(*an.analyses);
+  }
+  if (skeletons) {
+    tables.push_back({"skeletons", skeletons_csv(an)});
+    write_text_file(dir / "skeletons.csv", tables.back().csv);
+    write_text_file(dir / "skeletons.vtk", skeletons_vtk(an));
+    std::size_t voxels = 0, with = 0;
+    for (const ParticleResult& r : an.particles) voxels += r.skeleton_vox.size(), with += !r.skeleton_vox.empty();
+    j["skeletons"] = {{"voxels", voxels}, {"particles", with}};
   }
   if (!write_labels.empty()) {
     write_label_volume(dir / write_labels, an.segmentation.components);

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <tuple>
 #include <vector>
 
 namespace ct {
@@ -116,6 +117,40 @@ std::string contacts_vtk(const Analysis& a) {
   s += scalars("gap_vox", "double", gap);
   s += "VECTORS normal double\n";
   for (const Contact* c : held) s += fmt::format("{} {} {}\n", num(c->normal.x()), num(c->normal.y()), num(c->normal.z()));
+  return s;
+}
+
+std::string skeletons_vtk(const Analysis& a) {
+  std::vector<const Eigen::Vector3d*> pts;
+  std::vector<int> id;
+  std::vector<std::pair<std::size_t, std::size_t>> lines;
+  // (z, y, x): the raster order skeleton_vox is in, so a neighbour is found by binary search
+  const auto before = [](const Eigen::Vector3d& u, const Eigen::Vector3d& v) {
+    return std::tie(u.z(), u.y(), u.x()) < std::tie(v.z(), v.y(), v.x());
+  };
+  for (const ParticleResult& r : a.particles) {
+    const std::vector<Eigen::Vector3d>& v = r.skeleton_vox;
+    const std::size_t first = pts.size();
+    for (std::size_t n = 0; n < v.size(); ++n) {
+      pts.push_back(&v[n]);
+      id.push_back(r.id);
+      for (int dz = 0; dz <= 1; ++dz)  // the 13 neighbours after it in raster order: each pair once
+        for (int dy = dz ? -1 : 0; dy <= 1; ++dy)
+          for (int dx = dz || dy ? -1 : 1; dx <= 1; ++dx) {
+            const Eigen::Vector3d q = v[n] + Eigen::Vector3d(dx, dy, dz);
+            const auto it = std::lower_bound(v.begin() + std::ptrdiff_t(n) + 1, v.end(), q, before);
+            if (it != v.end() && *it == q) lines.emplace_back(first + n, first + std::size_t(it - v.begin()));
+          }
+    }
+  }
+  std::string s = header("libct skeletons (voxel coordinates): 26-adjacent skeleton voxels joined");
+  s += fmt::format("POINTS {} double\n", pts.size());
+  for (const Eigen::Vector3d* p : pts) s += fmt::format("{} {} {}\n", num(p->x()), num(p->y()), num(p->z()));
+  s += fmt::format("LINES {} {}\n", lines.size(), 3 * lines.size());
+  for (const auto& [u, w] : lines) s += fmt::format("2 {} {}\n", u, w);
+  if (pts.empty()) return s;
+  s += fmt::format("POINT_DATA {}\n", pts.size());
+  s += scalars("particle_id", "int", id);
   return s;
 }
 

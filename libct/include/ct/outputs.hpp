@@ -2,6 +2,9 @@
 //   particles.csv, particles.vtk                  always
 //   contacts.csv, contacts.vtk                    when the contacts ran
 //   clusters.csv, profile.csv                     when the analyses ran
+//   skeletons.csv, skeletons.vtk                  on request (AnalyzeParams::skeletons; hexapods): every particle's
+//                                                 Lee skeleton voxels (skeletons_csv: id,x,y,z) and the same as
+//                                                 ParaView lines joining 26-adjacent voxels (skeletons_vtk)
 //   slice_xy.png, slice_xz.png, slice_yz.png      when asked for (pictures_from): orthogonal slices through the
 //                                                 volume centre with the fitted models, arms and contacts drawn
 //                                                 (ct/slices.hpp; one more pass over the volume)
@@ -13,12 +16,13 @@
 //                                                 the root attribute "report_json"
 //   report.json                                   what was read (input), the parameters, the segmentation, the tube,
 //                                                 the arm fit range, the particle count, the contacts at each
-//                                                 threshold, the analyses and the run report (stages, wall time,
+//                                                 threshold, the analyses, the skeletons' voxel count (total and
+//                                                 particles with one) and the run report (stages, wall time,
 //                                                 memory), plus the caller's extra keys
 // Each file is written to a temporary file and renamed (write_text_file); report.json last, so a folder with a
 // report.json has all the others. The optional files of the list that this run does not write (contacts, analyses,
-// pictures) are removed from `dir` first, so a folder re-used with other options holds only this run's results (a
-// label volume of an earlier run under another name is not known and stays).
+// skeletons, pictures) are removed from `dir` first, so a folder re-used with other options holds only this run's
+// results (a label volume of an earlier run under another name is not known and stays).
 #pragma once
 #include <filesystem>
 
