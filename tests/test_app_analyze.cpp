@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <fstream>
 #include <limits>
 #include <map>
@@ -280,4 +281,152 @@ TEST(AppAnalyze, EmptyVolumeIsAnEmptyResultAndFloatDataIsRefused) {
   EXPECT_NE(test::ct_cli("analyze " + (tmp / "nan.raw").string() + " --out " + (tmp / "n").string() + kShape, &log), 0);
   EXPECT_NE(log.find("nan.raw"), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(tmp / "n" / "particles.csv"));
+}
+
+// --write-skeletons on the pairs scene (ten hexapods, one component split in two): skeletons.csv holds every
+// particle's skeleton, each voxel inside its own particle (in its core's component of the label volume, within
+// d/2 + 1 of one of its fitted arm axes and L/2 + 1 of its centre); skeletons.vtk the same voxels joined exactly where
+// they are 26-adjacent within a particle (the pairs found here from the csv); results.h5 the same table; report.json
+// the count. Run again in the same folder without it: the files are gone and the report says skipped.
+TEST(AppAnalyze, WriteSkeletonsWritesEachParticlesSkeleton) {
+  test::TempDir tmp;
+  const fs::path out = tmp / "out";
+  const std::string run = "analyze " + std::string(CT_SOURCE_DIR) + "/data-synthetic/pairs/volume.raw --out " +
+                          out.string() + " --d-mm 3 --L-mm 20.1";
+  std::string log;
+  ASSERT_EQ(test::ct_cli(run + " --write-skeletons --write-labels labels.h5", &log), 0) << log;
+  const auto P = rows(out / "particles.csv");
+  const auto S = rows(out / "skeletons.csv");
+  ASSERT_EQ(P.size(), 11u);
+  ASSERT_EQ(S.at(0), (std::vector<std::string>{"id", "x", "y", "z"}));
+  struct Part {
+    Eigen::Vector3d c;
+    Eigen::Matrix3d R;
+    std::size_t voxels = 0;
+  };
+  std::map<int, Part> parts;
+  const std::size_t px = col(P[0], "x"), pr = col(P[0], "r00");
+  for (std::size_t i = 1; i < P.size(); ++i) {
+    Part q;
+    q.c = {std::stod(P[i][px]), std::stod(P[i][px + 1]), std::stod(P[i][px + 2])};
+    for (int a = 0; a < 9; ++a) q.R(a / 3, a % 3) = std::stod(P[i][pr + std::size_t(a)]);
+    parts[std::stoi(P[i][0])] = q;
+  }
+  const double half_d = 0.5 * 3 / 0.375, half_L = 0.5 * 20.1 / 0.375;
+  using Voxel = std::array<long, 4>;  // id, x, y, z
+  std::vector<Voxel> vox;
+  std::map<Voxel, std::size_t> index;
+  for (std::size_t i = 1; i < S.size(); ++i) {
+    ASSERT_EQ(S[i].size(), 4u) << i;
+    Voxel v{};
+    for (int k = 0; k < 4; ++k) {
+      std::size_t used = 0;
+      v[std::size_t(k)] = std::stol(S[i][std::size_t(k)], &used);
+      ASSERT_EQ(used, S[i][std::size_t(k)].size()) << "not an integer: " << S[i][std::size_t(k)];
+    }
+    ASSERT_TRUE(parts.count(int(v[0]))) << "skeleton of no particle " << v[0];
+    Part& q = parts[int(v[0])];
+    const Eigen::Vector3d r = Eigen::Vector3d(double(v[1]), double(v[2]), double(v[3])) - q.c;
+    EXPECT_LE(r.norm(), half_L + 1) << "particle " << v[0];
+    double off_axis = std::numeric_limits<double>::infinity();
+    for (int a = 0; a < 3; ++a) off_axis = std::min(off_axis, (r - r.dot(q.R.col(a)) * q.R.col(a)).norm());
+    EXPECT_LE(off_axis, half_d + 1) << "particle " << v[0] << " voxel " << v[1] << " " << v[2] << " " << v[3];
+    ++q.voxels;
+    EXPECT_TRUE(index.emplace(v, vox.size()).second) << "voxel listed twice";
+    vox.push_back(v);
+  }
+  for (const auto& [id, q] : parts) EXPECT_GE(q.voxels, 20u) << "particle " << id;  // six arms of ≥ 3 voxels
+  // the 26-adjacent pairs of the same particle, found from the csv
+  std::set<std::pair<std::size_t, std::size_t>> adjacent;
+  for (std::size_t n = 0; n < vox.size(); ++n)
+    for (long dz = -1; dz <= 1; ++dz)
+      for (long dy = -1; dy <= 1; ++dy)
+        for (long dx = -1; dx <= 1; ++dx) {
+          const auto it = index.find({vox[n][0], vox[n][1] + dx, vox[n][2] + dy, vox[n][3] + dz});
+          if ((dx || dy || dz) && it != index.end()) adjacent.insert(std::minmax(n, it->second));
+        }
+  EXPECT_GT(adjacent.size(), vox.size() / 2);
+  // skeletons.vtk: the csv's voxels in its order, a line per adjacent pair (each once), particle_id per point
+  {
+    std::istringstream v(test::slurp(out / "skeletons.vtk"));
+    std::string line, word;
+    std::getline(v, line);
+    EXPECT_EQ(line, "# vtk DataFile Version 4.2");
+    while (std::getline(v, line) && line.rfind("POINTS", 0) != 0) {
+    }
+    EXPECT_EQ(line + "\n", fmt_points(vox.size()));
+    for (const Voxel& w : vox) {
+      double x = 0, y = 0, z = 0;
+      v >> x >> y >> z;
+      EXPECT_EQ(Eigen::Vector3d(x, y, z), Eigen::Vector3d(double(w[1]), double(w[2]), double(w[3])));
+    }
+    std::size_t lines = 0, size = 0;
+    v >> word >> lines >> size;
+    EXPECT_EQ(word, "LINES");
+    EXPECT_EQ(size, 3 * lines);
+    std::set<std::pair<std::size_t, std::size_t>> drawn;
+    for (std::size_t l = 0; l < lines; ++l) {
+      std::size_t two = 0, a = 0, b = 0;
+      v >> two >> a >> b;
+      EXPECT_EQ(two, 2u);
+      EXPECT_TRUE(drawn.insert(std::minmax(a, b)).second) << "pair drawn twice: " << a << " " << b;
+    }
+    EXPECT_EQ(lines, adjacent.size());
+    EXPECT_EQ(drawn, adjacent);
+    std::size_t n = 0;
+    v >> word >> n;
+    EXPECT_EQ(word, "POINT_DATA");
+    EXPECT_EQ(n, vox.size());
+    std::getline(v, line);
+    std::getline(v, line);
+    EXPECT_EQ(line, "SCALARS particle_id int 1");
+    std::getline(v, line);
+    for (const Voxel& w : vox) {
+      long id = -1;
+      v >> id;
+      EXPECT_EQ(id, w[0]);
+    }
+    EXPECT_FALSE(v.fail());
+  }
+  // results.h5's skeletons table equals the csv; every voxel lies in its particle's core component (labels.h5)
+  std::string py;
+  ASSERT_EQ(test::run_python(R"PY(
+import sys, csv, h5py
+d = sys.argv[1]
+rows = list(csv.reader(open(d + "/skeletons.csv")))
+head, body = rows[0], rows[1:]
+g = h5py.File(d + "/results.h5", "r")["skeletons"]
+for k, c in enumerate(head):
+    v = g[c][...]
+    assert len(v) == len(body), (c, len(v), len(body))
+    assert all(float(r[k]) == v[i] for i, r in enumerate(body)), c
+lab = h5py.File(d + "/labels.h5", "r")["volume"][...]
+label_of = {int(p["id"]): int(p["label"]) for p in csv.DictReader(open(d + "/particles.csv"))}
+for r in body:
+    i, x, y, z = map(int, r)
+    assert lab[z, y, x] == label_of[i] != 0, (r, lab[z, y, x], label_of[i])
+print("checked", len(body))
+)PY",
+                             {out.string()}, &py),
+            0)
+      << py;
+  EXPECT_NE(py.find("checked " + std::to_string(vox.size())), std::string::npos) << py;
+  auto j = nlohmann::json::parse(test::slurp(out / "report.json"));
+  EXPECT_EQ(j["skeletons"]["voxels"].get<std::size_t>(), vox.size());
+  EXPECT_EQ(j["skeletons"]["particles"].get<std::size_t>(), parts.size());
+  EXPECT_TRUE(j["parameters"]["skeletons"].get<bool>());
+  std::map<std::string, bool> ran;
+  for (const auto& s : j["report"]["stages"]) ran[s["stage"].get<std::string>()] = s["ran"].get<bool>();
+  EXPECT_TRUE(ran.at("skeleton"));  // asked for, with the cylinder arm fits
+  // the same folder without the flag: no skeleton files left, the stage skipped and saying why
+  ASSERT_EQ(test::ct_cli(run, &log), 0) << log;
+  EXPECT_FALSE(fs::exists(out / "skeletons.csv"));
+  EXPECT_FALSE(fs::exists(out / "skeletons.vtk"));
+  j = nlohmann::json::parse(test::slurp(out / "report.json"));
+  EXPECT_FALSE(j.contains("skeletons"));
+  bool skipped = false;
+  for (const auto& s : j["report"]["stages"])
+    if (s["stage"] == "skeleton")
+      skipped = !s["ran"].get<bool>() && s["note"].get<std::string>().find("not asked for") != std::string::npos;
+  EXPECT_TRUE(skipped) << j["report"].dump(2);
 }

@@ -263,7 +263,8 @@ TEST(AppBatch, SigintStopsWithNothingHalfWrittenAndTheNextRunCompletes) {
 
 // A re-run does not take another scan of the same name for done; a .<name>.old left alone by a run that died
 // between its two renames is put back, not deleted; a scan named "series" cannot share OUT/series with --strain;
-// --write-labels writes each scan's label volume, checked against the run's particles.csv label column.
+// --write-labels writes each scan's label volume, checked against the run's particles.csv label column; asking for
+// skeletons (--write-skeletons) then analyses the scan again.
 TEST(AppBatch, ResumeKnowsTheSourceAndKeepsTheOnlyCopy) {
   test::TempDir tmp;
   std::string log;
@@ -305,6 +306,15 @@ TEST(AppBatch, ResumeKnowsTheSourceAndKeepsTheOnlyCopy) {
   std::size_t labelled = 0;
   for (std::size_t k = 0; k < labels.size(); k += 2) labelled += labels[k] != 0 || labels[k + 1] != 0;
   EXPECT_GT(labelled, 100u);
+  // --write-skeletons is a parameter of the record: the same batch asking for skeletons analyses s1 again
+  ASSERT_EQ(test::ct_cli("batch " + (tmp / "day1").string() + " --write-labels labels.raw --write-skeletons --out " +
+                             (tmp / "o3").string() + kShape,
+                         &log),
+            0)
+      << log;
+  EXPECT_EQ(statuses(batch_json(tmp / "o3")).at("s1"), "done") << log;
+  EXPECT_GT(test::slurp(tmp / "o3" / "s1" / "skeletons.csv").size(), std::string("id,x,y,z\n").size());
+  EXPECT_TRUE(fs::exists(tmp / "o3" / "s1" / "skeletons.vtk"));
   EXPECT_NE(test::ct_cli("analyze " + (tmp / "day1" / "s1.raw").string() + " --write-labels ../x.raw --out " +
                              (tmp / "o4").string() + kShape,
                          &log),

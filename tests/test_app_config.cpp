@@ -27,7 +27,7 @@ TEST(AppConfig, SectionSetsTheCommandsOptionsAndTheCommandLineOverrides) {
   test::TempDir tmp;
   write(tmp / "run.toml",
         "# a config for two commands: only the [analyze] section applies to ct analyze\n"
-        "[analyze]\nd-mm = 3.0\nL-mm = 9.9\nno-contacts = true\nerosion-fraction = 0.3\n"
+        "[analyze]\nd-mm = 3.0\nL-mm = 9.9\nno-contacts = true\nerosion-fraction = 0.3\nwrite-skeletons = true\n"
         "[dem]\ncount = 7\n");
   std::string log;
   ASSERT_EQ(test::ct_cli("--config " + (tmp / "run.toml").string() + " analyze " + kVolume + " --out " +
@@ -39,6 +39,8 @@ TEST(AppConfig, SectionSetsTheCommandsOptionsAndTheCommandLineOverrides) {
   EXPECT_EQ(r["parameters"]["L_mm"].get<double>(), 9.9);
   EXPECT_EQ(r["parameters"]["erosion_fraction"].get<double>(), 0.3);
   EXPECT_FALSE(fs::exists(tmp / "a" / "contacts.csv"));  // no-contacts = true
+  EXPECT_TRUE(fs::exists(tmp / "a" / "skeletons.csv"));  // write-skeletons = true
+  EXPECT_TRUE(r["parameters"]["skeletons"].get<bool>());
   // after the command's name too, and a command-line value wins over the file's
   ASSERT_EQ(test::ct_cli("analyze --config " + (tmp / "run.toml").string() + " " + kVolume + " --erosion-fraction 0.35 --out " +
                              (tmp / "b").string(),
@@ -72,8 +74,8 @@ TEST(AppConfig, BadConfigNamesTheCulprit) {
 TEST(AppConfig, PrintedConfigReadsBackToTheSameRun) {
   test::TempDir tmp;
   std::string printed;
-  ASSERT_EQ(test::ct_cli("--print-config analyze " + kVolume + " --d-mm 3 --L-mm 9.9 --no-contacts --out " +
-                             (tmp / "a").string(),
+  ASSERT_EQ(test::ct_cli("--print-config analyze " + kVolume +
+                             " --d-mm 3 --L-mm 9.9 --no-contacts --write-skeletons --out " + (tmp / "a").string(),
                          &printed),
             0)
       << printed;
@@ -81,14 +83,19 @@ TEST(AppConfig, PrintedConfigReadsBackToTheSameRun) {
   EXPECT_EQ(printed.rfind("[analyze]\n", 0), 0u) << printed;
   EXPECT_NE(printed.find("\nL-mm=9.9\n"), std::string::npos) << printed;
   EXPECT_NE(printed.find("\nerosion-fraction=0.3333333333333333\n"), std::string::npos) << printed;
+  EXPECT_NE(printed.find("\nwrite-skeletons=true\n"), std::string::npos) << printed;
   write(tmp / "printed.toml", printed);
   std::string log;
   ASSERT_EQ(test::ct_cli("--config " + (tmp / "printed.toml").string() + " analyze", &log), 0) << log;
-  ASSERT_EQ(test::ct_cli("analyze " + kVolume + " --d-mm 3 --L-mm 9.9 --no-contacts --out " + (tmp / "b").string(), &log),
+  ASSERT_EQ(test::ct_cli("analyze " + kVolume + " --d-mm 3 --L-mm 9.9 --no-contacts --write-skeletons --out " +
+                             (tmp / "b").string(),
+                         &log),
             0)
       << log;
   EXPECT_EQ(test::slurp(tmp / "a" / "particles.csv"), test::slurp(tmp / "b" / "particles.csv"));
   EXPECT_FALSE(test::slurp(tmp / "a" / "particles.csv").empty());
+  EXPECT_EQ(test::slurp(tmp / "a" / "skeletons.csv"), test::slurp(tmp / "b" / "skeletons.csv"));
+  EXPECT_GT(test::slurp(tmp / "a" / "skeletons.csv").size(), std::string("id,x,y,z\n").size());
   nlohmann::json ra = report(tmp / "a"), rb = report(tmp / "b");
   EXPECT_EQ(ra["parameters"], rb["parameters"]);
 }

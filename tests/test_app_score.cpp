@@ -110,15 +110,18 @@ TEST(AppScore, BadInputNamesTheCulprit) {
 TEST(AppDemo, RunsTheWholeChainAndScoresIt) {
   test::TempDir tmp;
   std::string log;
-  ASSERT_EQ(test::ct_cli("demo --count 6 --max-time-s 2 --out " + (tmp / "d").string(), &log), 0) << log;
-  for (const char* stage : {"pour", "render", "tube", "pose+bends", "contacts", "analyses", "score"})
+  ASSERT_EQ(test::ct_cli("demo --count 6 --max-time-s 2 --write-skeletons --out " + (tmp / "d").string(), &log), 0)
+      << log;
+  for (const char* stage :
+       {"pour", "render", "tube", "pose+skeleton+bends", "skeleton", "contacts", "analyses", "score"})
     EXPECT_NE(log.find(std::string("\n") + stage + " "), std::string::npos) << stage << "\n" << log;
   EXPECT_NE(log.find("particles      true 6  found 6  matched 6  missed 0  false 0"), std::string::npos) << log;
   const auto j = nlohmann::json::parse(test::slurp(tmp / "d" / "score.json"));
   EXPECT_LE(double(j["centre_vox"]["median"]), 0.2);
   EXPECT_LE(double(j["orientation_deg"]["median"]), 0.1);
   EXPECT_LE(double(j["bend_deg"]["median"]), 0.15);
-  for (const char* f : {"scene.json", "volume.raw", "particles.csv", "contacts.csv", "report.json"})
+  for (const char* f : {"scene.json", "volume.raw", "particles.csv", "contacts.csv", "skeletons.csv", "skeletons.vtk",
+                        "report.json"})
     EXPECT_TRUE(fs::exists(tmp / "d" / f)) << f;
   // the files it wrote score the same through ct score
   ASSERT_EQ(test::ct_cli("score " + (tmp / "d" / "scene.json").string() + " " + (tmp / "d").string() + " --json " +
@@ -132,6 +135,8 @@ TEST(AppDemo, RunsTheWholeChainAndScoresIt) {
   EXPECT_EQ(k["contacts"]["called"], j["contacts"]["called"]);
   EXPECT_NE(test::ct_cli("demo --count 0", &log), 0);
   EXPECT_NE(log.find("--count"), std::string::npos) << log;
+  EXPECT_NE(test::ct_cli("demo --write-skeletons", &log), 0);  // the skeletons go to files: --out needed
+  EXPECT_NE(log.find("--out"), std::string::npos) << log;
 }
 
 TEST(AppSeries, TracksAnAnalyzeOutputAndRejectsMismatchedScans) {

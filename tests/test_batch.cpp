@@ -94,6 +94,7 @@ TEST(Batch, EveryParameterChangesTheRecord) {
   };
   EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.segment.d_mm = 2.5; }));
   EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.contacts = false; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.skeletons = true; }));
   EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.contact.max_model_gap_vox = INFINITY; }));
   EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.analysis.shear_plane_z_vox = 10.0; }));
   EXPECT_TRUE(differs([](AnalyzeParams&, io::OpenOptions& oo) { oo.spacing = Spacing::isotropic(0.25); }));

@@ -23,7 +23,8 @@ void add_analyze(CLI::App& app) {
       ->required();
   cmd->add_option("--out", a->out,
                   "output folder (created): particles.csv, contacts.csv, clusters.csv, profile.csv, results.h5, "
-                  "report.json, particles.vtk, contacts.vtk (and slice_*.png with --pictures)")
+                  "report.json, particles.vtk, contacts.vtk (and slice_*.png with --pictures, skeletons.csv and "
+                  "skeletons.vtk with --write-skeletons)")
       ->required();
   add_analyze_options(*cmd, a->an);
   on_run(cmd, [a] {

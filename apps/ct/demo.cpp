@@ -29,6 +29,7 @@ void add_demo(CLI::App& app) {
     double softening = 0.01, max_time_s = 4.0;
     std::uint64_t seed = 3;
     std::string out;
+    bool write_skeletons = false;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--count", a->count, "hexapods poured")->capture_default_str();
@@ -41,8 +42,12 @@ void add_demo(CLI::App& app) {
   cmd->add_option("--softening", a->softening, "DEM modulus softening (E × s; quick pours)")->capture_default_str();
   cmd->add_option("--max-time-s", a->max_time_s, "DEM simulated time limit (s)")->capture_default_str();
   cmd->add_option("--seed", a->seed, "random seed (pour and noise)")->capture_default_str();
-  cmd->add_option("--out", a->out,
-                  "also write scene.json, volume.raw (+ .json), the analysis tables, score.json and report.json here");
+  auto* out_opt = cmd->add_option(
+      "--out", a->out,
+      "also write scene.json, volume.raw (+ .json), the analysis tables, score.json and report.json here");
+  cmd->add_flag("--write-skeletons", a->write_skeletons,
+                "with --out: also skeletons.csv and skeletons.vtk (each hexapod's Lee skeleton, as ct analyze)")
+      ->needs(out_opt);
   on_run(cmd, [a] {
     if (a->count < 1) throw ParameterError(fmt::format("--count {} must be ≥ 1", a->count));
     if (!(a->voxel_mm > 0)) throw ParameterError(fmt::format("--voxel-mm {} must be > 0", a->voxel_mm));
@@ -84,6 +89,8 @@ void add_demo(CLI::App& app) {
     AnalyzeParams p;
     p.segment.d_mm = a->d_mm;
     p.segment.L_mm = a->L_mm;
+    p.skeletons = a->write_skeletons;
+    p.skeleton.preserve_thin = true;  // as ct analyze
     p.validate();
     io::MemoryReader reader(vol.view(), "demo scan");
     const Analysis an = analyze(reader, p, report);

@@ -122,6 +122,10 @@ void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a) {
                  "also write the components (eroded cores; particles.csv's label column) as a label volume to this "
                  "file in the output folder (.h5, .tif or .raw; uint16 up to 65535 components, else uint32)")
       ->group("Output");
+  cmd.add_flag("--write-skeletons", a.write_skeletons,
+               "also skeletons.csv (id,x,y,z: each hexapod's Lee skeleton voxels, of its eroded core) and "
+               "skeletons.vtk (ParaView: 26-adjacent skeleton voxels joined by lines), and the table in results.h5")
+      ->group("Output");
   cmd.add_option("--shear-plane-z-vox", a.shear_plane_z_vox,
                   "height z0 of the shear plane for the theta profile (default: mid-height of the particle centres)")
       ->group("Analyses");
@@ -145,6 +149,7 @@ AnalyzeParams AnalyzeArgs::params() const {
   p.bends = !no_bends;
   p.arm_points = parse_arm_points(arm_points);
   p.skeleton.preserve_thin = true;
+  p.skeletons = write_skeletons;
   p.contacts = !no_contacts;
   p.contact.local.box_d = contact_box_d;
   p.contact_fraction = contact_fraction;

@@ -52,7 +52,8 @@ struct AnalyzeArgs {
   VolumeArgs vol;
   SegmentArgs seg;
   std::string arm_points = "cylinder";
-  bool no_bends = false, no_split = false, no_contacts = false, no_analyses = false, pictures = false;
+  bool no_bends = false, no_split = false, no_contacts = false, no_analyses = false, pictures = false,
+       write_skeletons = false;
   std::string write_labels;  // file name in the output folder, empty: none
   std::optional<double> shear_plane_z_vox;
   double psf_sigma_vox = 1.0, multi_ratio = 1.5, contact_box_d = 0.6, contact_fraction = kContactFraction,

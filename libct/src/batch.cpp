@@ -170,6 +170,7 @@ nlohmann::json analyze_parameters_json(const AnalyzeParams& p, const io::OpenOpt
   j["arm_points"] = std::string(arm_points_name(p.arm_points));
   j["refine_with_neighbours"] = p.refine_with_neighbours;
   j["skeleton_preserve_thin"] = p.skeleton.preserve_thin;
+  j["skeletons"] = p.skeletons;
   j["contacts"] = p.contacts;
   j["contact_box_d"] = num(p.contact.local.box_d);
   j["contact_fraction"] = num(p.contact_fraction);
