@@ -262,7 +262,9 @@ TEST(Analyze, PouredPackingInATube) {
 }
 
 TEST(Analyze, SpheresHaveCentreAndRadiusOnly) {
-  const Scored s = run("spheres");
+  AnalyzeParams p;
+  p.skeletons = true;  // asked for, but a sphere has no skeleton
+  const Scored s = run("spheres", p);
   expect_all_found(s);
   const Percentiles c = s.m.error_stats;
   EXPECT_LE(c.median, 0.2);
@@ -271,11 +273,12 @@ TEST(Analyze, SpheresHaveCentreAndRadiusOnly) {
   for (const auto& r : s.a.particles) {
     EXPECT_NEAR(r.radius_vox, r_true, 0.2);
     EXPECT_FALSE(r.bends);
+    EXPECT_TRUE(r.skeleton_vox.empty());
   }
   // Nothing arm-related ran.
   bool skeleton_skipped = false, bends_skipped = false;
   for (const auto& st : s.report.stages()) {
-    skeleton_skipped |= st.name == "skeleton" && !st.ran;
+    skeleton_skipped |= st.name == "skeleton" && !st.ran && st.note.find("spheres") != std::string::npos;
     bends_skipped |= st.name == "bends" && !st.ran;
   }
   EXPECT_TRUE(skeleton_skipped);
