@@ -250,6 +250,30 @@ TEST(AppAnalyze, BadInputNamesTheCulpritAndExitsNonZero) {
   EXPECT_NE(log.find("shear"), std::string::npos) << log;
   EXPECT_NE(test::ct_cli("analyze " + kScene + out + kShape + " --no-such-option", &log), 0);
   EXPECT_NE(log.find("no-such-option"), std::string::npos) << log;
+  // L < d, a contact box of size 0: parameter errors (exit 3) naming the parameter
+  EXPECT_EQ(test::ct_cli("analyze " + kScene + out + " --d-mm 3 --L-mm 2", &log), 3) << log;
+  EXPECT_NE(log.find("L"), std::string::npos) << log;
+  EXPECT_EQ(test::ct_cli("analyze " + kScene + out + kShape + " --contact-box-d 0", &log), 3) << log;
+  EXPECT_NE(log.find("box"), std::string::npos) << log;
+  // a headerless raw whose given shape does not match its size: input error naming the file and the sizes
+  const fs::path raw = tmp / "plain.raw";
+  fs::copy_file(fs::path(CT_SOURCE_DIR) / "data-synthetic/single/volume.raw", raw);
+  EXPECT_EQ(test::ct_cli("analyze " + raw.string() + out + kShape + " --shape 48 48 47 --dtype uint16 --voxel-mm 0.3",
+                         &log),
+            2)
+      << log;
+  EXPECT_NE(log.find("plain.raw"), std::string::npos) << log;
+  // a folder of TIFF slices of which one has another size: input error naming that slice
+  Volume<std::uint16_t> slice(Shape{1, 20, 20}, Spacing::isotropic(0.3)), odd(Shape{1, 20, 21}, Spacing::isotropic(0.3));
+  fs::create_directories(tmp / "stack");
+  for (int k = 0; k < 4; ++k)
+    io::write_volume(tmp / "stack" / ("s" + std::to_string(k) + ".tif"), k == 2 ? odd.view() : slice.view());
+  EXPECT_EQ(test::ct_cli("analyze " + (tmp / "stack").string() + out + kShape, &log), 2) << log;
+  EXPECT_NE(log.find("s2.tif"), std::string::npos) << log;
+  // an output folder that cannot be made (its name is a file): resource error naming it
+  std::ofstream(tmp / "taken") << "x";
+  EXPECT_EQ(test::ct_cli("analyze " + kScene + " --out " + (tmp / "taken").string() + kShape, &log), 4) << log;
+  EXPECT_NE(log.find("taken"), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(tmp / "out" / "particles.csv"));  // nothing written by the failed runs
 }
 
