@@ -107,3 +107,29 @@ TEST(Plot, SeriesFigures) {
   scans.pop_back();
   EXPECT_THROW(series_plot(scans, s), ParameterError);
 }
+
+// Many labelled series (a profiles plot of a long series): the legend wraps onto rows inside the panel instead of
+// running past its right edge, and every entry's colour is drawn.
+TEST(Plot, LongLegendsWrapInsideThePanel) {
+  PlotPanel p{"many", "x", "y", {}};
+  for (int n = 0; n < 8; ++n)  // one per palette colour, labels as profiles_plot's: three rows' worth
+    p.series.push_back({"strain 0.0" + std::to_string(n), {0, 1}, {-0.4, -0.4}, false});
+  std::vector<PanelFrame> frames;
+  const cv::Mat img = plot_panels(std::span<const PlotPanel>(&p, 1), 2, 400, 300, &frames);
+  ASSERT_EQ(frames.size(), 1u);
+  const cv::Rect area = frames[0].area;
+  // nothing drawn right of the plot area (the axis frame's column and beyond) in the rows above it
+  for (int y = 0; y < area.y; ++y)
+    for (int x = area.br().x + 2; x < img.cols; ++x)
+      ASSERT_EQ(img.at<cv::Vec3b>(y, x), cv::Vec3b(255, 255, 255)) << x << "," << y;
+  // each series' colour appears in the upper half of the panel, where no data is (y = −0.4 is near the bottom): in the
+  // legend
+  for (int n = 0; n < 8; ++n) {
+    const cv::Scalar c = kPlotPalette[n];
+    const cv::Vec3b want(static_cast<uchar>(c[0]), static_cast<uchar>(c[1]), static_cast<uchar>(c[2]));
+    int found = 0;
+    for (int y = 0; y < area.y + area.height / 2; ++y)
+      for (int x = 0; x < img.cols; ++x) found += img.at<cv::Vec3b>(y, x) == want;
+    EXPECT_GE(found, 10) << "legend entry " << n;
+  }
+}

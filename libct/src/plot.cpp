@@ -15,7 +15,7 @@ namespace ct {
 namespace {
 
 constexpr int kFont = cv::FONT_HERSHEY_SIMPLEX;
-const cv::Scalar kBlack(0, 0, 0), kGrid(225, 225, 225);
+const cv::Scalar kBlack(0, 0, 0), kGrid(225, 225, 225), kWhite(255, 255, 255);
 
 bool finite(double v) { return std::isfinite(v); }
 
@@ -92,7 +92,10 @@ void draw_panel(cv::Mat& img, cv::Rect box, const PlotPanel& p, PanelFrame& f) {
   // series, clipped to the area
   cv::Mat roi = img(f.area);
   const cv::Point off(f.area.x, f.area.y);
-  int legend_x = f.area.x + 8;  // the legend: one row between the title and the plot area
+  // The legend: a row between the title and the plot area; entries that do not fit go on further rows inside the
+  // top of the plot area, each on a white patch (a profiles plot of many steps has many entries).
+  int legend_x = f.area.x + 8, legend_y = f.area.y - 8;
+  std::vector<std::pair<std::string, cv::Scalar>> legend;
   for (std::size_t n = 0; n < p.series.size(); ++n) {
     const PlotSeries& s = p.series[n];
     const cv::Scalar c = kPlotPalette[n % std::size(kPlotPalette)];
@@ -110,13 +113,19 @@ void draw_panel(cv::Mat& img, cv::Rect box, const PlotPanel& p, PanelFrame& f) {
       prev = pt;
       have_prev = true;
     }
-    if (!s.label.empty()) {
-      const int y = f.area.y - 8;
-      cv::line(img, {legend_x, y - 4}, {legend_x + 20, y - 4}, c, 2);
-      text(img, s.label, {legend_x + 26, y}, 0.4, kBlack);
-      int base = 0;
-      legend_x += 40 + cv::getTextSize(s.label, kFont, 0.4, 1, &base).width;
+    if (!s.label.empty()) legend.push_back({s.label, c});
+  }
+  for (const auto& [label, c] : legend) {
+    int base = 0;
+    const int w = 26 + cv::getTextSize(label, kFont, 0.4, 1, &base).width;
+    if (legend_x + w > f.area.br().x - 4 && legend_x > f.area.x + 8) {  // next row
+      legend_x = f.area.x + 8;
+      legend_y = legend_y < f.area.y ? f.area.y + 16 : legend_y + 16;
     }
+    if (legend_y > f.area.y) cv::rectangle(img, cv::Rect(legend_x - 3, legend_y - 12, w + 6, 16), kWhite, cv::FILLED);
+    cv::line(img, {legend_x, legend_y - 4}, {legend_x + 20, legend_y - 4}, c, 2);
+    text(img, label, {legend_x + 26, legend_y}, 0.4, kBlack);
+    legend_x += w + 14;
   }
 }
 
