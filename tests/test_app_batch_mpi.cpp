@@ -32,6 +32,8 @@ int ct_mpi(const std::string& args, std::string* output) {
   // the test machine may run as root (CI containers) and may have fewer cores than processes
   setenv("OMPI_ALLOW_RUN_AS_ROOT", "1", 1);
   setenv("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1", 1);
+  // containers often forbid the cross-memory attach of Open MPI's shared-memory transport: copy through the buffer
+  setenv("OMPI_MCA_btl_vader_single_copy_mechanism", "none", 1);
   return test::run_command(std::string(CT_MPIEXEC) + " -n 2 --oversubscribe " + CT_BINARY_DIR + "/apps/ct " + args,
                            output);
 }
