@@ -494,6 +494,11 @@ TEST(Render, ZeroParametersSkipTheStep) {
   r = p;
   r.blur_sigma_vox = -1;
   EXPECT_THROW(render_slab(s, r, 0, 1), ParameterError);
+  r = p;
+  r.ring_fraction = 1.5;  // a fraction of the bins
+  EXPECT_THROW(render_slab(s, r, 0, 1), ParameterError);
+  r.ring_fraction = 1.0;
+  EXPECT_NO_THROW(render_slab(s, r, 0, 1));
 }
 
 TEST(Render, NoiseStatistics) {

@@ -377,6 +377,8 @@ void validate_render_params(const RenderParams& p) {
   nonneg(p.photons_per_level, "photons_per_level");
   nonneg(p.cupping_radius_vox, "cupping_radius_vox");
   nonneg(p.ring_fraction, "ring_fraction");
+  if (p.ring_fraction > 1)
+    throw ParameterError(fmt::format("render parameter ring_fraction is a fraction of the bins, in [0, 1]; found {}", p.ring_fraction));
   if (!(p.ring_width_vox > 0)) throw ParameterError(fmt::format("render parameter ring_width_vox must be > 0, found {}", p.ring_width_vox));
   if (p.coverage_subsamples < 1 || p.coverage_subsamples > 64)
     throw ParameterError(fmt::format("render parameter coverage_subsamples must be in [1, 64], found {}", p.coverage_subsamples));

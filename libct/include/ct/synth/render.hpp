@@ -60,7 +60,7 @@ struct RenderParams {
 };
 
 // Throws ParameterError for a blur σ, noise σ, photons_per_level, cupping_radius_vox or ring_fraction that is
-// negative or not finite, ring_width_vox ≤ 0, k outside [1, 64], or a non-finite amplitude or gradient (amplitudes
+// negative or not finite, a ring_fraction > 1, ring_width_vox ≤ 0, k outside [1, 64], or a non-finite amplitude or gradient (amplitudes
 // may be negative). The render functions call it, and throw ParameterError too for a z range [z0, z0 + n) outside
 // the volume.
 void validate_render_params(const RenderParams& p);
