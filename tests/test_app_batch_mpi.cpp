@@ -34,6 +34,7 @@ int ct_mpi(const std::string& args, std::string* output) {
   setenv("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1", 1);
   // containers often forbid the cross-memory attach of Open MPI's shared-memory transport: copy through the buffer
   setenv("OMPI_MCA_btl_vader_single_copy_mechanism", "none", 1);
+  setenv("OMPI_MCA_plm", "isolated", 1);  // this machine only: no ssh / rsh agent needed to start the processes
   return test::run_command(std::string(CT_MPIEXEC) + " -n 2 --oversubscribe " + CT_BINARY_DIR + "/apps/ct " + args,
                            output);
 }
