@@ -89,7 +89,8 @@ void add_demo(CLI::App& app) {
     const Analysis an = analyze(reader, p, report);
     const auto fc = found_contacts(an);
     const AnalysisScore s = report.run(
-        "score", [&] { return score_analysis(scene, truth, found_particles(an), fc ? &*fc : nullptr); });
+        "score", [&] { return score_analysis(scene, truth, found_particles(an), fc ? &*fc : nullptr,
+                                                    an.segmentation.floor.has_value()); });
 
     fmt::print("{}", report.table());
     fmt::print("\nscore against the pour's ground truth (issue targets):\n{}", score_table(s));

@@ -69,6 +69,15 @@ void add_segment_options(CLI::App& cmd, SegmentArgs& a) {
   cmd.add_option("--tube-margin-vox", a.tube_margin_vox, "voxels this close to the tube's inner wall are dropped too")
       ->capture_default_str()
       ->group("Segmentation");
+  cmd.add_option("--floor", a.floor,
+                 "floor detection: auto (a slab filling the tube's bore, or the slice, in the bottom slices), none "
+                 "(skip), required")
+      ->check(CLI::IsMember({"auto", "none", "required"}))
+      ->capture_default_str()
+      ->group("Segmentation");
+  cmd.add_option("--floor-margin-vox", a.floor_margin_vox, "voxels this close above the floor's top surface are dropped too")
+      ->capture_default_str()
+      ->group("Segmentation");
   cmd.add_option("--slab", a.slab, "slices per slab when streaming")->capture_default_str()->group("Segmentation");
 }
 
@@ -89,6 +98,8 @@ SegmentParams SegmentArgs::params() const {
   p.slab_slices = slab;
   p.tube = parse_tube_mode(tube);
   p.tube_margin_vox = tube_margin_vox;
+  p.floor = parse_detect_mode(floor, "floor");
+  p.floor_margin_vox = floor_margin_vox;
   return p;
 }
 

@@ -27,8 +27,8 @@ struct SegmentArgs {
   double d_mm = 3.0, L_mm = 30.0, erosion_fraction = 1.0 / 3.0, min_fraction = 0.1;
   std::optional<double> erosion_vox;
   std::optional<index_t> min_voxels;
-  std::string threshold = "otsu", tube = "auto";
-  double tube_margin_vox = 1.0;
+  std::string threshold = "otsu", tube = "auto", floor = "auto";
+  double tube_margin_vox = 1.0, floor_margin_vox = 1.0;
   std::optional<int> manual_t;
   int connectivity = 26;
   index_t slab = 32;

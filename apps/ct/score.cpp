@@ -1,6 +1,7 @@
 // ct score SCENE.json DIR: a `ct analyze` output (DIR/particles.csv, DIR/contacts.csv when present) scored against
 // the synthetic scene it was measured on — the numbers of the issues' targets (ct/score_analysis.hpp).
 #include <filesystem>
+#include <fstream>
 
 #include <fmt/core.h>
 
@@ -29,7 +30,18 @@ void add_score(CLI::App& app) {
     const auto found = read_found_particles(dir / "particles.csv");
     std::optional<std::vector<FoundContact>> contacts;
     if (std::filesystem::exists(dir / "contacts.csv")) contacts = read_found_contacts(dir / "contacts.csv");
-    const AnalysisScore s = score_analysis(scene, truth, found, contacts ? &*contacts : nullptr);
+    // the floor's contacts are scored when the analysis found the floor (report.json's "floor")
+    bool floor_measured = false;
+    if (std::filesystem::exists(dir / "report.json")) {
+      nlohmann::json r;
+      try {
+        r = nlohmann::json::parse(std::ifstream(dir / "report.json"));
+      } catch (const nlohmann::json::exception& e) {
+        throw InputError(fmt::format("{}: not JSON: {}", (dir / "report.json").string(), e.what()));
+      }
+      floor_measured = r.is_object() && r.contains("floor") && r["floor"].is_object();
+    }
+    const AnalysisScore s = score_analysis(scene, truth, found, contacts ? &*contacts : nullptr, floor_measured);
     fmt::print("{}", score_table(s));
     if (!a->json.empty()) write_text_file(a->json, score_json(s).dump(2) + "\n");
   });

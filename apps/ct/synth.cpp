@@ -30,6 +30,7 @@ void add_synth(CLI::App& app) {
     double noise_fraction = 0.0;
     bool labels = false;
     double bend_modulus_pa = 0.0, bend_clamp_mm = -1.0;
+    double floor_thickness_mm = 0.0;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("scene", a->scene, "scene file (JSON, ct-scene format); omit with --random");
@@ -70,6 +71,10 @@ void add_synth(CLI::App& app) {
   cmd->add_option("--bend-clamp-mm", a->bend_clamp_mm,
                   "with --bend-modulus-pa: where each arm is clamped, from the centre (default d/2)")
       ->capture_default_str();
+  cmd->add_option("--floor-thickness-mm", a->floor_thickness_mm,
+                  "draw the scene's floor (or one at z = 0 mm) as a slab this thick below its top surface, the "
+                  "volume grown downward to show it (0: the scene's floor as it is)")
+      ->capture_default_str();
   on_run(cmd, [a] {
     RunReport report;
     synth::Scene scene;
@@ -94,6 +99,14 @@ void add_synth(CLI::App& app) {
       scene = report.run("bends", [&] { return synth::with_cantilever_bends(scene, a->bend_modulus_pa, a->bend_clamp_mm); });
       report.note("bends", fmt::format("arms bent by the {} contact forces, E = {:.3g} Pa", scene.contacts.size(),
                                        a->bend_modulus_pa));
+    }
+    if (a->floor_thickness_mm != 0) {
+      if (!(a->floor_thickness_mm > 0) || !std::isfinite(a->floor_thickness_mm))
+        throw ParameterError(fmt::format("--floor-thickness-mm {} must be ≥ 0", a->floor_thickness_mm));
+      const index_t nz0 = scene.volume.shape.nz;
+      scene = synth::with_floor_drawn(scene, a->floor_thickness_mm);
+      report.note("scene", fmt::format("floor drawn: top z = {} mm, {} mm thick; {} slices added below", scene.floor->z_mm,
+                                       a->floor_thickness_mm, scene.volume.shape.nz - nz0));
     }
     a->rp.noise_sigma = a->noise_fraction * (a->rp.particle_level - a->rp.background_level);
     synth::validate_render_params(a->rp);

@@ -81,9 +81,11 @@ Box clip_box(double lo_x, double lo_y, double lo_z, double hi_x, double hi_y, do
 struct Owner {
   std::vector<ArmSegment> arms;
   double r = 0;
-  const TubeFit* tube = nullptr;  // the wall
+  const TubeFit* tube = nullptr;    // the wall
+  const FloorFit* floor = nullptr;  // the floor
   double sd(const Eigen::Vector3d& p) const {
     if (tube) return tube->inner_radius_vox - tube_radial_distance_vox(*tube, p);
+    if (floor) return p.z() - floor->z_vox;
     double m = kInf;
     for (const auto& s : arms) m = std::min(m, point_segment_distance(p, s));
     return m - r;
@@ -99,15 +101,18 @@ Owner make_owner(const ContactBody& b, const Eigen::Vector3d& centre, double rea
 
 // The owners of a candidate: [a, b, neighbours...], each restricted to the arms within `reach` of `centre`.
 std::vector<Owner> owners_for(std::span<const ContactBody> bodies, const ContactCandidate& c,
-                              std::span<const index_t> neighbours, const TubeFit* tube, const Eigen::Vector3d& centre,
-                              double reach) {
+                              std::span<const index_t> neighbours, const TubeFit* tube, const FloorFit* floor,
+                              const Eigen::Vector3d& centre, double reach) {
   std::vector<Owner> own;
   own.push_back(make_owner(bodies[static_cast<std::size_t>(c.a)], centre, reach));
   if (c.b == kContactWall) {
-    if (!tube) throw ParameterError("contacts: a wall candidate needs the tube (tube == nullptr)");
     Owner w;
     w.tube = tube;
     own.push_back(w);
+  } else if (c.b == kContactFloor) {
+    Owner f;
+    f.floor = floor;
+    own.push_back(f);
   } else {
     own.push_back(make_owner(bodies[static_cast<std::size_t>(c.b)], centre, reach));
   }
@@ -242,15 +247,21 @@ double reach_of(const LocalTestOptions& opt, double d_vox) {
   return 0.5 * std::sqrt(3.0) * side + opt.max_unowned_vox + 1.0;
 }
 
-void check_candidate(std::span<const ContactBody> bodies, const ContactCandidate& c) {
+// The candidate's bodies exist, and so does its container part.
+void check_candidate(std::span<const ContactBody> bodies, const ContactCandidate& c, const TubeFit* tube,
+                     const FloorFit* floor) {
   const index_t n = static_cast<index_t>(bodies.size());
-  if (c.a < 0 || c.a >= n || (c.b != kContactWall && (c.b < 0 || c.b >= n)))
+  if (c.a < 0 || c.a >= n || (!is_container(c.b) && (c.b < 0 || c.b >= n)))
     throw ParameterError(fmt::format("contacts: candidate bodies ({}, {}) outside 0..{}", c.a, c.b, n - 1));
+  if (c.b == kContactWall && !tube) throw ParameterError("contacts: a wall candidate needs the tube (tube == nullptr)");
+  if (c.b == kContactFloor && !floor)
+    throw ParameterError("contacts: a floor candidate needs the floor (floor == nullptr)");
 }
 
 // The region of the global mode: the parts of the two bodies' arms that come within reach of each other.
 Box global_region(std::span<const ContactBody> bodies, const ContactCandidate& c, const TubeFit* tube,
-                  const LocalTestOptions& opt, VolumeView<const std::uint16_t> v, bool* clipped) {
+                  const FloorFit* floor, const LocalTestOptions& opt, VolumeView<const std::uint16_t> v,
+                  bool* clipped) {
   const ContactBody& A = bodies[static_cast<std::size_t>(c.a)];
   const ArmSegment& sa = A.arms.at(static_cast<std::size_t>(std::max(0, c.arm_a)));
   const double ra = A.radius_vox;
@@ -271,6 +282,9 @@ Box global_region(std::span<const ContactBody> bodies, const ContactCandidate& c
     cover(sa, ra + D + m, [&](const Eigen::Vector3d& p) {
       return tube->inner_radius_vox - tube_radial_distance_vox(*tube, p) - ra <= D;
     });
+  } else if (c.b == kContactFloor) {
+    const double D = ra + 2 * m;
+    cover(sa, ra + D + m, [&](const Eigen::Vector3d& p) { return p.z() - floor->z_vox - ra <= D; });
   } else {
     const ContactBody& B = bodies[static_cast<std::size_t>(c.b)];
     const ArmSegment& sb = B.arms.at(static_cast<std::size_t>(std::max(0, c.arm_b)));
@@ -472,6 +486,35 @@ std::vector<ContactCandidate> find_wall_candidates(std::span<const ContactBody> 
   return out;
 }
 
+std::vector<ContactCandidate> find_floor_candidates(std::span<const ContactBody> bodies, const FloorFit& floor,
+                                                    const CandidateSearchOptions& opt) {
+  opt.validate();
+  const Eigen::Vector3d down = -Eigen::Vector3d::UnitZ();
+  std::vector<ContactCandidate> out;
+  for (std::size_t i = 0; i < bodies.size(); ++i) {
+    const ContactBody& b = bodies[i];
+    const double tol = (opt.max_axis_distance_d - 1.0) * 2.0 * b.radius_vox;
+    std::vector<ContactCandidate> group;
+    for (std::size_t a = 0; a < b.arms.size(); ++a) {
+      const ArmSegment& s = b.arms[a];
+      const Eigen::Vector3d& p = s.p1.z() <= s.p0.z() ? s.p1 : s.p0;
+      const double clearance = p.z() - b.radius_vox - floor.z_vox;
+      if (!(clearance < tol)) continue;
+      ContactCandidate c;
+      c.a = static_cast<index_t>(i);
+      c.b = kContactFloor;
+      c.arm_a = static_cast<int>(a);
+      c.arm_b = -1;
+      c.normal = down;
+      c.point_vox = p + (b.radius_vox + 0.5 * clearance) * down;
+      c.gap_vox = clearance;
+      group.push_back(c);
+    }
+    keep_distinct(group, out, 2.0 * b.radius_vox);
+  }
+  return out;
+}
+
 // ---- the local test ---------------------------------------------------------------------------------------------
 void LocalTestOptions::validate() const {
   if (!(box_d > 0) || !std::isfinite(box_d))
@@ -496,15 +539,15 @@ std::vector<index_t> contact_neighbours(std::span<const ContactBody> bodies, con
 
 MergeLevel merge_level(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
                        const ContactCandidate& c, std::span<const index_t> neighbours, double d_vox,
-                       const LocalTestOptions& opt, const TubeFit* tube) {
+                       const LocalTestOptions& opt, const TubeFit* tube, const FloorFit* floor) {
   opt.validate();
-  check_candidate(bodies, c);
+  check_candidate(bodies, c, tube, floor);
   bool clipped = false;
   const Box bx = local_box(c.point_vox, d_vox, opt.box_d, opt.seed_depth_vox, grey, &clipped);
   MergeLevel out;
   out.clipped = clipped;
   if (bx.size() == 0) return out;
-  const auto own = owners_for(bodies, c, neighbours, tube, c.point_vox, reach_of(opt, d_vox));
+  const auto own = owners_for(bodies, c, neighbours, tube, floor, c.point_vox, reach_of(opt, d_vox));
   const auto cls = classify_box(bx, own, opt.seed_depth_vox, opt.max_unowned_vox);
   out = sweep_box(grey, bx, cls, opt.connectivity, opt.smooth);
   out.clipped = clipped;
@@ -513,12 +556,11 @@ MergeLevel merge_level(VolumeView<const std::uint16_t> grey, std::span<const Con
 
 MergeLevel global_merge_level(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
                               const ContactCandidate& c, std::span<const index_t> neighbours, double /*d_vox*/,
-                              const LocalTestOptions& opt, const TubeFit* tube) {
+                              const LocalTestOptions& opt, const TubeFit* tube, const FloorFit* floor) {
   opt.validate();
-  check_candidate(bodies, c);
-  if (c.b == kContactWall && !tube) throw ParameterError("contacts: a wall candidate needs the tube (tube == nullptr)");
+  check_candidate(bodies, c, tube, floor);
   bool clipped = false;
-  const Box bx = global_region(bodies, c, tube, opt, grey, &clipped);
+  const Box bx = global_region(bodies, c, tube, floor, opt, grey, &clipped);
   MergeLevel out;
   out.clipped = clipped;
   if (bx.size() == 0) return out;
@@ -526,7 +568,7 @@ MergeLevel global_merge_level(VolumeView<const std::uint16_t> grey, std::span<co
                                0.5 * double(bx.lo[0] + bx.hi[0] - 1));
   const double reach =
       0.5 * Eigen::Vector3d(double(bx.n(2)), double(bx.n(1)), double(bx.n(0))).norm() + opt.max_unowned_vox + 1.0;
-  const auto own = owners_for(bodies, c, neighbours, tube, centre, reach);
+  const auto own = owners_for(bodies, c, neighbours, tube, floor, centre, reach);
   const auto cls = classify_box(bx, own, -kInf, opt.max_unowned_vox);  // every owned voxel is a seed
   out = sweep_box(grey, bx, cls, opt.connectivity, opt.smooth);
   out.clipped = clipped;
@@ -535,12 +577,12 @@ MergeLevel global_merge_level(VolumeView<const std::uint16_t> grey, std::span<co
 
 bool test_contact_at(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
                      const ContactCandidate& c, std::span<const index_t> neighbours, double d_vox, std::uint16_t t,
-                     const LocalTestOptions& opt, const TubeFit* tube) {
+                     const LocalTestOptions& opt, const TubeFit* tube, const FloorFit* floor) {
   opt.validate();
-  check_candidate(bodies, c);
+  check_candidate(bodies, c, tube, floor);
   const Box bx = local_box(c.point_vox, d_vox, opt.box_d, opt.seed_depth_vox, grey, nullptr);
   if (bx.size() == 0) return false;
-  const auto own = owners_for(bodies, c, neighbours, tube, c.point_vox, reach_of(opt, d_vox));
+  const auto own = owners_for(bodies, c, neighbours, tube, floor, c.point_vox, reach_of(opt, d_vox));
   const auto cls = classify_box(bx, own, opt.seed_depth_vox, opt.max_unowned_vox);
   // Binarize, then flood every domain from its first voxel (raster order) and look at its seeds.
   const index_t nz = bx.n(0), ny = bx.n(1), nx = bx.n(2);
@@ -583,12 +625,16 @@ void ContactOptions::validate() const {
 
 namespace {
 
-std::vector<ContactCandidate> all_candidates(std::span<const ContactBody> bodies, const std::optional<TubeFit>& tube,
-                                             const ContactOptions& opt) {
+std::vector<ContactCandidate> all_candidates(std::span<const ContactBody> bodies, const TubeFit* tube,
+                                             const FloorFit* floor, const ContactOptions& opt) {
   auto c = find_contact_candidates(bodies, opt.search);
   if (tube && opt.walls) {
     auto w = find_wall_candidates(bodies, *tube, opt.search);
     c.insert(c.end(), w.begin(), w.end());
+  }
+  if (floor && opt.walls) {
+    auto f = find_floor_candidates(bodies, *floor, opt.search);
+    c.insert(c.end(), f.begin(), f.end());
   }
   return c;
 }
@@ -598,7 +644,7 @@ Contact to_contact(std::span<const ContactBody> bodies, const ContactCandidate& 
   k.a = c.a;
   k.b = c.b;
   k.id_a = bodies[static_cast<std::size_t>(c.a)].id;
-  k.id_b = c.b == kContactWall ? kContactWall : bodies[static_cast<std::size_t>(c.b)].id;
+  k.id_b = is_container(c.b) ? c.b : bodies[static_cast<std::size_t>(c.b)].id;
   k.arm_a = c.arm_a;
   k.arm_b = c.arm_b;
   k.point_vox = c.point_vox;
@@ -609,13 +655,13 @@ Contact to_contact(std::span<const ContactBody> bodies, const ContactCandidate& 
 
 void test_range(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
                 const std::vector<ContactCandidate>& cand, const std::vector<std::size_t>& which, double d_vox,
-                const TubeFit* tube, const ContactOptions& opt, std::vector<Contact>& out) {
+                const TubeFit* tube, const FloorFit* floor, const ContactOptions& opt, std::vector<Contact>& out) {
   const std::int64_t n = static_cast<std::int64_t>(which.size());
 #pragma omp parallel for schedule(dynamic, 4)
   for (std::int64_t q = 0; q < n; ++q) {
     const std::size_t i = which[static_cast<std::size_t>(q)];
     const auto nb = contact_neighbours(bodies, cand[i], d_vox, opt.local);
-    out[i].box_level = merge_level(grey, bodies, cand[i], nb, d_vox, opt.local, tube).level;
+    out[i].box_level = merge_level(grey, bodies, cand[i], nb, d_vox, opt.local, tube, floor).level;
     out[i].level = cand[i].gap_vox <= opt.max_model_gap_vox ? out[i].box_level : -1;
     if (opt.global_mode) {
       // The global mode's region may reach farther than the local box: its own neighbour list.
@@ -624,7 +670,7 @@ void test_range(VolumeView<const std::uint16_t> grey, std::span<const ContactBod
           bodies[static_cast<std::size_t>(cand[i].a)].arms.at(static_cast<std::size_t>(std::max(0, cand[i].arm_a)));
       wide.box_d = std::max(opt.local.box_d, (2.0 * (s.p1 - s.p0).norm() + 4.0 * d_vox) / d_vox);
       const auto nbw = contact_neighbours(bodies, cand[i], d_vox, wide);
-      out[i].global_level = global_merge_level(grey, bodies, cand[i], nbw, d_vox, opt.local, tube).level;
+      out[i].global_level = global_merge_level(grey, bodies, cand[i], nbw, d_vox, opt.local, tube, floor).level;
     }
   }
 }
@@ -632,26 +678,31 @@ void test_range(VolumeView<const std::uint16_t> grey, std::span<const ContactBod
 }  // namespace
 
 std::vector<Contact> detect_contacts(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
-                                     double d_vox, const std::optional<TubeFit>& tube, const ContactOptions& opt) {
+                                     double d_vox, const std::optional<TubeFit>& tube_fit, const ContactOptions& opt,
+                                     const std::optional<FloorFit>& floor_fit) {
   opt.validate();
   if (!(d_vox > 0)) throw ParameterError(fmt::format("contacts: d_vox = {} must be > 0", d_vox));
-  const auto cand = all_candidates(bodies, tube, opt);
+  const TubeFit* tube = tube_fit ? &*tube_fit : nullptr;
+  const FloorFit* floor = floor_fit ? &*floor_fit : nullptr;
+  const auto cand = all_candidates(bodies, tube, floor, opt);
   std::vector<Contact> out;
   for (const auto& c : cand) out.push_back(to_contact(bodies, c));
   std::vector<std::size_t> all(cand.size());
   std::iota(all.begin(), all.end(), std::size_t{0});
-  test_range(grey, bodies, cand, all, d_vox, tube ? &*tube : nullptr, opt, out);
+  test_range(grey, bodies, cand, all, d_vox, tube, floor, opt, out);
   return out;
 }
 
 std::vector<Contact> detect_contacts(io::SlabReader& reader, std::span<const ContactBody> bodies, double d_vox,
-                                     const std::optional<TubeFit>& tube, const ContactOptions& opt,
-                                     index_t slab_slices) {
+                                     const std::optional<TubeFit>& tube_fit, const ContactOptions& opt,
+                                     index_t slab_slices, const std::optional<FloorFit>& floor_fit) {
   opt.validate();
   if (!(d_vox > 0)) throw ParameterError(fmt::format("contacts: d_vox = {} must be > 0", d_vox));
   if (slab_slices < 1) throw ParameterError(fmt::format("contacts: slab_slices = {} must be ≥ 1", slab_slices));
   const Shape sh = reader.info().shape;
-  const auto cand = all_candidates(bodies, tube, opt);
+  const TubeFit* tube = tube_fit ? &*tube_fit : nullptr;
+  const FloorFit* floor = floor_fit ? &*floor_fit : nullptr;
+  const auto cand = all_candidates(bodies, tube, floor, opt);
   std::vector<Contact> out;
   for (const auto& c : cand) out.push_back(to_contact(bodies, c));
   // Each candidate's z range: the local box (and the global region), against a view of the whole volume's extent.
@@ -661,7 +712,7 @@ std::vector<Contact> detect_contacts(io::SlabReader& reader, std::span<const Con
     const Box b = local_box(cand[i].point_vox, d_vox, opt.local.box_d, opt.local.seed_depth_vox, whole, nullptr);
     zr[i] = {b.lo[0] - 1, b.hi[0] + 1};  // + the smoothing's neighbours
     if (opt.global_mode) {
-      const Box g = global_region(bodies, cand[i], tube ? &*tube : nullptr, opt.local, whole, nullptr);
+      const Box g = global_region(bodies, cand[i], tube, floor, opt.local, whole, nullptr);
       zr[i] = {std::min(zr[i].first, g.lo[0] - 1), std::max(zr[i].second, g.hi[0] + 1)};
     }
   }
@@ -681,7 +732,7 @@ std::vector<Contact> detect_contacts(io::SlabReader& reader, std::span<const Con
     w1 = std::min(std::max(w1, w0 + 1), sh.nz);
     if (w0 >= sh.nz) break;  // boxes wholly above the volume: nothing to read (their level stays −1)
     const Volume<std::uint16_t> slab = read_slab_u16(reader, w0, w1 - w0);
-    test_range(slab.view(), bodies, cand, batch, d_vox, tube ? &*tube : nullptr, opt, out);
+    test_range(slab.view(), bodies, cand, batch, d_vox, tube, floor, opt, out);
     q0 = q1;
   }
   return out;
@@ -712,7 +763,7 @@ ThresholdRange contact_threshold_range(std::span<const Contact> contacts, std::s
   };
   for (const auto& c : contacts) {
     consider(c.a, c.point_vox, c.level);
-    if (c.b != kContactWall) consider(c.b, c.point_vox, c.level);
+    if (!is_container(c.b)) consider(c.b, c.point_vox, c.level);
   }
   std::vector<std::int64_t> s;
   for (std::size_t i = 0; i < n; ++i) {
@@ -758,7 +809,7 @@ std::vector<int> contact_numbers(std::span<const Contact> contacts, index_t n_bo
   std::vector<int> z(static_cast<std::size_t>(std::max<index_t>(0, n_bodies)), 0);
   for (const auto& c : contacts) {
     if (!c.holds(t)) continue;
-    if (c.b == kContactWall && !with_walls) continue;
+    if (is_container(c.b) && !with_walls) continue;
     if (c.a >= 0 && c.a < n_bodies) ++z[static_cast<std::size_t>(c.a)];
     if (c.b >= 0 && c.b < n_bodies) ++z[static_cast<std::size_t>(c.b)];
   }
@@ -772,10 +823,11 @@ std::vector<ThresholdStats> sweep_thresholds(std::span<const Contact> contacts, 
     ThresholdStats s;
     s.threshold = t;
     for (const auto& c : contacts)
-      if (c.holds(t)) ++(c.b == kContactWall ? s.wall_contacts : s.contacts);
+      if (c.holds(t)) ++(c.b == kContactWall ? s.wall_contacts : c.b == kContactFloor ? s.floor_contacts : s.contacts);
     if (n_bodies > 0) {
       s.mean_z = 2.0 * double(s.contacts) / double(n_bodies);
-      s.mean_z_with_walls = (2.0 * double(s.contacts) + double(s.wall_contacts)) / double(n_bodies);
+      s.mean_z_with_walls =
+          (2.0 * double(s.contacts) + double(s.wall_contacts) + double(s.floor_contacts)) / double(n_bodies);
     }
     out.push_back(s);
   }
@@ -798,7 +850,10 @@ std::string contacts_csv(std::span<const Contact> contacts, std::span<const std:
         at += std::to_string(t);
       }
     s += fmt::format("{},{},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{},{},{:.4f},{},{},{}\n", c.id_a,
-                     c.id_b == kContactWall ? std::string("wall") : std::to_string(c.id_b), c.point_vox.x(),
+                     c.id_b == kContactWall    ? std::string("wall")
+                     : c.id_b == kContactFloor ? std::string("floor")
+                                               : std::to_string(c.id_b),
+                     c.point_vox.x(),
                      c.point_vox.y(), c.point_vox.z(), c.normal.x(), c.normal.y(), c.normal.z(), c.arm_a, c.arm_b,
                      c.gap_vox, c.level, at, c.box_level);
   }

@@ -31,6 +31,8 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
                      {"connectivity", static_cast<int>(p.connectivity)},
                      {"tube", std::string(tube_mode_name(p.tube))},
                      {"tube_margin_vox", p.tube_margin_vox},
+                     {"floor", std::string(detect_mode_name(p.floor))},
+                     {"floor_margin_vox", p.floor_margin_vox},
                      {"slab_slices", p.slab_slices}};
   j["segmentation"] = {{"threshold", s.threshold},
                        {"slice_thresholds", s.slice_thresholds},
@@ -51,6 +53,15 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
                  {"slices_used", s.tube->slices_used}};
   else
     j["tube"] = nullptr;
+  if (s.floor)
+    j["floor"] = {{"z_floor_vox", s.floor->z_vox},
+                  {"bottom_slice", s.floor->bottom_slice},
+                  {"top_slice", s.floor->top_slice},
+                  {"floor_level", s.floor->floor_level},
+                  {"background_level", s.floor->background_level},
+                  {"disc_voxels", s.floor->disc_voxels}};
+  else
+    j["floor"] = nullptr;
   if (s.tube && s.tube->upper)
     j["tube"]["split"] = {{"z_vox", s.tube->split_z_vox},
                           {"upper_axis_point_vox", {s.tube->upper->axis_point_vox.x(), s.tube->upper->axis_point_vox.y(),
@@ -127,6 +138,7 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
                    {"threshold", c.thresholds[i]},
                    {"contacts", c.sweep[i].contacts},
                    {"wall_contacts", c.sweep[i].wall_contacts},
+                   {"floor_contacts", c.sweep[i].floor_contacts},
                    {"mean_z", c.sweep[i].mean_z},
                    {"mean_z_with_walls", c.sweep[i].mean_z_with_walls}});
     j["contacts"] = {{"candidates", c.contacts.size()},

@@ -26,20 +26,20 @@ ThresholdMode parse_threshold_mode(std::string_view s) {
   throw ParameterError(fmt::format("unknown threshold mode '{}' (expected otsu, otsu-per-slice or manual)", s));
 }
 
-std::string_view tube_mode_name(TubeMode m) {
+std::string_view detect_mode_name(DetectMode m) {
   switch (m) {
-    case TubeMode::none: return "none";
-    case TubeMode::auto_detect: return "auto";
-    case TubeMode::required: return "required";
+    case DetectMode::none: return "none";
+    case DetectMode::auto_detect: return "auto";
+    case DetectMode::required: return "required";
   }
   return "?";
 }
 
-TubeMode parse_tube_mode(std::string_view s) {
-  if (s == "none") return TubeMode::none;
-  if (s == "auto") return TubeMode::auto_detect;
-  if (s == "required") return TubeMode::required;
-  throw ParameterError(fmt::format("unknown tube mode '{}' (expected none, auto or required)", s));
+DetectMode parse_detect_mode(std::string_view s, std::string_view what) {
+  if (s == "none") return DetectMode::none;
+  if (s == "auto") return DetectMode::auto_detect;
+  if (s == "required") return DetectMode::required;
+  throw ParameterError(fmt::format("unknown {} mode '{}' (expected none, auto or required)", what, s));
 }
 
 void SegmentParams::validate() const {
@@ -57,6 +57,9 @@ void SegmentParams::validate() const {
   if (!(std::isfinite(tube_margin_vox) && tube_margin_vox >= 0))
     bad(fmt::format("tube_margin_vox = {} must be finite and ≥ 0", tube_margin_vox));
   tube_options.validate();
+  if (!(std::isfinite(floor_margin_vox) && floor_margin_vox >= 0))
+    bad(fmt::format("floor_margin_vox = {} must be finite and ≥ 0", floor_margin_vox));
+  floor_options.validate();
   if (slab_slices < 1) bad(fmt::format("slab_slices = {} must be ≥ 1", slab_slices));
 }
 
@@ -166,6 +169,25 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
     });
   }
 
+  // Floor: found from the bottom slices (inside the tube's bore when there is one).
+  if (p.floor == FloorMode::none) {
+    report.skip("floor", "floor mode none");
+  } else {
+    report.run("floor", [&] {
+      out.floor = find_floor(reader, out.threshold, out.tube ? &*out.tube : nullptr, p.floor_options);
+      if (!out.floor && p.floor == FloorMode::required)
+        throw InputError(fmt::format("'{}': no floor found (floor mode required: no slab filling the {} in the "
+                                     "bottom slices)",
+                                     info.source, out.tube ? "tube's bore" : "slice"));
+      report.note("floor", out.floor ? fmt::format("top surface z = {:.3f} vox (slab slices {}..{}, grey {:.0f} "
+                                                   "under {:.0f} above, {} slices read)",
+                                                   out.floor->z_vox, out.floor->bottom_slice, out.floor->top_slice,
+                                                   out.floor->floor_level, out.floor->background_level,
+                                                   out.floor->slices_read)
+                                     : std::string("no floor found: nothing masked"));
+    });
+  }
+
   // Pass 2: binarize and erode slab by slab.
   out.core.emplace(Mask::uninitialized(shape, info.spacing));
   report.run("binarize+erode", [&] {
@@ -186,6 +208,7 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
         binarize_into(v.view(), out.threshold, bin.view());
       }
       if (out.tube) mask_tube(*out.tube, p.tube_margin_vox, bin.view(), z0);
+      if (out.floor) mask_floor(*out.floor, p.floor_margin_vox, bin.view(), z0);
       out.foreground_voxels += count_foreground(bin.view());
       store(er.push(bin.view()));
     }
@@ -295,6 +318,20 @@ void mark_tube(const TubeFit& tube, double margin_vox, VolumeView<std::uint8_t> 
           foreign(i, j, k) = 1;
 }
 
+// The floor slab and the band above it (z ≤ z_floor + margin, as mask_floor drops it) marked in a crop's foreign
+// mask, like the tube wall.
+void mark_floor(const FloorFit& floor, double margin_vox, VolumeView<std::uint8_t> foreign) {
+  const Offset lo = foreign.offset();
+  for (index_t i = 0; i < foreign.nz() && double(lo.z + i) <= floor.z_vox + margin_vox; ++i)
+    for (index_t j = 0; j < foreign.ny(); ++j) std::fill_n(foreign.row(i, j), foreign.nx(), std::uint8_t{1});
+}
+
+// The container's parts (tube wall, floor) marked in a foreign mask, each with its margin + `extra_vox`.
+void mark_container(const Segmentation& seg, const SegmentParams& p, double extra_vox, VolumeView<std::uint8_t> m) {
+  if (seg.tube) mark_tube(*seg.tube, p.tube_margin_vox + extra_vox, m);
+  if (seg.floor) mark_floor(*seg.floor, p.floor_margin_vox + extra_vox, m);
+}
+
 // The masks a particle is measured with: its own core (a split piece gets its own) and the foreign mask — the
 // neighbours' cores dilated by reach_vox (as cut with the crop), the other pieces of a split component, the tube
 // wall. Copies where the crop's masks are shared by several pieces or must change.
@@ -303,13 +340,13 @@ struct CropMasks {
   MaskView own;
   VolumeView<std::uint8_t> foreign;
 };
-void crop_masks(ParticleCrop& crop, const Candidate& cand, bool crop_shared,
-                const Segmentation& seg, index_t reach_vox, double tube_margin_vox, CropMasks& m) {
+void crop_masks(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const Segmentation& seg,
+                const SegmentParams& sp_params, index_t reach_vox, double extra_margin_vox, CropMasks& m) {
   const Spacing sp = crop.grey.spacing();
   const Offset lo = crop.grey.offset();
   if (cand.mask) m.own_piece = piece_on_crop(crop, *cand.mask);
   m.own = m.own_piece ? m.own_piece->view() : MaskView(crop.own);
-  if (cand.mask || (seg.tube && crop_shared)) m.foreign_copy = Mask::copy_of(crop.foreign);
+  if (cand.mask || ((seg.tube || seg.floor) && crop_shared)) m.foreign_copy = Mask::copy_of(crop.foreign);
   m.foreign = m.foreign_copy ? m.foreign_copy->view() : crop.foreign;
   if (cand.mask) {  // the other pieces of the same component are neighbours too
     Mask others(m.own.shape(), sp, lo);
@@ -317,7 +354,7 @@ void crop_masks(ParticleCrop& crop, const Candidate& cand, bool crop_shared,
     dilate_cube(others.view(), reach_vox);
     for (index_t i = 0; i < m.own.size(); ++i) m.foreign.data()[i] |= others.data()[i];
   }
-  if (seg.tube) mark_tube(*seg.tube, tube_margin_vox, m.foreign);
+  mark_container(seg, sp_params, extra_margin_vox, m.foreign);
 }
 
 void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
@@ -326,7 +363,7 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   const Spacing sp = crop.grey.spacing();
   const Offset lo = crop.grey.offset();
   CropMasks cm;
-  crop_masks(crop, cand, crop_shared, seg, reach_vox, p.segment.tube_margin_vox, cm);
+  crop_masks(crop, cand, crop_shared, seg, p.segment, reach_vox, 0.0, cm);
   const MaskView own = cm.own;
   const VolumeView<std::uint8_t> foreign = cm.foreign;
   const double t = seg.threshold;
@@ -381,16 +418,16 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
 void measure_arms(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
                   const Segmentation& seg, const StarShape& shape, const TemplateModel& model, index_t reach_vox,
                   std::span<const ContactBody> neighbours, bool mask_neighbours, ParticleResult& r) {
-  // the wall is not in the model: its blurred halo (3 σ_e inside the inner surface) is left out with it
-  const double wall_margin =
-      p.segment.tube_margin_vox + 3.0 * std::sqrt(p.match.psf_sigma_vox * p.match.psf_sigma_vox + 1.0 / 12.0);
+  // the wall (and the floor) is not in the model: its blurred halo (3 σ_e inside the inner surface) is left out
+  // with it
+  const double halo = 3.0 * std::sqrt(p.match.psf_sigma_vox * p.match.psf_sigma_vox + 1.0 / 12.0);
   CropMasks cm;
   if (mask_neighbours) {
-    crop_masks(crop, cand, crop_shared, seg, reach_vox, wall_margin, cm);
-  } else if (seg.tube) {  // the neighbours are in the model: only the tube wall is left out
+    crop_masks(crop, cand, crop_shared, seg, p.segment, reach_vox, halo, cm);
+  } else if (seg.tube || seg.floor) {  // the neighbours are in the model: only the container is left out
     cm.foreign_copy = Mask(crop.grey.shape(), crop.grey.spacing(), crop.grey.offset());
     cm.foreign = cm.foreign_copy->view();
-    mark_tube(*seg.tube, wall_margin, cm.foreign);
+    mark_container(seg, p.segment, halo, cm.foreign);
   }  // else nothing to leave out: no mask at all (an empty view)
   if (p.refine_with_neighbours && r.flags.find("failed") == std::string::npos) {
     const PoseRefinement pr = refine_pose_with_neighbours(crop.grey, crop.grey.offset(), cm.foreign, model, r.pose,
@@ -463,9 +500,12 @@ ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const Sta
   }
   c.bodies = static_cast<index_t>(bodies.size());
   const double d_vox = shape.d_mm / sp.x_mm;
-  c.contacts = detect_contacts(reader, bodies, d_vox, a.segmentation.tube, p.contact, p.segment.slab_slices);
+  c.contacts = detect_contacts(reader, bodies, d_vox, a.segmentation.tube, p.contact, p.segment.slab_slices,
+                               a.segmentation.floor);
   const auto median = static_cast<std::int64_t>(a.segmentation.threshold);
-  c.range = contact_threshold_range(c.contacts, bodies, d_vox, median, SupportRule{});
+  SupportRule rule;
+  if (a.segmentation.floor) rule.floor_z_vox = a.segmentation.floor->z_vox;
+  c.range = contact_threshold_range(c.contacts, bodies, d_vox, median, rule);
   const double b = median_of(bg), q = median_of(pk);
   const std::int64_t contrast = std::isfinite(b) && std::isfinite(q) && q != b
                                     ? contrast_threshold(b, q, p.contact_fraction)
@@ -589,8 +629,11 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
     const ContactResult& c = *a.contacts;
     const ThresholdStats& s = c.sweep[c.primary];
     report.note("contacts", fmt::format("{} candidates; at the contrast threshold {}: {} contacts, {} with the wall, "
-                                        "<Z> = {:.2f}; thresholds min/median/max {}/{}/{} ({})",
-                                        c.contacts.size(), s.threshold, s.contacts, s.wall_contacts, s.mean_z,
+                                        "{}<Z> = {:.2f}; thresholds min/median/max {}/{}/{} ({})",
+                                        c.contacts.size(), s.threshold, s.contacts, s.wall_contacts,
+                                        a.segmentation.floor ? fmt::format("{} with the floor, ", s.floor_contacts)
+                                                             : std::string(),
+                                        s.mean_z,
                                         c.range.min, c.range.median, c.range.max, c.range.rule));
   }
   if (!p.analyses) {
@@ -634,15 +677,17 @@ std::string particles_csv(const Analysis& a) {
   for (int q = 0; q < 12; ++q) s += fmt::format(",bend_{}", q);
   s += ",theta_sum,flags,radius_vox,core_voxels,label";
   for (int q = 0; q < 12; ++q) s += fmt::format(",bend_sigma_{}", q);
-  s += ",contacts,wall_contacts\n";
+  s += ",contacts,wall_contacts,floor_contacts\n";
   // contact numbers at the primary threshold: particle–particle contacts (a neighbour touched by two arm pairs counts
-  // twice, as in contacts.csv) and wall contacts
-  std::vector<int> z(a.particles.size(), 0), z_wall(a.particles.size(), 0);
+  // twice, as in contacts.csv), wall and floor contacts
+  std::vector<int> z(a.particles.size(), 0), z_wall(a.particles.size(), 0), z_floor(a.particles.size(), 0);
   if (a.contacts)
     for (const Contact& k : a.contacts->contacts) {
       if (!k.holds(a.contacts->thresholds[a.contacts->primary])) continue;
       if (k.id_b == kContactWall) {
         ++z_wall[static_cast<std::size_t>(k.id_a)];
+      } else if (k.id_b == kContactFloor) {
+        ++z_floor[static_cast<std::size_t>(k.id_a)];
       } else {
         ++z[static_cast<std::size_t>(k.id_a)];
         ++z[static_cast<std::size_t>(k.id_b)];
@@ -667,9 +712,10 @@ std::string particles_csv(const Analysis& a) {
     else
       s += std::string(12, ',');
     if (a.contacts)
-      s += fmt::format(",{},{}\n", z[static_cast<std::size_t>(r.id)], z_wall[static_cast<std::size_t>(r.id)]);
+      s += fmt::format(",{},{},{}\n", z[static_cast<std::size_t>(r.id)], z_wall[static_cast<std::size_t>(r.id)],
+                       z_floor[static_cast<std::size_t>(r.id)]);
     else
-      s += ",,\n";
+      s += ",,,\n";
   }
   return s;
 }

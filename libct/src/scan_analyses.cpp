@@ -62,7 +62,7 @@ ScanAnalyses scan_analyses(std::span<const ScanParticle> particles, std::span<co
       if (!c.holds(threshold)) continue;
       const std::size_t a = at(c.id_a);
       arm(a, c.arm_a);
-      if (c.id_b == kContactWall) {
+      if (is_container(c.id_b)) {  // the tube wall or the floor
         ++out.z_wall[a];
         continue;
       }

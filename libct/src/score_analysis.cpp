@@ -17,7 +17,8 @@
 namespace ct {
 
 AnalysisScore score_analysis(const synth::Scene& scene, const synth::Truth& truth,
-                             std::span<const FoundParticle> found, const std::vector<FoundContact>* contacts) {
+                             std::span<const FoundParticle> found, const std::vector<FoundContact>* contacts,
+                             bool floor_measured) {
   if (scene.shapes.empty()) throw ParameterError("score: the scene has no shape");
   AnalysisScore s;
   const StarShape& shape = scene.shapes.front();
@@ -63,7 +64,7 @@ AnalysisScore score_analysis(const synth::Scene& scene, const synth::Truth& trut
   };
   std::map<Key, double> gap;  // truth pair → smallest gap
   for (const auto& c : truth.pairs) {
-    if (c.b == synth::kFloorId) continue;
+    if (c.b == synth::kFloorId && !floor_measured) continue;
     const Key k = key(c.a, c.b);
     const auto it = gap.find(k);
     gap[k] = it == gap.end() ? c.gap_vox : std::min(it->second, c.gap_vox);
@@ -75,32 +76,42 @@ AnalysisScore score_analysis(const synth::Scene& scene, const synth::Truth& trut
     return it == to_truth.end() ? unknown++ : it->second;
   };
   for (const FoundContact& c : *contacts) {
+    if (c.id_b == kContactFloor && !floor_measured) continue;
     const std::int64_t a = truth_id(c.id_a);
-    called.insert(c.id_b == kContactWall ? Key{a, synth::kWallId} : key(a, truth_id(c.id_b)));
+    called.insert(c.id_b == kContactWall    ? Key{a, synth::kWallId}
+                  : c.id_b == kContactFloor ? Key{a, synth::kFloorId}
+                                            : key(a, truth_id(c.id_b)));
   }
-  ContactScore cs;
-  for (const auto& [k, g] : gap) {
-    const bool is_contact = g <= 0, was_called = called.count(k) > 0;
-    cs.true_contacts += is_contact;
-    cs.tp += is_contact && was_called;
-    cs.fn += is_contact && !was_called;
-    if (g > 0 && g < 1) {
-      ++cs.near_misses;
-      cs.called_near_misses += was_called;
+  // P / R / F1 over the pairs `in` selects
+  auto score_pairs = [&](auto&& in) {
+    ContactScore cs;
+    for (const auto& [k, g] : gap) {
+      if (!in(k)) continue;
+      const bool is_contact = g <= 0, was_called = called.count(k) > 0;
+      cs.true_contacts += is_contact;
+      cs.tp += is_contact && was_called;
+      cs.fn += is_contact && !was_called;
+      if (g > 0 && g < 1) {
+        ++cs.near_misses;
+        cs.called_near_misses += was_called;
+      }
     }
-  }
-  cs.called = int(called.size());
-  cs.fp = cs.called - cs.tp;
-  for (const Key& k : called) {
-    const auto it = gap.find(k);
-    cs.false_far += it == gap.end() || it->second >= 1.0;
-  }
-  auto f1 = [](int tp, int fp, int fn) { return 2 * tp + fp + fn > 0 ? 2.0 * tp / (2 * tp + fp + fn) : 1.0; };
-  cs.precision = cs.called ? double(cs.tp) / cs.called : 1.0;
-  cs.recall = cs.true_contacts ? double(cs.tp) / cs.true_contacts : 1.0;
-  cs.f1 = f1(cs.tp, cs.fp, cs.fn);
-  cs.f1_resolved = f1(cs.tp, cs.fp - cs.called_near_misses, cs.fn);
-  s.contacts = cs;
+    for (const Key& k : called) {
+      if (!in(k)) continue;
+      ++cs.called;
+      const auto it = gap.find(k);
+      cs.false_far += it == gap.end() || it->second >= 1.0;
+    }
+    cs.fp = cs.called - cs.tp;
+    auto f1 = [](int tp, int fp, int fn) { return 2 * tp + fp + fn > 0 ? 2.0 * tp / (2 * tp + fp + fn) : 1.0; };
+    cs.precision = cs.called ? double(cs.tp) / cs.called : 1.0;
+    cs.recall = cs.true_contacts ? double(cs.tp) / cs.true_contacts : 1.0;
+    cs.f1 = f1(cs.tp, cs.fp, cs.fn);
+    cs.f1_resolved = f1(cs.tp, cs.fp - cs.called_near_misses, cs.fn);
+    return cs;
+  };
+  s.contacts = score_pairs([](const Key&) { return true; });
+  if (floor_measured) s.floor_contacts = score_pairs([](const Key& k) { return k.second == synth::kFloorId; });
   return s;
 }
 
@@ -228,7 +239,9 @@ std::vector<FoundContact> read_found_contacts(const std::filesystem::path& path)
   for (std::size_t r = 0; r < c.rows.size(); ++r) {
     FoundContact k;
     k.id_a = std::int64_t(c.num(r, a));
-    k.id_b = c.rows[r][b] == "wall" ? kContactWall : std::int64_t(c.num(r, b));
+    k.id_b = c.rows[r][b] == "wall"    ? kContactWall
+             : c.rows[r][b] == "floor" ? kContactFloor
+                                       : std::int64_t(c.num(r, b));
     k.point_vox = {c.num(r, x), c.num(r, y), c.num(r, z)};
     k.normal = {c.num(r, nx), c.num(r, ny), c.num(r, nz)};
     k.arm_a = int(c.num(r, aa));
@@ -262,6 +275,11 @@ std::string score_table(const AnalysisScore& s) {
         c.true_contacts, c.called, c.precision, c.recall, c.f1, c.f1 >= 0.98 ? ": met" : ": NOT MET", c.near_misses,
         c.f1_resolved, c.false_far);
   }
+  if (s.floor_contacts) {
+    const ContactScore& c = *s.floor_contacts;
+    t += fmt::format("floor contacts true {}  called {}  P {:.3f}  R {:.3f}  F1 {:.3f}; called at gap ≥ 1 vox: {}\n",
+                     c.true_contacts, c.called, c.precision, c.recall, c.f1, c.false_far);
+  }
   return t;
 }
 
@@ -276,15 +294,16 @@ nlohmann::json score_json(const AnalysisScore& s) {
     j["bend_angles_scored"] = s.n_bends;
     j["min_overlap"] = s.min_overlap;
   }
-  if (s.contacts) {
-    const ContactScore& c = *s.contacts;
-    j["contacts"] = {{"true", c.true_contacts},        {"called", c.called},
-                     {"tp", c.tp},                     {"fp", c.fp},
-                     {"fn", c.fn},                     {"precision", c.precision},
-                     {"recall", c.recall},             {"f1", c.f1},
-                     {"f1_resolved", c.f1_resolved},   {"near_misses", c.near_misses},
-                     {"called_near_misses", c.called_near_misses}, {"false_far", c.false_far}};
-  }
+  auto cj = [](const ContactScore& c) {
+    return nlohmann::json{{"true", c.true_contacts},        {"called", c.called},
+                          {"tp", c.tp},                     {"fp", c.fp},
+                          {"fn", c.fn},                     {"precision", c.precision},
+                          {"recall", c.recall},             {"f1", c.f1},
+                          {"f1_resolved", c.f1_resolved},   {"near_misses", c.near_misses},
+                          {"called_near_misses", c.called_near_misses}, {"false_far", c.false_far}};
+  };
+  if (s.contacts) j["contacts"] = cj(*s.contacts);
+  if (s.floor_contacts) j["floor_contacts"] = cj(*s.floor_contacts);
   return j;
 }
 

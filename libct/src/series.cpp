@@ -160,11 +160,11 @@ Series series_analysis(std::span<const SeriesScan> scans, double max_move_vox, d
         Contact c;
         const auto ia = track_of.find(f.id_a);
         const auto ib = track_of.find(f.id_b);
-        if (ia == track_of.end() || (f.id_b != kContactWall && ib == track_of.end()))
+        if (ia == track_of.end() || (!is_container(f.id_b) && ib == track_of.end()))
           throw InputError(fmt::format("series: scan '{}' has a contact naming particle {} or {}, not in its particles",
                                        sc.name, f.id_a, f.id_b));
         c.id_a = ia->second;
-        c.id_b = f.id_b == kContactWall ? kContactWall : ib->second;
+        c.id_b = is_container(f.id_b) ? f.id_b : ib->second;
         c.arm_a = f.arm_a;
         c.arm_b = f.arm_b;
         c.point_vox = f.point_vox;

@@ -218,7 +218,7 @@ void draw_picture(const PlaneMap& m, const std::vector<float>& vox, std::span<co
   const double rc = std::max(2.0, 0.15 * 2 * r * m.s);
   for (const FoundContact& k : contacts) {
     if (!k.point_vox.allFinite() || std::abs(k.point_vox[m.an] - m.plane) > r) continue;
-    const cv::Vec3b c = k.id_b == kContactWall ? kWallContactColour : kContactColour;
+    const cv::Vec3b c = is_container(k.id_b) ? kWallContactColour : kContactColour;
     const cv::Point p = shifted(m.pixel(k.point_vox));
     cv::circle(out.image, p, int(std::lround((rc + 1) * 16)), cv::Scalar(0, 0, 0), cv::FILLED, cv::LINE_8, 4);
     cv::circle(out.image, p, int(std::lround(rc * 16)), cv::Scalar(c[0], c[1], c[2]), cv::FILLED, cv::LINE_8, 4);

@@ -29,7 +29,10 @@
 //    radial distance of its segment (an endpoint: the distance from a line is convex along a segment; ties: p1),
 //    clearance = inner radius − (that + r); a candidate when clearance < (max_axis_distance_d − 1) × d, point =
 //    halfway between the arm surface and the wall along the outward normal, normal = outward (into the wall).
-//    Per body, distinct points as above.
+//    Per body, distinct points as above. Floor candidates (find_floor_candidates, a ct::FloorFit): per arm the lowest
+//    point of its segment (an endpoint; ties: p1), clearance = its height − r − z_floor, a candidate under the same
+//    tolerance, point = halfway between the arm surface and the floor below it, normal = (0, 0, −1) (into the floor),
+//    arm_b = −1; per body, distinct points.
 // 2. Local test (merge_level): the grey is first averaged over 3×3×3 voxels (binomial weights 1-2-1, σ ≈ 0.7
 //    voxel; `smooth`, default on: without it the maximin path below follows the noise — 10 % noise lifts the merge
 //    level of a 1-voxel gap from 0.65 to 0.85 of the contrast). The box of side n = the odd integer nearest
@@ -49,7 +52,8 @@
 //    is the grey of the voxel whose addition first joins a seed of a to a seed of b (the maximin path value). The
 //    contact holds at t iff t < m (m = −1: never, e.g. no seed of a body in the box). test_contact_at does the plain
 //    binarize-and-label at one t (the reference the tests hold merge_level to).
-//    The wall in a box: body sd = inner radius − radial distance (negative in the wall and beyond).
+//    The wall in a box: body sd = inner radius − radial distance (negative in the wall and beyond); the floor:
+//    sd = z − z_floor (negative in the slab and below).
 // 3. Threshold sensitivity: the verdict of every contact at every threshold is m > t. Median = the segmentation's
 //    (Otsu) threshold. Maximum, automatic (contact_threshold_range), the paper's "increasing the median threshold to
 //    a point where clearly identifiable contacts are missed, such as the contacts that support particles on top of
@@ -72,13 +76,14 @@
 //    ct::analyze's poses are within 0.009 / 0.042 / 0.097 voxel (median / p95 / max) of the truth's. The model is the
 //    nominal solid (d, L), so a batch whose particles differ from the nominal diameter by more than the tolerance
 //    should widen it (+inf: the paper's test alone); bent arms are straight capsules in the model.
-// 4. Wall contacts: the same local test between a body and the wall body (the model gap: the tube's clearance).
+// 4. Wall and floor contacts: the same local test between a body and the wall (floor) body (the model gap: the
+//    clearance to the tube's inner wall, to the floor's top surface).
 // 5. Output: Contact (ids, arms, point, normal, gap from the model, merge level), contacts_csv / write_contacts_csv.
 //
 // Conventions: positions (x, y, z) in voxels of the whole volume, voxel [i, j, k] centred at (x, y, z) = (k, j, i);
 // a grey view carries its offset (a slab or crop of the volume). Lengths in voxels (index units: isotropic voxels;
 // with anisotropic spacing the tube geometry is physical, the rest index units). Ids are the caller's (≥ 0);
-// id_b = kContactWall (−1) for the tube. Memory: the grid (16 bytes per segment and cell it touches); a box test
+// id_b = kContactWall (−1) for the tube, kContactFloor (−2) for the floor. Memory: the grid (16 bytes per segment and cell it touches); a box test
 // ~40 bytes per box voxel; the streamed pass holds (slab + box) × ny × nx × 2 bytes of grey. Deterministic for any
 // thread count (OpenMP over candidates, results in candidate order).
 #pragma once
@@ -93,6 +98,7 @@
 #include "ct/label.hpp"
 #include "ct/particle.hpp"
 #include "ct/pose.hpp"
+#include "ct/floor.hpp"
 #include "ct/tube.hpp"
 #include "ct/volume.hpp"
 
@@ -103,7 +109,10 @@ class SlabReader;
 }
 struct BendResult;
 
-inline constexpr std::int64_t kContactWall = -1;  // id_b of a contact with the tube wall (= synth::kWallId)
+inline constexpr std::int64_t kContactWall = -1;   // id_b of a contact with the tube wall (= synth::kWallId)
+inline constexpr std::int64_t kContactFloor = -2;  // id_b of a contact with the floor (= synth::kFloorId)
+// A contact partner that is no particle (the tube wall, the floor).
+inline constexpr bool is_container(std::int64_t b) { return b == kContactWall || b == kContactFloor; }
 
 struct ArmSegment {
   Eigen::Vector3d p0 = Eigen::Vector3d::Zero(), p1 = Eigen::Vector3d::Zero();  // axis, voxels
@@ -122,8 +131,8 @@ ContactBody body_from_fit(std::int64_t id, const Pose& pose, const BendResult& f
 double body_signed_distance_vox(const ContactBody& b, const Eigen::Vector3d& p_vox);
 
 struct ContactCandidate {
-  index_t a = 0, b = 0;    // indices into the body list; b = kContactWall for the wall
-  int arm_a = -1, arm_b = -1;  // arm indices; wall: arm_b = 0
+  index_t a = 0, b = 0;    // indices into the body list; b = kContactWall for the wall, kContactFloor the floor
+  int arm_a = -1, arm_b = -1;  // arm indices; wall: arm_b = 0; floor: arm_b = −1
   Eigen::Vector3d point_vox = Eigen::Vector3d::Zero();
   Eigen::Vector3d normal = Eigen::Vector3d::UnitX();  // unit, from a towards b (into the wall)
   double gap_vox = 0;                                 // model surface gap (axis distance − r_a − r_b; wall: clearance)
@@ -137,6 +146,8 @@ std::vector<ContactCandidate> find_contact_candidates(std::span<const ContactBod
                                                       const CandidateSearchOptions& opt = {});
 std::vector<ContactCandidate> find_wall_candidates(std::span<const ContactBody> bodies, const TubeFit& tube,
                                                    const CandidateSearchOptions& opt = {});
+std::vector<ContactCandidate> find_floor_candidates(std::span<const ContactBody> bodies, const FloorFit& floor,
+                                                    const CandidateSearchOptions& opt = {});
 
 struct LocalTestOptions {
   double box_d = 0.6;                               // box side in units of d (paper: 21 px ≈ 0.6 d)
@@ -156,22 +167,26 @@ struct MergeLevel {
 std::vector<index_t> contact_neighbours(std::span<const ContactBody> bodies, const ContactCandidate& c,
                                         double d_vox, const LocalTestOptions& opt = {});
 // The local test of one candidate. `grey` is the volume or a part of it (its offset says where). `neighbours`:
-// indices of the other bodies to own voxels (contact_neighbours). `tube` is needed for wall candidates.
+// indices of the other bodies to own voxels (contact_neighbours). `tube` is needed for wall candidates, `floor` for
+// floor candidates (ParameterError without).
 MergeLevel merge_level(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
                        const ContactCandidate& c, std::span<const index_t> neighbours, double d_vox,
-                       const LocalTestOptions& opt = {}, const TubeFit* tube = nullptr);
+                       const LocalTestOptions& opt = {}, const TubeFit* tube = nullptr,
+                       const FloorFit* floor = nullptr);
 // Plain reference: binarize the box at t, label it (same ownership and seeds), one domain with both seeds?
 bool test_contact_at(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
                      const ContactCandidate& c, std::span<const index_t> neighbours, double d_vox, std::uint16_t t,
-                     const LocalTestOptions& opt = {}, const TubeFit* tube = nullptr);
+                     const LocalTestOptions& opt = {}, const TubeFit* tube = nullptr,
+                     const FloorFit* floor = nullptr);
 // The global-threshold mode (see the header comment): no box, no seeds.
 MergeLevel global_merge_level(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
                               const ContactCandidate& c, std::span<const index_t> neighbours, double d_vox,
-                              const LocalTestOptions& opt = {}, const TubeFit* tube = nullptr);
+                              const LocalTestOptions& opt = {}, const TubeFit* tube = nullptr,
+                              const FloorFit* floor = nullptr);
 
 struct Contact {
-  std::int64_t id_a = 0, id_b = 0;  // body ids; id_b = kContactWall for the tube
-  index_t a = 0, b = 0;             // body indices (b = kContactWall)
+  std::int64_t id_a = 0, id_b = 0;  // body ids; id_b = kContactWall for the tube, kContactFloor for the floor
+  index_t a = 0, b = 0;             // body indices (b = kContactWall / kContactFloor)
   int arm_a = -1, arm_b = -1;
   Eigen::Vector3d point_vox = Eigen::Vector3d::Zero();
   Eigen::Vector3d normal = Eigen::Vector3d::UnitX();
@@ -186,26 +201,28 @@ struct Contact {
 struct ContactOptions {
   CandidateSearchOptions search{};
   LocalTestOptions local{};
-  bool walls = true;          // with a tube: particle–wall candidates too
+  bool walls = true;          // with a tube: particle–wall candidates too; with a floor: particle–floor ones
   bool global_mode = false;   // also compute global_level
   double max_model_gap_vox = 0.3;  // the fitted poses' gap must not exceed this (+inf: the box test alone)
   void validate() const;
 };
 // Candidates (and wall candidates) and the merge level of each, on a grey volume in memory (or the part of it the
 // view holds). d_vox: the particle diameter in voxels (the box size). Every candidate is returned, with its level.
+// `floor`: the floor found (floor.hpp), for the floor candidates (after the wall ones).
 std::vector<Contact> detect_contacts(VolumeView<const std::uint16_t> grey, std::span<const ContactBody> bodies,
                                      double d_vox, const std::optional<TubeFit>& tube = std::nullopt,
-                                     const ContactOptions& opt = {});
+                                     const ContactOptions& opt = {}, const std::optional<FloorFit>& floor = std::nullopt);
 // The same streamed from a volume file: slabs of `slab_slices` plus the box height; each candidate is tested in the
 // window holding its box (same results as the in-memory call).
 std::vector<Contact> detect_contacts(io::SlabReader& reader, std::span<const ContactBody> bodies, double d_vox,
                                      const std::optional<TubeFit>& tube = std::nullopt, const ContactOptions& opt = {},
-                                     index_t slab_slices = 32);
+                                     index_t slab_slices = 32, const std::optional<FloorFit>& floor = std::nullopt);
 
 struct SupportRule {
   Eigen::Vector3d down = -Eigen::Vector3d::UnitZ();  // gravity (voxel frame; z up in the scans)
   double support_margin_vox = 0.0;                   // a supporting point lies at least this far below the centre
   double floor_z_vox = 0.0;                          // bodies reaching within d of this height are not eligible
+                                                     // (ct::analyze: the floor found, else the volume bottom)
   double support_fraction = 1.0;                     // of the eligible bodies that must keep a supporting contact
   void validate() const;
 };
@@ -234,17 +251,18 @@ struct ThresholdStats {
   std::int64_t threshold = 0;
   index_t contacts = 0;       // particle–particle contacts holding at this threshold
   index_t wall_contacts = 0;  // particle–wall
+  index_t floor_contacts = 0; // particle–floor
   double mean_z = 0;          // 2 · contacts / bodies (particle–particle; a pair counts once per body)
-  double mean_z_with_walls = 0;
+  double mean_z_with_walls = 0;  // (2 · contacts + wall + floor contacts) / bodies
 };
 std::vector<ThresholdStats> sweep_thresholds(std::span<const Contact> contacts, index_t n_bodies,
                                              std::span<const std::int64_t> thresholds);
-// Per-body contact numbers at threshold t (particle–particle and wall).
+// Per-body contact numbers at threshold t (particle–particle, and with_walls the wall and floor ones).
 std::vector<int> contact_numbers(std::span<const Contact> contacts, index_t n_bodies, std::int64_t t,
                                  bool with_walls = true);
 
 // contacts.csv: id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at,box_level — one row per contact that
-// holds at `thresholds[primary]` (all of them with all_candidates); id_b = "wall"; holds_at = the thresholds of the
+// holds at `thresholds[primary]` (all of them with all_candidates); id_b = "wall" / "floor"; holds_at = the thresholds of the
 // list at which it holds, '|'-separated; box_level the box test's level alone; x..nz with 4 decimals.
 std::string contacts_csv(std::span<const Contact> contacts, std::span<const std::int64_t> thresholds,
                          std::size_t primary = 0, bool all_candidates = false);

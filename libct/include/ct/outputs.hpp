@@ -28,7 +28,8 @@
 
 namespace ct {
 
-// What a segmentation found and with which parameters: "input", "parameters", "segmentation", "tube".
+// What a segmentation found and with which parameters: "input", "parameters", "segmentation", "tube", "floor"
+// (z_floor_vox: its top surface; null when none was found or looked for).
 nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p);
 
 // Writes the files above into `dir` (which must exist) and returns report.json's content. `extra`'s keys are added

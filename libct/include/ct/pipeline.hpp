@@ -6,8 +6,10 @@
 // (r = fraction × d) → label → drop specks, streamed so that the 16-bit input is never whole in memory:
 //   pass 1 (Otsu only): slab by slab, the 65 536-bin histogram (and per-slice Otsu);
 //   tube (TubeMode auto / required): find_tube on a sample of slices (tube.hpp); TubeMode::none skips it;
-//   pass 2: slab by slab, binarize, drop the tube wall and beyond (mask_tube, with margin tube_margin_vox), and
-//   feed the streaming Eroder; eroded slices go into the core mask;
+//   floor (FloorMode auto / required): find_floor on the bottom slices (floor.hpp); FloorMode::none skips it;
+//   pass 2: slab by slab, binarize, drop the tube wall and beyond (mask_tube, with margin tube_margin_vox) and the
+//   floor slab and below (mask_floor, margin floor_margin_vox), and feed the streaming Eroder; eroded slices go
+//   into the core mask;
 //   then label the core into runs (RunLabels) and drop components below the speck size.
 // Memory: the core mask (1 byte/voxel) + one input slab + the eroder's window + the runs; no label volume (paint one
 // per particle box from the runs, or label_volume() when a whole one is wanted).
@@ -22,6 +24,7 @@
 #include "ct/candidates.hpp"
 #include "ct/contacts.hpp"
 #include "ct/distance.hpp"
+#include "ct/floor.hpp"
 #include "ct/io/reader.hpp"
 #include "ct/label.hpp"
 #include "ct/report.hpp"
@@ -35,11 +38,16 @@
 namespace ct {
 
 enum class ThresholdMode { otsu_global, otsu_per_slice, manual };
-// none: no tube detection (a scene without a tube); auto_detect: find it, go on without one if none is found;
-// required: InputError naming the file when none is found.
-enum class TubeMode { none, auto_detect, required };
-std::string_view tube_mode_name(TubeMode m);  // "none", "auto", "required"
-TubeMode parse_tube_mode(std::string_view s);  // ParameterError for an unknown name
+// How a container part (the tube, the floor) is looked for. none: no detection (a scene without one);
+// auto_detect: find it, go on without one if none is found; required: InputError naming the file when none is found.
+enum class DetectMode { none, auto_detect, required };
+using TubeMode = DetectMode;
+using FloorMode = DetectMode;
+std::string_view detect_mode_name(DetectMode m);  // "none", "auto", "required"
+// ParameterError for an unknown name, naming `what` ("tube", "floor")
+DetectMode parse_detect_mode(std::string_view s, std::string_view what);
+inline std::string_view tube_mode_name(TubeMode m) { return detect_mode_name(m); }
+inline TubeMode parse_tube_mode(std::string_view s) { return parse_detect_mode(s, "tube"); }
 std::string_view threshold_mode_name(ThresholdMode m);  // "otsu", "otsu-per-slice", "manual"
 ThresholdMode parse_threshold_mode(std::string_view s);  // ParameterError for an unknown name
 
@@ -59,6 +67,11 @@ struct SegmentParams {
   TubeMode tube = TubeMode::none;
   TubeOptions tube_options{};
   double tube_margin_vox = 1.0;  // voxels this close to the inner wall are dropped with it
+  // Floor (floor.hpp): found in the bottom slices after the tube (its bore is the disc looked at), then masked
+  // with the voxels up to floor_margin_vox above its top surface.
+  FloorMode floor = FloorMode::none;
+  FloorOptions floor_options{};
+  double floor_margin_vox = 1.0;
   // Labelling.
   Connectivity connectivity = Connectivity::c26;
   // Components smaller than this fraction of one particle's expected eroded core are specks, dropped.
@@ -78,6 +91,7 @@ struct Segmentation {
   Radius erosion_radius{};                     // as used
   double erosion_radius_mm = 0.0;              // the same in mm (x spacing for a voxel radius)
   std::optional<TubeFit> tube;                 // found (TubeMode auto / required)
+  std::optional<FloorFit> floor;               // found (FloorMode auto / required)
   index_t foreground_voxels = 0;               // after binarization (and tube masking)
   index_t core_voxels = 0;                     // after erosion
   index_t min_component_voxels = 0;            // speck size used
@@ -112,6 +126,7 @@ struct AnalyzeParams {
   SegmentParams segment = [] {
     SegmentParams s;
     s.tube = TubeMode::auto_detect;  // a scan without a tube costs a few slice reads
+    s.floor = FloorMode::auto_detect;  // without a floor: the bottom max(16, nz / 10) slices read
     return s;
   }();
   double multi_volume_ratio = 1.5;  // candidates: a core this many times a particle's is several particles
@@ -167,9 +182,9 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& params, RunReport&
 std::vector<ScanParticle> scan_particles(const Analysis& a);
 
 // particles.csv: id,x,y,z,r00,r01,r02,r10,r11,r12,r20,r21,r22,overlap,bend_0..bend_11,theta_sum,flags, then
-// radius_vox,core_voxels,label,bend_sigma_0..bend_sigma_11,contacts,wall_contacts (see README). Bends are empty for
-// spheres and when bends were not asked for; contacts (particle–particle contacts at the primary threshold) and
-// wall_contacts are empty when contacts did not run.
+// radius_vox,core_voxels,label,bend_sigma_0..bend_sigma_11,contacts,wall_contacts,floor_contacts (see README). Bends
+// are empty for spheres and when bends were not asked for; contacts (particle–particle contacts at the primary
+// threshold), wall_contacts and floor_contacts are empty when contacts did not run.
 std::string particles_csv(const Analysis& a);
 
 }  // namespace ct

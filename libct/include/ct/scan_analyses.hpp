@@ -7,8 +7,8 @@
 //   scan: theta_against_reference_deg). NaN = not measured (a failed fit, a sphere): ranked in no set.
 // - Contacts: those holding at `threshold` (Contact::holds). Z_i (`z`) = the number of DISTINCT particles touching i
 //   (a neighbour touching at two arm pairs counts once); `z_arm_pairs` counts each arm-pair contact (contacts.csv's
-//   rows, particles.csv's `contacts` column); `z_wall` the contacts with the tube; `arm_contacts[a]` the contacts
-//   (particle or wall) on arm a. ⟨Z⟩ in the cluster statistics uses `z` (particle–particle, distinct).
+//   rows, particles.csv's `contacts` column); `z_wall` the contacts with the container (the tube wall and the
+//   floor); `arm_contacts[a]` the contacts (particle, wall or floor) on arm a. ⟨Z⟩ in the cluster statistics uses `z` (particle–particle, distinct).
 // - Profile: heights relative to the shear plane z0 (`shear_plane_z_vox`; default the mid-height of the particle
 //   centres, (min + max)/2), windows of width window_L·L centred every step_L·L out to the farthest centre.
 // - Fabric: the unit normals of the particle–particle contacts holding at `threshold` (wall contacts left out).

@@ -7,11 +7,12 @@
 // rotation between the found and true frames modulo the hexapod's 24 symmetries (orientation_error_deg); bends
 // |θ_found − θ_true| per arm pair after mapping the found arms onto the true ones (hexapod_arm_map,
 // bends_in_true_order), θ_true from synth::compute_truth on its fit range. Spheres: centres only.
-// Contacts, per pair (particle–particle, and particle–wall per particle; the floor is not measured and left out):
+// Contacts, per pair (particle–particle, particle–wall per particle, and particle–floor per particle when the scan's
+// floor was found — floor_measured; else the truth's floor contacts are left out, the floor not being measured):
 // a truth pair is a contact iff its smallest gap ≤ 0; a found contact is mapped to truth ids through the particle
 // match (a found particle without a match makes its contact false). P / R / F1 over every pair; "resolved" leaves
 // out the truth pairs at 0 < gap < 1 voxel (calls there are neither right nor wrong); false_far = calls at a true
-// gap ≥ 1 voxel (or no near truth pair at all).
+// gap ≥ 1 voxel (or no near truth pair at all). The floor's pairs alone are scored once more (floor_contacts).
 // The targets quoted (score_table): centre median ≤ 0.2 / p95 ≤ 0.5 voxel, orientation ≤ 0.1° / 0.3°, bends ≤ 0.15° /
 // 0.4°, recall 100 %, no false particle, contact F1 ≥ 0.98.
 #pragma once
@@ -42,7 +43,7 @@ struct FoundParticle {
   std::string flags;
 };
 struct FoundContact {
-  std::int64_t id_a = 0, id_b = 0;  // id_b = kContactWall for the tube
+  std::int64_t id_a = 0, id_b = 0;  // id_b = kContactWall for the tube, kContactFloor for the floor
   Eigen::Vector3d point_vox = Eigen::Vector3d::Zero();
   int arm_a = -1, arm_b = -1;
   Eigen::Vector3d normal = Eigen::Vector3d::UnitX();
@@ -61,11 +62,13 @@ struct AnalysisScore {
   std::size_t n_bends = 0;  // angles scored
   double min_overlap = 1;   // over the scored particles
   std::optional<ContactScore> contacts;
+  std::optional<ContactScore> floor_contacts;  // the particle–floor pairs alone (floor_measured)
 };
 
-// `contacts` null: contacts were not measured.
+// `contacts` null: contacts were not measured. floor_measured: the scan's floor was found (its contacts measured).
 AnalysisScore score_analysis(const synth::Scene& scene, const synth::Truth& truth,
-                             std::span<const FoundParticle> found, const std::vector<FoundContact>* contacts);
+                             std::span<const FoundParticle> found, const std::vector<FoundContact>* contacts,
+                             bool floor_measured = false);
 
 // From a pipeline result (contacts at the primary threshold).
 std::vector<FoundParticle> found_particles(const Analysis& a);
@@ -74,7 +77,7 @@ std::optional<std::vector<FoundContact>> found_contacts(const Analysis& a);
 // From `ct analyze`'s files (particles.csv, contacts.csv; columns by name). InputError naming the file and line on a
 // missing column or a bad number.
 std::vector<FoundParticle> read_found_particles(const std::filesystem::path& particles_csv);
-// contacts.csv: id_b "wall" → kContactWall.
+// contacts.csv: id_b "wall" → kContactWall, "floor" → kContactFloor.
 std::vector<FoundContact> read_found_contacts(const std::filesystem::path& contacts_csv);
 
 // A short table of the errors against the issues' targets (plain text, one line per measure).

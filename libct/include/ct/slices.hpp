@@ -78,7 +78,7 @@ struct SlicePicture {
 // the contact colours).
 cv::Vec3b particle_colour(std::int64_t id);
 inline const cv::Vec3b kContactColour{0, 255, 255};      // yellow: particle–particle contact
-inline const cv::Vec3b kWallContactColour{255, 0, 255};  // magenta: particle–tube contact
+inline const cv::Vec3b kWallContactColour{255, 0, 255};  // magenta: particle–tube (and particle–floor) contact
 
 // The pictures requested in options.planes, in the order xy, xz, yz. Contacts with id_b = kContactWall are wall
 // contacts. ParameterError for bad options (SliceOptions::validate: scale, voxel_mm, the shape, the percentiles,

@@ -537,4 +537,26 @@ void write_scene(const std::filesystem::path& path, const Scene& s) {
   }
 }
 
+Scene with_floor_drawn(const Scene& s, double thickness_mm) {
+  if (!(std::isfinite(thickness_mm) && thickness_mm > 0))
+    throw ParameterError(fmt::format("floor thickness {} mm must be a finite length > 0", thickness_mm));
+  Scene out = s;
+  Floor f = s.floor.value_or(Floor{});
+  f.thickness_mm = thickness_mm;
+  out.floor = f;
+  const double vx = s.volume.voxel_mm;
+  if (!(vx > 0)) throw ParameterError(fmt::format("scene voxel_mm = {} must be > 0", vx));
+  // slices added below so that the bottom one lies in the slab (its centre within one voxel above the slab's base)
+  const double below = (s.volume.origin_mm.z() - (f.z_mm - thickness_mm)) / vx;
+  if (below > 0) {
+    const auto k = static_cast<index_t>(std::floor(below + 1e-9));
+    out.volume.origin_mm.z() -= double(k) * vx;
+    out.volume.shape.nz += k;
+  }
+  if (out.volume.origin_mm.z() + vx * double(out.volume.shape.nz - 1) <= f.z_mm)
+    throw ParameterError(fmt::format("the floor's top surface z = {} mm lies above the volume (its top slice at {} mm)",
+                                     f.z_mm, out.volume.origin_mm.z() + vx * double(out.volume.shape.nz - 1)));
+  return out;
+}
+
 }  // namespace ct::synth

@@ -174,6 +174,13 @@ ArmCurve arm_curve(const StarShape& shape, int a, const ArmBend* bend);
 // validate_scene's errors for the input scene.
 Scene with_cantilever_bends(const Scene& s, double youngs_modulus_pa, double clamp_mm = -1.0, double max_tip_deg = 60.0);
 
+// The scene with its floor drawn: a slab of `thickness_mm` below the floor's top surface (the scene's floor, or a
+// floor at z = 0 — the DEM's — when it has none), and the volume grown downward (whole slices, the same voxels
+// above) until its bottom slice lies in the slab, centred at most one voxel above the slab's base; a volume that
+// reaches that low already is kept. ParameterError for a thickness that is not a finite length > 0, or a floor top
+// above the volume.
+Scene with_floor_drawn(const Scene& s, double thickness_mm);
+
 // Signed distance (mm, negative inside) from a body point to the bent particle (union of the arms' solids; a sphere
 // shape ignores bends). With no bends it equals ct::signed_distance_mm.
 double signed_distance_bent_mm(const StarShape& shape, const std::vector<ArmBend>& bends, const Eigen::Vector3d& p_body);
