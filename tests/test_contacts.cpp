@@ -568,6 +568,103 @@ TEST(Contacts, ParticleAtTheTubeWallTouchingOrOneVoxelAway) {
   EXPECT_THROW(merge_level(g.view(), one, w, {}, 10.0), ParameterError);
 }
 
+// A sphere (d = 10 voxels) and a hexapod's arm (pointing down, upright or tilted 30°) resting on a drawn floor
+// (the wall's grey, 34000), touching it or 1, 2, 3 voxels above it: the floor candidate (id_b = floor, normal into
+// the floor, the gap of the model), the box test's verdict at the contrast threshold (contact iff touching, blur
+// σ ≤ 1 voxel, noise 10 %), detect_contacts with the floor, and the floor in the sweep and contacts.csv.
+TEST(Contacts, SphereAndArmOnTheFloorTouchingOrApart) {
+  const StarShape sphere = StarShape::sphere(kDvox * kVox);
+  for (int kind = 0; kind < 3; ++kind)
+    for (double gap : {0.0, 1.0, 2.0, 3.0}) {
+      synth::Scene s;
+      s.shapes = {kind == 0 ? sphere : kShape};
+      s.volume.voxel_mm = kVox;
+      s.floor = synth::Floor{0.0, 12 * kVox};
+      synth::SceneParticle p;
+      const double r = kShape.radius_mm(), h = kShape.arm_half_length_mm();
+      Eigen::Vector3d low_mm;  // the lowest point of the solid
+      if (kind == 0) {
+        p.centre_mm = Eigen::Vector3d(0.1, -0.2, r + gap * kVox);
+        low_mm = p.centre_mm - Eigen::Vector3d(0, 0, r);
+      } else {  // arm 1 (−column 0) down, upright or tilted by 30°
+        const double tilt = kind == 1 ? 0.0 : 30.0 * kDeg;
+        const Eigen::Vector3d down(std::sin(tilt), 0.0, -std::cos(tilt));
+        std::mt19937_64 rng(11);
+        p.R = rotation_with_axis(-down, 0, rng);
+        p.centre_mm = Eigen::Vector3d(0.1, -0.2, r + gap * kVox) - h * down;
+        low_mm = p.centre_mm + h * down - Eigen::Vector3d(0, 0, r);
+      }
+      s.particles = {p};
+      const index_t n = 36;
+      s.volume.shape = {n, n, n};
+      s.volume.origin_mm = Eigen::Vector3d(low_mm.x(), low_mm.y(), 0.0) - Eigen::Vector3d::Constant(17.3 * kVox);
+      synth::TruthParams tp;
+      tp.near_gap_vox = 4;
+      const synth::Truth truth = synth::compute_truth(s, tp);
+      double gf = 1e9;
+      for (const auto& k : truth.pairs)
+        if (k.b == synth::kFloorId) gf = std::min(gf, k.gap_vox);
+      ASSERT_NEAR(gf, gap, 1e-6);
+      FloorFit ff;
+      ff.z_vox = s.volume.to_vox(Eigen::Vector3d::Zero()).z();
+      const auto bodies = truth_bodies(s);
+      CandidateSearchOptions so;
+      so.max_axis_distance_d = 1.4;  // 3 voxels = 0.3 d: still a candidate
+      const auto fc = find_floor_candidates(bodies, ff, so);
+      ASSERT_EQ(fc.size(), 1u) << kind << " gap " << gap;
+      EXPECT_EQ(fc[0].b, kContactFloor);
+      EXPECT_EQ(fc[0].arm_a, kind == 0 ? 0 : 1);
+      EXPECT_EQ(fc[0].arm_b, -1);
+      EXPECT_NEAR(fc[0].gap_vox, gap, 1e-6);
+      EXPECT_NEAR((fc[0].normal - Eigen::Vector3d(0, 0, -1)).norm(), 0, 1e-12);
+      const Eigen::Vector3d mid = s.volume.to_vox(low_mm) - Eigen::Vector3d(0, 0, 0.5 * gap);
+      EXPECT_NEAR((fc[0].point_vox - mid).norm(), 0, 1e-6);
+      if (gap != 1.0) EXPECT_EQ(find_floor_candidates(bodies, ff).empty(), gap > 1.0);  // 1.1 d: within 1 voxel
+      for (double blur : {0.5, 1.0}) {
+        const auto rp = render_params(blur, 0.1, 8);
+        const auto grey = synth::render_slab(s, rp, 0, n);
+        const std::int64_t tc = contrast_threshold(rp.background_level, rp.particle_level);
+        const MergeLevel m = merge_level(grey.view(), bodies, fc[0], {}, kDvox, {}, nullptr, &ff);
+        EXPECT_GT(m.seeds_a, 0);
+        EXPECT_GT(m.seeds_b, 0);
+        std::printf("floor kind %d gap %.0f blur %.1f: merge level %.3f of the contrast\n", kind, gap, blur,
+                    fraction_of(m.level, rp));
+        EXPECT_EQ(m.level > tc, gap == 0.0) << "kind " << kind << " gap " << gap << " blur " << blur << " level "
+                                            << fraction_of(m.level, rp);
+        if (gap == 0.0 || gap == 1.0) {  // the reference test at one threshold agrees
+          EXPECT_EQ(test_contact_at(grey.view(), bodies, fc[0], {}, kDvox, std::uint16_t(tc), {}, nullptr, &ff),
+                    m.level > tc);
+        }
+        ContactOptions co;
+        co.search = so;
+        const auto all = detect_contacts(grey.view(), bodies, kDvox, std::nullopt, co, ff);
+        ASSERT_EQ(all.size(), 1u);
+        EXPECT_EQ(all[0].id_b, kContactFloor);
+        EXPECT_EQ(all[0].box_level, m.level);
+        EXPECT_EQ(all[0].level, gap <= co.max_model_gap_vox ? m.level : -1);
+        const std::vector<std::int64_t> ts{tc};
+        const auto sw = sweep_thresholds(all, 1, ts);
+        EXPECT_EQ(sw[0].floor_contacts, gap == 0.0 ? 1 : 0);
+        EXPECT_EQ(sw[0].wall_contacts, 0);
+        EXPECT_EQ(sw[0].contacts, 0);
+        if (gap == 0.0) {
+          EXPECT_DOUBLE_EQ(sw[0].mean_z_with_walls, 1.0);
+          const std::string csv = contacts_csv(all, ts, 0);
+          EXPECT_NE(csv.find("\n0,floor,"), std::string::npos) << csv;
+          EXPECT_NE(csv.find(",0.0000,0.0000,-1.0000,"), std::string::npos) << csv;
+          EXPECT_EQ(contact_numbers(all, 1, tc), std::vector<int>{1});
+          EXPECT_EQ(contact_numbers(all, 1, tc, false), std::vector<int>{0});
+        }
+      }
+    }
+  // a floor candidate without the floor is a parameter error
+  ContactCandidate f;
+  f.b = kContactFloor;
+  std::vector<ContactBody> one{ContactBody{0, {0, 0, 0}, 5, {ArmSegment{}}}};
+  const Volume<std::uint16_t> g(Shape{8, 8, 8});
+  EXPECT_THROW(merge_level(g.view(), one, f, {}, 10.0), ParameterError);
+}
+
 // ------------------------------------------------------------------------------------ thresholds and output ----
 TEST(Contacts, ThresholdRangeBySupportSweepAndCsv) {
   // Four bodies in a column: 0 at the bottom (resting on the floor), 1 on 0, 2 on 1, 3 beside 2 (held from below by

@@ -489,7 +489,7 @@ std::vector<ContactCandidate> find_wall_candidates(std::span<const ContactBody> 
 std::vector<ContactCandidate> find_floor_candidates(std::span<const ContactBody> bodies, const FloorFit& floor,
                                                     const CandidateSearchOptions& opt) {
   opt.validate();
-  const Eigen::Vector3d down = -Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d down(0.0, 0.0, -1.0);
   std::vector<ContactCandidate> out;
   for (std::size_t i = 0; i < bodies.size(); ++i) {
     const ContactBody& b = bodies[i];

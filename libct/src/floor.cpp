@@ -21,16 +21,6 @@ void FloorOptions::validate() const {
   if (min_disc_voxels < 1) throw ParameterError(fmt::format("floor min_disc_voxels = {} must be ≥ 1", min_disc_voxels));
 }
 
-namespace {
-
-double median_of(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-}  // namespace
-
 std::optional<FloorFit> find_floor(io::SlabReader& reader, std::uint16_t threshold, const TubeFit* tube,
                                    const FloorOptions& o) {
   o.validate();
@@ -83,17 +73,20 @@ std::optional<FloorFit> find_floor(io::SlabReader& reader, std::uint16_t thresho
   }
   if (k0 < 0 || k1 + w + 1 >= sh.nz) return std::nullopt;  // no slab, or no room above it for the edge
   const index_t read = static_cast<index_t>(P.size());
-  std::vector<double> deep, above;
-  for (index_t z = k0; z <= k1 - w; ++z) deep.push_back(P[std::size_t(z)]);
-  const double F = deep.empty() ? *std::max_element(P.begin() + k0, P.begin() + k1 + 1) : median_of(deep);
-  for (index_t z = k1 + w + 1; z <= std::min(k1 + w + 3, read - 1); ++z) above.push_back(P[std::size_t(z)]);
-  const double B = median_of(above);
+  // F: the plateau (the run's largest value: the blurred faces only lower it); B: the lowest value above the edge
+  // (particles resting on the floor only raise it further up)
+  const auto top = std::max_element(P.begin() + k0, P.begin() + k1 + 1);
+  const double F = *top;
+  const double B = *std::min_element(P.begin() + k1 + 1, P.begin() + std::min(k1 + w + 4, read));
   if (!(F > B)) return std::nullopt;
-  const index_t zs = std::max(k0, k1 - w);
-  double area = 0;
-  for (index_t z = zs; z <= k1 + w; ++z) area += (P[std::size_t(z)] - B) / (F - B);
+  // the top surface: where the profile crosses the half level going up from the plateau, linearly interpolated
+  const double half = 0.5 * (F + B);
+  index_t zc = static_cast<index_t>(top - P.begin()) + 1;
+  while (zc < read && P[std::size_t(zc)] > half) ++zc;
+  if (zc >= read) return std::nullopt;
+  const double p0 = P[std::size_t(zc - 1)], p1 = P[std::size_t(zc)];
   FloorFit f;
-  f.z_vox = double(zs) - 0.5 + area;
+  f.z_vox = double(zc - 1) + (p0 - half) / (p0 - p1);
   f.bottom_slice = k0;
   f.top_slice = k1;
   f.floor_level = F;

@@ -12,19 +12,20 @@
 //      disc is foreground — no packing fills a slice like that. The slab = the first run of consecutive floor
 //      slices [k0, k1], which must start within the bottom `search_slices` slices (0: max(16, nz / 10)); none there
 //      (or the run reaching the volume's top) → no floor (nullopt), after reading only those slices.
-//   3. Levels: F = median of P over the slab's slices deeper than k1 − edge_window_vox (all of them when the slab is
-//      thinner, their maximum), B = median of P over the slices k1 + w + 1 .. k1 + w + 3 (w = edge_window_vox),
-//      those just above the edge: particles are sparse there.
-//   4. The top surface, from the area under the normalised profile (exact for a partial-volume step under any
-//      symmetric blur narrower than w: the samples of a box-filtered function sum to its integral):
-//          z_vox = z_s − ½ + Σ_{z = z_s}^{k1 + w} (P(z) − B) / (F − B),   z_s = max(k0, k1 − w).
-//      The same percentile on every slice cancels the bias of additive noise (P = profile + the noise quantile).
+//   3. Levels: F = the largest P of the slab's slices (its blurred faces only lower P), B = the smallest P of the
+//      slices k1 + 1 .. k1 + w + 3 (w = edge_window_vox) just above it: particles resting on the floor only raise P
+//      there (a first layer of arms lying on the floor raises it a few voxels up; the minimum is nearest the
+//      background).
+//   4. The top surface: where P crosses the half level (F + B) / 2 going up from the plateau's slice, by linear
+//      interpolation between the two slices that bracket it (the half-level iso-surface of a blurred step is its
+//      surface; the same percentile on every slice cancels additive noise: P = profile + the noise quantile).
 //      Measured (test_floor: blur σ 0–1.5 voxel, noise 0–10 % of the contrast, with and without a tube and
-//      particles resting on it): |z_vox − truth| ≤ 0.011 voxel.
+//      particles resting on it; a DEM pour rendered with its floor): |z_vox − truth| ≤ 0.08 voxel (the largest for
+//      a sharp step: linear interpolation of a partial-volume voxel).
 // No floor (nullopt) also when a slice's disc holds fewer than min_disc_voxels voxels, when the volume ends less than
 // w + 2 slices above the slab, or when F ≤ B.
-// Limits: the floor is horizontal (⟂ z) and at the bottom of the volume; a tilted base plate is not modelled; a slab
-// with background below it must be at least 2w + 1 slices thick (its lower face is then outside the sum).
+// Limits: the floor is horizontal (⟂ z) and at the bottom of the volume; a tilted base plate is not modelled; the
+// slab should be a few voxels thick (its plateau is F).
 //
 // Conventions: positions in voxels (voxel [i, j, k] at (x, y, z) = (k, j, i)); z_vox is the height of the top
 // surface in voxel coordinates (a voxel centred at z lies below it when z < z_vox).
@@ -42,7 +43,7 @@ struct FloorOptions {
   index_t search_slices = 0;     // the slab must start within the bottom this many slices (0: max(16, nz / 10))
   double percentile = 0.1;       // the disc's grey statistic, in (0, 0.5]
   double disc_margin_vox = 2.0;  // with a tube: the disc ends this far inside its inner wall
-  index_t edge_window_vox = 4;   // w: slices either side of the edge in the surface's sum (≥ 1; ~3σ of the blur + 1)
+  index_t edge_window_vox = 4;   // w: B is looked for up to w + 3 slices above the slab (≥ 1; ~3σ of the blur + 1)
   index_t min_disc_voxels = 64;  // a slice with a smaller disc has no statistic (no floor)
   void validate() const;         // ParameterError naming the option
 };
