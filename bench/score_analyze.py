@@ -11,7 +11,7 @@ Prints one line: label, found/true, centre median/p95/max (voxels), orientation 
 |bend| median/p95/max (degrees); p95 by numpy's linear interpolation, or with `--p95 nearest` by nearest rank
 (ceil(0.95 n)-th smallest, the convention of ct::percentiles and `ct score`). When DIR/contacts.csv and the scene's near_pairs.csv (beside SCENE.json) exist, a
 second line scores the contacts per particle pair and per particle–wall pair (truth: contact iff the smallest gap of
-the pair ≤ 0; floor contacts are not measured and left out): precision / recall / F1 over every pair, F1 without
+the pair ≤ 0; floor contacts only when the analysis found the floor): precision / recall / F1 over every pair, F1 without
 the pairs at 0 < gap < 1 voxel, false contacts at gap ≥ 1 voxel, and how many of the 0 < gap < 1 pairs were called.
 """
 import os
@@ -97,11 +97,16 @@ def main():
         for t in csv.DictReader(open(near)):
             k = key(t["id_a"], t["id_b"])
             gap[k] = min(gap.get(k, np.inf), float(t["gap_vox"]))
+        # the floor's contacts count when the analysis found the floor (its report.json's "floor")
+        report = os.path.join(os.path.dirname(sys.argv[2]), "report.json")
+        floor = os.path.exists(report) and isinstance(json.load(open(report)).get("floor"), dict)
+        if not floor:
+            gap = {k: g for k, g in gap.items() if k[1] != "floor"}
         called = set()
         for c in csv.DictReader(open(found_contacts)):
             a = to_true[c["id_a"]]
-            called.add(key(a, "wall" if c["id_b"] == "wall" else to_true[c["id_b"]]))
-        truth = {k for k, g in gap.items() if g <= 0 and k[1] != "floor"}
+            called.add(key(a, c["id_b"] if c["id_b"] in ("wall", "floor") else to_true[c["id_b"]]))
+        truth = {k for k, g in gap.items() if g <= 0}
         tp = len(called & truth)
         fp, fn = len(called - truth), len(truth - called)
         sub = {k for k, g in gap.items() if 0 < g < 1}

@@ -190,7 +190,7 @@ TEST(Analyze, PouredPackingInATube) {
     std::istringstream csv(particles_csv(s.a));
     std::string line;
     std::getline(csv, line);
-    ASSERT_NE(line.find(",contacts,wall_contacts"), std::string::npos);
+    ASSERT_NE(line.find(",contacts,wall_contacts,floor_contacts"), std::string::npos);
     // one column per name: a reader that keys columns by name (csv.DictReader, pandas) must see the centre's z
     {
       std::set<std::string> names;
@@ -200,9 +200,10 @@ TEST(Analyze, PouredPackingInATube) {
     int rows = 0, total = 0;
     while (std::getline(csv, line)) {
       const std::int64_t id = std::stoll(line.substr(0, line.find(',')));
-      const auto c2 = line.rfind(','), c1 = line.rfind(',', c2 - 1);
+      const auto c3 = line.rfind(','), c2 = line.rfind(',', c3 - 1), c1 = line.rfind(',', c2 - 1);
       EXPECT_EQ(std::stoi(line.substr(c1 + 1, c2 - c1 - 1)), zz[id]) << "particle " << id;
-      EXPECT_EQ(std::stoi(line.substr(c2 + 1)), zw[id]) << "particle " << id;
+      EXPECT_EQ(std::stoi(line.substr(c2 + 1, c3 - c2 - 1)), zw[id]) << "particle " << id;
+      EXPECT_EQ(std::stoi(line.substr(c3 + 1)), 0) << "particle " << id;  // no floor found in this scan
       total += zz[id];
       ++rows;
     }

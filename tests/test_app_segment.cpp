@@ -77,10 +77,13 @@ TEST(AppSegment, WritesComponentsAndReportEqualToTheLibrary) {
   const auto j = nlohmann::json::parse(test::slurp(tmp / "out" / "report.json"));
   EXPECT_EQ(j["segmentation"]["threshold"].get<int>(), s.threshold);
   EXPECT_EQ(j["segmentation"]["components"].get<index_t>(), s.components.n_components);
-  // histogram, tube (ct segment looks for one by default: none in this scan), binarize+erode, label, write-labels
-  ASSERT_EQ(j["report"]["stages"].size(), 5u);
+  // histogram, tube and floor (ct segment looks for them by default: none in this scan), binarize+erode, label,
+  // write-labels
+  ASSERT_EQ(j["report"]["stages"].size(), 6u);
   EXPECT_EQ(j["report"]["stages"][1]["stage"], "tube");
+  EXPECT_EQ(j["report"]["stages"][2]["stage"], "floor");
   EXPECT_TRUE(j["tube"].is_null());
+  EXPECT_TRUE(j["floor"].is_null());
 
   const auto labels = std::get<Volume<std::uint16_t>>(io::read_volume(tmp / "out" / "labels.h5"));
   const auto expect = label_volume<std::uint16_t>(s.components);

@@ -456,8 +456,20 @@ std::vector<ContactCandidate> find_contact_candidates(std::span<const ContactBod
   return out;
 }
 
-std::vector<ContactCandidate> find_wall_candidates(std::span<const ContactBody> bodies, const TubeFit& tube,
-                                                   const CandidateSearchOptions& opt) {
+namespace {
+
+// The arm point of a body nearest a container part, the clearance of its solid to it and the unit normal into it.
+struct ArmProbe {
+  Eigen::Vector3d point;
+  double clearance;
+  Eigen::Vector3d normal;
+};
+// Per body, every arm whose solid comes closer to a container part (`part`: kContactWall / kContactFloor) than the
+// candidate tolerance; `probe(arm, r)` measures an arm. Distinct points per body.
+template <class Probe>
+std::vector<ContactCandidate> container_candidates(std::span<const ContactBody> bodies,
+                                                   const CandidateSearchOptions& opt, index_t part, int arm_b,
+                                                   Probe&& probe) {
   opt.validate();
   std::vector<ContactCandidate> out;
   for (std::size_t i = 0; i < bodies.size(); ++i) {
@@ -465,20 +477,16 @@ std::vector<ContactCandidate> find_wall_candidates(std::span<const ContactBody> 
     const double tol = (opt.max_axis_distance_d - 1.0) * 2.0 * b.radius_vox;
     std::vector<ContactCandidate> group;
     for (std::size_t a = 0; a < b.arms.size(); ++a) {
-      const ArmSegment& s = b.arms[a];
-      const double r0 = tube_radial_distance_vox(tube, s.p0), r1 = tube_radial_distance_vox(tube, s.p1);
-      const Eigen::Vector3d& p = r1 >= r0 ? s.p1 : s.p0;
-      const double clearance = tube.inner_radius_vox - (std::max(r0, r1) + b.radius_vox);
-      if (!(clearance < tol)) continue;
-      const TubeCoordinates tc = tube_coordinates(tube, p);
+      const ArmProbe m = probe(b.arms[a], b.radius_vox);
+      if (!(m.clearance < tol)) continue;
       ContactCandidate c;
       c.a = static_cast<index_t>(i);
-      c.b = kContactWall;
+      c.b = part;
       c.arm_a = static_cast<int>(a);
-      c.arm_b = 0;
-      c.normal = tc.outward;
-      c.point_vox = p + (b.radius_vox + 0.5 * clearance) * tc.outward;
-      c.gap_vox = clearance;
+      c.arm_b = arm_b;
+      c.normal = m.normal;
+      c.point_vox = m.point + (b.radius_vox + 0.5 * m.clearance) * m.normal;
+      c.gap_vox = m.clearance;
       group.push_back(c);
     }
     keep_distinct(group, out, 2.0 * b.radius_vox);
@@ -486,33 +494,23 @@ std::vector<ContactCandidate> find_wall_candidates(std::span<const ContactBody> 
   return out;
 }
 
+}  // namespace
+
+std::vector<ContactCandidate> find_wall_candidates(std::span<const ContactBody> bodies, const TubeFit& tube,
+                                                   const CandidateSearchOptions& opt) {
+  return container_candidates(bodies, opt, kContactWall, 0, [&](const ArmSegment& s, double r) {
+    const double r0 = tube_radial_distance_vox(tube, s.p0), r1 = tube_radial_distance_vox(tube, s.p1);
+    const Eigen::Vector3d& p = r1 >= r0 ? s.p1 : s.p0;
+    return ArmProbe{p, tube.inner_radius_vox - (std::max(r0, r1) + r), tube_coordinates(tube, p).outward};
+  });
+}
+
 std::vector<ContactCandidate> find_floor_candidates(std::span<const ContactBody> bodies, const FloorFit& floor,
                                                     const CandidateSearchOptions& opt) {
-  opt.validate();
-  const Eigen::Vector3d down(0.0, 0.0, -1.0);
-  std::vector<ContactCandidate> out;
-  for (std::size_t i = 0; i < bodies.size(); ++i) {
-    const ContactBody& b = bodies[i];
-    const double tol = (opt.max_axis_distance_d - 1.0) * 2.0 * b.radius_vox;
-    std::vector<ContactCandidate> group;
-    for (std::size_t a = 0; a < b.arms.size(); ++a) {
-      const ArmSegment& s = b.arms[a];
-      const Eigen::Vector3d& p = s.p1.z() <= s.p0.z() ? s.p1 : s.p0;
-      const double clearance = p.z() - b.radius_vox - floor.z_vox;
-      if (!(clearance < tol)) continue;
-      ContactCandidate c;
-      c.a = static_cast<index_t>(i);
-      c.b = kContactFloor;
-      c.arm_a = static_cast<int>(a);
-      c.arm_b = -1;
-      c.normal = down;
-      c.point_vox = p + (b.radius_vox + 0.5 * clearance) * down;
-      c.gap_vox = clearance;
-      group.push_back(c);
-    }
-    keep_distinct(group, out, 2.0 * b.radius_vox);
-  }
-  return out;
+  return container_candidates(bodies, opt, kContactFloor, -1, [&](const ArmSegment& s, double r) {
+    const Eigen::Vector3d& p = s.p1.z() <= s.p0.z() ? s.p1 : s.p0;
+    return ArmProbe{p, p.z() - r - floor.z_vox, Eigen::Vector3d(0.0, 0.0, -1.0)};
+  });
 }
 
 // ---- the local test ---------------------------------------------------------------------------------------------

@@ -7,7 +7,7 @@
 //   bend_of_arm_deg (the largest |θ| of the arm's four pairs; NaN without bends), radius_vox (d/2, or the sphere's
 //   fitted radius), cluster (1 in the rigid cluster at the first cut, 0 outside, −1 unranked or no analyses).
 // contacts.vtk — one VERTEX per contact holding at the primary threshold, at its point. POINT_DATA: id_a, id_b
-//   (−1: the tube wall), arm_a, arm_b, gap_vox, and the unit normal (VECTORS normal, from a to b).
+//   (−1: the tube wall, −2: the floor), arm_a, arm_b, gap_vox, and the unit normal (VECTORS normal, from a to b).
 // Coordinates: (x, y, z) in voxels of the volume (the tables' convention); scale by the voxel size for mm.
 // Non-finite values are written as "nan" (VTK's reader accepts it).
 #pragma once

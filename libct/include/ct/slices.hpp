@@ -25,7 +25,7 @@
 //   3. the arm axes (centre to cap centre) whose segment comes within d/2 of the plane, projected onto it, as
 //      full-colour lines (1 pixel wide up to scale 2, ≈ s/2 beyond);
 //   4. the contacts whose point lies within d/2 of the plane: filled discs with a black rim, kContactColour for two
-//      particles, kWallContactColour for a particle and the tube;
+//      particles, kWallContactColour for a particle and the tube or the floor;
 //   5. the id of every particle whose centre lies within d/2 of the plane, in white on black just above-right of
 //      its centre (the centre pixel itself keeps the axes' colour).
 // Reading: one pass over z in slabs of slab_slices (the xz and yz pictures need every slice; each slice is read
@@ -80,7 +80,7 @@ cv::Vec3b particle_colour(std::int64_t id);
 inline const cv::Vec3b kContactColour{0, 255, 255};      // yellow: particle–particle contact
 inline const cv::Vec3b kWallContactColour{255, 0, 255};  // magenta: particle–tube (and particle–floor) contact
 
-// The pictures requested in options.planes, in the order xy, xz, yz. Contacts with id_b = kContactWall are wall
+// The pictures requested in options.planes, in the order xy, xz, yz. Contacts with id_b = kContactWall (kContactFloor) are wall (floor)
 // contacts. ParameterError for bad options (SliceOptions::validate: scale, voxel_mm, the shape, the percentiles,
 // fill_alpha, slab_slices, a picture side beyond the limit) or a point outside the volume; InputError for an empty
 // volume and from the reader.
