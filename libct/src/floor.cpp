@@ -45,15 +45,19 @@ std::optional<FloorFit> find_floor(io::SlabReader& reader, std::uint16_t thresho
   for (index_t z0 = 0; z0 < sh.nz; z0 += slab) {
     const index_t n = std::min(slab, sh.nz - z0);
     const Volume<std::uint16_t> v = io::read_slab_u16(reader, z0, n);
+    // the discs of the slab's slices: mask_tube's bore (radial distance < inner − margin), row intervals
+    Mask disc(v.shape());
+    std::fill_n(disc.data(), disc.size(), std::uint8_t{1});
+    if (tube) mask_tube(*tube, o.disc_margin_vox, disc.view(), z0);
     bool done = false;
     for (index_t i = 0; i < n && !done; ++i) {
       const index_t z = z0 + i;
       vals.clear();
       for (index_t j = 0; j < sh.ny; ++j) {
         const std::uint16_t* row = v.view().row(i, j);
+        const std::uint8_t* in = disc.view().row(i, j);
         for (index_t k = 0; k < sh.nx; ++k)
-          if (!tube || tube_radial_distance_vox(*tube, Eigen::Vector3d(double(k), double(j), double(z))) < limit)
-            vals.push_back(row[k]);
+          if (in[k]) vals.push_back(row[k]);
       }
       n_disc.push_back(static_cast<index_t>(vals.size()));
       if (static_cast<index_t>(vals.size()) < o.min_disc_voxels) return std::nullopt;
