@@ -160,6 +160,31 @@ TEST(Floor, MaskAndParameters) {
   EXPECT_EQ(parse_detect_mode("required", "floor"), FloorMode::required);
 }
 
+TEST(Floor, DrawnInTheScene) {
+  synth::Scene s = floor_scene(40, 32, false, 9.37, false, 1);  // no floor; the bottom 9.37 voxels below z = 0
+  const synth::Scene d = synth::with_floor_drawn(s, 15 * kVox);  // a floor at z = 0 mm, 15 voxels thick
+  ASSERT_TRUE(d.floor);
+  EXPECT_EQ(d.floor->z_mm, 0.0);
+  EXPECT_EQ(d.floor->thickness_mm, 15 * kVox);
+  EXPECT_EQ(d.volume.shape.nz, 40 + 5);  // 5.63 voxels more below: 5 whole slices, the bottom one 0.63 above the base
+  EXPECT_NEAR(d.volume.origin_mm.z(), s.volume.origin_mm.z() - 5 * kVox, 1e-12);
+  EXPECT_EQ(d.particles.size(), s.particles.size());
+  // a thin slab within the volume: the geometry kept
+  const synth::Scene t = synth::with_floor_drawn(s, 2 * kVox);
+  EXPECT_EQ(t.volume.shape.nz, 40);
+  EXPECT_EQ(t.volume.origin_mm, s.volume.origin_mm);
+  // the slab rendered: the bottom slice at the wall's grey, the one above the top surface at the background's
+  const auto g = synth::render_slab(d, synth::RenderParams{}, 0, d.volume.shape.nz);
+  const synth::RenderParams rp;
+  EXPECT_NEAR(double(g.view()(0, 28, 28)), rp.wall_level, 1.0);
+  EXPECT_NEAR(double(g.view()(5 + 11, 28, 28)), rp.background_level, 1.0);
+  EXPECT_THROW(synth::with_floor_drawn(s, 0.0), ParameterError);
+  EXPECT_THROW(synth::with_floor_drawn(s, -1.0), ParameterError);
+  EXPECT_THROW(synth::with_floor_drawn(s, std::nan("")), ParameterError);
+  s.floor = synth::Floor{100.0, 0.0};  // above the volume
+  EXPECT_THROW(synth::with_floor_drawn(s, 1.0), ParameterError);
+}
+
 TEST(Floor, SegmentationMasksTheFloor) {
   const synth::Scene s = floor_scene(40, 72, true, 9.37, true, 4);
   const auto grey = synth::render_slab(s, render_params(1.0, 0.1), 0, s.volume.shape.nz);
