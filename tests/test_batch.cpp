@@ -9,6 +9,7 @@
 
 #include "ct/batch.hpp"
 #include "ct/error.hpp"
+#include "ct/outputs.hpp"
 #include "testutil.hpp"
 
 using namespace ct;
@@ -95,10 +96,16 @@ TEST(Batch, EveryParameterChangesTheRecord) {
   EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.segment.d_mm = 2.5; }));
   EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.contacts = false; }));
   EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.skeletons = true; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.segment.floor = FloorMode::required; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.segment.floor_margin_vox = 2.0; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.segment.floor_options.percentile = 0.2; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.segment.min_component_voxels = 5; }));
   EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.contact.max_model_gap_vox = INFINITY; }));
   EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.analysis.shear_plane_z_vox = 10.0; }));
   EXPECT_TRUE(differs([](AnalyzeParams&, io::OpenOptions& oo) { oo.spacing = Spacing::isotropic(0.25); }));
   EXPECT_TRUE(differs([](AnalyzeParams&, io::OpenOptions& oo) { oo.header_bytes = 8; }));
+  // report.json's "parameters" hold the same segmentation record (one serialisation of SegmentParams)
+  EXPECT_EQ(base["segment"], segment_parameters_json(p.segment));
   // the record read back from report.json compares equal (what resume relies on)
   EXPECT_EQ(nlohmann::json::parse(base.dump(2)), base);
 }

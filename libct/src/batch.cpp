@@ -149,20 +149,8 @@ std::vector<fs::path> expand_scans(std::span<const fs::path> args) {
 nlohmann::json analyze_parameters_json(const AnalyzeParams& p, const io::OpenOptions& o) {
   const auto opt = [](const auto& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
   const auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(fmt::format("{}", v)); };
-  const SegmentParams& s = p.segment;
   nlohmann::json j;
-  j["segment"] = {{"d_mm", num(s.d_mm)},
-                  {"L_mm", num(s.L_mm)},
-                  {"threshold_mode", std::string(threshold_mode_name(s.threshold_mode))},
-                  {"manual_threshold", s.manual_threshold},
-                  {"erosion_fraction", num(s.erosion_fraction)},
-                  {"erosion_radius_vox", opt(s.erosion_radius_vox)},
-                  {"tube", std::string(tube_mode_name(s.tube))},
-                  {"tube_margin_vox", num(s.tube_margin_vox)},
-                  {"connectivity", static_cast<int>(s.connectivity)},
-                  {"min_component_fraction", num(s.min_component_fraction)},
-                  {"min_component_voxels", opt(s.min_component_voxels)},
-                  {"slab_slices", s.slab_slices}};
+  j["segment"] = segment_parameters_json(p.segment);
   j["multi_volume_ratio"] = num(p.multi_volume_ratio);
   j["split"] = p.split;
   j["psf_sigma_vox"] = num(p.match.psf_sigma_vox);

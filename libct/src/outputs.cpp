@@ -17,6 +17,30 @@
 
 namespace ct {
 
+nlohmann::json segment_parameters_json(const SegmentParams& s) {
+  const auto opt = [](const auto& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
+  const auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(fmt::format("{}", v)); };
+  return {{"d_mm", num(s.d_mm)},
+          {"L_mm", num(s.L_mm)},
+          {"threshold_mode", std::string(threshold_mode_name(s.threshold_mode))},
+          {"manual_threshold", s.manual_threshold},
+          {"erosion_fraction", num(s.erosion_fraction)},
+          {"erosion_radius_vox", opt(s.erosion_radius_vox)},
+          {"tube", std::string(tube_mode_name(s.tube))},
+          {"tube_margin_vox", num(s.tube_margin_vox)},
+          {"floor", std::string(detect_mode_name(s.floor))},
+          {"floor_margin_vox", num(s.floor_margin_vox)},
+          {"floor_search_slices", s.floor_options.search_slices},
+          {"floor_percentile", num(s.floor_options.percentile)},
+          {"floor_disc_margin_vox", num(s.floor_options.disc_margin_vox)},
+          {"floor_edge_window_vox", s.floor_options.edge_window_vox},
+          {"floor_min_disc_voxels", s.floor_options.min_disc_voxels},
+          {"connectivity", static_cast<int>(s.connectivity)},
+          {"min_component_fraction", num(s.min_component_fraction)},
+          {"min_component_voxels", opt(s.min_component_voxels)},
+          {"slab_slices", s.slab_slices}};
+}
+
 nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) {
   nlohmann::json j;
   j["input"] = {{"source", s.input.source},
@@ -24,16 +48,7 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
                 {"dtype", std::string(dtype_name(s.input.dtype))},
                 {"voxel_mm_zyx", {s.input.spacing.z_mm, s.input.spacing.y_mm, s.input.spacing.x_mm}},
                 {"voxel_size_known", s.input.spacing_known}};
-  j["parameters"] = {{"d_mm", p.d_mm},
-                     {"L_mm", p.L_mm},
-                     {"threshold_mode", std::string(threshold_mode_name(p.threshold_mode))},
-                     {"erosion_fraction", p.erosion_fraction},
-                     {"connectivity", static_cast<int>(p.connectivity)},
-                     {"tube", std::string(tube_mode_name(p.tube))},
-                     {"tube_margin_vox", p.tube_margin_vox},
-                     {"floor", std::string(detect_mode_name(p.floor))},
-                     {"floor_margin_vox", p.floor_margin_vox},
-                     {"slab_slices", p.slab_slices}};
+  j["parameters"] = segment_parameters_json(p);
   j["segmentation"] = {{"threshold", s.threshold},
                        {"slice_thresholds", s.slice_thresholds},
                        {"erosion_radius_mm", s.erosion_radius_mm},

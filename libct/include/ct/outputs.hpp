@@ -32,8 +32,12 @@
 
 namespace ct {
 
-// What a segmentation found and with which parameters: "input", "parameters", "segmentation", "tube", "floor"
-// (z_floor_vox: its top surface; null when none was found or looked for).
+// Every segmentation parameter (SegmentParams, the floor's options included) as one JSON object: report.json's
+// "parameters" (to which write_scan_outputs adds the analysis's) and ct batch's resume record's "segment" are this
+// one record. A non-finite number is written as its text ("nan", "inf").
+nlohmann::json segment_parameters_json(const SegmentParams& p);
+// What a segmentation found and with which parameters: "input", "parameters" (segment_parameters_json),
+// "segmentation", "tube", "floor" (z_floor_vox: its top surface; null when none was found or looked for).
 nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p);
 
 // Writes the files above into `dir` (which must exist) and returns report.json's content. `extra`'s keys are added
