@@ -270,6 +270,10 @@ TEST(AppAnalyze, BadInputNamesTheCulpritAndExitsNonZero) {
     io::write_volume(tmp / "stack" / ("s" + std::to_string(k) + ".tif"), k == 2 ? odd.view() : slice.view());
   EXPECT_EQ(test::ct_cli("analyze " + (tmp / "stack").string() + out + kShape, &log), 2) << log;
   EXPECT_NE(log.find("s2.tif"), std::string::npos) << log;
+  // voxels that are not cubic: refused naming the file and the sizes (the stages after segmentation need cubic ones)
+  EXPECT_EQ(test::ct_cli("analyze " + kScene + out + kShape + " --voxel-mm 0.35 0.3 0.3", &log), 3) << log;
+  EXPECT_NE(log.find("not cubic"), std::string::npos) << log;
+  EXPECT_NE(log.find("volume.raw"), std::string::npos) << log;
   // an output folder that cannot be made (its name is a file): resource error naming it
   std::ofstream(tmp / "taken") << "x";
   EXPECT_EQ(test::ct_cli("analyze " + kScene + " --out " + (tmp / "taken").string() + kShape, &log), 4) << log;

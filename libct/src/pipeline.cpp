@@ -530,6 +530,13 @@ ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const Sta
 
 Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& report) {
   p.validate();
+  // The stages after the segmentation measure in voxels of one size (d_vox = d / x_mm; capsules, contact boxes and
+  // arm fits in voxel units): cubic voxels only. The segmentation alone (ct segment) is exact for any spacing.
+  if (const Spacing& in = reader.info().spacing;
+      std::abs(in.y_mm / in.x_mm - 1) > 1e-3 || std::abs(in.z_mm / in.x_mm - 1) > 1e-3)
+    throw ParameterError(fmt::format("{}: voxels of {} × {} × {} mm (z y x) are not cubic; the analysis needs cubic "
+                                     "voxels (resample the volume, or give --voxel-mm if the file's size is wrong)",
+                                     reader.info().source, in.z_mm, in.y_mm, in.x_mm));
   Analysis a;
   a.segmentation = segment(reader, p.segment, report);
   const Segmentation& seg = a.segmentation;

@@ -183,6 +183,8 @@ struct Analysis {
   std::optional<ScanAnalyses> analyses;          // when asked for and the bends were measured (scan_particles order)
 };
 
+// ParameterError from params.validate(), and naming the file when its voxels are not cubic (|y/x − 1| or |z/x − 1|
+// above 10⁻³: every stage after the segmentation works in voxels of one size); segment()'s errors.
 Analysis analyze(io::SlabReader& reader, const AnalyzeParams& params, RunReport& report);
 
 // The particles as the analyses take them: id, centre, θ_i = θ sum (NaN without bends or for an unfitted arm).
