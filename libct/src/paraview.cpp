@@ -87,12 +87,7 @@ std::string particles_vtk(const Analysis& a, const StarShape& shape, double voxe
 }
 
 std::string contacts_vtk(const Analysis& a) {
-  std::vector<const Contact*> held;
-  if (a.contacts) {
-    const std::int64_t t = a.contacts->thresholds[a.contacts->primary];
-    for (const Contact& c : a.contacts->contacts)
-      if (c.holds(t)) held.push_back(&c);
-  }
+  const std::vector<const Contact*> held = a.contacts ? a.contacts->holding() : std::vector<const Contact*>{};
   std::string s = header("libct contacts (voxel coordinates) at the primary threshold");
   s += fmt::format("POINTS {} double\n", held.size());
   for (const Contact* c : held) s += fmt::format("{} {} {}\n", num(c->point_vox.x()), num(c->point_vox.y()), num(c->point_vox.z()));

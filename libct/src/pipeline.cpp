@@ -672,7 +672,7 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
     a.analyses = report.run("analyses", [&] {
       const std::vector<ScanParticle> sp = scan_particles(a);
       const bool with_contacts = a.contacts.has_value();
-      const std::int64_t t = with_contacts ? a.contacts->thresholds[a.contacts->primary] : 0;
+      const std::int64_t t = with_contacts ? a.contacts->primary_threshold() : 0;
       return scan_analyses(sp, with_contacts ? std::span<const Contact>(a.contacts->contacts) : std::span<const Contact>{},
                            with_contacts, t, p.segment.L_mm / a.segmentation.input.spacing.x_mm, p.analysis);
     });
@@ -708,8 +708,8 @@ std::string particles_csv(const Analysis& a) {
   // twice, as in contacts.csv), wall and floor contacts
   std::vector<int> z(a.particles.size(), 0), z_wall(a.particles.size(), 0), z_floor(a.particles.size(), 0);
   if (a.contacts)
-    for (const Contact& k : a.contacts->contacts) {
-      if (!k.holds(a.contacts->thresholds[a.contacts->primary])) continue;
+    for (const Contact* held : a.contacts->holding()) {
+      const Contact& k = *held;
       if (k.id_b == kContactWall) {
         ++z_wall[static_cast<std::size_t>(k.id_a)];
       } else if (k.id_b == kContactFloor) {

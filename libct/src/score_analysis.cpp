@@ -133,9 +133,7 @@ std::vector<FoundParticle> found_particles(const Analysis& a) {
 std::optional<std::vector<FoundContact>> found_contacts(const Analysis& a) {
   if (!a.contacts) return std::nullopt;
   std::vector<FoundContact> out;
-  const std::int64_t t = a.contacts->thresholds[a.contacts->primary];
-  for (const Contact& c : a.contacts->contacts)
-    if (c.holds(t)) out.push_back({c.id_a, c.id_b, c.point_vox, c.arm_a, c.arm_b, c.normal});
+  for (const Contact* c : a.contacts->holding()) out.push_back({c->id_a, c->id_b, c->point_vox, c->arm_a, c->arm_b, c->normal});
   return out;
 }
 

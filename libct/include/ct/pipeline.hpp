@@ -173,6 +173,14 @@ struct ContactResult {
   std::size_t primary = 3;                       // index of the contrast threshold
   std::vector<ThresholdStats> sweep;             // contacts and ⟨Z⟩ at each threshold
   index_t bodies = 0;                            // particles taken part (failed fits left out)
+  std::int64_t primary_threshold() const { return thresholds[primary]; }
+  // The contacts holding at the primary threshold (contacts.csv's rows), in candidate order.
+  std::vector<const Contact*> holding() const {
+    std::vector<const Contact*> out;
+    for (const Contact& c : contacts)
+      if (c.holds(primary_threshold())) out.push_back(&c);
+    return out;
+  }
 };
 
 struct Analysis {
