@@ -27,17 +27,23 @@ void copy_scan(const std::string& scene, const fs::path& dir, const std::string&
   if (keep > 0) fs::resize_file(dir / (stem + ".raw"), keep);
 }
 
-// `mpiexec -n 2 ct ARGS`, its exit code and output.
-int ct_mpi(const std::string& args, std::string* output) {
+// `mpiexec LAUNCH` (e.g. "-n 2 ct ARGS", or an MPMD line "-n 1 ct A : -n 1 ct B" with "ct" standing for the built
+// program), its exit code and output; `timeout` turns a hang into a failure.
+int mpi_run(std::string launch, std::string* output) {
   // the test machine may run as root (CI containers) and may have fewer cores than processes
   setenv("OMPI_ALLOW_RUN_AS_ROOT", "1", 1);
   setenv("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1", 1);
   // containers often forbid the cross-memory attach of Open MPI's shared-memory transport: copy through the buffer
   setenv("OMPI_MCA_btl_vader_single_copy_mechanism", "none", 1);
   setenv("OMPI_MCA_plm", "isolated", 1);  // this machine only: no ssh / rsh agent needed to start the processes
-  return test::run_command(std::string(CT_MPIEXEC) + " -n 2 --oversubscribe " + CT_BINARY_DIR + "/apps/ct " + args,
-                           output);
+  const std::string ct = std::string(CT_BINARY_DIR) + "/apps/ct";
+  for (std::size_t at = 0; (at = launch.find(" ct ", at)) != std::string::npos; at += ct.size() + 2)
+    launch.replace(at + 1, 2, ct);
+  return test::run_command("timeout 300 " + std::string(CT_MPIEXEC) + " --oversubscribe " + launch, output);
 }
+
+// `mpiexec -n 2 ct ARGS`.
+int ct_mpi(const std::string& args, std::string* output) { return mpi_run("-n 2 ct " + args, output); }
 
 nlohmann::json scans_without_times(const fs::path& batch_json) {
   auto j = nlohmann::json::parse(test::slurp(batch_json));
@@ -95,4 +101,28 @@ TEST(AppBatchMpi, TwoRanksShareTheScansAndEqualTheSingleProcessRun) {
   EXPECT_EQ(again["counts"]["skipped"], 3) << again;
   EXPECT_EQ(again["counts"]["failed"], 1) << again;
   EXPECT_EQ(again["scans"][1]["particles"], 30);
+}
+
+// What must not hang or collide: a process that fails before the work (here: a scan folder only it cannot find) stops
+// them all with its message and its exit code; processes that expand different scan lists analyse nothing; other
+// commands refuse a launch as several processes.
+TEST(AppBatchMpi, AProcessThatCannotStartStopsThemAllAndDifferentListsAreRefused) {
+  test::TempDir tmp;
+  const fs::path scans = tmp / "scans";
+  copy_scan("single", scans, "a");
+  copy_scan("single", scans, "b");
+  const std::string out = " --out " + (tmp / "o").string() + kShape;
+  std::string log;
+  EXPECT_EQ(mpi_run("-n 1 ct batch " + scans.string() + out + " : -n 1 ct batch " + (tmp / "missing").string() + out,
+                    &log),
+            2)
+      << log;
+  EXPECT_NE(log.find("rank 1: '" + (tmp / "missing").string() + "' does not exist"), std::string::npos) << log;
+  const std::string a = (scans / "a.raw").string(), b = (scans / "b.raw").string();
+  EXPECT_EQ(mpi_run("-n 1 ct batch " + a + " " + b + out + " : -n 1 ct batch " + b + " " + a + out, &log), 2) << log;
+  EXPECT_NE(log.find("different scan lists"), std::string::npos) << log;
+  for (const auto& e : fs::directory_iterator(tmp / "o")) ADD_FAILURE() << "written: " << e.path();
+  EXPECT_EQ(ct_mpi("analyze " + a + out, &log), 3) << log;
+  EXPECT_NE(log.find("only ct batch shares its work"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(tmp / "o" / "particles.csv"));
 }

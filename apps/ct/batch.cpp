@@ -4,6 +4,7 @@
 // between the processes (mpi_share.hpp) and rank 0 writes the one batch.json and runs the series.
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <cstdio>
@@ -47,6 +48,41 @@ std::string progress_line(const BatchProgress& e) {
   return s;
 }
 
+// A process's error as it travels to rank 0: "!<exit code> rank <r>: <message>", the code as main() gives it.
+std::string error_record(int rank, const std::exception& e) {
+  const int code = dynamic_cast<const InputError*>(&e)       ? 2
+                   : dynamic_cast<const ParameterError*>(&e) ? 3
+                   : dynamic_cast<const ResourceError*>(&e)  ? 4
+                                                             : 1;
+  return fmt::format("!{} rank {}: {}", code, rank, e.what());
+}
+
+// On rank 0: prints the error records among `parts` and returns the first one's exit code (0: none).
+int report_errors(const std::vector<std::string>& parts) {
+  int code = 0;
+  for (const std::string& t : parts)
+    if (t.starts_with("!") && t.size() > 2) {
+      fmt::print(stderr, "ct: {}\n", t.substr(3));
+      if (code == 0) code = t[1] - '0';
+    }
+  return code;
+}
+
+// The processes' "ready" records (rank 0 has them all): 0 when every process is ready with the same scan list, else
+// the exit code, after rank 0 said why. Every process returns the same (collective).
+int agree(const MpiShare& mpi, const std::vector<std::string>& ready) {
+  int code = 0;
+  if (mpi.rank() == 0) {
+    code = report_errors(ready);
+    if (code == 0 && std::any_of(ready.begin(), ready.end(), [&](const std::string& r) { return r != ready[0]; })) {
+      fmt::print(stderr, "ct: the batch's processes see different scan lists (a folder that differs between machines?): "
+                         "nothing analysed\n");
+      code = 2;
+    }
+  }
+  return mpi.broadcast(code);
+}
+
 }  // namespace
 
 void add_batch(CLI::App& app) {
@@ -77,20 +113,38 @@ void add_batch(CLI::App& app) {
   add_analyze_options(*cmd, a->an);
   on_run(cmd, [a] {
     const MpiShare mpi;  // under mpirun: this process's share of the scans (ct/batch.hpp, BatchShare)
-    const AnalyzeParams p = a->an.params();
-    const std::vector<std::filesystem::path> args(a->scans.begin(), a->scans.end());
-    const auto scans = expand_scans(args);
-    if (!a->strain.empty() && a->strain.size() != scans.size())
-      throw ParameterError(fmt::format("--strain has {} values for {} scans", a->strain.size(), scans.size()));
-    if (!a->strain.empty())
-      for (const auto& s : scans)
-        if (scan_stem(s) == "series")
-          throw ParameterError(fmt::format("{}: a scan named 'series' would share OUT/series with --strain's series "
-                                           "analysis; rename it",
-                                           s.string()));
-    const std::filesystem::path out = a->out;
-    make_output_dir(out);
     const bool shared = mpi.ranks() > 1;
+    // Everything before the work. Under mpirun the processes agree first (no error anywhere, the same scan list)
+    // before any scan is touched: a process that cannot see a file stops them all instead of leaving them waiting,
+    // and processes that expand different lists never write the same folder.
+    AnalyzeParams p;
+    std::vector<std::filesystem::path> scans;
+    const std::filesystem::path out = a->out;
+    std::string ready;
+    try {
+      p = a->an.params();
+      const std::vector<std::filesystem::path> args(a->scans.begin(), a->scans.end());
+      scans = expand_scans(args);
+      if (!a->strain.empty() && a->strain.size() != scans.size())
+        throw ParameterError(fmt::format("--strain has {} values for {} scans", a->strain.size(), scans.size()));
+      if (!a->strain.empty())
+        for (const auto& s : scans)
+          if (scan_stem(s) == "series")
+            throw ParameterError(fmt::format("{}: a scan named 'series' would share OUT/series with --strain's "
+                                             "series analysis; rename it",
+                                             s.string()));
+      make_output_dir(out);
+      std::string list;
+      for (const auto& s : scans) list += s.string() + "\n";
+      ready = "ok " + parameters_hash(nlohmann::json(list));
+    } catch (const std::exception& e) {
+      if (!shared) throw;
+      ready = error_record(mpi.rank(), e);
+    }
+    if (const int code = agree(mpi, mpi.gather(ready))) {
+      mpi.leaving_together();
+      throw CLI::RuntimeError(code);
+    }
     const bool tty = isatty(STDERR_FILENO) != 0 && !shared;  // the processes' lines interleave: plain lines
     const std::string who = shared ? fmt::format("rank {}/{} ", mpi.rank(), mpi.ranks()) : "";
     BatchOptions o;
@@ -117,7 +171,7 @@ void add_batch(CLI::App& app) {
       part = batch_json(run_batch(scans, out, p, a->an.vol.open_options(), o), nlohmann::json()).dump();
     } catch (const std::exception& e) {
       if (!shared) throw;
-      part = fmt::format("!rank {}: {}", mpi.rank(), e.what());
+      part = error_record(mpi.rank(), e);
     }
     signal(SIGINT, SIG_DFL);  // from here on Ctrl-C stops at once (the series writes its files atomically)
     signal(SIGTERM, SIG_DFL);
@@ -127,10 +181,11 @@ void add_batch(CLI::App& app) {
     if (mpi.rank() == 0) {
       try {
         std::vector<BatchResult> results;
-        for (const std::string& t : parts) {
-          if (t.starts_with("!")) throw ResourceError(t.substr(1));
-          results.push_back(batch_result_from_json(nlohmann::json::parse(t)));
+        if (const int failed = report_errors(parts)) {
+          code = failed;
+          throw CLI::RuntimeError(failed);
         }
+        for (const std::string& t : parts) results.push_back(batch_result_from_json(nlohmann::json::parse(t)));
         BatchResult r = merge_batch_parts(results);
         if (g_stop.load()) r.interrupted = true;  // a signal after the last stage of the last scan
         if (shared) write_batch_json(out, r, batch_parameters_json(p, a->an.vol.open_options(), o), o.extra);
@@ -144,12 +199,14 @@ void add_batch(CLI::App& app) {
           fmt::print("series not run: not every scan is complete\n");
         }
         code = r.interrupted ? 130 : r.count("failed") > 0 ? 2 : 0;
+      } catch (const CLI::RuntimeError&) {  // a process's error, printed above: code already set
       } catch (...) {
         failure = std::current_exception();
         code = -1;
       }
     }
     code = mpi.broadcast(code);  // every process exits with rank 0's verdict
+    mpi.leaving_together();
     if (failure) std::rethrow_exception(failure);
     if (code == -1) throw CLI::RuntimeError(1);  // rank 0 said why
     if (code != 0) throw CLI::RuntimeError(code);

@@ -6,12 +6,17 @@ namespace ct::app {
 
 // True when `ct --print-config ...` runs: the command's values are printed and its action is not run.
 bool& print_config_only();
+// ParameterError when ct was launched as several MPI processes for a command other than batch (each process would
+// write the same files); mpi_share.cpp.
+void refuse_parallel_launch(const std::string& command);
 // Registers `run` as the command's action (not run under --print-config). The callback keeps `run` — and the
 // command's argument struct it holds — alive as long as the command exists.
 template <class F>
 void on_run(CLI::App* cmd, F run) {
-  cmd->callback([run = std::move(run)] {
-    if (!print_config_only()) run();
+  cmd->callback([run = std::move(run), name = cmd->get_name()] {
+    if (print_config_only()) return;
+    refuse_parallel_launch(name);
+    run();
   });
 }
 

@@ -351,6 +351,8 @@ BatchResult run_batch(std::span<const fs::path> scans, const fs::path& out, cons
       return it == mine.end() ? share.rank == 0 : it->second;
     };
     std::error_code ec;
+    // shared: batch.json is written once, at the end, by rank 0; an earlier run's must not stand for this one
+    if (share.ranks > 1 && share.rank == 0) fs::remove(out / "batch.json", ec);
     std::vector<fs::path> left;  // what an interrupted run left
     for (const auto& e : fs::directory_iterator(out, ec)) {
       const std::string n = e.path().filename().string();

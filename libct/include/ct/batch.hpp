@@ -15,7 +15,8 @@
 // scan boundary, removes the current .partial and records the batch as "interrupted".
 // Shared between processes (BatchShare; `mpirun -n N ct batch`): process `rank` of `ranks` analyses the scans k with
 // k mod ranks == rank (round robin over the expanded list, the same on every process), cleans the left-overs of its
-// own scans only (rank 0 also those of names no scan of the batch has), and writes no batch.json: the caller gathers
+// own scans only (rank 0 also those of names no scan of the batch has, and an earlier run's batch.json, so that a
+// killed shared run leaves none that describes another run), and writes no batch.json: the caller gathers
 // the parts (batch_json → batch_result_from_json), merges them (merge_batch_parts) and writes the one batch.json
 // (write_batch_json). Every scan's output folder is written by one process only, so the processes never touch the
 // same file.
