@@ -96,7 +96,7 @@ TEST(AppFloor, PourRenderedWithItsFloorAnalysedAndScored) {
       << log;
   const json rep = read_json(tmp / "a" / "report.json");
   ASSERT_TRUE(rep["floor"].is_object()) << rep.dump();
-  EXPECT_NEAR(double(rep["floor"]["z_floor_vox"]), z_true, 0.25);
+  EXPECT_NEAR(double(rep["floor"]["z_floor_vox"]), z_true, 0.1);
   EXPECT_EQ(rep["parameters"]["floor"], "auto");
   std::printf("floor: found at %.4f vox, truth %.4f\n", double(rep["floor"]["z_floor_vox"]), z_true);
 

@@ -809,3 +809,52 @@ TEST(Contacts, PouredPackingAgainstItsTruth) {
 }
 
 }  // namespace
+
+// In the corner where the floor meets the tube wall: a sphere resting on the floor, 2 voxels short of the wall. The
+// wall candidate's box (made large enough to hold the floor) must not find the sphere joined to the wall through the
+// floor's bright voxels: the floor owns them (left out), so the verdict is "no contact"; touching the wall it is one.
+TEST(Contacts, NoWallContactThroughTheFloorInTheCorner) {
+  const StarShape sphere = StarShape::sphere(kDvox * kVox);
+  for (double gap : {2.0, 0.0}) {
+    synth::Scene s;
+    s.shapes = {sphere};
+    s.volume.voxel_mm = kVox;
+    const double rin = 60 * kVox, rout = 64 * kVox, r = sphere.radius_mm();
+    synth::Tube tube;
+    tube.axis_point_mm = Eigen::Vector3d::Zero();
+    tube.axis_dir = Eigen::Vector3d::UnitZ();
+    tube.inner_radius_mm = rin;
+    tube.outer_radius_mm = rout;
+    s.tubes = {tube};
+    s.floor = synth::Floor{0.0, 8 * kVox};
+    synth::SceneParticle p;
+    p.centre_mm = Eigen::Vector3d(rin - r - gap * kVox, 0.1 * kVox, r);  // on the floor
+    s.particles = {p};
+    const index_t n = 32;
+    s.volume.origin_mm = Eigen::Vector3d(rin - 16 * kVox, -16 * kVox, -9.3 * kVox);
+    s.volume.shape = {n, n, n};
+    TubeFit tf;
+    tf.axis_point_vox = s.volume.to_vox(Eigen::Vector3d::Zero());
+    tf.axis_dir = Eigen::Vector3d::UnitZ();
+    tf.inner_radius_vox = rin / kVox;
+    tf.outer_radius_vox = rout / kVox;
+    tf.spacing = Spacing::isotropic(kVox);
+    FloorFit ff;
+    ff.z_vox = s.volume.to_vox(Eigen::Vector3d::Zero()).z();
+    const auto bodies = truth_bodies(s);
+    CandidateSearchOptions so;
+    so.max_axis_distance_d = 1.4;
+    const auto wc = find_wall_candidates(bodies, tf, so);
+    ASSERT_EQ(wc.size(), 1u);
+    LocalTestOptions lo;
+    lo.box_d = 1.4;  // the box reaches 7 voxels down from the sphere's centre: into the floor
+    const auto rp = render_params(1.0, 0.1, 8);
+    const auto grey = synth::render_slab(s, rp, 0, n);
+    const std::int64_t tc = contrast_threshold(rp.background_level, rp.particle_level);
+    const MergeLevel m = merge_level(grey.view(), bodies, wc[0], {}, kDvox, lo, &tf, &ff);
+    EXPECT_GT(m.seeds_a, 0);
+    EXPECT_GT(m.seeds_b, 0);
+    std::printf("corner: wall gap %.0f, merge level %.3f of the contrast\n", gap, fraction_of(m.level, rp));
+    EXPECT_EQ(m.level > tc, gap == 0.0) << "gap " << gap << " level " << fraction_of(m.level, rp);
+  }
+}

@@ -78,7 +78,7 @@ Found find_both(const Volume<std::uint16_t>& grey, const FloorOptions& fo = {}) 
 
 }  // namespace
 
-TEST(Floor, FoundWithinAQuarterVoxelWithBlurAndNoise) {
+TEST(Floor, FoundWithinATenthOfAVoxelWithBlurAndNoise) {
   double worst = 0;
   for (bool tube : {true, false})
     for (int particles : {4, 0})
@@ -92,7 +92,7 @@ TEST(Floor, FoundWithinAQuarterVoxelWithBlurAndNoise) {
           ASSERT_TRUE(f.floor) << "tube " << tube << " particles " << particles << " blur " << blur;
           const double err = f.floor->z_vox - z_true;
           worst = std::max(worst, std::abs(err));
-          EXPECT_LT(std::abs(err), 0.25) << "tube " << tube << " particles " << particles << " blur " << blur
+          EXPECT_LT(std::abs(err), 0.1) << "tube " << tube << " particles " << particles << " blur " << blur
                                          << " noise " << noise;
           EXPECT_EQ(f.floor->bottom_slice, 0);
           EXPECT_NEAR(double(f.floor->top_slice), z_true, 2.0);

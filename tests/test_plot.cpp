@@ -112,8 +112,11 @@ TEST(Plot, SeriesFigures) {
 // running past its right edge, and every entry's colour is drawn.
 TEST(Plot, LongLegendsWrapInsideThePanel) {
   PlotPanel p{"many", "x", "y", {}};
-  for (int n = 0; n < 8; ++n)  // one per palette colour, labels as profiles_plot's: three rows' worth
-    p.series.push_back({"strain 0.0" + std::to_string(n), {0, 1}, {-0.4, -0.4}, false});
+  // an unlabelled series at y = 1 (palette colour 0) sets the top of the range; seven labelled ones (colours 1–7),
+  // labels as profiles_plot's, lie at y = −1, the bottom: three rows' worth of legend, and no data in the upper half
+  // but the unlabelled line at the very top
+  p.series.push_back({"", {0, 1}, {1.0, 1.0}, false});
+  for (int n = 1; n < 8; ++n) p.series.push_back({"strain 0.0" + std::to_string(n), {0, 1}, {-1.0, -1.0}, false});
   std::vector<PanelFrame> frames;
   const cv::Mat img = plot_panels(std::span<const PlotPanel>(&p, 1), 2, 400, 300, &frames);
   ASSERT_EQ(frames.size(), 1u);
@@ -122,9 +125,8 @@ TEST(Plot, LongLegendsWrapInsideThePanel) {
   for (int y = 0; y < area.y; ++y)
     for (int x = area.br().x + 2; x < img.cols; ++x)
       ASSERT_EQ(img.at<cv::Vec3b>(y, x), cv::Vec3b(255, 255, 255)) << x << "," << y;
-  // each series' colour appears in the upper half of the panel, where no data is (y = −0.4 is near the bottom): in the
-  // legend
-  for (int n = 0; n < 8; ++n) {
+  // each labelled series' colour appears in the upper half of the panel: in its legend entry
+  for (int n = 1; n < 8; ++n) {
     const cv::Scalar c = kPlotPalette[n];
     const cv::Vec3b want(static_cast<uchar>(c[0]), static_cast<uchar>(c[1]), static_cast<uchar>(c[2]));
     int found = 0;

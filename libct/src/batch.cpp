@@ -84,6 +84,7 @@ void take_counts(const nlohmann::json& j, BatchEntry& e) {
     if (t.value("name", "") == c.value("primary", "")) {
       e.contacts = t.value("contacts", std::int64_t{0});
       e.wall_contacts = t.value("wall_contacts", std::int64_t{0});
+      e.floor_contacts = t.value("floor_contacts", std::int64_t{0});
     }
 }
 
@@ -205,6 +206,7 @@ nlohmann::json batch_entry_json(const BatchEntry& e) {
           {"particles", opt(e.particles)},
           {"contacts", opt(e.contacts)},
           {"wall_contacts", opt(e.wall_contacts)},
+          {"floor_contacts", opt(e.floor_contacts)},
           {"wall_s", e.wall_s}};
 }
 
@@ -239,7 +241,8 @@ BatchResult batch_result_from_json(const nlohmann::json& j) {
     e.error = need(o, "error", &nlohmann::json::is_string, "a string").get<std::string>();
     e.note = need(o, "note", &nlohmann::json::is_string, "a string").get<std::string>();
     for (auto [key, field] : {std::pair{"particles", &e.particles}, std::pair{"contacts", &e.contacts},
-                              std::pair{"wall_contacts", &e.wall_contacts}}) {
+                              std::pair{"wall_contacts", &e.wall_contacts},
+                              std::pair{"floor_contacts", &e.floor_contacts}}) {
       if (!o.contains(key) || !(o[key].is_null() || o[key].is_number_integer()))
         throw InputError(fmt::format("batch record: '{}' missing or not an integer or null", key));
       *field = count(o[key]);

@@ -99,7 +99,8 @@ Owner make_owner(const ContactBody& b, const Eigen::Vector3d& centre, double rea
   return o;
 }
 
-// The owners of a candidate: [a, b, neighbours...], each restricted to the arms within `reach` of `centre`.
+// The owners of a candidate: [a, b, the other container part (a wall candidate: the floor; a floor candidate: the
+// tube), neighbours...], each particle restricted to the arms within `reach` of `centre`.
 std::vector<Owner> owners_for(std::span<const ContactBody> bodies, const ContactCandidate& c,
                               std::span<const index_t> neighbours, const TubeFit* tube, const FloorFit* floor,
                               const Eigen::Vector3d& centre, double reach) {
@@ -115,6 +116,17 @@ std::vector<Owner> owners_for(std::span<const ContactBody> bodies, const Contact
     own.push_back(f);
   } else {
     own.push_back(make_owner(bodies[static_cast<std::size_t>(c.b)], centre, reach));
+  }
+  // the other container part owns its voxels too (left out like a neighbour's): in the corner where the floor meets
+  // the tube wall, the floor's bright voxels must not join a particle to the wall (nor the wall's to the floor)
+  if (c.b == kContactWall && floor) {
+    Owner f;
+    f.floor = floor;
+    own.push_back(f);
+  } else if (c.b == kContactFloor && tube) {
+    Owner w;
+    w.tube = tube;
+    own.push_back(w);
   }
   for (index_t k : neighbours) {
     if (k == c.a || k == c.b) continue;

@@ -93,7 +93,7 @@ struct BatchEntry {
                                           // in a shared batch's part: another process's scan
   std::string error;                      // failed: the message
   std::string note;                       // why it was (not) analysed again
-  std::optional<std::int64_t> particles, contacts, wall_contacts;  // contacts at the primary threshold
+  std::optional<std::int64_t> particles, contacts, wall_contacts, floor_contacts;  // at the primary threshold
   double wall_s = 0;
 };
 
@@ -118,7 +118,8 @@ nlohmann::json batch_parameters_json(const AnalyzeParams& p, const io::OpenOptio
 // batch.json's content: libct_version, status, counts per status, wall_s, `parameters` and parameters_hash, and
 // one object per scan (batch_entry_json).
 nlohmann::json batch_json(const BatchResult& r, const nlohmann::json& parameters);
-// One scan's object: scan, name, status, error, note, particles, contacts, wall_contacts (null when unknown), wall_s.
+// One scan's object: scan, name, status, error, note, particles, contacts, wall_contacts, floor_contacts (null when
+// unknown), wall_s.
 nlohmann::json batch_entry_json(const BatchEntry& e);
 // The inverse of batch_json for the scans, interrupted (status "interrupted") and wall_s: how a shared batch's parts
 // travel to rank 0. InputError naming the key when one is missing or of the wrong type.

@@ -22,8 +22,8 @@
 //      Measured (test_floor: blur σ 0–1.5 voxel, noise 0–10 % of the contrast, with and without a tube and
 //      particles resting on it; a DEM pour rendered with its floor): |z_vox − truth| ≤ 0.08 voxel (the largest for
 //      a sharp step: linear interpolation of a partial-volume voxel).
-// No floor (nullopt) also when a slice's disc holds fewer than min_disc_voxels voxels, when the volume ends less than
-// w + 2 slices above the slab, or when F ≤ B.
+// No floor (nullopt) also when a slice's disc holds fewer than min_disc_voxels voxels, when fewer than
+// w + 1 slices of the volume lie above the slab, or when F ≤ B.
 // Limits: the floor is horizontal (⟂ z) and at the bottom of the volume; a tilted base plate is not modelled; the
 // slab should be a few voxels thick (its plateau is F).
 //
