@@ -54,6 +54,25 @@ struct PairScene {
 constexpr double kVox = 0.3, kDvox = 10.0;
 const StarShape kShape = StarShape::hexapod(kDvox * kVox, 6 * kDvox * kVox);
 
+// A vertical tube about the z axis (radii in voxels of kVox) and its fit as find_tube would give it for scene `s`.
+synth::Tube z_tube(double rin_vox, double rout_vox) {
+  synth::Tube tube;
+  tube.axis_point_mm = Eigen::Vector3d::Zero();
+  tube.axis_dir = Eigen::Vector3d::UnitZ();
+  tube.inner_radius_mm = rin_vox * kVox;
+  tube.outer_radius_mm = rout_vox * kVox;
+  return tube;
+}
+TubeFit z_tube_fit(const synth::Scene& s) {
+  TubeFit tf;
+  tf.axis_point_vox = s.volume.to_vox(Eigen::Vector3d::Zero());
+  tf.axis_dir = Eigen::Vector3d::UnitZ();
+  tf.inner_radius_vox = s.tubes.at(0).inner_radius_mm / kVox;
+  tf.outer_radius_vox = s.tubes.at(0).outer_radius_mm / kVox;
+  tf.spacing = Spacing::isotropic(kVox);
+  return tf;
+}
+
 PairScene pair_scene(double angle_deg, double gap_vox, std::uint64_t seed, index_t window = 36,
                      Eigen::Vector3d window_shift = Eigen::Vector3d::Zero()) {
   PairScene P;
@@ -505,12 +524,7 @@ TEST(Contacts, ParticleAtTheTubeWallTouchingOrOneVoxelAway) {
     s.shapes = {kShape};
     s.volume.voxel_mm = kVox;
     const double rin = 60 * kVox, rout = 64 * kVox, h = kShape.arm_half_length_mm(), r = kShape.radius_mm();
-    synth::Tube tube;
-    tube.axis_point_mm = Eigen::Vector3d::Zero();
-    tube.axis_dir = Eigen::Vector3d::UnitZ();
-    tube.inner_radius_mm = rin;
-    tube.outer_radius_mm = rout;
-    s.tubes = {tube};
+    s.tubes = {z_tube(rin / kVox, rout / kVox)};
     synth::SceneParticle p;
     // arm 0 radial (+x), its cap touching the wall (or gap voxels short); tilted: the arm at 30° to the radius
     const Eigen::Vector3d u = tilted ? Eigen::Vector3d(std::cos(0.5), 0, std::sin(0.5)) : Eigen::Vector3d::UnitX();
@@ -528,12 +542,7 @@ TEST(Contacts, ParticleAtTheTubeWallTouchingOrOneVoxelAway) {
     for (const auto& k : truth.pairs)
       if (k.b == synth::kWallId) gw = std::min(gw, k.gap_vox);
     ASSERT_NEAR(gw, gap, 1e-6);
-    TubeFit tf;
-    tf.axis_point_vox = s.volume.to_vox(Eigen::Vector3d::Zero());
-    tf.axis_dir = Eigen::Vector3d::UnitZ();
-    tf.inner_radius_vox = rin / kVox;
-    tf.outer_radius_vox = rout / kVox;
-    tf.spacing = Spacing::isotropic(kVox);
+    const TubeFit tf = z_tube_fit(s);
     const auto bodies = truth_bodies(s);
     CandidateSearchOptions so;
     so.max_axis_distance_d = 1.3;
@@ -820,12 +829,7 @@ TEST(Contacts, NoWallContactThroughTheFloorInTheCorner) {
     s.shapes = {sphere};
     s.volume.voxel_mm = kVox;
     const double rin = 60 * kVox, rout = 64 * kVox, r = sphere.radius_mm();
-    synth::Tube tube;
-    tube.axis_point_mm = Eigen::Vector3d::Zero();
-    tube.axis_dir = Eigen::Vector3d::UnitZ();
-    tube.inner_radius_mm = rin;
-    tube.outer_radius_mm = rout;
-    s.tubes = {tube};
+    s.tubes = {z_tube(rin / kVox, rout / kVox)};
     s.floor = synth::Floor{0.0, 8 * kVox};
     synth::SceneParticle p;
     p.centre_mm = Eigen::Vector3d(rin - r - gap * kVox, 0.1 * kVox, r);  // on the floor
@@ -833,12 +837,7 @@ TEST(Contacts, NoWallContactThroughTheFloorInTheCorner) {
     const index_t n = 32;
     s.volume.origin_mm = Eigen::Vector3d(rin - 16 * kVox, -16 * kVox, -9.3 * kVox);
     s.volume.shape = {n, n, n};
-    TubeFit tf;
-    tf.axis_point_vox = s.volume.to_vox(Eigen::Vector3d::Zero());
-    tf.axis_dir = Eigen::Vector3d::UnitZ();
-    tf.inner_radius_vox = rin / kVox;
-    tf.outer_radius_vox = rout / kVox;
-    tf.spacing = Spacing::isotropic(kVox);
+    const TubeFit tf = z_tube_fit(s);
     FloorFit ff;
     ff.z_vox = s.volume.to_vox(Eigen::Vector3d::Zero()).z();
     const auto bodies = truth_bodies(s);
