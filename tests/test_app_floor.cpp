@@ -113,12 +113,23 @@ TEST(AppFloor, PourRenderedWithItsFloorAnalysedAndScored) {
     }
     EXPECT_LT(best, 1.0);
   }
-  std::set<std::string> true_floor, near_floor, found_floor;
+  std::set<std::string> true_floor, near_floor, found_floor, within3;
   const Table tc = read_table(tmp / "s" / "contacts.csv"), nc = read_table(tmp / "s" / "near_pairs.csv");
   for (std::size_t r = 0; r < tc.rows.size(); ++r)
     if (tc.at(r, "id_b") == "floor") true_floor.insert(tc.at(r, "id_a"));
   for (std::size_t r = 0; r < nc.rows.size(); ++r)
-    if (nc.at(r, "id_b") == "floor" && nc.num(r, "gap_vox") < 1.0) near_floor.insert(nc.at(r, "id_a"));
+    if (nc.at(r, "id_b") == "floor") {
+      if (nc.num(r, "gap_vox") < 1.0) near_floor.insert(nc.at(r, "id_a"));
+      if (nc.num(r, "gap_vox") < 3.0) within3.insert(nc.at(r, "id_a"));
+    }
+  // the floor mask cuts the particles resting on it: flagged truncated_floor, as the tube's are truncated_tube;
+  // none that stays 3 voxels or more above it
+  for (std::size_t i = 0; i < fp.rows.size(); ++i) {
+    const std::string t = to_truth.at(fp.at(i, "id"));
+    const bool flagged = fp.at(i, "flags").find("truncated_floor") != std::string::npos;
+    if (true_floor.count(t)) EXPECT_TRUE(flagged) << "particle " << t << " rests on the floor: " << fp.at(i, "flags");
+    if (!within3.count(t)) EXPECT_FALSE(flagged) << "particle " << t << " is 3 voxels or more above the floor";
+  }
   const Table fc = read_table(tmp / "a" / "contacts.csv");
   int rows = 0;
   for (std::size_t r = 0; r < fc.rows.size(); ++r) {

@@ -16,8 +16,8 @@
 namespace ct {
 
 std::string candidate_flags_string(std::uint32_t flags) {
-  static constexpr std::array<const char*, 6> names{"multi_volume",   "multi_arms",  "truncated_border",
-                                                    "truncated_tube", "split_piece", "split_failed"};
+  static constexpr std::array<const char*, 7> names{"multi_volume",   "multi_arms",  "truncated_border",
+                                                    "truncated_tube", "split_piece", "split_failed", "truncated_floor"};
   std::string s;
   for (std::size_t b = 0; b < names.size(); ++b)
     if (flags & (1u << b)) {
@@ -64,6 +64,7 @@ CandidateParams candidate_params(const SegmentParams& p, const Segmentation& seg
   c.core_reach_vox = std::max(0.0, 0.5 * p.L_mm / sx - c.erosion_radius_vox);
   c.core_arm_diameter_vox = std::max(0.0, p.d_mm / sx - 2 * c.erosion_radius_vox);
   c.tube_margin_vox = tube_margin_vox;
+  if (seg.floor) c.floor_top_vox = seg.floor->z_vox + p.floor_margin_vox;
   return c;
 }
 
@@ -170,6 +171,8 @@ Candidate classify(Each&& each, const RunLabels& rl, const CandidateParams& p, c
     if (max_rad >= tube->inner_radius_vox - p.tube_margin_vox - p.erosion_radius_vox - 1.0)
       c.flags |= candidate_flag::truncated_tube;
   }
+  if (p.floor_top_vox && double(c.box_lo.z) <= *p.floor_top_vox + p.erosion_radius_vox + 1.0)
+    c.flags |= candidate_flag::truncated_floor;
   // Arm directions: pieces of the shell [0.5 R', 0.85 R'] around the centroid.
   const double rlo = 0.5 * p.core_reach_vox, rhi = 0.85 * p.core_reach_vox;
   if (p.n_arms > 0 && rlo >= p.core_arm_diameter_vox + 1 && !(c.flags & candidate_flag::truncated_border)) {

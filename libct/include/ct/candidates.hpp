@@ -19,6 +19,9 @@
 //     particle cut by a face reaches that face: outside the array is not background for the erosion).
 //   * truncated_tube: (with a tube) some core voxel lies at radial distance ≥ inner − tube_margin − r − 1 from the
 //     axis: within one voxel of the core of a particle cut by mask_tube's band (the core stays r inside it).
+//   * truncated_floor: (with a floor) the core's lowest slice z ≤ z_floor + floor_margin + r + 1: within one voxel
+//     of the core of a particle cut by mask_floor's band (a particle resting on the floor is, as one touching the
+//     tube wall is truncated_tube).
 //   * multi = multi_volume or multi_arms. find_candidates splits every multi component (split_component); its
 //     pieces replace it in the list, flagged split_piece (and the parent's multi flags); a component that no
 //     stronger erosion separates stays whole, flagged split_failed.
@@ -71,8 +74,9 @@ inline constexpr std::uint32_t truncated_border = 1u << 2;
 inline constexpr std::uint32_t truncated_tube = 1u << 3;
 inline constexpr std::uint32_t split_piece = 1u << 4;
 inline constexpr std::uint32_t split_failed = 1u << 5;
+inline constexpr std::uint32_t truncated_floor = 1u << 6;
 inline constexpr std::uint32_t multi = multi_volume | multi_arms;
-inline constexpr std::uint32_t truncated = truncated_border | truncated_tube;
+inline constexpr std::uint32_t truncated = truncated_border | truncated_tube | truncated_floor;
 }  // namespace candidate_flag
 // "multi_volume|truncated_border" (names as above, '|'-separated, in bit order; "" for none).
 std::string candidate_flags_string(std::uint32_t flags);
@@ -86,6 +90,7 @@ struct CandidateParams {
   double multi_volume_ratio = 1.5;
   index_t border_margin_vox = 0;
   double tube_margin_vox = 0;       // the margin given to mask_tube
+  std::optional<double> floor_top_vox;  // with a floor: the top of mask_floor's band (z_floor + its margin)
   double min_piece_fraction = 0.3;  // a split piece holds at least this fraction of V
   bool calibrate = true;            // V from the median of the whole components (see the header comment)
   index_t min_reference_components = 3;
@@ -94,7 +99,8 @@ struct CandidateParams {
   void validate() const;  // ParameterError naming the parameter
 };
 // The parameters for a segmentation made with `p` (V from ct::expected_core_voxels at the radius actually used;
-// shape from d, L: a sphere when L ≤ d), and the tube margin given to mask_tube.
+// shape from d, L: a sphere when L ≤ d), the tube margin given to mask_tube, and the floor band's top when the
+// segmentation found a floor.
 CandidateParams candidate_params(const SegmentParams& p, const Segmentation& seg, double tube_margin_vox = 0.0);
 
 struct Candidate {
