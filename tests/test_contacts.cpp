@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <numbers>
 #include <random>
 #include <sstream>
@@ -189,7 +190,9 @@ std::vector<ContactCandidate> brute_force_candidates(const std::vector<ContactBo
       for (std::size_t a = 0; a < B[i].arms.size(); ++a)
         for (std::size_t b = 0; b < B[j].arms.size(); ++b) {
           const auto cp = closest_points_segments(B[i].arms[a].p0, B[i].arms[a].p1, B[j].arms[b].p0, B[j].arms[b].p1);
-          if (!(cp.distance < factor * 2 * std::min(B[i].radius_vox, B[j].radius_vox))) continue;
+          // the surface gap against (factor − 1) × the thinner d (equal bodies: axis distance < factor × d)
+          const double rmin = std::min(B[i].radius_vox, B[j].radius_vox);
+          if (!(cp.distance - B[i].radius_vox - B[j].radius_vox < (factor - 1) * 2 * rmin)) continue;
           ContactCandidate c;
           c.a = index_t(i), c.b = index_t(j), c.arm_a = int(a), c.arm_b = int(b);
           c.point_vox = 0.5 * (cp.point_a + cp.point_b);
@@ -856,4 +859,106 @@ TEST(Contacts, NoWallContactThroughTheFloorInTheCorner) {
     std::printf("corner: wall gap %.0f, merge level %.3f of the contrast\n", gap, fraction_of(m.level, rp));
     EXPECT_EQ(m.level > tc, gap == 0.0) << "gap " << gap << " level " << fraction_of(m.level, rp);
   }
+}
+
+// Spheres of other sizes (polydisperse, at their fitted radii): a candidate by the surface gap, whatever the radii.
+// Radii 3.75 and 6.25 voxels touching (centre distance 10): the axis distance exceeds 1.1 × the thinner d (8.25),
+// the surface gap is within the tolerance (1.1 − 1) × 7.5 = 0.75 voxel (0.74 a candidate, 0.76 not). Equal bodies
+// keep the rule they had: axis distance < 1.1 d.
+TEST(Contacts, SpheresOfOtherSizesAreCandidatesByTheirSurfaceGap) {
+  auto sphere = [](std::int64_t id, Eigen::Vector3d c, double r) {
+    return ContactBody{id, c, r, {ArmSegment{c, c}}};
+  };
+  for (double gap : {0.0, 0.5, 0.74, 0.76, 2.0}) {
+    const std::vector<ContactBody> B{sphere(0, {20, 20, 20}, 3.75), sphere(1, {20 + 10 + gap, 20, 20}, 6.25)};
+    const auto c = find_contact_candidates(B);
+    EXPECT_EQ(c.size(), gap < 0.75 ? 1u : 0u) << "gap " << gap;
+    if (!c.empty()) {
+      EXPECT_NEAR(c[0].gap_vox, gap, 1e-9);
+    }
+  }
+  for (double dist : {10.9, 11.1}) {
+    const std::vector<ContactBody> B{sphere(0, {20, 20, 20}, 5), sphere(1, {20 + dist, 20, 20}, 5)};
+    EXPECT_EQ(find_contact_candidates(B).size(), dist < 11 ? 1u : 0u) << "distance " << dist;
+  }
+}
+
+// The container's own contrast (judge_containers_on_own_contrast): each wall / floor contact's verdict level scaled by
+// (q − b) / (min(q, c) − b); particle contacts, contacts failing the model (level −1), containers at least as dense
+// as the particles and ones fainter than kMinContainerContrast keep their levels.
+TEST(Contacts, ContainerLevelsScaledByTheirOwnContrast) {
+  auto contact = [](std::int64_t b, std::int64_t level) {
+    Contact c;
+    c.b = c.id_b = b;
+    c.level = c.box_level = level;
+    return c;
+  };
+  std::vector<Contact> cs{contact(kContactWall, 13000), contact(kContactFloor, 13000), contact(3, 13000),
+                          contact(kContactWall, -1)};
+  ContrastLevels lv;
+  lv.background = 6000;
+  lv.particle = 26000;
+  lv.wall = 14000;   // 0.4 of the contrast
+  lv.floor = 34000;  // denser than the particles
+  EXPECT_NEAR(lv.fraction(lv.wall), 0.4, 1e-12);
+  const auto [w, f] = judge_containers_on_own_contrast(cs, lv);
+  EXPECT_TRUE(w);
+  EXPECT_FALSE(f);
+  EXPECT_EQ(cs[0].level, 6000 + 7000 * 20000 / 8000);  // 23 500
+  EXPECT_EQ(cs[0].box_level, 13000);
+  EXPECT_EQ(cs[1].level, 13000);
+  EXPECT_EQ(cs[2].level, 13000);
+  EXPECT_EQ(cs[3].level, -1);
+  // too faint a container (0.1 of the contrast), unknown levels: nothing scaled
+  lv.wall = 8000;
+  lv.floor = std::numeric_limits<double>::quiet_NaN();
+  std::vector<Contact> c2{contact(kContactWall, 7000), contact(kContactFloor, 7000)};
+  EXPECT_EQ(judge_containers_on_own_contrast(c2, lv), std::make_pair(false, false));
+  EXPECT_EQ(c2[0].level, 7000);
+  EXPECT_EQ(c2[1].level, 7000);
+}
+
+// A tube LESS dense than the particles (wall grey at 0.3, 0.4, 0.6 of the particle contrast above the air), an arm
+// touching it or 1 voxel away (blur σ 0.5 and 1 voxel, noise 10 %): the raw box level of the touching arm lies below
+// the contrast threshold (the darker material caps it — the wall contact would never hold); judged on the wall's own
+// contrast it holds. The box alone cannot reject the 1-voxel gap here (the brighter particle's blurred edge fills the
+// gap to 0.8–0.97 of the wall's contrast, as a 1D blurred two-step profile predicts): the model gap does.
+TEST(Contacts, WallLessDenseThanTheParticlesJudgedOnItsOwnContrast) {
+  for (double wf : {0.3, 0.4, 0.6})
+    for (double gap : {0.0, 1.0}) {
+      synth::Scene s;
+      s.shapes = {kShape};
+      s.volume.voxel_mm = kVox;
+      const double rin = 60 * kVox, rout = 64 * kVox, h = kShape.arm_half_length_mm(), r = kShape.radius_mm();
+      s.tubes = {z_tube(rin / kVox, rout / kVox)};
+      synth::SceneParticle p;
+      std::mt19937_64 rng(7);
+      p.R = rotation_with_axis(Eigen::Vector3d::UnitX(), 0, rng);
+      p.centre_mm = Eigen::Vector3d(rin - r - gap * kVox - h, 0, 0);
+      s.particles = {p};
+      const index_t n = 40;
+      const Eigen::Vector3d c_mm(rin - 0.5 * gap * kVox, 0, 0);
+      s.volume.origin_mm = c_mm - Eigen::Vector3d::Constant(0.5 * double(n - 1) * kVox);
+      s.volume.shape = {n, n, n};
+      const TubeFit tf = z_tube_fit(s);
+      const auto bodies = truth_bodies(s);
+      for (double blur : {0.5, 1.0}) {
+        auto rp = render_params(blur, 0.1, 11);
+        rp.wall_level = rp.background_level + wf * (rp.particle_level - rp.background_level);
+        const auto grey = synth::render_slab(s, rp, 0, n);
+        const std::int64_t tc = contrast_threshold(rp.background_level, rp.particle_level);
+        auto all = detect_contacts(grey.view(), bodies, kDvox, tf);
+        ASSERT_EQ(all.size(), 1u);
+        ASSERT_EQ(all[0].id_b, kContactWall);
+        if (gap == 0.0) EXPECT_LE(all[0].box_level, tc) << "wf " << wf << " blur " << blur;
+        ContrastLevels lv;
+        lv.background = rp.background_level;
+        lv.particle = rp.particle_level;
+        lv.wall = rp.wall_level;
+        EXPECT_TRUE(judge_containers_on_own_contrast(all, lv).first);
+        EXPECT_EQ(all[0].holds(tc), gap == 0.0) << "wf " << wf << " gap " << gap << " blur " << blur;
+        std::printf("wall at %.1f of the contrast, gap %.0f, blur %.1f: box level %.3f of the wall's contrast\n", wf, gap,
+                    blur, (double(all[0].box_level) - rp.background_level) / (rp.wall_level - rp.background_level));
+      }
+    }
 }

@@ -437,7 +437,10 @@ std::vector<ContactCandidate> find_contact_candidates(std::span<const ContactBod
         const ContactBody& bq = bodies[static_cast<std::size_t>(Q.body)];
         const ArmSegment& sp = bp.arms[static_cast<std::size_t>(P.arm)];
         const ArmSegment& sq = bq.arms[static_cast<std::size_t>(Q.arm)];
-        const double limit = opt.max_axis_distance_d * 2.0 * std::min(bp.radius_vox, bq.radius_vox);
+        // the surface gap against (max_axis_distance_d − 1) × the thinner d: for equal bodies the axis distance
+        // against max_axis_distance_d × d; for unequal ones (polydisperse spheres) it follows each body's radius
+        const double limit = bp.radius_vox + bq.radius_vox +
+                             (opt.max_axis_distance_d - 1.0) * 2.0 * std::min(bp.radius_vox, bq.radius_vox);
         const SegmentClosest cp = closest_points_segments(sp.p0, sp.p1, sq.p0, sq.p1);
         if (!(cp.distance < limit)) continue;
         ContactCandidate c;
@@ -824,6 +827,23 @@ std::vector<int> contact_numbers(std::span<const Contact> contacts, index_t n_bo
     if (c.b >= 0 && c.b < n_bodies) ++z[static_cast<std::size_t>(c.b)];
   }
   return z;
+}
+
+std::pair<bool, bool> judge_containers_on_own_contrast(std::span<Contact> contacts, const ContrastLevels& lv) {
+  const double b = lv.background, dq = lv.particle - lv.background;
+  // the factor (q − b) / (min(q, c) − b) for a container of grey c; 1 when it is not to be scaled
+  auto factor = [&](double c) {
+    if (!(std::isfinite(b) && std::isfinite(dq) && dq > 0 && std::isfinite(c))) return 1.0;
+    const double dc = std::min(c - b, dq);
+    return dc >= kMinContainerContrast * dq ? dq / dc : 1.0;
+  };
+  const double fw = factor(lv.wall), ff = factor(lv.floor);
+  for (Contact& c : contacts) {
+    const double f = c.b == kContactWall ? fw : c.b == kContactFloor ? ff : 1.0;
+    if (f == 1.0 || c.level < 0) continue;
+    c.level = static_cast<std::int64_t>(std::floor(b + (double(c.level) - b) * f));
+  }
+  return {fw != 1.0, ff != 1.0};
 }
 
 std::vector<ThresholdStats> sweep_thresholds(std::span<const Contact> contacts, index_t n_bodies,

@@ -15,8 +15,10 @@
 // fits each arm with its neighbours' voxels blanked, which pulls the fitted arm away from exactly its contacts.
 // A sphere has no segment: p0 = p1 = centre. Signed distance: min over arms of |x − segment| − r (< 0 inside).
 //
-// 1. Candidates (find_contact_candidates): every pair of arms of two different bodies whose axis segments come
-//    closer than max_axis_distance_d × d (default 1.1; d = 2r of the thinner body), found with a uniform grid over
+// 1. Candidates (find_contact_candidates): every pair of arms of two different bodies whose capsules' surface gap
+//    (axis distance − r_a − r_b) is below (max_axis_distance_d − 1) × d (default 1.1; d = 2r of the thinner body) —
+//    for equal bodies, axis segments closer than max_axis_distance_d × d; for bodies of other sizes (polydisperse
+//    spheres at their fitted radii) the same surface tolerance — found with a uniform grid over
 //    the segments' bounding boxes (cell = the longest segment's box side, at least the reach; each pair tested once,
 //    in the cell holding the low corner of the two boxes' intersection), not all pairs. Closest points by
 //    ct::closest_points_segments (robust for parallel arms: the midpoint of the overlap). Candidate point = the
@@ -90,9 +92,11 @@
 #include <Eigen/Dense>
 #include <cstdint>
 #include <filesystem>
+#include <limits>
 #include <optional>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "ct/label.hpp"
@@ -246,6 +250,32 @@ ThresholdRange contact_threshold_range(std::span<const Contact> contacts, std::s
 // particle levels). ParameterError unless particle > background and 0 < fraction < 1.
 inline constexpr double kContactFraction = 0.75;
 std::int64_t contrast_threshold(double background, double particle, double fraction = kContactFraction);
+
+// Container contacts on the container's own contrast. The merge level of a particle–container pair cannot exceed
+// the darker material's grey: a tube or floor less dense than the particles (grey c, b < c < q for the air b and the
+// particles q) caps its contacts' levels near c, below the contrast threshold b + f (q − b) whenever
+// c − b < f (q − b) — no wall contact would ever hold. So each container contact's verdict level is put on the
+// particles' scale by the pair's contrast:  level = b + (box_level − b) · (q − b) / (min(q, c) − b)  (rounded down),
+// i.e. it holds at t = b + f (q − b) iff its box level exceeds b + f (min(q, c) − b), the same fraction of the pair's
+// own contrast — at every threshold of the sweep. A container at least as dense as the particles (c ≥ q) keeps its
+// levels; one whose contrast is below kMinContainerContrast × (q − b) is too faint to judge a neck on and keeps them
+// too (the function returns which were scaled). box_level stays the raw box test's level. Limit: for a container
+// less dense than the particles the box cannot tell touching from a 1-voxel gap (the brighter particle's blurred edge
+// fills the gap: a 1D two-step profile b + Δp Φ(−x/σ) + Δc Φ((x − g)/σ) has its minimum near the container's own
+// level for g ≤ 1 voxel when Δp ≫ Δc), so there the model gap (the fitted pose against the fitted tube or floor)
+// decides — the tube's and floor's geometry must be good to a fraction of max_model_gap_vox.
+inline constexpr double kMinContainerContrast = 0.15;
+struct ContrastLevels {
+  double background = std::numeric_limits<double>::quiet_NaN();  // air: b
+  double particle = std::numeric_limits<double>::quiet_NaN();    // the particles' interior: q
+  double wall = std::numeric_limits<double>::quiet_NaN();        // the tube wall's grey (NaN: no tube)
+  double floor = std::numeric_limits<double>::quiet_NaN();       // the floor's grey (NaN: no floor)
+  // (c − b) / (q − b) of a container level c: its contrast as a fraction of the particles' (NaN when unknown).
+  double fraction(double c) const { return (c - background) / (particle - background); }
+};
+// Rescales the verdict levels (Contact::level) of the wall and floor contacts in place, as above. Returns whether
+// the wall's and the floor's were scaled.
+std::pair<bool, bool> judge_containers_on_own_contrast(std::span<Contact> contacts, const ContrastLevels& levels);
 
 struct ThresholdStats {
   std::int64_t threshold = 0;
