@@ -58,9 +58,11 @@ TEST(Pipeline, StreamedSegmentationEqualsTheComposedStages) {
     EXPECT_EQ(s.components.stats, expect.stats) << "slab " << slab;
     EXPECT_EQ(s.components.runs, expect.runs) << "slab " << slab;
     EXPECT_FALSE(s.core.has_value());
-    // histogram, tube and floor (skipped: mode none is segment's default), erode, label
-    ASSERT_EQ(rep.stages().size(), 5u);
-    for (const auto& st : rep.stages()) EXPECT_EQ(st.ran, st.name != "tube" && st.name != "floor") << st.name;
+    // histogram, tube and floor (skipped: mode none is segment's default), the bore's threshold (skipped: no tube),
+    // erode, label
+    ASSERT_EQ(rep.stages().size(), 6u);
+    for (const auto& st : rep.stages())
+      EXPECT_EQ(st.ran, st.name != "tube" && st.name != "floor" && st.name != "bore threshold") << st.name;
   }
 }
 

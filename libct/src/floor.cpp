@@ -38,6 +38,7 @@ std::optional<FloorFit> find_floor(io::SlabReader& reader, std::uint16_t thresho
                                      o.disc_margin_vox, tube->inner_radius_vox));
 
   std::vector<double> P;         // the disc's percentile per slice read
+  std::vector<double> M;         // and its median
   std::vector<index_t> n_disc;   // its voxels
   std::vector<std::uint16_t> vals;
   index_t k0 = -1, k1 = -1;      // the slab's run
@@ -64,6 +65,10 @@ std::optional<FloorFit> find_floor(io::SlabReader& reader, std::uint16_t thresho
       const std::size_t q = static_cast<std::size_t>(std::floor(o.percentile * double(vals.size() - 1)));
       std::nth_element(vals.begin(), vals.begin() + static_cast<std::ptrdiff_t>(q), vals.end());
       P.push_back(double(vals[q]));
+      const std::size_t mid = (vals.size() - 1) / 2;
+      std::nth_element(vals.begin() + static_cast<std::ptrdiff_t>(q), vals.begin() + static_cast<std::ptrdiff_t>(mid),
+                       vals.end());
+      M.push_back(double(vals[mid]));
       const bool is_floor = P.back() > double(threshold);
       if (k0 < 0) {
         if (is_floor) k0 = k1 = z;
@@ -94,10 +99,17 @@ std::optional<FloorFit> find_floor(io::SlabReader& reader, std::uint16_t thresho
   f.bottom_slice = k0;
   f.top_slice = k1;
   f.floor_level = F;
+  f.median_level = M[static_cast<std::size_t>(top - P.begin())];
   f.background_level = B;
   f.disc_voxels = n_disc[std::size_t(k1)];
   f.slices_read = read;
   return f;
+}
+
+std::uint16_t floor_threshold(std::uint16_t threshold, const TubeFit* tube) {
+  if (!tube || !(tube->wall_level > tube->background_level)) return threshold;
+  const double mid = 0.5 * (tube->wall_level + tube->background_level);
+  return mid < double(threshold) ? static_cast<std::uint16_t>(std::floor(mid)) : threshold;
 }
 
 void mask_floor(const FloorFit& floor, double margin_vox, VolumeView<std::uint8_t> slab, index_t z0) {

@@ -169,6 +169,17 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
                                                : nlohmann::json("inf")},
                      {"max_rule", c.range.rule},
                      {"thresholds", t}};
+    // the grey levels the verdicts stand on, and each container's contrast as a fraction of the particles'
+    auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+    const ContrastLevels& lv = c.levels;
+    j["contacts"]["levels"] = {{"background", num(lv.background)},
+                               {"particle", num(lv.particle)},
+                               {"wall", num(lv.wall)},
+                               {"floor", num(lv.floor)},
+                               {"wall_contrast_fraction", num(lv.fraction(lv.wall))},
+                               {"floor_contrast_fraction", num(lv.fraction(lv.floor))},
+                               {"wall_on_own_contrast", c.wall_on_own_contrast},
+                               {"floor_on_own_contrast", c.floor_on_own_contrast}};
   }
   if (an.analyses) {
     tables.push_back({"clusters", clusters_csv(scan_particles(an), *an.analyses)});

@@ -174,7 +174,10 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
     report.skip("floor", "floor mode none");
   } else {
     report.run("floor", [&] {
-      out.floor = find_floor(reader, out.threshold, out.tube ? &*out.tube : nullptr, p.floor_options);
+      // A floor of the tube's material may lie below the particles' threshold (a container less dense than the
+      // particles): with a tube its slices are judged against the midpoint of the tube's wall and background levels.
+      const std::uint16_t t_floor = floor_threshold(out.threshold, out.tube ? &*out.tube : nullptr);
+      out.floor = find_floor(reader, t_floor, out.tube ? &*out.tube : nullptr, p.floor_options);
       if (!out.floor && p.floor == FloorMode::required)
         throw InputError(fmt::format("'{}': no floor found (floor mode required: no slab filling the {} in the "
                                      "bottom slices)",
@@ -186,6 +189,24 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
                                                    out.floor->slices_read)
                                      : std::string("no floor found: nothing masked"));
     });
+  }
+
+  // The particles' threshold from the bore: a container lighter than the particles pulls the global Otsu split
+  // towards the air (their blurred necks then merge); the bore's own histogram (air and particles only) does not
+  // depend on the container. The higher of the two is kept, so a denser container changes nothing.
+  if (p.threshold_mode == ThresholdMode::otsu_global && out.tube) {
+    report.run("bore threshold", [&] {
+      const double z_min = out.floor ? out.floor->z_vox + p.floor_margin_vox : -1.0;
+      const OtsuResult b = otsu(bore_histogram(reader, *out.tube, p.tube_margin_vox, z_min));
+      const auto tb = static_cast<std::uint16_t>(std::clamp<std::int64_t>(b.threshold, 0, 65535));
+      const bool raise = b.effectiveness > 0 && tb > out.threshold;
+      report.note("bore threshold", fmt::format("Otsu of the tube's bore t = {} (η = {:.3f}): {}", tb, b.effectiveness,
+                                                raise ? fmt::format("raises the global t = {}", out.threshold)
+                                                      : fmt::format("the global t = {} kept", out.threshold)));
+      if (raise) out.threshold = tb;
+    });
+  } else {
+    report.skip("bore threshold", out.tube ? "not global Otsu" : "no tube");
   }
 
   // Pass 2: binarize and erode slab by slab.
@@ -511,11 +532,17 @@ ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const Sta
   const double d_vox = shape.d_mm / sp.x_mm;
   c.contacts = detect_contacts(reader, bodies, d_vox, a.segmentation.tube, p.contact, p.segment.slab_slices,
                                a.segmentation.floor);
+  const double b = median_of(bg), q = median_of(pk);
+  // wall and floor contacts judged on the container's own contrast (a container lighter than the particles)
+  c.levels.background = b;
+  c.levels.particle = q;
+  if (a.segmentation.tube) c.levels.wall = a.segmentation.tube->wall_level;
+  if (a.segmentation.floor) c.levels.floor = a.segmentation.floor->median_level;
+  std::tie(c.wall_on_own_contrast, c.floor_on_own_contrast) = judge_containers_on_own_contrast(c.contacts, c.levels);
   const auto median = static_cast<std::int64_t>(a.segmentation.threshold);
   SupportRule rule;
   if (a.segmentation.floor) rule.floor_z_vox = a.segmentation.floor->z_vox;
   c.range = contact_threshold_range(c.contacts, bodies, d_vox, median, rule);
-  const double b = median_of(bg), q = median_of(pk);
   const std::int64_t contrast = std::isfinite(b) && std::isfinite(q) && q != b
                                     ? contrast_threshold(b, q, p.contact_fraction)
                                     : median;

@@ -762,4 +762,30 @@ void mask_tube(const TubeFit &tube, double margin_vox, VolumeView<std::uint8_t> 
   }
 }
 
+Histogram bore_histogram(io::SlabReader &reader, const TubeFit &tube, double margin_vox, double z_min_vox,
+                         index_t sample_slices) {
+  if (sample_slices < 1) throw ParameterError(fmt::format("bore_histogram: sample_slices = {} must be ≥ 1", sample_slices));
+  const Shape sh = reader.info().shape;
+  Histogram h;
+  h.counts.assign(65536, 0);
+  const index_t z_lo = std::max<index_t>(0, static_cast<index_t>(std::floor(z_min_vox)) + 1);
+  if (z_lo >= sh.nz) return h;
+  const index_t n = sh.nz - z_lo, S = std::min(sample_slices, n);
+  Mask bore;
+  for (index_t s = 0; s < S; ++s) {
+    const index_t z = z_lo + static_cast<index_t>(std::floor((double(s) + 0.5) * double(n) / double(S)));
+    const Volume<std::uint16_t> v = io::read_slab_u16(reader, z, 1);
+    if (bore.nz() != 1) bore = Mask::uninitialized(v.shape(), v.spacing());
+    std::fill_n(bore.data(), bore.size(), std::uint8_t{1});
+    mask_tube(tube, margin_vox, bore.view(), z);
+    for (index_t j = 0; j < sh.ny; ++j) {
+      const std::uint16_t *row = v.view().row(0, j);
+      const std::uint8_t *in = bore.view().row(0, j);
+      for (index_t k = 0; k < sh.nx; ++k)
+        if (in[k]) ++h.counts[row[k]];
+    }
+  }
+  return h;
+}
+
 }  // namespace ct

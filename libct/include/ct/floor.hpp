@@ -53,6 +53,7 @@ struct FloorFit {
   index_t bottom_slice = 0;       // k0: the slab's lowest slice (full floor: P > threshold)
   index_t top_slice = 0;          // k1: its highest one
   double floor_level = 0;         // F (the percentile's grey in the slab)
+  double median_level = 0;        // the median grey of the disc in the slice of F: the floor material's level
   double background_level = 0;    // B (just above it)
   index_t disc_voxels = 0;        // in the top slice's disc
   index_t slices_read = 0;
@@ -62,6 +63,11 @@ struct FloorFit {
 // container found before (its bore is the disc), or nullptr.
 std::optional<FloorFit> find_floor(io::SlabReader& reader, std::uint16_t threshold, const TubeFit* tube,
                                    const FloorOptions& options = {});
+
+// The level find_floor's slices are judged against: the segmentation's threshold, or — with a tube whose wall lies
+// darker than that — the midpoint of the tube's wall and background levels (a base plate of the tube's material,
+// less dense than the particles, can have its low percentile P below the particles' threshold under noise).
+std::uint16_t floor_threshold(std::uint16_t threshold, const TubeFit* tube);
 
 // Zeroes every voxel of `slab` (slices z0 .. z0 + nz − 1 of the volume) whose centre lies at z ≤ z_vox + margin_vox:
 // the slab, what lies below it and a band of margin_vox above its surface. ParameterError when margin_vox is not

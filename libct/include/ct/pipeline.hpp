@@ -173,6 +173,8 @@ struct ContactResult {
   std::size_t primary = 3;                       // index of the contrast threshold
   std::vector<ThresholdStats> sweep;             // contacts and ⟨Z⟩ at each threshold
   index_t bodies = 0;                            // particles taken part (failed fits left out)
+  ContrastLevels levels;                         // air, particles (the fits' medians), wall and floor (their stages)
+  bool wall_on_own_contrast = false, floor_on_own_contrast = false;  // judge_containers_on_own_contrast scaled them
   std::int64_t primary_threshold() const { return thresholds[primary]; }
   // The contacts holding at the primary threshold (contacts.csv's rows), in candidate order.
   std::vector<const Contact*> holding() const {

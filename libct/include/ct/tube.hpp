@@ -79,6 +79,7 @@
 #include <optional>
 
 #include "ct/io/reader.hpp"
+#include "ct/threshold.hpp"
 #include "ct/volume.hpp"
 
 namespace ct {
@@ -152,5 +153,12 @@ TubeCoordinates tube_coordinates(const TubeFit &tube, const Eigen::Vector3d &p_v
 // < inner − margin up to rounding. ParameterError when margin_vox is not finite
 // or inner − margin ≤ 0.
 void mask_tube(const TubeFit &tube, double margin_vox, VolumeView<std::uint8_t> slab, index_t z0);
+
+// The grey histogram of the tube's bore — the voxels mask_tube keeps (radial distance < inner − margin_vox) in the
+// slices above z_min_vox — from at most `sample_slices` slices evenly spaced over those (slice ⌊z_lo + (s + ½)·n / S⌋,
+// only they are read): the air and particles without the container, whose grey level says nothing about the
+// particles' threshold. Empty (65 536 zero bins) when no slice lies above z_min_vox.
+Histogram bore_histogram(io::SlabReader &reader, const TubeFit &tube, double margin_vox, double z_min_vox,
+                         index_t sample_slices = 64);
 
 }  // namespace ct
