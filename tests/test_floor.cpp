@@ -239,33 +239,40 @@ TEST(Floor, SegmentationMasksTheFloor) {
   }
 }
 
-// A container LESS dense than the particles (tube and floor at 0.4 and 0.6 of the particle contrast above the air;
-// blur 1 voxel, noise 10 %): the tube is found, the floor too (its slices judged against the midpoint of the tube's
-// levels: floor_threshold), its top within 0.15 voxel and its median level that of the container; the particles'
-// threshold comes from the bore (bore_histogram: equal to the histogram counted voxel by voxel over the sampled
-// slices) and is never below the global Otsu; the four resting particles come out apart. (At 0.3 this scene's tube is
-// not found: its wall lies below the global threshold, which find_tube's outer circle starts from.)
+// A container LESS dense than the particles (tube and floor at 0.3, 0.4 and 0.6 of the particle contrast above the
+// air; blur 1 voxel, noise 10 %), through segment(): the tube is found (at 0.3 its wall lies below the global Otsu:
+// found again at the three-class Otsu's lower threshold), the floor too (its slices judged against the midpoint of
+// the tube's levels: floor_threshold), its top within 0.15 voxel and its median level that of the container; the
+// particles' threshold comes from the bore (bore_histogram: equal to the histogram counted voxel by voxel over the
+// sampled slices) and is never below the global Otsu; the four resting particles come out apart.
 TEST(Floor, ContainerLessDenseThanTheParticles) {
-  for (double wf : {0.4, 0.6}) {
+  for (double wf : {0.3, 0.4, 0.6}) {
     const synth::Scene s = floor_scene(40, 72, true, 9.37, true, 4);
     synth::RenderParams rp = render_params(1.0, 0.1);
     rp.wall_level = rp.background_level + wf * (rp.particle_level - rp.background_level);
+    const double contrast = rp.particle_level - rp.background_level;
     const auto grey = synth::render_slab(s, rp, 0, s.volume.shape.nz);
     const std::uint16_t t = otsu_threshold(grey.view());
+    SegmentParams p = scene_segment_params();
+    p.floor = FloorMode::required;
     io::MemoryReader r(grey.view());
-    const auto tube = find_tube(r, t);
-    ASSERT_TRUE(tube) << "wf " << wf;
+    RunReport rep;
+    const Segmentation seg = segment(r, p, rep);
+    ASSERT_TRUE(seg.tube && seg.floor) << "wf " << wf << " t " << t << " lower " << seg.lower_threshold << " "
+                                       << rep.table();
+    const TubeFit& tube = *seg.tube;
+    const FloorFit& floor = *seg.floor;
     // a 4-voxel wall blurred by σ = 1: its level is the blurred peak, a little under the plateau
-    EXPECT_NEAR(tube->wall_level, rp.wall_level, 0.1 * (rp.particle_level - rp.background_level)) << "wf " << wf;
-    const std::uint16_t tf = floor_threshold(t, &*tube);
-    EXPECT_LE(tf, t);
-    const auto floor = find_floor(r, tf, &*tube);
-    ASSERT_TRUE(floor) << "wf " << wf;
-    EXPECT_NEAR(floor->z_vox, 9.37, 0.15) << "wf " << wf;
-    EXPECT_NEAR(floor->median_level, rp.wall_level, 0.05 * (rp.particle_level - rp.background_level));
+    EXPECT_NEAR(tube.wall_level, rp.wall_level, 0.1 * contrast) << "wf " << wf;
+    EXPECT_NEAR(tube.inner_radius_vox, 26.0, 0.3) << "wf " << wf;
+    EXPECT_LE(floor_threshold(t, &tube), t);
+    EXPECT_NEAR(floor.z_vox, 9.37, 0.15) << "wf " << wf;
+    EXPECT_NEAR(floor.median_level, rp.wall_level, 0.05 * contrast) << "wf " << wf;
+    EXPECT_GE(seg.threshold, t);
+    EXPECT_EQ(seg.components.n_components, 4) << "wf " << wf;
     // the bore's histogram against a voxel-by-voxel count over the same slices
-    const double z_min = floor->z_vox + 1.0;
-    const Histogram h = bore_histogram(r, *tube, 1.0, z_min, 8);
+    const double z_min = floor.z_vox + 1.0;
+    const Histogram h = bore_histogram(r, tube, 1.0, z_min, 8);
     Histogram ref;
     ref.counts.assign(65536, 0);
     const index_t z_lo = static_cast<index_t>(std::floor(z_min)) + 1, nz = grey.nz() - z_lo;
@@ -273,21 +280,12 @@ TEST(Floor, ContainerLessDenseThanTheParticles) {
       const index_t z = z_lo + static_cast<index_t>(std::floor((double(q) + 0.5) * double(nz) / 8.0));
       for (index_t j = 0; j < grey.ny(); ++j)
         for (index_t k = 0; k < grey.nx(); ++k)
-          if (tube_radial_distance_vox(*tube, Vector3d(double(k), double(j), double(z))) < tube->inner_radius_vox - 1.0)
+          if (tube_radial_distance_vox(tube, Vector3d(double(k), double(j), double(z))) < tube.inner_radius_vox - 1.0)
             ++ref.counts[grey(z, j, k)];
     }
     std::int64_t differ = 0;
     for (std::size_t v = 0; v < ref.counts.size(); ++v) differ += std::abs(ref.counts[v] - h.counts[v]);
     EXPECT_LE(differ, 2 * 8) << "wf " << wf;  // a voxel exactly on the mask's rounded boundary may go either way
     EXPECT_GT(h.total(), 8 * 1000);
-    // the segmentation: the bore's threshold, the floor masked, four particles apart
-    SegmentParams p = scene_segment_params();
-    p.floor = FloorMode::required;
-    io::MemoryReader r2(grey.view());
-    RunReport rep;
-    const Segmentation seg = segment(r2, p, rep);
-    ASSERT_TRUE(seg.tube && seg.floor);
-    EXPECT_GE(seg.threshold, t);
-    EXPECT_EQ(seg.components.n_components, 4) << "wf " << wf;
   }
 }

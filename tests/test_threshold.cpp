@@ -4,6 +4,9 @@
 #include <omp.h>
 
 #include <random>
+#include <sstream>
+
+#include "ct/error.hpp"
 
 #include "ct/threshold.hpp"
 #include "testutil.hpp"
@@ -142,4 +145,60 @@ TEST(Otsu, SameForOneAndTwoThreads) {
   EXPECT_EQ(a, b);
   EXPECT_EQ(ha.counts, hb.counts);
   EXPECT_EQ(ha.total(), v.size());
+}
+
+// Three-class Otsu against skimage.filters.threshold_multiotsu(classes=3): value by value on data of ≤ 256 values
+// (the same thresholds), and on 16-bit data through the same rebinning into 256 bins (skimage given the rebinned
+// histogram; the bin it picks mapped to its largest value) — air, a light container and particles.
+TEST(Otsu, ThreeClassesEqualScikitImage) {
+  ASSERT_TRUE(test::peers_available()) << "python3-skimage is missing: run setup.sh";
+  std::mt19937_64 rng(4);
+  struct Case { double a, b, c, sigma; };
+  const Case cases[] = {{20, 90, 200, 12}, {24000, 28000, 34000, 900}, {6000, 14000, 26000, 2000}};
+  for (const auto& k : cases) {
+    std::normal_distribution<double> n(0, k.sigma);
+    std::discrete_distribution<int> cls({0.6, 0.15, 0.25});
+    Volume<std::uint16_t> v({16, 24, 24});
+    const double hi = k.c < 256 ? 255.0 : 65535.0;
+    for (auto& x : v) {
+      const int q = cls(rng);
+      x = static_cast<std::uint16_t>(std::clamp((q == 0 ? k.a : q == 1 ? k.b : k.c) + n(rng), 0.0, hi));
+    }
+    const Otsu3Result ours = otsu3(histogram(v.view()));
+    EXPECT_LT(ours.t1, ours.t2);
+    EXPECT_GT(double(ours.t1), k.a) << k.a;
+    EXPECT_LT(double(ours.t1), k.b) << k.a;
+    EXPECT_GT(double(ours.t2), k.b) << k.a;
+    EXPECT_LT(double(ours.t2), k.c) << k.a;
+    test::TempDir tmp;
+    test::write_npy(tmp / "v.npy", v);
+    std::string out;
+    const int rc = test::run_python(
+        "import sys, numpy as np\n"
+        "from skimage.filters import threshold_multiotsu\n"
+        "v = np.load(sys.argv[1]).astype(np.int64).ravel()\n"
+        "lo, hi = int(v.min()), int(v.max()); span = hi - lo + 1\n"
+        "if span <= 256:\n"
+        "    t = threshold_multiotsu(v.astype(np.uint16), classes=3)\n"
+        "else:\n"
+        "    b = (v - lo) * 256 // span\n"
+        "    counts = np.bincount(b, minlength=256)\n"
+        "    idx = threshold_multiotsu(hist=(counts, np.arange(256)), classes=3)\n"
+        "    t = [lo + (int(i) + 1) * span // 256 - 1 for i in idx]\n"
+        "print(int(t[0]), int(t[1]))\n",
+        {(tmp / "v.npy").string()}, &out);
+    ASSERT_EQ(rc, 0) << out;
+    std::istringstream is(out);
+    std::int64_t s1 = 0, s2 = 0;
+    is >> s1 >> s2;
+    EXPECT_EQ(ours.t1, s1) << "case " << k.a;
+    EXPECT_EQ(ours.t2, s2) << "case " << k.a;
+  }
+  // fewer than three values: both thresholds at Otsu's
+  Volume<std::uint16_t> two({2, 2, 2});
+  for (std::size_t i = 0; i < two.size(); ++i) two.data()[i] = i % 2 ? 900 : 100;
+  const Otsu3Result t2 = otsu3(histogram(two.view()));
+  EXPECT_EQ(t2.t1, 100);
+  EXPECT_EQ(t2.t2, 100);
+  EXPECT_THROW(otsu3(histogram(two.view()), 2), ParameterError);
 }

@@ -102,7 +102,7 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
 
   // Threshold: pass 1 over the data unless manual.
   if (p.threshold_mode == ThresholdMode::manual) {
-    out.threshold = p.manual_threshold;
+    out.threshold = out.lower_threshold = p.manual_threshold;
     report.skip("histogram", fmt::format("manual threshold t = {}", p.manual_threshold));
   } else {
     report.run("histogram", [&] {
@@ -119,6 +119,8 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
       if (h.counts.empty()) h.counts.assign(65536, 0);
       const OtsuResult g = otsu(h);
       out.threshold = static_cast<std::uint16_t>(g.threshold);
+      const Otsu3Result g3 = otsu3(h);
+      out.lower_threshold = static_cast<std::uint16_t>(std::clamp<std::int64_t>(g3.t1, 0, out.threshold));
       if (p.threshold_mode == ThresholdMode::otsu_per_slice)
         out.slice_thresholds = resolve_slice_thresholds(slices, out.threshold, p.per_slice);
       index_t fallback = 0;
@@ -147,6 +149,13 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
   } else {
     report.run("tube", [&] {
       out.tube = find_tube(reader, out.threshold, p.tube_options);
+      // a tube less dense than the particles can lie below the global threshold: looked for again at the lower
+      // threshold of the three-class Otsu (air | container | particles)
+      bool lower = false;
+      if (!out.tube && out.lower_threshold < out.threshold) {
+        out.tube = find_tube(reader, out.lower_threshold, p.tube_options);
+        lower = out.tube.has_value();
+      }
       if (!out.tube && p.tube == TubeMode::required)
         throw InputError(fmt::format("'{}': no tube found (tube mode required; {} slices sampled)", info.source,
                                      std::min(p.tube_options.sample_slices, shape.nz)));
@@ -158,6 +167,9 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
                                                  out.tube->axis_dir.y(), out.tube->axis_dir.z(),
                                                  out.tube->inner_radius_vox, out.tube->outer_radius_vox,
                                                  out.tube->rms_residual_vox, out.tube->slices_used) +
+                                         (lower ? fmt::format(", found at the three-class Otsu's lower t = {}",
+                                                              out.lower_threshold)
+                                                : std::string()) +
                                          (out.tube->upper
                                               ? fmt::format("; split cell: above z = {:.1f} vox the axis through "
                                                             "({:.2f}, {:.2f}, {:.2f})",

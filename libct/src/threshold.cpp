@@ -117,6 +117,53 @@ Histogram histogram(VolumeView<const std::uint8_t> vol) { return histogram_impl(
 
 OtsuResult otsu(const Histogram& h) { return otsu_counts(h.counts); }
 
+Otsu3Result otsu3(const Histogram& h, int bins) {
+  if (bins < 3) throw ParameterError(fmt::format("otsu3: bins = {} must be ≥ 3", bins));
+  const auto& c = h.counts;
+  std::int64_t lo = -1, hi = -1, occupied = 0;
+  for (std::size_t v = 0; v < c.size(); ++v)
+    if (c[v] > 0) {
+      if (lo < 0) lo = std::int64_t(v);
+      hi = std::int64_t(v);
+      ++occupied;
+    }
+  if (occupied < 3) {
+    const std::int64_t t = otsu_counts(c).threshold;
+    return {t, t};
+  }
+  // bins: the values themselves, or `bins` equal bins of [lo, hi]; upper[b] = the largest value of bin b
+  const std::int64_t span = hi - lo + 1;
+  const bool rebin = span > bins;
+  const std::int64_t B = rebin ? bins : span;
+  std::vector<double> w(static_cast<std::size_t>(B), 0.0), m(static_cast<std::size_t>(B), 0.0);
+  std::vector<std::int64_t> upper(static_cast<std::size_t>(B));
+  for (std::int64_t b = 0; b < B; ++b) upper[std::size_t(b)] = rebin ? lo + (b + 1) * span / B - 1 : lo + b;
+  for (std::int64_t v = lo; v <= hi; ++v) {
+    const std::int64_t b = rebin ? (v - lo) * B / span : v - lo;
+    w[std::size_t(b)] += double(c[std::size_t(v)]);
+    m[std::size_t(b)] += double(c[std::size_t(v)]) * double(v);
+  }
+  // prefix sums of weight and first moment; maximise Σ S_k² / W_k over the three classes (same argmax as the
+  // between-class variance)
+  std::vector<double> W(std::size_t(B) + 1, 0.0), M(std::size_t(B) + 1, 0.0);
+  for (std::int64_t b = 0; b < B; ++b) {
+    W[std::size_t(b) + 1] = W[std::size_t(b)] + w[std::size_t(b)];
+    M[std::size_t(b) + 1] = M[std::size_t(b)] + m[std::size_t(b)];
+  }
+  auto term = [&](std::int64_t a, std::int64_t e) {  // bins [a, e)
+    const double ww = W[std::size_t(e)] - W[std::size_t(a)], mm = M[std::size_t(e)] - M[std::size_t(a)];
+    return ww > 0 ? mm * mm / ww : 0.0;
+  };
+  double best = -1;
+  std::int64_t b1 = 0, b2 = 1;
+  for (std::int64_t i = 0; i + 2 < B; ++i)
+    for (std::int64_t j = i + 1; j + 1 < B; ++j) {
+      const double v = term(0, i + 1) + term(i + 1, j + 1) + term(j + 1, B);
+      if (v > best) best = v, b1 = i, b2 = j;
+    }
+  return {upper[std::size_t(b1)], upper[std::size_t(b2)]};
+}
+
 std::uint16_t otsu_threshold(VolumeView<const std::uint16_t> vol) {
   return static_cast<std::uint16_t>(otsu(histogram(vol)).threshold);
 }

@@ -87,6 +87,8 @@ struct SegmentParams {
 struct Segmentation {
   io::VolumeInfo input;
   std::uint16_t threshold = 0;                 // the global (or manual) threshold
+  std::uint16_t lower_threshold = 0;           // the three-class Otsu's lower one (air | container | particles),
+                                               // ≤ threshold; = threshold in manual mode
   std::vector<std::uint16_t> slice_thresholds; // per-slice mode: one per z-slice
   Radius erosion_radius{};                     // as used
   double erosion_radius_mm = 0.0;              // the same in mm (x spacing for a voxel radius)
