@@ -144,3 +144,19 @@ TEST(Pipeline, RefusesWhatItCannotDo) {
   EXPECT_THROW(bad.validate(), ParameterError);
   EXPECT_THROW(parse_threshold_mode("triangle"), ParameterError);
 }
+
+// A particle's fit failed only with the flag "failed" itself: a candidate whose split failed ("split_failed", e.g. a
+// large sphere of a polydisperse packing whose core exceeds the reference volume) may be fitted and takes part in
+// the contacts and in its neighbours' models (the substring test left 12 of 38 spheres out of the contacts).
+TEST(Pipeline, FailedFlagIsTheWholeToken) {
+  ParticleResult r;
+  for (const auto& [flags, failed] : std::vector<std::pair<std::string, bool>>{{"", false},
+                                                                               {"multi_volume|split_failed", false},
+                                                                               {"failed", true},
+                                                                               {"masked|failed|not_converged", true},
+                                                                               {"split_failed|failed", true},
+                                                                               {"failed_x", false}}) {
+    r.flags = flags;
+    EXPECT_EQ(r.failed(), failed) << flags;
+  }
+}

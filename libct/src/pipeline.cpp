@@ -305,6 +305,15 @@ void AnalyzeParams::validate() const {
   analysis.validate();
 }
 
+bool ParticleResult::failed() const {
+  for (std::size_t b = 0; b <= flags.size();) {
+    const std::size_t e = std::min(flags.find('|', b), flags.size());
+    if (std::string_view(flags).substr(b, e - b) == "failed") return true;
+    b = e + 1;
+  }
+  return false;
+}
+
 namespace {
 
 void add_flag(std::string& flags, std::string_view f) {
@@ -471,7 +480,7 @@ void measure_arms(ParticleCrop& crop, const Candidate& cand, bool crop_shared, c
     cm.foreign = cm.foreign_copy->view();
     mark_container(seg, p.segment, halo, cm.foreign);
   }  // else nothing to leave out: no mask at all (an empty view)
-  if (p.refine_with_neighbours && r.flags.find("failed") == std::string::npos) {
+  if (p.refine_with_neighbours && !r.failed()) {
     const PoseRefinement pr = refine_pose_with_neighbours(crop.grey, crop.grey.offset(), cm.foreign, model, r.pose,
                                                           r.match.background_level, r.match.particle_level, neighbours);
     if (pr.pose.centre_vox.allFinite() && pr.pose.R.allFinite() &&
@@ -533,7 +542,7 @@ ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const Sta
   std::vector<ContactBody> bodies;
   std::vector<double> bg, pk;
   for (const ParticleResult& r : a.particles) {
-    if (r.flags.find("failed") != std::string::npos) continue;
+    if (r.failed()) continue;
     ContactBody b = body_from_pose(r.id, r.pose, shape, sp.x_mm);
     if (shape.is_sphere()) b.radius_vox = r.radius_vox;
     bodies.push_back(std::move(b));
@@ -647,7 +656,7 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
       std::vector<char> usable(a.particles.size(), 0);
       for (std::size_t i = 0; i < a.particles.size(); ++i) {
         bodies[i] = body_from_pose(std::int64_t(i), a.particles[i].pose, shape, sp.x_mm);
-        usable[i] = a.particles[i].flags.find("failed") == std::string::npos;
+        usable[i] = !a.particles[i].failed();
       }
       const auto near = neighbour_lists(bodies, 2.0 * bounding_radius_mm(shape) / sp.x_mm + 2.0 * co.pad_vox);
       for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {

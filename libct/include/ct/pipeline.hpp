@@ -163,6 +163,9 @@ struct ParticleResult {
   // voxels ArmPoints::skeleton fits its lines through (computed once). Empty otherwise.
   std::vector<Eigen::Vector3d> skeleton_vox;
   std::string flags;                // '|'-separated, from every stage
+  // The fit failed: the flag "failed" among the flags (not "split_failed", a candidate's flag whose particle may
+  // well be fitted).
+  bool failed() const;
 };
 
 // The contact verdicts at the paper's three thresholds (its median = Otsu, the maximum by the support rule, the
