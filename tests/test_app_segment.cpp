@@ -77,13 +77,16 @@ TEST(AppSegment, WritesComponentsAndReportEqualToTheLibrary) {
   const auto j = nlohmann::json::parse(test::slurp(tmp / "out" / "report.json"));
   EXPECT_EQ(j["segmentation"]["threshold"].get<int>(), s.threshold);
   EXPECT_EQ(j["segmentation"]["components"].get<index_t>(), s.components.n_components);
-  // histogram, tube and floor (ct segment looks for them by default: none in this scan), the bore's threshold
-  // (skipped: no tube), binarize+erode, label, write-labels
-  ASSERT_EQ(j["report"]["stages"].size(), 7u);
-  EXPECT_EQ(j["report"]["stages"][1]["stage"], "tube");
-  EXPECT_EQ(j["report"]["stages"][2]["stage"], "floor");
-  EXPECT_EQ(j["report"]["stages"][3]["stage"], "bore threshold");
-  EXPECT_FALSE(j["report"]["stages"][3]["ran"].get<bool>());
+  // histogram, noise, denoise, tube and floor (ct segment looks for them by default: none in this scan), the bore's
+  // threshold (skipped: no tube), binarize+erode, label, write-labels
+  ASSERT_EQ(j["report"]["stages"].size(), 9u);
+  EXPECT_EQ(j["report"]["stages"][1]["stage"], "noise");
+  EXPECT_EQ(j["report"]["stages"][2]["stage"], "denoise");
+  EXPECT_EQ(j["report"]["stages"][3]["stage"], "tube");
+  EXPECT_EQ(j["report"]["stages"][4]["stage"], "floor");
+  EXPECT_EQ(j["report"]["stages"][5]["stage"], "bore threshold");
+  EXPECT_FALSE(j["report"]["stages"][5]["ran"].get<bool>());
+  EXPECT_TRUE(j["noise"]["cnr"].is_number() || j["noise"]["cnr"].is_string());
   EXPECT_TRUE(j["tube"].is_null());
   EXPECT_TRUE(j["floor"].is_null());
 

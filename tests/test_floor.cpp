@@ -255,6 +255,9 @@ TEST(Floor, ContainerLessDenseThanTheParticles) {
     const std::uint16_t t = otsu_threshold(grey.view());
     SegmentParams p = scene_segment_params();
     p.floor = FloorMode::required;
+    // this scene's floor outnumbers its four particles above the threshold, so the measured CNR is the floor's (2.3
+    // at 0.3): the container's detection on the raw grey is what is tested here
+    p.denoise_below_cnr = 0;
     io::MemoryReader r(grey.view());
     RunReport rep;
     const Segmentation seg = segment(r, p, rep);

@@ -58,11 +58,12 @@ TEST(Pipeline, StreamedSegmentationEqualsTheComposedStages) {
     EXPECT_EQ(s.components.stats, expect.stats) << "slab " << slab;
     EXPECT_EQ(s.components.runs, expect.runs) << "slab " << slab;
     EXPECT_FALSE(s.core.has_value());
-    // histogram, tube and floor (skipped: mode none is segment's default), the bore's threshold (skipped: no tube),
-    // erode, label
-    ASSERT_EQ(rep.stages().size(), 6u);
+    // histogram, noise, denoise (skipped: noise-free), tube and floor (skipped: mode none is segment's default), the
+    // bore's threshold (skipped: no tube), erode, label
+    ASSERT_EQ(rep.stages().size(), 8u);
     for (const auto& st : rep.stages())
-      EXPECT_EQ(st.ran, st.name != "tube" && st.name != "floor" && st.name != "bore threshold") << st.name;
+      EXPECT_EQ(st.ran, st.name != "tube" && st.name != "floor" && st.name != "bore threshold" && st.name != "denoise")
+          << st.name;
   }
 }
 
@@ -159,4 +160,34 @@ TEST(Pipeline, FailedFlagIsTheWholeToken) {
     r.flags = flags;
     EXPECT_EQ(r.failed(), failed) << flags;
   }
+}
+
+// A scan of nothing but noise (Gaussian, σ = 1000 about 20 000): no material above the air's noise, so segment()
+// measures nothing — no components, every later stage skipped saying why — where Otsu alone would split the noise
+// into thousands of specks.
+TEST(Pipeline, PureNoiseGivesAnEmptyResultSayingWhy) {
+  Volume<std::uint16_t> v({40, 48, 48}, Spacing::isotropic(0.3));
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> n(20000, 1000);
+  for (auto& x : v) x = static_cast<std::uint16_t>(std::clamp(std::lround(n(rng)), 0L, 65535L));
+  SegmentParams p;
+  p.d_mm = 3;
+  p.L_mm = 9.9;
+  p.tube = TubeMode::auto_detect;
+  p.floor = FloorMode::auto_detect;
+  io::MemoryReader r(v.view(), "noise");
+  RunReport rep;
+  const Segmentation s = segment(r, p, rep);
+  EXPECT_FALSE(s.noise.material());
+  EXPECT_EQ(s.noise.cnr, 0.0);
+  EXPECT_NEAR(s.noise.air_sigma, 1000, 60);
+  EXPECT_NEAR(s.noise.air_level, 20000, 60);
+  EXPECT_FALSE(s.not_measured.empty());
+  EXPECT_EQ(s.components.n_components, 0);
+  EXPECT_FALSE(s.tube);
+  for (const auto& st : rep.stages())
+    if (st.name == "label" || st.name == "tube" || st.name == "binarize+erode") {
+      EXPECT_FALSE(st.ran) << st.name;
+      EXPECT_EQ(st.note, s.not_measured);
+    }
 }

@@ -79,6 +79,18 @@ void add_segment_options(CLI::App& cmd, SegmentArgs& a) {
       ->capture_default_str()
       ->group("Segmentation");
   cmd.add_option("--slab", a.slab, "slices per slab when streaming")->capture_default_str()->group("Segmentation");
+  cmd.add_option("--min-cnr", a.min_cnr,
+                 "below this measured contrast-to-noise ratio nothing is measured (an empty result saying why)")
+      ->capture_default_str()
+      ->group("Segmentation");
+  cmd.add_option("--denoise-below-cnr", a.denoise_below_cnr,
+                 "below this measured CNR the segmentation runs on the scan smoothed by a Gaussian (the fits keep "
+                 "the raw grey); 0: never, inf: always")
+      ->capture_default_str()
+      ->group("Segmentation");
+  cmd.add_option("--denoise-sigma-vox", a.denoise_sigma_vox, "σ of that Gaussian (voxels)")
+      ->capture_default_str()
+      ->group("Segmentation");
 }
 
 SegmentParams SegmentArgs::params() const {
@@ -100,6 +112,9 @@ SegmentParams SegmentArgs::params() const {
   p.tube_margin_vox = tube_margin_vox;
   p.floor = parse_detect_mode(floor, "floor");
   p.floor_margin_vox = floor_margin_vox;
+  p.min_cnr = min_cnr;
+  p.denoise_below_cnr = denoise_below_cnr;
+  p.denoise_sigma_vox = denoise_sigma_vox;
   return p;
 }
 

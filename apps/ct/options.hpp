@@ -32,6 +32,9 @@ struct SegmentArgs {
   std::optional<int> manual_t;
   int connectivity = 26;
   index_t slab = 32;
+  // seeded from the library's defaults
+  double min_cnr = SegmentParams{}.min_cnr, denoise_below_cnr = SegmentParams{}.denoise_below_cnr,
+         denoise_sigma_vox = SegmentParams{}.denoise_sigma_vox;
   SegmentParams params() const;
 };
 void add_segment_options(CLI::App& cmd, SegmentArgs& a);

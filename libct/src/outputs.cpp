@@ -38,7 +38,10 @@ nlohmann::json segment_parameters_json(const SegmentParams& s) {
           {"connectivity", static_cast<int>(s.connectivity)},
           {"min_component_fraction", num(s.min_component_fraction)},
           {"min_component_voxels", opt(s.min_component_voxels)},
-          {"slab_slices", s.slab_slices}};
+          {"slab_slices", s.slab_slices},
+          {"min_cnr", num(s.min_cnr)},
+          {"denoise_below_cnr", num(s.denoise_below_cnr)},
+          {"denoise_sigma_vox", num(s.denoise_sigma_vox)}};
 }
 
 nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) {
@@ -56,7 +59,21 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
                        {"core_voxels", s.core_voxels},
                        {"min_component_voxels", s.min_component_voxels},
                        {"specks_removed", s.specks_removed},
-                       {"components", s.components.n_components}};
+                       {"components", s.components.n_components},
+                       {"denoised", s.denoised},
+                       {"not_measured", s.not_measured.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.not_measured)}};
+  {
+    const NoiseEstimate& e = s.noise;
+    auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(fmt::format("{}", v)); };
+    j["noise"] = {{"air_level", num(e.air_level)},
+                  {"air_sigma", num(e.air_sigma)},
+                  {"material_level", num(e.material_level)},
+                  {"excess_fraction", num(e.excess_fraction)},
+                  {"cnr", num(e.cnr)},
+                  {"lag1_correlation", num(e.lag1_correlation)},
+                  {"correlation_sigma_vox", num(e.correlation_sigma_vox)},
+                  {"air_pairs", e.air_pairs}};
+  }
   if (s.tube)
     j["tube"] = {{"axis_point_vox", {s.tube->axis_point_vox.x(), s.tube->axis_point_vox.y(), s.tube->axis_point_vox.z()}},
                  {"axis_dir", {s.tube->axis_dir.x(), s.tube->axis_dir.y(), s.tube->axis_dir.z()}},
@@ -180,6 +197,9 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
                                {"floor_contrast_fraction", num(lv.fraction(lv.floor))},
                                {"wall_on_own_contrast", c.wall_on_own_contrast},
                                {"floor_on_own_contrast", c.floor_on_own_contrast}};
+    // the contrast-to-noise ratio of the fits: the particles' fitted interior over the air, in the air's σ
+    const double sigma = an.segmentation.noise.air_sigma;
+    j["noise"]["cnr_fitted"] = num(sigma > 0 ? (lv.particle - lv.background) / sigma : NAN);
   }
   if (an.analyses) {
     tables.push_back({"clusters", clusters_csv(scan_particles(an), *an.analyses)});

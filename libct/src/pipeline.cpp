@@ -5,6 +5,7 @@
 #include <fmt/core.h>
 
 #include "ct/crops.hpp"
+#include "ct/denoise.hpp"
 #include "ct/particle.hpp"
 #include "ct/pose.hpp"
 
@@ -61,6 +62,10 @@ void SegmentParams::validate() const {
     bad(fmt::format("floor_margin_vox = {} must be finite and ≥ 0", floor_margin_vox));
   floor_options.validate();
   if (slab_slices < 1) bad(fmt::format("slab_slices = {} must be ≥ 1", slab_slices));
+  if (!(min_cnr >= 0 && std::isfinite(min_cnr))) bad(fmt::format("min_cnr = {} must be finite and ≥ 0", min_cnr));
+  if (!(denoise_below_cnr >= 0)) bad(fmt::format("denoise_below_cnr = {} must be ≥ 0", denoise_below_cnr));
+  if (!(std::isfinite(denoise_sigma_vox) && denoise_sigma_vox > 0 && denoise_sigma_vox <= 5))
+    bad(fmt::format("denoise_sigma_vox = {} must be in (0, 5]", denoise_sigma_vox));
 }
 
 double expected_core_voxels(const SegmentParams& p, const Spacing& sp) {
@@ -100,20 +105,17 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
   const Shape shape = info.shape;
   const index_t slab = std::min<index_t>(p.slab_slices, std::max<index_t>(shape.nz, 1));
 
-  // Threshold: pass 1 over the data unless manual.
-  if (p.threshold_mode == ThresholdMode::manual) {
-    out.threshold = out.lower_threshold = p.manual_threshold;
-    report.skip("histogram", fmt::format("manual threshold t = {}", p.manual_threshold));
-  } else {
-    report.run("histogram", [&] {
-      Histogram h;
+  // Threshold: pass 1 over the data unless manual (again over the smoothed scan when it is denoised).
+  auto histogram_pass = [&](io::SlabReader& r, const std::string& stage) {
+    Histogram h;
+    report.run(stage, [&] {
       std::vector<OtsuResult> slices;
       for (index_t z0 = 0; z0 < shape.nz; z0 += slab) {
-        const auto v = io::read_slab_u16(reader, z0, std::min(slab, shape.nz - z0));
+        const auto v = io::read_slab_u16(r, z0, std::min(slab, shape.nz - z0));
         h.add(histogram(v.view()));
         if (p.threshold_mode == ThresholdMode::otsu_per_slice) {
-          auto s = otsu_slices(v.view());
-          slices.insert(slices.end(), s.begin(), s.end());
+          auto sl = otsu_slices(v.view());
+          slices.insert(slices.end(), sl.begin(), sl.end());
         }
       }
       if (h.counts.empty()) h.counts.assign(65536, 0);
@@ -126,12 +128,58 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
       index_t fallback = 0;
       for (std::size_t i = 0; i < out.slice_thresholds.size(); ++i)
         fallback += (slices[i].effectiveness < p.per_slice.min_effectiveness || slices[i].effectiveness <= 0);
-      report.note("histogram",
-                  p.threshold_mode == ThresholdMode::otsu_per_slice
-                      ? fmt::format("Otsu per slice, global t = {} (η = {:.3f}), {} weak slices use it", out.threshold,
-                                    g.effectiveness, fallback)
-                      : fmt::format("Otsu t = {} (η = {:.3f})", out.threshold, g.effectiveness));
+      report.note(stage, p.threshold_mode == ThresholdMode::otsu_per_slice
+                             ? fmt::format("Otsu per slice, global t = {} (η = {:.3f}), {} weak slices use it",
+                                           out.threshold, g.effectiveness, fallback)
+                             : fmt::format("Otsu t = {} (η = {:.3f})", out.threshold, g.effectiveness));
     });
+    return h;
+  };
+  std::optional<GaussianSmoothedReader> smoothed;
+  if (p.threshold_mode == ThresholdMode::manual) {
+    out.threshold = out.lower_threshold = p.manual_threshold;
+    report.skip("histogram", fmt::format("manual threshold t = {}", p.manual_threshold));
+    report.skip("noise", "manual threshold: no histogram");
+    report.skip("denoise", "manual threshold");
+  } else {
+    const Histogram h = histogram_pass(reader, "histogram");
+    report.run("noise", [&] {
+      out.noise = estimate_noise(h, out.threshold);
+      measure_noise_correlation(reader, out.noise);
+      const NoiseEstimate& e = out.noise;
+      report.note("noise", fmt::format("air {:.0f} ± {:.1f}, material above it {:.0f} ({:.3g} % of the voxels beyond "
+                                       "4σ), CNR {:.2f}; adjacent air voxels correlate by {:.3f} (Gaussian σ {:.2f} "
+                                       "voxel)",
+                                       e.air_level, e.air_sigma, e.material_level, 100 * e.excess_fraction, e.cnr,
+                                       e.lag1_correlation, e.correlation_sigma_vox));
+    });
+    if (!out.noise.material() || out.noise.cnr < p.min_cnr)
+      out.not_measured = out.noise.material()
+                             ? fmt::format("CNR {:.2f} < {}: too little contrast above the noise to measure anything",
+                                           out.noise.cnr, p.min_cnr)
+                             : std::string("nothing above the air's noise (pure noise, empty or constant scan)");
+    if (out.not_measured.empty() && out.noise.cnr < p.denoise_below_cnr) {
+      smoothed.emplace(reader, p.denoise_sigma_vox);
+      out.denoised = true;
+      histogram_pass(*smoothed, "denoise");
+      report.note("denoise", fmt::format("CNR {:.2f} < {}: the segmentation runs on the scan smoothed by a Gaussian of "
+                                         "σ = {} voxel (the fits keep the raw grey); {}",
+                                         out.noise.cnr, p.denoise_below_cnr, p.denoise_sigma_vox,
+                                         report.stages().back().note));
+    } else {
+      report.skip("denoise", out.not_measured.empty()
+                                 ? fmt::format("CNR {:.2f} ≥ {}", out.noise.cnr, p.denoise_below_cnr)
+                                 : out.not_measured);
+    }
+  }
+  io::SlabReader& src = smoothed ? static_cast<io::SlabReader&>(*smoothed) : reader;
+  if (!out.not_measured.empty()) {  // a scan of noise: an empty result, every stage skipped saying why
+    for (const char* st : {"tube", "floor", "bore threshold", "binarize+erode", "label"})
+      report.skip(st, out.not_measured);
+    Mask none(shape, info.spacing);
+    out.components = label_runs(none.view(), p.connectivity);
+    if (p.keep_core) out.core.emplace(std::move(none));
+    return out;
   }
 
   // Erosion radius.
@@ -148,12 +196,12 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
     report.skip("tube", "tube mode none");
   } else {
     report.run("tube", [&] {
-      out.tube = find_tube(reader, out.threshold, p.tube_options);
+      out.tube = find_tube(src, out.threshold, p.tube_options);
       // a tube less dense than the particles can lie below the global threshold: looked for again at the lower
       // threshold of the three-class Otsu (air | container | particles)
       bool lower = false;
       if (!out.tube && out.lower_threshold < out.threshold) {
-        out.tube = find_tube(reader, out.lower_threshold, p.tube_options);
+        out.tube = find_tube(src, out.lower_threshold, p.tube_options);
         lower = out.tube.has_value();
       }
       if (!out.tube && p.tube == TubeMode::required)
@@ -189,7 +237,7 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
       // A floor of the tube's material may lie below the particles' threshold (a container less dense than the
       // particles): with a tube its slices are judged against the midpoint of the tube's wall and background levels.
       const std::uint16_t t_floor = floor_threshold(out.threshold, out.tube ? &*out.tube : nullptr);
-      out.floor = find_floor(reader, t_floor, out.tube ? &*out.tube : nullptr, p.floor_options);
+      out.floor = find_floor(src, t_floor, out.tube ? &*out.tube : nullptr, p.floor_options);
       if (!out.floor && p.floor == FloorMode::required)
         throw InputError(fmt::format("'{}': no floor found (floor mode required: no slab filling the {} in the "
                                      "bottom slices)",
@@ -209,7 +257,7 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
   if (p.threshold_mode == ThresholdMode::otsu_global && out.tube) {
     report.run("bore threshold", [&] {
       const double z_min = out.floor ? out.floor->z_vox + p.floor_margin_vox : -1.0;
-      const OtsuResult b = otsu(bore_histogram(reader, *out.tube, p.tube_margin_vox, z_min));
+      const OtsuResult b = otsu(bore_histogram(src, *out.tube, p.tube_margin_vox, z_min));
       const auto tb = static_cast<std::uint16_t>(std::clamp<std::int64_t>(b.threshold, 0, 65535));
       const bool raise = b.effectiveness > 0 && tb > out.threshold;
       report.note("bore threshold", fmt::format("Otsu of the tube's bore t = {} (η = {:.3f}): {}", tb, b.effectiveness,
@@ -232,7 +280,7 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
     };
     for (index_t z0 = 0; z0 < shape.nz; z0 += slab) {
       const index_t n = std::min(slab, shape.nz - z0);
-      const auto v = io::read_slab_u16(reader, z0, n);
+      const auto v = io::read_slab_u16(src, z0, n);
       if (bin.nz() != n) bin = Mask::uninitialized(v.shape(), info.spacing);
       if (p.threshold_mode == ThresholdMode::otsu_per_slice) {
         std::vector<std::uint16_t> t(out.slice_thresholds.begin() + z0, out.slice_thresholds.begin() + z0 + n);

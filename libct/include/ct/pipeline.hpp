@@ -27,6 +27,7 @@
 #include "ct/floor.hpp"
 #include "ct/io/reader.hpp"
 #include "ct/label.hpp"
+#include "ct/noise.hpp"
 #include "ct/report.hpp"
 #include "ct/scan_analyses.hpp"
 #include "ct/skeleton.hpp"
@@ -72,6 +73,16 @@ struct SegmentParams {
   FloorMode floor = FloorMode::none;
   FloorOptions floor_options{};
   double floor_margin_vox = 1.0;
+  // The scan's noise (noise.hpp), measured from the first pass: below min_cnr nothing is measured (a scan of noise
+  // gives an empty result, not random particles); below denoise_below_cnr the segmentation stages (histogram, tube,
+  // floor, bore threshold, binarize) run on the scan smoothed by a Gaussian of denoise_sigma_vox (denoise.hpp) —
+  // the fits after them keep the raw grey. denoise_below_cnr = 0: never, +inf: always. Both compare the measured CNR
+  // (estimate_noise: it runs some 20 % under the true interior contrast over the air's σ on renders); 4 was chosen
+  // on the tuning scenes (bench/validation: smoothing merges touching spheres at a measured 6.8, and rescues every
+  // particle at 2.0–2.3, where none is found without it).
+  double min_cnr = 1.5;
+  double denoise_below_cnr = 4.0;
+  double denoise_sigma_vox = 1.0;
   // Labelling.
   Connectivity connectivity = Connectivity::c26;
   // Components smaller than this fraction of one particle's expected eroded core are specks, dropped.
@@ -92,6 +103,9 @@ struct Segmentation {
   std::vector<std::uint16_t> slice_thresholds; // per-slice mode: one per z-slice
   Radius erosion_radius{};                     // as used
   double erosion_radius_mm = 0.0;              // the same in mm (x spacing for a voxel radius)
+  NoiseEstimate noise;                         // of the raw scan (Otsu modes; zero in manual mode)
+  bool denoised = false;                       // the segmentation stages ran on the smoothed scan
+  std::string not_measured;                    // why nothing was measured (a scan of noise); empty otherwise
   std::optional<TubeFit> tube;                 // found (TubeMode auto / required)
   std::optional<FloorFit> floor;               // found (FloorMode auto / required)
   index_t foreground_voxels = 0;               // after binarization (and tube masking)
