@@ -1,0 +1,51 @@
+#!/usr/bin/env python3
+"""ctest: two scenes of the INDEPENDENT renderer (tests/peers/independent_render.py) with a tube and floor less dense
+than the particles — polydisperse spheres (d ± 25 %, container at 0.4 of the contrast) and α = 3.3 hexapods
+(container at 0.4, correlated noise, a two-Gaussian PSF) — through `ct analyze` and `ct score` (bench/validation's
+tuning scenes t2 and t5): every particle found but the spheres' (≥ 95 %), the wall's and the floor's contacts found
+(recall ≥ 0.9; the spheres' floor ≥ 0.85), contact F1 over all pairs ≥ 0.9, no false contact at a gap ≥ 1 voxel.
+
+    check_containers.py CT_BINARY WORK_DIR
+"""
+import os
+import shutil
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "..", "..", "bench", "validation"))
+import run_matrix  # noqa: E402  (re-executes itself under /usr/bin/python3 when numpy is missing)
+
+
+def main():
+    ct, work = sys.argv[1], sys.argv[2]
+    shutil.rmtree(work, ignore_errors=True)
+    os.makedirs(work)
+
+    class Args:
+        pass
+
+    args = Args()
+    args.ct, args.out, args.nice, args.clean = ct, work, 0, True
+    scenes = {s["name"]: s for s in run_matrix.tuning_set()}
+    bad = []
+    # the spheres: two of the smallest (d − 25 %) are lost by the erosion of d/3 and their floor contacts with them
+    for name, min_recall, min_floor in (("t2-sph-poly-cf0.4", 0.95, 0.85), ("t5-hex-cf0.4-corr-2g0.5", 1.0, 0.9)):
+        row = run_matrix.one_scene(scenes[name], "tuning", args)
+        if row["error"]:
+            bad.append("%s: %s" % (name, row["error"]))
+            continue
+        checks = [("recall", float(row["recall"]), min_recall), ("wall recall", float(row["wall_r_own"]), 0.9),
+                  ("floor recall", float(row["floor_r_own"]), min_floor), ("contact F1", float(row["contact_f1"]), 0.9)]
+        for what, got, need in checks:
+            print("%-26s %-13s %.3f (need ≥ %.2f)" % (name, what, got, need))
+            if not got >= need:
+                bad.append("%s: %s %.3f < %.2f" % (name, what, got, need))
+        if int(float(row["contact_false_far"] or 0)) != 0:
+            bad.append("%s: %s contacts called at a gap ≥ 1 voxel" % (name, row["contact_false_far"]))
+    for b in bad:
+        print("FAILED", b)
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
