@@ -60,3 +60,11 @@ if(CT_DATA_TEST)
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/data_synthetic_check.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
   set_tests_properties(data_synthetic_regenerates PROPERTIES TIMEOUT 600)
 endif()
+
+# The independent renderer (tests/peers/independent_render.py, numpy/scipy only) checks itself, and two of its
+# scenes with a container less dense than the particles go through ct analyze and ct score.
+add_test(NAME independent_render_selftest COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/peers/independent_render.py --selftest)
+add_test(NAME independent_scenes_light_container
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/peers/check_containers.py $<TARGET_FILE:ct_app>
+                 ${CMAKE_CURRENT_BINARY_DIR}/independent_scenes)
+set_tests_properties(independent_scenes_light_container PROPERTIES TIMEOUT 300)

@@ -101,3 +101,33 @@ TEST(AppSynth, BadArgumentsExitNonZeroNamingThem) {
             3);
   EXPECT_FALSE(test::fs::exists(tmp / "x" / "volume.raw"));
 }
+
+// --wall-fraction puts the tube and floor at that fraction of the particle contrast above the background (a container
+// less dense than the particles): the volume is the renderer's with that wall level, report.json records the levels;
+// a negative or non-finite fraction is refused naming the option, nothing written.
+TEST(AppSynth, WallFractionSetsTheContainersGrey) {
+  test::TempDir tmp;
+  std::string log;
+  const std::string scene = std::string(CT_SOURCE_DIR) + "/data-synthetic/pour-a3.3/scene.json";
+  ASSERT_EQ(ct_cli("synth " + scene + " --wall-fraction 0.4 --blur-vox 1 --seed 2 --out " + (tmp / "a").string(), &log),
+            0)
+      << log;
+  const auto vol = std::get<Volume<std::uint16_t>>(io::read_volume(tmp / "a" / "volume.raw"));
+  synth::RenderParams rp;
+  rp.blur_sigma_vox = 1;
+  rp.seed = 2;
+  rp.wall_level = rp.background_level + 0.4 * (rp.particle_level - rp.background_level);
+  const auto sc = synth::read_scene(scene);
+  const auto expect = synth::render_slab(sc, rp, 0, sc.volume.shape.nz);
+  ASSERT_EQ(vol.shape(), expect.shape());
+  EXPECT_TRUE(std::equal(vol.begin(), vol.end(), expect.begin()));
+  std::ifstream rj(tmp / "a" / "report.json");
+  std::stringstream ss;
+  ss << rj.rdbuf();
+  EXPECT_NE(ss.str().find("\"wall_level\": " + std::to_string(int(rp.wall_level))), std::string::npos) << ss.str();
+  for (const char* bad : {"-0.5", "nan"}) {
+    EXPECT_EQ(ct_cli("synth " + scene + " --wall-fraction " + bad + " --out " + (tmp / "b").string(), &log), 3) << bad;
+    EXPECT_NE(log.find("--wall-fraction"), std::string::npos) << log;
+    EXPECT_FALSE(test::fs::exists(tmp / "b" / "volume.raw"));
+  }
+}

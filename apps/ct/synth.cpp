@@ -5,6 +5,7 @@
 // DIR/particles.csv, DIR/contacts.csv, DIR/near_pairs.csv and DIR/report.json.
 #include <cmath>
 #include <filesystem>
+#include <optional>
 
 #include <fmt/core.h>
 
@@ -31,6 +32,7 @@ void add_synth(CLI::App& app) {
     bool labels = false;
     double bend_modulus_pa = 0.0, bend_clamp_mm = -1.0;
     double floor_thickness_mm = 0.0;
+    std::optional<double> wall_fraction;  // none: the renderer's wall level
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("scene", a->scene, "scene file (JSON, ct-scene format); omit with --random");
@@ -75,6 +77,10 @@ void add_synth(CLI::App& app) {
                   "draw the scene's floor (or one at z = 0 mm) as a slab this thick below its top surface, the "
                   "volume grown downward to show it (0: the scene's floor as it is)")
       ->capture_default_str();
+  cmd->add_option("--wall-fraction", a->wall_fraction,
+                  "grey of the tube and floor as a fraction of the particle contrast above the background "
+                  "(e.g. 0.4: a container less dense than the particles; default: the renderer's acrylic, 1.4)")
+      ->group(r);
   on_run(cmd, [a] {
     RunReport report;
     synth::Scene scene;
@@ -108,6 +114,11 @@ void add_synth(CLI::App& app) {
       report.note("scene", fmt::format("floor drawn: top z = {} mm, {} mm thick; {} slices added below", scene.floor->z_mm,
                                        a->floor_thickness_mm, scene.volume.shape.nz - nz0));
     }
+    if (a->wall_fraction) {
+      const double f = *a->wall_fraction;
+      if (!(std::isfinite(f) && f >= 0)) throw ParameterError(fmt::format("--wall-fraction {} must be finite and ≥ 0", f));
+      a->rp.wall_level = a->rp.background_level + f * (a->rp.particle_level - a->rp.background_level);
+    }
     a->rp.noise_sigma = a->noise_fraction * (a->rp.particle_level - a->rp.background_level);
     synth::validate_render_params(a->rp);
     if (a->slab < 1) throw ParameterError(fmt::format("--slab {} must be ≥ 1", a->slab));
@@ -139,7 +150,9 @@ void add_synth(CLI::App& app) {
     j["render"] = {{"blur_sigma_vox", a->rp.blur_sigma_vox},   {"noise_sigma", a->rp.noise_sigma},
                    {"photons_per_level", a->rp.photons_per_level}, {"cupping_amplitude", a->rp.cupping_amplitude},
                    {"ring_amplitude", a->rp.ring_amplitude},   {"coverage_subsamples", a->rp.coverage_subsamples},
-                   {"seed", a->rp.seed}};
+                   {"seed", a->rp.seed},
+                   {"background_level", a->rp.background_level}, {"particle_level", a->rp.particle_level},
+                   {"wall_level", a->rp.wall_level}};
     j["report"] = report.to_json();
     write_text_file(out / "report.json", j.dump(2) + "\n");
     fmt::print("{}", report.table());
