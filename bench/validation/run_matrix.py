@@ -11,7 +11,7 @@ DIR/<name>/score.json`. Writes DIR/matrix.csv (one row per scene), DIR/matrix.md
 (recall and contact F1 against CNR and against the container fraction). Exits 1 when any render / analyze / score
 failed (each failure is printed and recorded in the row's `error`), 0 otherwise.
 
-The two sets differ in seeds (tuning 1–9, held-out 101+) and in parameter values (container fraction tuning 0.4 /
+The two sets differ in seeds (tuning 1–21, held-out 101–113) and in parameter values (container fraction tuning 0.4 /
 1.0 / 1.4, held-out 0.3 / 0.6 / 1.2 / 1.5; CNR 4 / 8 / 20 vs 2.5 / 3 / 5 / 10 / 30; d 10 / 12 vs 10.5 / 11 voxels;
 PSFs, correlation lengths, artefact amplitudes and FBP settings likewise), so that what is tuned on one is tested on
 the other. `--quick` runs 6 scenes of the set (incl. one FBP scene).
@@ -76,6 +76,11 @@ def tuning_set():
         S("t15-hex-a10-cf0.7", 15, kind="hexapods", alpha=10, d_vox=8, cf=0.7, cnr=10),
         S("t16-hex-cf0.3-d11", 16, kind="hexapods", d_vox=11, cf=0.3, cnr=10),
         S("t17-hex-cf0.3-d11", 17, kind="hexapods", d_vox=11, cf=0.3, cnr=10),
+        # the low-CNR scenes the denoising threshold was chosen on
+        S("t18-sph-cnr3", 18, n=30, cnr=3),
+        S("t19-sph-cnr2.5", 19, n=30, cnr=2.5),
+        S("t20-hex-cnr3", 20, kind="hexapods", n=16, cnr=3),
+        S("t21-hex-cnr2.5", 21, kind="hexapods", n=16, cnr=2.5),
     ]
 
 

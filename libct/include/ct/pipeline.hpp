@@ -77,11 +77,12 @@ struct SegmentParams {
   // gives an empty result, not random particles); below denoise_below_cnr the segmentation stages (histogram, tube,
   // floor, bore threshold, binarize) run on the scan smoothed by a Gaussian of denoise_sigma_vox (denoise.hpp) —
   // the fits after them keep the raw grey. denoise_below_cnr = 0: never, +inf: always. Both compare the measured CNR
-  // (estimate_noise: it runs some 20 % under the true interior contrast over the air's σ on renders); 4 was chosen
-  // on the tuning scenes (bench/validation: smoothing merges touching spheres at a measured 6.8, and rescues every
-  // particle at 2.0–2.3, where none is found without it).
+  // (estimate_noise: it runs 20–50 % under the true interior contrast over the air's σ on renders, the more the
+  // thinner the particles); 3.5 was chosen on the tuning scenes of bench/validation: measured 2.0–2.8 at a true CNR
+  // of 2.5–4 (smoothing rescues every particle where none or few are found without it), 4.85 for α = 10 at d = 8 and
+  // a true CNR of 10, 6.6–6.8 at a true 8 (smoothing merges touching spheres there).
   double min_cnr = 1.5;
-  double denoise_below_cnr = 4.0;
+  double denoise_below_cnr = 3.5;
   double denoise_sigma_vox = 1.0;
   // Labelling.
   Connectivity connectivity = Connectivity::c26;
