@@ -191,6 +191,7 @@ int main(int argc, char** argv) {
   char self_buf[4096] = {};
   const ssize_t self_len = readlink("/proc/self/exe", self_buf, sizeof self_buf - 1);
   const std::string self = self_len > 0 ? std::string(self_buf, std::size_t(self_len)) : std::string(argv[0]);
+  index_t total_differ = 0;
   for (double scale : scales) {
     const ct::Mask m = eroded_hexapod(scale, erode);
     const std::string in = dir + "/bench_skeleton_in.npy", out = dir + "/bench_skeleton_peer.npy";
@@ -214,6 +215,7 @@ int main(int argc, char** argv) {
     const ct::Mask ref = read_u8_npy(out, m.shape());
     index_t differ = 0;
     for (index_t v = 0; v < m.size(); ++v) differ += (sk[v] != 0) != (ref[v] != 0);
+    total_differ += differ;
     const double ours = median(wall), theirs = json_number(pj, "median_s");
     const auto [e0, b0] = ends_and_branches(sk);
     const auto [e1, b1] = ends_and_branches(sk_thin);
@@ -257,6 +259,11 @@ int main(int argc, char** argv) {
     }
     std::printf("\nskeletonize_each, 8 half-resolution crops: 1 thread %.3f s, 2 threads %.3f s (speed-up %.2fx)\n",
                 t[0], t[1], t[0] / t[1]);
+  }
+  // RESULTS.md states the skeleton is voxel-identical to skimage's: the bench fails when it is not
+  if (total_differ != 0) {
+    std::fprintf(stderr, "FAILED: %lld voxels differ from skimage's skeletonize_3d\n", (long long)total_differ);
+    return 1;
   }
   return 0;
 }

@@ -232,5 +232,10 @@ int main(int argc, char** argv) {
       "%zu pieces\n",
       to_string(box).c_str(), t_split, t_split_fg, pieces.size());
   std::printf("peak RSS %.0f MB\n", bench::peak_rss_bytes() / 1e6);
+  // mask_tube must equal the per-voxel radial test (its header says so): the bench fails when it does not
+  if (!same) {
+    std::fprintf(stderr, "FAILED: mask_tube differs from the per-voxel radial test\n");
+    return 1;
+  }
   return 0;
 }

@@ -2,7 +2,8 @@
 # Otsu benchmark, side by side with scikit-image on the same volume in the same run.
 #   bench/run_threshold.sh [BUILD_DIR]     (default build; run ./setup.sh build first)
 # Prints, for 256³ and 512³: libct's median time for global Otsu, per-slice Otsu and one plain read of the data,
-# skimage.filters.threshold_otsu's median time, the speed ratio, and checks that both thresholds are equal.
+# skimage.filters.threshold_otsu's median time, the speed ratio, and checks that both thresholds are equal (exit 1
+# when they differ).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${1:-build}
@@ -24,5 +25,6 @@ s = runs[f"BM_OtsuPerSlice/{n}/real_time_median"]["real_time"]
 r = runs[f"BM_ReadOnce/{n}/real_time_median"]["real_time"]
 print(f"{n}³: libct Otsu {g:.1f} ms (per slice {s:.1f} ms, one read {r:.1f} ms), skimage {peer_ms:.1f} ms "
       f"→ {peer_ms / g:.1f}× faster; thresholds {'equal' if peer_t == ours_t else 'DIFFER'} ({ours_t} vs {peer_t})")
+sys.exit(0 if peer_t == ours_t else 1)  # RESULTS.md states the thresholds are equal: fail when they are not
 PY
 done
