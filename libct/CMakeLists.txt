@@ -10,6 +10,8 @@ target_include_directories(ct PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_compile_options(ct PRIVATE -Wall -Wextra -Wpedantic)
+# The public headers need C++20 (defaulted operator==, std::span): the exported target carries it to consumers.
+target_compile_features(ct PUBLIC cxx_std_20)
 # Public headers use Eigen types, nlohmann::json and OpenCV's core (cv::Mat, the slice pictures of ct/slices.hpp);
 # everything else stays private to the shared library.
 target_link_libraries(ct
