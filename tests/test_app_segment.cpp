@@ -86,7 +86,9 @@ TEST(AppSegment, WritesComponentsAndReportEqualToTheLibrary) {
   EXPECT_EQ(j["report"]["stages"][4]["stage"], "floor");
   EXPECT_EQ(j["report"]["stages"][5]["stage"], "bore threshold");
   EXPECT_FALSE(j["report"]["stages"][5]["ran"].get<bool>());
-  EXPECT_TRUE(j["noise"]["cnr"].is_number() || j["noise"]["cnr"].is_string());
+  EXPECT_TRUE(j["noise"]["material"].get<bool>());
+  EXPECT_GT(j["noise"]["cnr"].get<double>(), 3.5);  // no denoising of this scan
+  EXPECT_FALSE(j["report"]["stages"][2]["ran"].get<bool>());
   EXPECT_TRUE(j["tube"].is_null());
   EXPECT_TRUE(j["floor"].is_null());
 

@@ -240,8 +240,8 @@ TEST(Floor, SegmentationMasksTheFloor) {
 }
 
 // A container LESS dense than the particles (tube and floor at 0.3, 0.4 and 0.6 of the particle contrast above the
-// air; blur 1 voxel, noise 10 %), through segment(): the tube is found (at 0.3 its wall lies below the global Otsu:
-// found again at the three-class Otsu's lower threshold), the floor too (its slices judged against the midpoint of
+// air; blur 1 voxel, noise 10 %), through segment(): the tube is found (its outer circle on the smoothed slice: the
+// raw one put noise voxels outside the tube at 0.3), the floor too (its slices judged against the midpoint of
 // the tube's levels: floor_threshold), its top within 0.15 voxel and its median level that of the container; the
 // particles' threshold comes from the bore (bore_histogram: equal to the histogram counted voxel by voxel over the
 // sampled slices) and is never below the global Otsu; the four resting particles come out apart.

@@ -10,6 +10,7 @@
 #include "ct/error.hpp"
 #include "ct/io/memory_reader.hpp"
 #include "ct/noise.hpp"
+#include "ct/pipeline.hpp"
 #include "ct/threshold.hpp"
 
 using namespace ct;
@@ -94,12 +95,13 @@ TEST(Noise, LevelsCnrAndCorrelationAsPutIn) {
   Histogram constant = empty;
   constant.counts[500] = 1000;
   EXPECT_EQ(estimate_noise(constant, 500).cnr, 0.0);
-  // noise-free two levels: σ = 0, CNR infinite
+  // noise-free two levels: σ is the quantisation's (each value spread over one grey level: 0.34), the CNR huge
   Histogram two = empty;
   two.counts[100] = 700, two.counts[900] = 300;
   const NoiseEstimate t = estimate_noise(two, 100);
   EXPECT_TRUE(t.material());
-  EXPECT_TRUE(std::isinf(t.cnr));
+  EXPECT_NEAR(t.air_sigma, 0.5 * (1 - 0.3174), 1e-9);
+  EXPECT_GT(t.cnr, 1000);
 }
 
 // The smoothed reader equals a brute-force 3D Gaussian of the whole volume (clamped borders, the same normalised
@@ -146,4 +148,33 @@ TEST(Denoise, SmoothedReaderEqualsTheWholeVolumeFiltered) {
   Volume<float> f({4, 4, 4});
   io::MemoryReader fr(f.view());
   EXPECT_THROW(GaussianSmoothedReader(fr, 1.0), InputError);
+}
+
+// A zero-padded scan (a quarter of the voxels 0: outside the reconstruction circle) and a saturated slab: the
+// spikes are left out, the air's level and σ and the CNR as without them; a sparse scan (one cube of 6³ voxels in
+// 48 × 64 × 64, 1.1·10⁻³ of the voxels) still has material.
+TEST(Noise, ZeroPaddingSaturationAndASparseScan) {
+  const auto v = scene(1000, 0, 5);
+  const Histogram h0 = histogram(v.view());
+  const NoiseEstimate ref = estimate_noise(h0, otsu(h0).threshold);
+  Histogram h = h0;
+  h.counts[0] += h0.total() / 3;
+  h.counts[65535] += h0.total() / 20;
+  const NoiseEstimate e = estimate_noise(h, otsu(h0).threshold);
+  EXPECT_NEAR(e.air_level, ref.air_level, 20);
+  EXPECT_NEAR(e.air_sigma, ref.air_sigma, 0.03 * ref.air_sigma);
+  EXPECT_NEAR(e.cnr, ref.cnr, 0.05 * ref.cnr);
+  EXPECT_NEAR(ref.cnr, 10, 0.8);
+  // sparse: one 6³ cube of grey 20 000 in noise of σ 1000 about 10 000
+  Volume<std::uint16_t> s({48, 64, 64});
+  std::mt19937_64 rng(2);
+  std::normal_distribution<double> N(10000, 1000);
+  for (auto& x : s) x = static_cast<std::uint16_t>(std::lround(N(rng)));
+  for (index_t z = 20; z < 26; ++z)
+    for (index_t y = 20; y < 26; ++y)
+      for (index_t x = 20; x < 26; ++x) s(z, y, x) = static_cast<std::uint16_t>(std::lround(N(rng) + 10000));
+  const Histogram hs = histogram(s.view());
+  const NoiseEstimate es = estimate_noise(hs, otsu(hs).threshold);
+  EXPECT_TRUE(es.material());
+  EXPECT_GT(es.cnr_high, SegmentParams{}.min_cnr);  // not refused
 }

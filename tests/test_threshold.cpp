@@ -184,7 +184,7 @@ TEST(Otsu, ThreeClassesEqualScikitImage) {
         "    b = (v - lo) * 256 // span\n"
         "    counts = np.bincount(b, minlength=256)\n"
         "    idx = threshold_multiotsu(hist=(counts, np.arange(256)), classes=3)\n"
-        "    t = [lo + (int(i) + 1) * span // 256 - 1 for i in idx]\n"
+        "    t = [max(u for u in range(lo, hi + 1) if (u - lo) * 256 // span == int(i)) for i in idx]\n"
         "print(int(t[0]), int(t[1]))\n",
         {(tmp / "v.npy").string()}, &out);
     ASSERT_EQ(rc, 0) << out;

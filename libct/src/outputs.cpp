@@ -62,14 +62,21 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
                        {"components", s.components.n_components},
                        {"denoised", s.denoised},
                        {"not_measured", s.not_measured.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.not_measured)}};
-  {
+  if (p.threshold_mode == ThresholdMode::manual) {
+    j["noise"] = nullptr;  // not measured: no histogram pass
+  } else {
+    // a non-finite value (the CNR of noise-free data) as null, as everywhere in report.json; noise_free says so
     const NoiseEstimate& e = s.noise;
-    auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(fmt::format("{}", v)); };
+    auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
     j["noise"] = {{"air_level", num(e.air_level)},
                   {"air_sigma", num(e.air_sigma)},
+                  {"noise_free", e.air_sigma == 0 && e.material()},
+                  {"material", e.material()},
                   {"material_level", num(e.material_level)},
+                  {"material_high_level", num(e.material_high_level)},
                   {"excess_fraction", num(e.excess_fraction)},
                   {"cnr", num(e.cnr)},
+                  {"cnr_high", num(e.cnr_high)},
                   {"lag1_correlation", num(e.lag1_correlation)},
                   {"correlation_sigma_vox", num(e.correlation_sigma_vox)},
                   {"air_pairs", e.air_pairs}};
@@ -199,7 +206,7 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
                                {"floor_on_own_contrast", c.floor_on_own_contrast}};
     // the contrast-to-noise ratio of the fits: the particles' fitted interior over the air, in the air's σ
     const double sigma = an.segmentation.noise.air_sigma;
-    j["noise"]["cnr_fitted"] = num(sigma > 0 ? (lv.particle - lv.background) / sigma : NAN);
+    if (j["noise"].is_object()) j["noise"]["cnr_fitted"] = num(sigma > 0 ? (lv.particle - lv.background) / sigma : NAN);
   }
   if (an.analyses) {
     tables.push_back({"clusters", clusters_csv(scan_particles(an), *an.analyses)});

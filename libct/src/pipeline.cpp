@@ -121,8 +121,14 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
       if (h.counts.empty()) h.counts.assign(65536, 0);
       const OtsuResult g = otsu(h);
       out.threshold = static_cast<std::uint16_t>(g.threshold);
+      // the three-class Otsu's lower threshold, kept when its middle class (a container less dense than the
+      // particles) holds at least 2 % of the voxels; else the global one (no retry of the tube search)
       const Otsu3Result g3 = otsu3(h);
-      out.lower_threshold = static_cast<std::uint16_t>(std::clamp<std::int64_t>(g3.t1, 0, out.threshold));
+      std::int64_t middle = 0;
+      for (std::int64_t v = g3.t1 + 1; v <= g3.t2 && v < std::int64_t(h.counts.size()); ++v) middle += h.counts[std::size_t(v)];
+      out.lower_threshold = double(middle) >= 0.02 * double(std::max<std::int64_t>(h.total(), 1))
+                                ? static_cast<std::uint16_t>(std::clamp<std::int64_t>(g3.t1, 0, out.threshold))
+                                : out.threshold;
       if (p.threshold_mode == ThresholdMode::otsu_per_slice)
         out.slice_thresholds = resolve_slice_thresholds(slices, out.threshold, p.per_slice);
       index_t fallback = 0;
@@ -153,12 +159,14 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
                                        e.air_level, e.air_sigma, e.material_level, 100 * e.excess_fraction, e.cnr,
                                        e.lag1_correlation, e.correlation_sigma_vox));
     });
-    if (!out.noise.material() || out.noise.cnr < p.min_cnr)
+    // refused only when even the brightest material lies within min_cnr σ of the air (a light, bulky container can
+    // hold the mode above t: its CNR is not the particles')
+    if (!out.noise.material() || out.noise.cnr_high < p.min_cnr)
       out.not_measured = out.noise.material()
                              ? fmt::format("CNR {:.2f} < {}: too little contrast above the noise to measure anything",
-                                           out.noise.cnr, p.min_cnr)
+                                           out.noise.cnr_high, p.min_cnr)
                              : std::string("nothing above the air's noise (pure noise, empty or constant scan)");
-    if (out.not_measured.empty() && out.noise.cnr < p.denoise_below_cnr) {
+    if (out.not_measured.empty() && (out.noise.cnr < p.denoise_below_cnr || std::isinf(p.denoise_below_cnr))) {
       smoothed.emplace(reader, p.denoise_sigma_vox);
       out.denoised = true;
       histogram_pass(*smoothed, "denoise");
@@ -172,6 +180,15 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
                                  : out.not_measured);
     }
   }
+  // Erosion radius.
+  if (p.erosion_radius_vox) {
+    out.erosion_radius = Radius::vox(*p.erosion_radius_vox);
+    out.erosion_radius_mm = *p.erosion_radius_vox * info.spacing.x_mm;
+  } else {
+    out.erosion_radius_mm = p.erosion_fraction * p.d_mm;
+    out.erosion_radius = Radius::mm(out.erosion_radius_mm);
+  }
+
   io::SlabReader& src = smoothed ? static_cast<io::SlabReader&>(*smoothed) : reader;
   if (!out.not_measured.empty()) {  // a scan of noise: an empty result, every stage skipped saying why
     for (const char* st : {"tube", "floor", "bore threshold", "binarize+erode", "label"})
@@ -180,15 +197,6 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
     out.components = label_runs(none.view(), p.connectivity);
     if (p.keep_core) out.core.emplace(std::move(none));
     return out;
-  }
-
-  // Erosion radius.
-  if (p.erosion_radius_vox) {
-    out.erosion_radius = Radius::vox(*p.erosion_radius_vox);
-    out.erosion_radius_mm = *p.erosion_radius_vox * info.spacing.x_mm;
-  } else {
-    out.erosion_radius_mm = p.erosion_fraction * p.d_mm;
-    out.erosion_radius = Radius::mm(out.erosion_radius_mm);
   }
 
   // Tube: found from a sample of slices at the threshold.

@@ -137,7 +137,8 @@ Otsu3Result otsu3(const Histogram& h, int bins) {
   const std::int64_t B = rebin ? bins : span;
   std::vector<double> w(static_cast<std::size_t>(B), 0.0), m(static_cast<std::size_t>(B), 0.0);
   std::vector<std::int64_t> upper(static_cast<std::size_t>(B));
-  for (std::int64_t b = 0; b < B; ++b) upper[std::size_t(b)] = rebin ? lo + (b + 1) * span / B - 1 : lo + b;
+  // bin b holds the values v with (v − lo)·B / span = b (rounded down): the largest is lo + ((b + 1)·span − 1) / B
+  for (std::int64_t b = 0; b < B; ++b) upper[std::size_t(b)] = rebin ? lo + ((b + 1) * span - 1) / B : lo + b;
   for (std::int64_t v = lo; v <= hi; ++v) {
     const std::int64_t b = rebin ? (v - lo) * B / span : v - lo;
     w[std::size_t(b)] += double(c[std::size_t(v)]);

@@ -34,13 +34,18 @@ def main():
         if row["error"]:
             bad.append("%s: %s" % (name, row["error"]))
             continue
-        checks = [("recall", float(row["recall"]), min_recall), ("wall recall", float(row["wall_r_own"]), 0.9),
-                  ("floor recall", float(row["floor_r_own"]), min_floor), ("contact F1", float(row["contact_f1"]), 0.9)]
+        def num(k):  # an empty cell (no floor found, nothing scored) counts as 0
+            try:
+                return float(row[k])
+            except (TypeError, ValueError):
+                return 0.0
+        checks = [("recall", num("recall"), min_recall), ("wall recall", num("wall_r_own"), 0.9),
+                  ("floor recall", num("floor_r_own"), min_floor), ("contact F1", num("contact_f1"), 0.9)]
         for what, got, need in checks:
             print("%-26s %-13s %.3f (need ≥ %.2f)" % (name, what, got, need))
             if not got >= need:
                 bad.append("%s: %s %.3f < %.2f" % (name, what, got, need))
-        if int(float(row["contact_false_far"] or 0)) != 0:
+        if int(num("contact_false_far")) != 0:
             bad.append("%s: %s contacts called at a gap ≥ 1 voxel" % (name, row["contact_false_far"]))
     for b in bad:
         print("FAILED", b)

@@ -3,22 +3,22 @@
 // decision to denoise before thresholding, and to refuse a scan that holds nothing but noise.
 //
 // estimate_noise (from the full integer histogram and its Otsu threshold t, one pass already made):
-//   1. Air level m0: the mode of the classes v ≤ t, on the histogram averaged over a window of
-//      w = max(1, (max − min) / 1024) bins, then again over a window of max(w, σ/2) with σ from step 2 (16-bit
-//      counts are sparse: a narrow window's argmax wanders), then the median of the voxels within ±1.5σ of it,
-//      three times (converging on the air peak's centre).
+//   0. A spike at 0 or at the top of the 8- or 16-bit range (zero padding outside the reconstruction circle, air
+//      clipped at 0, saturation) is left out: over 1 % of the voxels and 20 × the mean of the next 16 values.
+//   1. Air level m0: the mode of the values ≤ t on the histogram averaged over w = max(1, (max − min) / 1024) values,
+//      again over max(w, σ/2), then the median of the voxels within ±1.5σ of it, three times.
 //   2. Air σ from the air peak's LOW side only (particles, container and partial volume lie above the air): for a
-//      Gaussian, the mass below m0 − σ is 0.1587 of the whole, i.e. 0.3174 of the mass below the mode, so
-//      σ = m0 − the 0.3174 quantile of the voxels ≤ m0. The air count A = 2 × the voxels ≤ m0.
-//   3. The material above the air: the histogram minus the air's Gaussian (A, m0, σ), clipped at 0, above m0.
-//      Its mass beyond m0 + 4σ (where the air's own tail is 3·10⁻⁵ of it, so that a few % error in σ leaves little)
-//      says whether there is any: `excess_fraction` = that mass / all voxels (under kNoMaterialFraction: pure
-//      noise). Its mode above both t and m0 + 1.5σ (over a window of max(w, σ) values: the partial-volume voxels
-//      spread below the material's level) = `material_level`: the particles — a container lighter than them lies
-//      below t (it would otherwise be taken for the material wherever it outnumbers them: the floor slab), a denser
-//      one above t only where it outnumbers them in voxels (then its level is taken).
-//   4. CNR = (material_level − m0) / σ; +∞ when σ = 0 (noise-free data), 0 when there is no excess
-//      (excess_fraction < kNoMaterialFraction: pure noise, an empty or constant scan).
+//      Gaussian the mass below m0 − σ is 0.3174 of the mass below the mode, so σ = m0 − that quantile of the voxels
+//      in [m0 − 6σ', m0] (σ' the previous estimate), each value spread over [v − ½, v + ½] and m0's own value counted
+//      half (8-bit data: σ of a few grey values). The air count A = twice the mass below the mode.
+//   3. The material above the air: the histogram minus the air's Gaussian (A, m0, σ), clipped at 0, above m0. There
+//      is some (`material_found`) when its mass beyond m0 + 4σ exceeds three times the air's own tail there and 50
+//      voxels (`excess_fraction` = that mass / all voxels). `material_level`: its mode above both t and m0 + 1.5σ
+//      (over a window of max(w, σ) values: partial-volume voxels spread below the material's level) — the
+//      particles; a container lighter than them can lie above t and outnumber them (a bulky floor), and its level
+//      is then taken. `material_high_level`: the 0.9 quantile of the excess above m0 + 1.5σ, the brightest material.
+//   4. CNR = (material_level − m0) / σ, cnr_high likewise from material_high_level; +∞ when σ = 0 (noise-free
+//      data), 0 without material (pure noise, an empty or constant scan).
 // measure_noise_correlation (reads `sample_slices` slices evenly spaced): over the voxels of air regions — the
 // slice smoothed by a binomial 5×5 kernel below m0 + 2σ at the pair and at its 10 neighbours — the correlation coefficient ρ1
 // of horizontally adjacent voxels (x and x + 1). For white noise ρ1 = 0; for white noise filtered by a Gaussian of
@@ -34,18 +34,19 @@
 
 namespace ct {
 
-inline constexpr double kNoMaterialFraction = 1e-3;  // excess beyond 4σ below this: nothing but noise
-
 struct NoiseEstimate {
   double air_level = 0;          // m0
   double air_sigma = 0;          // σ of the air's grey
   double material_level = 0;     // mode of what lies above the air's Gaussian (particles, or a container)
+  double material_high_level = 0;  // the 0.9 quantile of it: the brightest material
   double excess_fraction = 0;    // its mass beyond m0 + 4σ, as a fraction of all voxels
+  bool material_found = false;   // that mass exceeds 3 × the air's own tail there and 50 voxels
   double cnr = 0;                // (material_level − m0) / σ; +inf when σ = 0 and there is material
+  double cnr_high = 0;           // (material_high_level − m0) / σ
   double lag1_correlation = 0;   // ρ1 of adjacent air voxels (measure_noise_correlation; 0 until measured)
   double correlation_sigma_vox = 0;  // the Gaussian correlation length that gives ρ1
   std::int64_t air_pairs = 0;    // voxel pairs ρ1 was measured on
-  bool material() const { return excess_fraction >= kNoMaterialFraction; }
+  bool material() const { return material_found; }
 };
 
 NoiseEstimate estimate_noise(const Histogram& h, std::int64_t otsu_threshold);

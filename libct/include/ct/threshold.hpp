@@ -45,7 +45,7 @@ struct OtsuResult {
 OtsuResult otsu(const Histogram& h);
 
 // Three-class Otsu (Liao, Chen & Chung, J. Inf. Sci. Eng. 17 (2001) 713–727; skimage.filters.threshold_multiotsu
-// with classes = 3): t1 < t2 maximising the between-class variance Σ_k w_k (μ_k − μ)² of the classes v ≤ t1,
+// with classes = 3 on the same bins — skimage itself does not rebin integer data): t1 < t2 maximising the between-class variance Σ_k w_k (μ_k − μ)² of the classes v ≤ t1,
 // t1 < v ≤ t2, v > t2 — e.g. air | a light container | the particles. An occupied range of at most `bins` values is
 // searched value by value; a wider one (16-bit data) is first rebinned into `bins` equal bins of [min, max], each
 // threshold then the largest value of its bin. The first maximiser in (t1, t2) lexicographic order. Fewer than three
