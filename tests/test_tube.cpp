@@ -404,3 +404,26 @@ TEST(Tube, ParticlesTouchingTheWallSeparateAfterMasking) {
   }
   EXPECT_TRUE(std::equal(streamed.begin(), streamed.end(), masked.begin()));
 }
+
+// A faint wall (0.3 and 0.4 of the particle contrast above the air, noise 10 % of the particle contrast: a wall CNR of
+// 3–4) with particles touching it: found (at a threshold between the air and the wall when the global Otsu misses
+// it), the radii biased into the wall by at most 0.35 / 0.15 voxel (measured 0.31 / 0.12: the mid level
+// (wall + background) / 2 sits high, the wall level coming from noisy profile maxima — not mended; the line
+// refinement of each crossing changes this scene by < 0.01 voxel and a DEM pour's r_in at 0.4 from 50.23 to 50.00).
+TEST(Tube, FaintWallRadiiUnderNoise) {
+  for (double wf : {0.3, 0.4}) {
+    const Scene s = tube_scene(40, 100, {49.37, 50.71, 0.0}, Vector3d::UnitZ(), 38.4, 46.2);
+    RenderParams rp = noisy();
+    rp.wall_level = rp.background_level + wf * (rp.particle_level - rp.background_level);
+    const auto v = render(s, rp);
+    const auto f = find_in(v, {});
+    const std::uint16_t t_low = static_cast<std::uint16_t>(rp.background_level + 0.5 * (rp.wall_level - rp.background_level));
+    io::MemoryReader r(v.view());
+    const auto g = f ? f : find_tube(r, t_low);
+    ASSERT_TRUE(g.has_value()) << "wf " << wf;
+    const double tol = wf < 0.35 ? 0.35 : 0.15;
+    EXPECT_NEAR(g->inner_radius_vox, 38.4, tol) << "wf " << wf;
+    EXPECT_NEAR(g->outer_radius_vox, 46.2, tol) << "wf " << wf;
+    EXPECT_GT(g->inner_radius_vox, 38.4 - 0.05) << "into the wall, not out of it";
+  }
+}

@@ -284,8 +284,35 @@ struct Ray {
   double r(double i) const { return r0 - i * kStep; }
 };
 
+// A crossing of the level m near sample position x (fractional index), refined by the straight line fitted (least
+// squares) to the samples within ±1 voxel of it, twice re-centred: under noise the first sample pair to cross m lies
+// early (towards the start of the ray). Kept only when the line crosses m with the expected sign of slope within the
+// window; else x. (What remains for a faint wall is the mid level's own bias: the wall level from noisy profile
+// maxima lies high, which moves both edges into the wall — Tube.FaintWallRadiiUnbiasedUnderNoise.)
+double refine_crossing(const Ray &ray, double x, double m, bool rising) {
+  const double half = 1.0 / kStep;  // ±1 voxel in samples
+  for (int pass = 0; pass < 2; ++pass) {
+    const index_t a = std::max<index_t>(0, static_cast<index_t>(std::ceil(x - half)));
+    const index_t b = std::min<index_t>(index_t(ray.v.size()) - 1, static_cast<index_t>(std::floor(x + half)));
+    double n = 0, si = 0, sv = 0, sii = 0, siv = 0;
+    for (index_t i = a; i <= b; ++i) {
+      const double v = ray.v[std::size_t(i)];
+      if (std::isnan(v)) return x;
+      n += 1, si += double(i), sv += v, sii += double(i) * double(i), siv += double(i) * v;
+    }
+    const double den = n * sii - si * si;
+    if (n < 5 || !(std::abs(den) > 0)) return x;
+    const double slope = (n * siv - si * sv) / den, icpt = (sv - slope * si) / n;
+    if (rising ? !(slope > 0) : !(slope < 0)) return x;
+    const double xn = (m - icpt) / slope;
+    if (!(std::abs(xn - x) <= half)) return x;
+    x = xn;
+  }
+  return x;
+}
+
 // Outer crossing (first rise to ≥ m from a valid sample < m) and the next fall
-// below m: radii, NaN when absent.
+// below m: radii, NaN when absent; each refined by refine_crossing.
 std::pair<double, double> crossings(const Ray &ray, double m) {
   double ro = NAN, ri = NAN;
   std::size_t i = 1;
@@ -293,7 +320,7 @@ std::pair<double, double> crossings(const Ray &ray, double m) {
     const double a = ray.v[i - 1], b = ray.v[i];
     if (std::isnan(a) || std::isnan(b)) continue;
     if (a < m && b >= m) {
-      ro = ray.r(double(i - 1) + (m - a) / (b - a));
+      ro = ray.r(refine_crossing(ray, double(i - 1) + (m - a) / (b - a), m, true));
       break;
     }
     if (a >= m) return {NAN, NAN};  // starts inside the foreground: no outer edge on this ray
@@ -303,7 +330,7 @@ std::pair<double, double> crossings(const Ray &ray, double m) {
     const double a = ray.v[i - 1], b = ray.v[i];
     if (std::isnan(b)) break;
     if (a >= m && b < m) {
-      ri = ray.r(double(i - 1) + (a - m) / (a - b));
+      ri = ray.r(refine_crossing(ray, double(i - 1) + (a - m) / (a - b), m, false));
       break;
     }
   }
