@@ -24,6 +24,24 @@ io::VolumeInfo smoothed_info(const io::VolumeInfo& base, double sigma) {
 }
 }  // namespace
 
+std::vector<float> binomial5_smoothed_slice(const std::uint16_t* g, index_t ny, index_t nx) {
+  static constexpr float w[5] = {1.f / 16, 4.f / 16, 6.f / 16, 4.f / 16, 1.f / 16};
+  std::vector<float> a(static_cast<std::size_t>(ny * nx)), b(a.size());
+  for (index_t j = 0; j < ny; ++j)
+    for (index_t k = 0; k < nx; ++k) {
+      float v = 0;
+      for (int q = -2; q <= 2; ++q) v += w[q + 2] * float(g[j * nx + std::clamp<index_t>(k + q, 0, nx - 1)]);
+      a[std::size_t(j * nx + k)] = v;
+    }
+  for (index_t j = 0; j < ny; ++j)
+    for (index_t k = 0; k < nx; ++k) {
+      float v = 0;
+      for (int q = -2; q <= 2; ++q) v += w[q + 2] * a[std::size_t(std::clamp<index_t>(j + q, 0, ny - 1) * nx + k)];
+      b[std::size_t(j * nx + k)] = v;
+    }
+  return b;
+}
+
 GaussianSmoothedReader::GaussianSmoothedReader(io::SlabReader& base, double sigma_vox)
     : SlabReader(smoothed_info(base.info(), sigma_vox)), base_(base), sigma_(sigma_vox) {
   const int h = static_cast<int>(std::ceil(3 * sigma_vox));

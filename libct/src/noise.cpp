@@ -1,5 +1,7 @@
 #include "ct/noise.hpp"
 
+#include "ct/denoise.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -141,28 +143,15 @@ void measure_noise_correlation(io::SlabReader& reader, NoiseEstimate& e, index_t
   if (sh.empty() || !(e.air_sigma > 0) || sh.nx < 8 || sh.ny < 8) return;
   const index_t S = std::min(std::max<index_t>(sample_slices, 1), sh.nz);
   const double limit = e.air_level + 2 * e.air_sigma;
-  static constexpr double k[5] = {1.0 / 16, 4.0 / 16, 6.0 / 16, 4.0 / 16, 1.0 / 16};
   double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
   std::int64_t n = 0;
   const index_t ny = sh.ny, nx = sh.nx;
-  std::vector<double> a(std::size_t(ny * nx)), b(a.size());
-  std::vector<char> air(a.size());
+  std::vector<char> air(std::size_t(ny * nx));
   for (index_t q = 0; q < S; ++q) {
     const index_t z = static_cast<index_t>(std::floor((double(q) + 0.5) * double(sh.nz) / double(S)));
     const Volume<std::uint16_t> v = io::read_slab_u16(reader, z, 1);
     const std::uint16_t* g = v.data();
-    for (index_t j = 0; j < ny; ++j)
-      for (index_t x = 0; x < nx; ++x) {
-        double s = 0;
-        for (int d = -2; d <= 2; ++d) s += k[d + 2] * g[j * nx + std::clamp<index_t>(x + d, 0, nx - 1)];
-        a[std::size_t(j * nx + x)] = s;
-      }
-    for (index_t j = 0; j < ny; ++j)
-      for (index_t x = 0; x < nx; ++x) {
-        double s = 0;
-        for (int d = -2; d <= 2; ++d) s += k[d + 2] * a[std::size_t(std::clamp<index_t>(j + d, 0, ny - 1) * nx + x)];
-        b[std::size_t(j * nx + x)] = s;
-      }
+    const std::vector<float> b = binomial5_smoothed_slice(g, ny, nx);
     for (std::size_t i = 0; i < b.size(); ++i) air[i] = b[i] < limit;
     for (index_t j = 1; j + 1 < ny; ++j)
       for (index_t x = 1; x + 2 < nx; ++x) {

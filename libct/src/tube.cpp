@@ -9,6 +9,7 @@
 #include <numbers>
 #include <vector>
 
+#include "ct/denoise.hpp"
 #include "ct/error.hpp"
 
 namespace ct {
@@ -212,34 +213,14 @@ struct SliceRing {
   double wall = 0, background = 0;
 };
 
-// The slice averaged by the binomial 1-4-6-4-1 kernel along x and y (σ = 1 voxel; the borders replicated): the
-// extreme points are taken on it, so that the noise of a faint wall (a container little brighter than the air) does
-// not put foreground voxels outside the tube. The profiles (step 2) keep the raw grey: smoothing a thin wall moves
-// its half-level edges.
-std::vector<float> smoothed(const Slice &s) {
-  const index_t ny = s.ny, nx = s.nx;
-  static constexpr float w[5] = {1.f / 16, 4.f / 16, 6.f / 16, 4.f / 16, 1.f / 16};
-  std::vector<float> a(static_cast<std::size_t>(ny * nx)), b(a.size());
-  for (index_t j = 0; j < ny; ++j)
-    for (index_t k = 0; k < nx; ++k) {
-      float v = 0;
-      for (int q = -2; q <= 2; ++q) v += w[q + 2] * float(s.g[j * nx + std::clamp<index_t>(k + q, 0, nx - 1)]);
-      a[std::size_t(j * nx + k)] = v;
-    }
-  for (index_t j = 0; j < ny; ++j)
-    for (index_t k = 0; k < nx; ++k) {
-      float v = 0;
-      for (int q = -2; q <= 2; ++q) v += w[q + 2] * a[std::size_t(std::clamp<index_t>(j + q, 0, ny - 1) * nx + k)];
-      b[std::size_t(j * nx + k)] = v;
-    }
-  return b;
-}
-
 // Extreme foreground points of rows and columns of the smoothed slice, off the border (physical coordinates).
 std::vector<EdgePoint2> extreme_points(const Slice &s, std::uint16_t t) {
   std::vector<index_t> col_first(s.nx, -1), col_last(s.nx, -1);
   std::vector<EdgePoint2> pts;
-  const std::vector<float> g = smoothed(s);
+  // on the slice averaged by the binomial 5-tap kernel (σ = 1): the noise of a faint wall (a container little brighter
+  // than the air) would put foreground voxels outside the tube; the profiles (step 2) keep the raw grey, as
+  // smoothing a thin wall moves its half-level edges
+  const std::vector<float> g = binomial5_smoothed_slice(s.g, s.ny, s.nx);
   for (index_t j = 0; j < s.ny; ++j) {
     const float *row = g.data() + j * s.nx;
     index_t first = -1, last = -1;

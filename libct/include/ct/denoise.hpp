@@ -16,6 +16,11 @@
 
 namespace ct {
 
+// One z-slice (ny × nx, x fastest) averaged by the binomial 1-4-6-4-1 kernel along x and y (σ = 1 voxel; the borders
+// replicated): the noise-robust view of a slice that find_tube's outer circle and measure_noise_correlation's air
+// regions are taken on.
+std::vector<float> binomial5_smoothed_slice(const std::uint16_t* slice, index_t ny, index_t nx);
+
 class GaussianSmoothedReader final : public io::SlabReader {
  public:
   // ParameterError unless σ is finite and > 0; InputError when the base holds neither 8- nor 16-bit integers. The
