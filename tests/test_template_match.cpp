@@ -152,6 +152,19 @@ synth::Scene hexapod_scene(double d_vox, double alpha, int count, Shape vol, dou
   return synth::random_packing(p);
 }
 
+// Spheres of diameter d_mm at 0.1 mm voxels, touching allowed, 0.3 mm from the faces.
+synth::RandomPackingParams sphere_packing(Shape vol, double d_mm, int count, std::uint64_t seed) {
+  synth::RandomPackingParams pp;
+  pp.volume_shape = vol;
+  pp.voxel_mm = 0.1;
+  pp.shape = StarShape::sphere(d_mm);
+  pp.count = count;
+  pp.min_gap_mm = 0.0;
+  pp.margin_mm = 0.3;
+  pp.seed = seed;
+  return pp;
+}
+
 }  // namespace
 
 TEST(TemplateMatch, TemplateSamplesIntegrateTheBandVolume) {
@@ -328,14 +341,7 @@ TEST(TemplateMatch, CaptureRange) {
 
 TEST(TemplateMatch, SpheresCentreAndRadius) {
   // 12 spheres of d = 20 voxels at random sub-voxel positions; the core centroid starts fit_sphere.
-  synth::RandomPackingParams pp;
-  pp.volume_shape = Shape{90, 90, 90};
-  pp.voxel_mm = 0.1;
-  pp.shape = StarShape::sphere(2.0);
-  pp.count = 12;
-  pp.min_gap_mm = 0.0;
-  pp.margin_mm = 0.3;
-  pp.seed = 4;
+  const synth::RandomPackingParams pp = sphere_packing(Shape{90, 90, 90}, 2.0, 12, 4);
   const auto sc = synth::random_packing(pp);
   const auto grey = synth::render_slab(sc, paper_like_render(10), 0, sc.volume.shape.nz);
   const double thr = 0.5 * (kBackground + kParticle);
@@ -406,4 +412,83 @@ TEST(TemplateMatch, TruncatedAndErrors) {
   } catch (const ParameterError& e) {
     EXPECT_NE(std::string(e.what()).find("radial_samples"), std::string::npos);
   }
+}
+
+namespace {
+// Rotation vector ω of R_fit·R_trueᵀ (R_fit = exp(ω) R_true, the covariance's convention, pose.hpp).
+Eigen::Vector3d rotation_vector(const Eigen::Matrix3d& R_fit, const Eigen::Matrix3d& R_true) {
+  const Eigen::AngleAxisd aa(R_fit * R_true.transpose());
+  return aa.angle() * aa.axis();
+}
+// The spread of the errors about their mean (per axis, pooled over the three) against the mean predicted σ.
+double spread_over_predicted(const std::vector<Eigen::Vector3d>& err, const std::vector<Eigen::Vector3d>& var) {
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero(), pv = Eigen::Vector3d::Zero();
+  for (const auto& e : err) mean += e / double(err.size());
+  double ss = 0;
+  for (const auto& e : err) ss += (e - mean).squaredNorm();
+  for (const auto& v : var) pv += v / double(var.size());
+  return std::sqrt(ss / (3.0 * double(err.size() - 1))) / std::sqrt(pv.sum() / 3.0);
+}
+}  // namespace
+
+// The pose covariance (MatchResult::pose_cov, the voxel refinement's M-estimator covariance for white noise) against the spread of
+// the fitted poses over independent noise realisations of one render: the same particle, 16 noise seeds. Monte Carlo
+// with 16 × 3 degrees of freedom: the ratio of the two σ is within ±25 % at 2.5 standard errors. (64 seeds measure
+// 1.09 for the centre and 1.06 for the rotation; with the weights taken as fixed, σ̂² H⁻¹, 1.18 and 1.14.)
+TEST(TemplateMatch, PoseCovariancePredictsTheSpreadOverNoise) {
+  const synth::Scene sc = hexapod_scene(10, 3.3, 1, Shape{56, 56, 56}, 0.0, 21);
+  ASSERT_EQ(sc.particles.size(), 1u);
+  const auto& p = sc.particles[0];
+  const Spacing sp = Spacing::isotropic(sc.volume.voxel_mm);
+  const TemplateModel model = build_template(sc.shapes[0], sp);
+  const Pose truth{sc.volume.to_vox(p.centre_mm), p.R};
+  std::vector<Eigen::Vector3d> et, ew, vt, vw;
+  for (std::uint64_t s = 0; s < 16; ++s) {
+    const auto grey = synth::render_slab(sc, paper_like_render(500 + s), 0, sc.volume.shape.nz);
+    const MatchResult f = match_template(grey.view(), {}, MaskView{}, 0.5 * (kBackground + kParticle), model, truth);
+    ASSERT_TRUE(f.pose_cov.allFinite());
+    et.push_back(f.pose.centre_vox - truth.centre_vox);
+    ew.push_back(rotation_vector(f.pose.R, truth.R));
+    vt.push_back(f.pose_cov.diagonal().head<3>());
+    vw.push_back(f.pose_cov.diagonal().tail<3>());
+  }
+  const double rt = spread_over_predicted(et, vt), rw = spread_over_predicted(ew, vw);
+  std::printf("hexapod pose σ: spread / predicted = %.3f (centre, predicted %.4f vox), %.3f (rotation, %.4f°)\n", rt,
+              std::sqrt(vt[0].mean()), rw, std::sqrt(vw[0].mean()) * 180 / M_PI);
+  EXPECT_GT(rt, 0.75);
+  EXPECT_LT(rt, 1.33);
+  EXPECT_GT(rw, 0.75);
+  EXPECT_LT(rw, 1.33);
+}
+
+// The same for fit_sphere's centre and radius (SphereFit::centre_cov_vox, radius_var_vox2), 16 seeds.
+TEST(TemplateMatch, SphereCovariancePredictsTheSpreadOverNoise) {
+  const synth::RandomPackingParams pp = sphere_packing(Shape{40, 40, 40}, 1.6, 1, 5);
+  const auto sc = synth::random_packing(pp);
+  ASSERT_EQ(sc.particles.size(), 1u);
+  const Eigen::Vector3d c = sc.volume.to_vox(sc.particles[0].centre_mm);
+  std::vector<Eigen::Vector3d> et, vt;
+  std::vector<double> er, vr;
+  for (std::uint64_t s = 0; s < 16; ++s) {
+    const auto grey = synth::render_slab(sc, paper_like_render(700 + s), 0, sc.volume.shape.nz);
+    const SphereFit f = fit_sphere(grey.view(), {}, MaskView{}, 0.5 * (kBackground + kParticle), pp.shape,
+                                   Spacing::isotropic(0.1), c);
+    ASSERT_TRUE(f.centre_cov_vox.allFinite());
+    ASSERT_TRUE(std::isfinite(f.radius_var_vox2));
+    et.push_back(f.centre_vox - c);
+    vt.push_back(f.centre_cov_vox.diagonal());
+    er.push_back(f.radius_vox);
+    vr.push_back(f.radius_var_vox2);
+  }
+  const double rt = spread_over_predicted(et, vt);
+  double m = 0, ss = 0, pv = 0;
+  for (double r : er) m += r / 16;
+  for (double r : er) ss += (r - m) * (r - m);
+  for (double v : vr) pv += v / 16;
+  const double rr = std::sqrt(ss / 15) / std::sqrt(pv);  // 15 degrees of freedom: ±45 % at 2.5 standard errors
+  std::printf("sphere σ: spread / predicted = %.3f (centre), %.3f (radius)\n", rt, rr);
+  EXPECT_GT(rt, 0.75);
+  EXPECT_LT(rt, 1.33);
+  EXPECT_GT(rr, 0.55);
+  EXPECT_LT(rr, 1.45);
 }

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 namespace ct::detail {
@@ -34,17 +35,34 @@ template <int N>
 struct NormalEquations {
   Eigen::Matrix<double, N, N> H = Eigen::Matrix<double, N, N>::Zero();  // lower triangle
   Eigen::Matrix<double, N, 1> g = Eigen::Matrix<double, N, 1>::Zero();
-  double e2 = 0, wsum = 0;
+  double e2 = 0, wsum = 0, psi2 = 0, dpsi = 0;  // Σ w e², Σ w, Σ ψ², Σ ψ' (covariance)
   long n = 0;
   void add(const Eigen::Matrix<double, N, 1>& J, double w, double e) {
     H.template selfadjointView<Eigen::Lower>().rankUpdate(J, w);
     g += (w * e) * J;
     e2 += w * e * e;
     wsum += w;
+    psi2 += w * w * e * e;
+    const double sw = std::sqrt(w);
+    dpsi += sw * (5 * sw - 4);
     ++n;
   }
   double rms() const { return wsum > 0 ? std::sqrt(e2 / wsum) : 0.0; }
   Eigen::Matrix<double, N, N> full() const { return H.template selfadjointView<Eigen::Lower>(); }
+  // The parameters' covariance for independent residuals, by Huber's M-estimator formula for Tukey biweight (or unit)
+  // weights: C = [n / (n − N)] · mean ψ² / (mean ψ')² · (Σ J Jᵀ)⁻¹, ψ(e) = w e, ψ' = √w (5√w − 4) (the biweight's
+  // derivative written with its weight), Σ J Jᵀ ≈ H / mean w. Taking the weights as fixed (σ̂² H⁻¹) would be ≈ 8 %
+  // low in σ for Gaussian noise at c = 4.685 σ (measured 9–12 %, test_template_match). NaN when H is singular or
+  // n ≤ N.
+  Eigen::Matrix<double, N, N> covariance() const {
+    Eigen::Matrix<double, N, N> C = Eigen::Matrix<double, N, N>::Constant(std::numeric_limits<double>::quiet_NaN());
+    if (n <= N || !(dpsi > 0)) return C;
+    const Eigen::LDLT<Eigen::Matrix<double, N, N>> f(full());
+    if (f.info() != Eigen::Success || !(f.vectorD().minCoeff() > 0)) return C;
+    const double nn = double(n);
+    const double scale = psi2 * nn * wsum / ((nn - N) * dpsi * dpsi);
+    return scale * f.solve(Eigen::Matrix<double, N, N>::Identity());
+  }
   Eigen::Matrix<double, N, 1> solve(double ridge = 0) const {
     Eigen::Matrix<double, N, N> F = full();
     F.diagonal() *= 1.0 + ridge;

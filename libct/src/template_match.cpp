@@ -165,6 +165,7 @@ struct VoxelRefine {
   int iterations = 0;
   bool converged = false;
   double rms = 0;
+  PoseCovariance cov_mm = unmeasured_pose_covariance();  // (t in mm, ω) at the last step
 };
 // Neighbours (refine_pose_with_neighbours): capsules in lab mm, their blurred occupancies added to the model
 // (I = b + Δ min(1, f + Σ_j Φ(−sd_j/σ))), and the edge's curvature term (sd + σ²/(2r) on a side, + σ²/r on a cap).
@@ -246,6 +247,7 @@ VoxelRefine refine_on_voxels(const Image& img, const TemplateModel& m, Eigen::Ve
       ne.add(J, w, e);
     }
     out.rms = ne.rms();
+    out.cov_mm = ne.covariance().topLeftCorner<6, 6>();
     const Eigen::Matrix<double, 8, 1> d = ne.solve();
     if (!d.allFinite()) break;
     const Eigen::Vector3d t = d.head<3>(), w = d.segment<3>(3);
@@ -444,6 +446,7 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
     const VoxelRefine vr = refine_on_voxels(img, model, c, R, b, delta);
     res.iterations += vr.iterations;
     if (vr.iterations > 0) res.rms_residual = vr.rms;
+    res.pose_cov = pose_covariance_vox(vr.cov_mm, vox);
     res.converged = res.converged && (vr.converged || vr.iterations == opt.refine_iterations);
   }
   res.pose.centre_vox = c.cwiseQuotient(S);
@@ -568,6 +571,11 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
       ne.add(J, w, e);
     }
     out.rms_residual = ne.rms();
+    {
+      const Eigen::Matrix<double, 6, 6> C = ne.covariance();
+      out.centre_cov_vox = C.topLeftCorner<3, 3>() / (vox * vox);
+      out.radius_var_vox2 = C(3, 3) / (vox * vox);
+    }
     const Eigen::Matrix<double, 6, 1> d = ne.solve(1e-9);
     if (!d.allFinite()) {
       failed = true;
@@ -651,6 +659,7 @@ PoseRefinement refine_pose_with_neighbours(VolumeView<const std::uint16_t> grey,
   out.particle_level = b + delta;
   out.iterations = vr.iterations;
   out.converged = vr.converged;
+  out.pose_cov = pose_covariance_vox(vr.cov_mm, mean_spacing(model.spacing));
   return out;
 }
 

@@ -27,6 +27,7 @@
 // Memory: 24 bytes per core voxel (their positions) + 32 per far voxel.
 #pragma once
 #include <Eigen/Dense>
+#include <limits>
 
 #include "ct/particle.hpp"
 #include "ct/volume.hpp"
@@ -37,6 +38,19 @@ struct Pose {
   Eigen::Vector3d centre_vox = Eigen::Vector3d::Zero();  // (x, y, z) in voxels of the whole volume
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();       // columns = body axes in the lab (x, y, z) frame
 };
+
+// A pose's covariance: parameters (t_x, t_y, t_z) in voxels and (ω_x, ω_y, ω_z) in radians, lab frame, a small
+// motion taking a point p of the body to p + t + ω × (p − centre). NaN everywhere: not measured.
+using PoseCovariance = Eigen::Matrix<double, 6, 6>;
+inline PoseCovariance unmeasured_pose_covariance() {
+  return PoseCovariance::Constant(std::numeric_limits<double>::quiet_NaN());
+}
+// The covariance in voxels of a fit's (t in mm, ω) covariance, for a voxel of vox_mm (isotropic: the mean spacing).
+inline PoseCovariance pose_covariance_vox(const PoseCovariance& cov_mm, double vox_mm) {
+  Eigen::Matrix<double, 6, 1> s;
+  s << 1 / vox_mm, 1 / vox_mm, 1 / vox_mm, 1, 1, 1;
+  return s.asDiagonal() * cov_mm * s.asDiagonal();
+}
 
 struct InitialPoseOptions {
   double far_fraction = 0.5;  // arm-end voxels: distance ≥ far_fraction × the largest core voxel distance

@@ -54,6 +54,7 @@
 #pragma once
 #include <Eigen/Dense>
 #include <cstdint>
+#include <limits>
 #include <span>
 #include <string>
 #include <vector>
@@ -113,6 +114,10 @@ TemplateModel build_template(const StarShape& shape, const Spacing& spacing, con
 
 struct MatchResult {
   Pose pose;
+  // The voxel-domain refinement's covariance at its last step (Huber's M-estimator formula for the biweight, white
+  // noise, the levels marginalised; test_template_match: within 10 % of the spread over noise seeds); unmeasured
+  // without that stage (refine_iterations = 0, or too few voxels).
+  PoseCovariance pose_cov = unmeasured_pose_covariance();
   double overlap = 0;           // fraction of the template volume above threshold (see above)
   double background_level = 0;  // fitted b
   double particle_level = 0;    // fitted b + Δ
@@ -138,6 +143,10 @@ struct SphereFit {
   Eigen::Vector3d centre_vox = Eigen::Vector3d::Zero();
   double radius_mm = 0;
   double radius_vox = 0;  // radius_mm / mean spacing
+  // The last Gauss–Newton step's covariance (as MatchResult::pose_cov; the levels marginalised): the centre's (voxels²) and the
+  // radius' variance (voxels²); NaN when not measured.
+  Eigen::Matrix3d centre_cov_vox = Eigen::Matrix3d::Constant(std::numeric_limits<double>::quiet_NaN());
+  double radius_var_vox2 = std::numeric_limits<double>::quiet_NaN();
   double overlap = 0;     // as for the template: fraction of the fitted ball above threshold
   double background_level = 0, particle_level = 0, rms_residual = 0;
   int iterations = 0;
@@ -160,6 +169,7 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey_crop, Offset crop_lo, 
 // and the two levels, stopping at the model's tolerances. ParameterError for a non-finite pose or iterations < 0.
 struct PoseRefinement {
   Pose pose;
+  PoseCovariance pose_cov = unmeasured_pose_covariance();  // as MatchResult::pose_cov
   double background_level = 0, particle_level = 0;
   int iterations = 0;
   bool converged = false;
