@@ -736,12 +736,12 @@ TEST(Contacts, ThresholdRangeBySupportSweepAndCsv) {
   std::istringstream in(csv);
   std::string line;
   std::getline(in, line);
-  EXPECT_EQ(line, "id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at,box_level");
+  EXPECT_EQ(line, "id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at,box_level,gap_sd_vox,p_touch");
   std::vector<std::string> rows;
   while (std::getline(in, line)) rows.push_back(line);
   ASSERT_EQ(rows.size(), 4u);
   EXPECT_EQ(rows[0], "10,11,50.0000,50.0000,41.0000,0.0000,0.0000,1.0000,-1,-1,0.0000,24000," + std::to_string(r.min) +
-                         "|16000|21999,-1");
+                         "|16000|21999,-1,nan,nan");  // hand-built: σ and p not measured
   EXPECT_EQ(rows[3].substr(0, 8), "10,wall,");
   const std::string every = contacts_csv(C, ts, 3, true);  // every candidate, whatever the primary
   EXPECT_EQ(std::count(every.begin(), every.end(), '\n'), 6);
@@ -961,4 +961,153 @@ TEST(Contacts, WallLessDenseThanTheParticlesJudgedOnItsOwnContrast) {
                     blur, (double(all[0].box_level) - rp.background_level) / (rp.wall_level - rp.background_level));
       }
     }
+}
+
+// gap_sd_vox's first-order propagation against a Monte Carlo: poses drawn from their covariances, the candidate's gap
+// recomputed from the moved bodies (find_contact_candidates, then the same arm pair), its spread compared.
+TEST(ContactUncertainty, GapSigmaMatchesSampledPoses) {
+  std::mt19937_64 rng(11);
+  const StarShape shape = StarShape::hexapod(1.0, 3.3);
+  Pose pa, pb;
+  pa.centre_vox = {20, 20, 20};
+  pa.R = test::random_rotation(rng);
+  pb.R = test::random_rotation(rng);
+  // b placed so that one of its arms comes near one of a's: its centre along a random direction, then pushed until
+  // the smallest surface gap is 0.05 voxel
+  const Eigen::Vector3d u = Eigen::Vector3d(0.3, 0.8, 0.5).normalized();
+  auto gap_at = [&](double s) {
+    pb.centre_vox = pa.centre_vox + s * u;
+    const ContactBody a = body_from_pose(0, pa, shape, 0.1), b = body_from_pose(1, pb, shape, 0.1);
+    const ContactBody both[2] = {a, b};
+    double g = 1e9;
+    for (const auto& c : find_contact_candidates(both)) g = std::min(g, c.gap_vox);
+    return g;
+  };
+  double lo = 5, hi = 40;
+  for (int i = 0; i < 60; ++i) (gap_at(0.5 * (lo + hi)) < 0.05 ? lo : hi) = 0.5 * (lo + hi);
+  ASSERT_NEAR(gap_at(hi), 0.05, 1e-3);
+  // covariances: any positive definite ones (translations ~0.05 voxel, rotations ~0.2°, correlated)
+  auto random_cov = [&](double st, double sw) {
+    Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Random();
+    Eigen::Matrix<double, 6, 1> s;
+    s << st, st, st, sw, sw, sw;
+    const Eigen::Matrix<double, 6, 6> M = s.asDiagonal() * A;
+    return PoseCovariance(M * M.transpose() / 6.0);
+  };
+  ContactBody a = body_from_pose(0, pa, shape, 0.1), b = body_from_pose(1, pb, shape, 0.1);
+  a.pose_cov = random_cov(0.05, 0.2 * M_PI / 180);
+  b.pose_cov = random_cov(0.03, 0.3 * M_PI / 180);
+  const ContactBody both[2] = {a, b};
+  const auto cands = find_contact_candidates(both);
+  ASSERT_FALSE(cands.empty());
+  const ContactCandidate c0 = *std::min_element(cands.begin(), cands.end(), [](const auto& x, const auto& y) {
+    return x.gap_vox < y.gap_vox;
+  });
+  ASSERT_GT(c0.gap_sd_vox, 0.01);
+  // Monte Carlo: t, ω ~ N(0, C) per body; the body moved rigidly about its centre; the same arm pair's gap
+  const Eigen::LLT<Eigen::Matrix<double, 6, 6>> La(a.pose_cov), Lb(b.pose_cov);
+  std::normal_distribution<double> n01;
+  auto moved = [&](const ContactBody& k, const Eigen::LLT<Eigen::Matrix<double, 6, 6>>& L) {
+    Eigen::Matrix<double, 6, 1> z;
+    for (int i = 0; i < 6; ++i) z[i] = n01(rng);
+    const Eigen::Matrix<double, 6, 1> x = L.matrixL() * z;
+    const Eigen::Vector3d w = x.tail<3>();
+    const Eigen::Matrix3d R = w.norm() > 0 ? Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix()
+                                           : Eigen::Matrix3d::Identity();
+    ContactBody m = k;
+    for (ArmSegment& s : m.arms) {
+      s.p0 = k.centre_vox + x.head<3>() + R * (s.p0 - k.centre_vox);
+      s.p1 = k.centre_vox + x.head<3>() + R * (s.p1 - k.centre_vox);
+    }
+    return m;
+  };
+  double sum = 0, sum2 = 0;
+  const int n = 4000;
+  for (int i = 0; i < n; ++i) {
+    const ContactBody ma = moved(a, La), mb = moved(b, Lb);
+    const ArmSegment& sa = ma.arms[std::size_t(c0.arm_a)];
+    const ArmSegment& sb = mb.arms[std::size_t(c0.arm_b)];
+    const double g = closest_points_segments(sa.p0, sa.p1, sb.p0, sb.p1).distance - ma.radius_vox - mb.radius_vox;
+    sum += g, sum2 += g * g;
+  }
+  const double mc = std::sqrt(sum2 / n - (sum / n) * (sum / n));
+  std::printf("gap σ: first order %.5f, Monte Carlo %.5f voxel (gap %.3f)\n", c0.gap_sd_vox, mc, c0.gap_vox);
+  EXPECT_NEAR(c0.gap_sd_vox / mc, 1.0, 0.06);  // 4000 samples: ±2.2 % standard error of σ
+  // a sphere's radius variance adds as it should: two spheres, centres exact, radii σ 0.1 and 0.2
+  ContactBody s1, s2;
+  s1.id = 0, s2.id = 1;
+  s1.centre_vox = {0, 0, 0}, s2.centre_vox = {10.05, 0, 0};
+  s1.radius_vox = s2.radius_vox = 5;
+  s1.arms = {ArmSegment{s1.centre_vox, s1.centre_vox}};
+  s2.arms = {ArmSegment{s2.centre_vox, s2.centre_vox}};
+  s1.radius_var_vox2 = 0.01, s2.radius_var_vox2 = 0.04;
+  s1.pose_cov.topLeftCorner<3, 3>() = 0.0025 * Eigen::Matrix3d::Identity();
+  const ContactBody spheres[2] = {s1, s2};
+  const auto sc = find_contact_candidates(spheres);
+  ASSERT_EQ(sc.size(), 1u);
+  EXPECT_NEAR(sc[0].gap_sd_vox, std::sqrt(0.01 + 0.04 + 0.0025), 1e-12);
+}
+
+TEST(ContactUncertainty, TouchProbability) {
+  // σ = 0: the sign of the gap
+  EXPECT_EQ(touch_probability(-0.01, 0, 1), 1.0);
+  EXPECT_EQ(touch_probability(0.01, 0, 1), 0.0);
+  EXPECT_TRUE(std::isnan(touch_probability(0.0, std::numeric_limits<double>::quiet_NaN(), 1)));
+  // by hand: g = 0, σ = 0.05, G = 1: N = 1/(√(2π) 0.05) = 7.9788; apart = (Φ(20) − Φ(0)) / 1 = 0.5
+  EXPECT_NEAR(touch_probability(0.0, 0.05, 1.0), 7.978845608 / (7.978845608 + 0.5), 1e-8);
+  // g = 0.1 (2σ): N = 7.9788 e^{−2} = 1.07982; apart = Φ(18) − Φ(−2) = 0.97725
+  EXPECT_NEAR(touch_probability(0.1, 0.05, 1.0), 1.0798193 / (1.0798193 + 0.9772499), 1e-6);
+  // monotone in the gap, symmetric limits
+  double last = 1.0;
+  for (double g = -0.3; g <= 0.3; g += 0.01) {
+    const double p = touch_probability(g, 0.05, 1.0);
+    EXPECT_LE(p, last + 1e-15);
+    last = p;
+  }
+  EXPECT_GT(touch_probability(-0.3, 0.05, 1.0), 0.99);  // 6σ inside: both hypotheses unlikely, touching 100× more
+  EXPECT_LT(touch_probability(0.3, 0.05, 1.0), 1e-6);
+}
+
+TEST(ContactUncertainty, ContactNumberRangeOverTheUndecidablePairs) {
+  // four bodies; six candidates at threshold t = 100 (σ 0.05: undecidable for |g| ≤ 0.1)
+  auto k = [](index_t a, index_t b, double g, std::int64_t image, double sd = 0.05) {
+    Contact c;
+    c.a = a, c.b = b, c.id_a = a, c.id_b = b;
+    c.gap_vox = g, c.gap_sd_vox = sd;
+    c.image_level = image;
+    c.level = g <= 0.3 ? image : -1;  // the verdict's model gap
+    c.p_touch = touch_probability(g, sd, 1.0);
+    return c;
+  };
+  const std::vector<Contact> cs = {
+      k(0, 1, -0.2, 200),          // sure: holds, 4σ inside
+      k(0, 2, 0.05, 200),          // undecidable, holds
+      k(1, 2, 0.2, 200),           // holds by the verdict, the poses place it apart
+      k(1, 3, 0.05, 50),           // the image rules it out
+      k(2, 3, 0.5, 200),           // apart and not held (gap > 0.3)
+      k(0, kContactWall, -0.01, 200),  // a wall contact, undecidable
+  };
+  EXPECT_TRUE(cs[0].sure(100));
+  EXPECT_TRUE(cs[1].undecidable(100) && cs[1].possible(100) && !cs[1].sure(100));
+  EXPECT_TRUE(cs[2].holds(100) && !cs[2].possible(100));
+  EXPECT_FALSE(cs[3].possible(100));
+  const ContactNumberRange r = contact_number_range(cs, 4, 100);
+  EXPECT_DOUBLE_EQ(r.mean_z, 2.0 * 3 / 4);       // three particle pairs hold
+  EXPECT_DOUBLE_EQ(r.mean_z_min, 2.0 * 1 / 4);   // one sure
+  EXPECT_DOUBLE_EQ(r.mean_z_max, 2.0 * 2 / 4);   // sure + undecidable
+  EXPECT_EQ(r.undecidable, 1);
+  const double e = 2.0 * (cs[0].p_touch + cs[1].p_touch + cs[2].p_touch + cs[4].p_touch) / 4;
+  EXPECT_NEAR(r.mean_z_expected, e, 1e-12);
+  const ContactNumberRange w = contact_number_range(cs, 4, 100, true);
+  EXPECT_DOUBLE_EQ(w.mean_z, (2.0 * 3 + 1) / 4);
+  EXPECT_DOUBLE_EQ(w.mean_z_min, 2.0 / 4);
+  EXPECT_DOUBLE_EQ(w.mean_z_max, (2.0 * 2 + 1) / 4);
+  EXPECT_EQ(w.undecidable, 2);
+  // σ unknown: the verdict in every reading
+  std::vector<Contact> u = cs;
+  for (Contact& c : u) c.gap_sd_vox = std::numeric_limits<double>::quiet_NaN(), c.p_touch = NAN;
+  const ContactNumberRange ru = contact_number_range(u, 4, 100);
+  EXPECT_DOUBLE_EQ(ru.mean_z_min, ru.mean_z);
+  EXPECT_DOUBLE_EQ(ru.mean_z_max, ru.mean_z);
+  EXPECT_EQ(ru.unknown_sd, 4);  // the image holds for four of the five particle pairs
 }

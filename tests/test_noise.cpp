@@ -178,3 +178,33 @@ TEST(Noise, ZeroPaddingSaturationAndASparseScan) {
   EXPECT_TRUE(es.material());
   EXPECT_GT(es.cnr_high, SegmentParams{}.min_cnr);  // not refused
 }
+
+// correlated_noise_variance_factor against a brute-force sum Σ_{i,j} J_i J_j ρ(i − j) / Σ J_i² over a 3D lattice, J a
+// plane edge's derivative (a Gaussian of σ_e across z, constant over a 41 × 41 patch in x and y, whose edges the
+// continuum formula leaves out: the patch is wide against σ_c).
+TEST(Noise, CorrelatedNoiseVarianceFactor) {
+  EXPECT_DOUBLE_EQ(correlated_noise_variance_factor(0.0, 1.04), 1.0);
+  EXPECT_DOUBLE_EQ(correlated_noise_variance_factor(-1.0, 1.04), 1.0);
+  for (double sc : {0.5, 1.0}) {
+    const double se = 1.04;
+    const int h = 20, hz = 8, r = int(std::ceil(4 * sc));
+    // the sum factorises: along x and y each the lattice sum of ρ over a patch of 2h + 1 (edge effects included),
+    // across z the double sum of the Gaussian profile
+    auto rho1 = [&](int n) { return std::exp(-double(n) * n / (4 * sc * sc)); };
+    double along = 0;
+    for (int i = -h; i <= h; ++i)
+      for (int j = -h; j <= h; ++j)
+        if (std::abs(i - j) <= r) along += rho1(i - j);
+    along /= double(2 * h + 1);
+    double num = 0, den = 0;
+    for (int i = -hz; i <= hz; ++i) {
+      const double ji = std::exp(-0.5 * i * i / (se * se));
+      den += ji * ji;
+      for (int j = -hz; j <= hz; ++j) num += ji * std::exp(-0.5 * j * j / (se * se)) * rho1(i - j);
+    }
+    const double brute = along * along * num / den;
+    const double f = correlated_noise_variance_factor(sc, se);
+    std::printf("σ_c %.1f: factor %.3f, brute force %.3f\n", sc, f, brute);
+    EXPECT_NEAR(f / brute, 1.0, 0.08);
+  }
+}

@@ -149,3 +149,41 @@ TEST(ScanAnalyses, EmptyScanAndBadInput) {
   o.shear_plane_z_vox = std::numeric_limits<double>::infinity();
   EXPECT_THROW(scan_analyses(p, {}, false, 0, 8.0, o), ParameterError);
 }
+
+// The distinct-neighbour Z by the poses (z_min: a sure arm-pair contact, z_max: a sure or undecidable one) and the
+// cluster means over them, counted by hand. σ = 0.05 voxel: undecidable for |gap| ≤ 0.1.
+TEST(ScanAnalyses, ContactNumberRangeByThePoses) {
+  const auto p = ten();
+  auto k = [](std::int64_t a, std::int64_t b, double gap, std::int64_t image, double sd = 0.05) {
+    Contact c = contact(a, b, 0, 0, Eigen::Vector3d::UnitZ(), gap <= 0.3 ? image : -1);
+    c.image_level = image;
+    c.gap_vox = gap;
+    c.gap_sd_vox = sd;
+    return c;
+  };
+  const std::vector<Contact> c = {
+      k(18, 19, -0.2, 200),  // 18–19 sure (and again undecidable at another arm pair: still sure)
+      k(18, 19, 0.0, 200),
+      k(19, 17, 0.05, 200),  // 19–17 undecidable
+      k(17, 16, 0.2, 200),   // 17–16 held by the verdict, apart by the poses
+      k(16, 15, 0.5, 200),   // 16–15 apart, not held
+      k(15, 14, -0.2, 50),   // the image rules it out
+      k(14, 13, -0.3, 200, std::numeric_limits<double>::quiet_NaN()),  // σ unknown: its verdict (holds)
+  };
+  const ScanAnalyses a = scan_analyses(p, c, true, 100, 8.0);
+  const std::vector<int> z = {0, 0, 0, 1, 1, 0, 1, 2, 1, 2};      // 18–19, 19–17, 17–16, 14–13
+  const std::vector<int> zmin = {0, 0, 0, 1, 1, 0, 0, 0, 1, 1};   // 18–19, 14–13
+  const std::vector<int> zmax = {0, 0, 0, 1, 1, 0, 0, 1, 1, 2};   // + 19–17
+  EXPECT_EQ(a.z, z);
+  EXPECT_EQ(a.z_min, zmin);
+  EXPECT_EQ(a.z_max, zmax);
+  // the 14 % cut of ten particles: the top one by θ (id 19) is C
+  const ClusterAtCut& cut = a.clusters.front();
+  EXPECT_DOUBLE_EQ(cut.stats.mean_z_cluster, 2.0);
+  EXPECT_DOUBLE_EQ(cut.mean_z_cluster_range[0], 1.0);
+  EXPECT_DOUBLE_EQ(cut.mean_z_cluster_range[1], 2.0);
+  EXPECT_DOUBLE_EQ(cut.mean_z_other_range[0], 3.0 / 9);
+  EXPECT_DOUBLE_EQ(cut.mean_z_other_range[1], 4.0 / 9);
+  EXPECT_DOUBLE_EQ(cut.mean_z_range[0], 4.0 / 10);
+  EXPECT_DOUBLE_EQ(cut.mean_z_range[1], 6.0 / 10);
+}

@@ -451,6 +451,7 @@ std::vector<ContactCandidate> find_contact_candidates(std::span<const ContactBod
         c.point_vox = 0.5 * (cp.point_a + cp.point_b);
         c.normal = unit_normal(cp.point_a, cp.point_b, sp, sq);
         c.gap_vox = cp.distance - bp.radius_vox - bq.radius_vox;
+        c.gap_sd_vox = gap_sd_vox(bp, cp.point_a, &bq, cp.point_b, c.normal);
         found.push_back(c);
       }
     g0 = g1;
@@ -484,7 +485,7 @@ struct ArmProbe {
 template <class Probe>
 std::vector<ContactCandidate> container_candidates(std::span<const ContactBody> bodies,
                                                    const CandidateSearchOptions& opt, index_t part, int arm_b,
-                                                   Probe&& probe) {
+                                                   double container_var_vox2, Probe&& probe) {
   opt.validate();
   std::vector<ContactCandidate> out;
   for (std::size_t i = 0; i < bodies.size(); ++i) {
@@ -502,6 +503,7 @@ std::vector<ContactCandidate> container_candidates(std::span<const ContactBody> 
       c.normal = m.normal;
       c.point_vox = m.point + (b.radius_vox + 0.5 * m.clearance) * m.normal;
       c.gap_vox = m.clearance;
+      c.gap_sd_vox = gap_sd_vox(b, m.point, nullptr, m.point, m.normal, container_var_vox2);
       group.push_back(c);
     }
     keep_distinct(group, out, 2.0 * b.radius_vox);
@@ -513,7 +515,10 @@ std::vector<ContactCandidate> container_candidates(std::span<const ContactBody> 
 
 std::vector<ContactCandidate> find_wall_candidates(std::span<const ContactBody> bodies, const TubeFit& tube,
                                                    const CandidateSearchOptions& opt) {
-  return container_candidates(bodies, opt, kContactWall, 0, [&](const ArmSegment& s, double r) {
+  // the inner radius' variance from its fit (the axis' own uncertainty left out)
+  const double var_r = tube.edge_points > 0 ? tube.rms_residual_vox * tube.rms_residual_vox / double(tube.edge_points)
+                                            : 0.0;
+  return container_candidates(bodies, opt, kContactWall, 0, var_r, [&](const ArmSegment& s, double r) {
     const double r0 = tube_radial_distance_vox(tube, s.p0), r1 = tube_radial_distance_vox(tube, s.p1);
     const Eigen::Vector3d& p = r1 >= r0 ? s.p1 : s.p0;
     return ArmProbe{p, tube.inner_radius_vox - (std::max(r0, r1) + r), tube_coordinates(tube, p).outward};
@@ -522,7 +527,7 @@ std::vector<ContactCandidate> find_wall_candidates(std::span<const ContactBody> 
 
 std::vector<ContactCandidate> find_floor_candidates(std::span<const ContactBody> bodies, const FloorFit& floor,
                                                     const CandidateSearchOptions& opt) {
-  return container_candidates(bodies, opt, kContactFloor, -1, [&](const ArmSegment& s, double r) {
+  return container_candidates(bodies, opt, kContactFloor, -1, 0.0, [&](const ArmSegment& s, double r) {
     const Eigen::Vector3d& p = s.p1.z() <= s.p0.z() ? s.p1 : s.p0;
     return ArmProbe{p, p.z() - r - floor.z_vox, Eigen::Vector3d(0.0, 0.0, -1.0)};
   });
@@ -634,6 +639,8 @@ void ContactOptions::validate() const {
   if (!(max_model_gap_vox >= 0))
     throw ParameterError(fmt::format("contact max_model_gap_vox = {} must be ≥ 0 (+inf: no model gap test)",
                                      max_model_gap_vox));
+  if (!(surface_sd_vox >= 0) || !std::isfinite(surface_sd_vox))
+    throw ParameterError(fmt::format("contact surface_sd_vox = {} must be finite and ≥ 0", surface_sd_vox));
 }
 
 namespace {
@@ -652,8 +659,12 @@ std::vector<ContactCandidate> all_candidates(std::span<const ContactBody> bodies
   return c;
 }
 
-Contact to_contact(std::span<const ContactBody> bodies, const ContactCandidate& c) {
+Contact to_contact(std::span<const ContactBody> bodies, const ContactCandidate& c, const CandidateSearchOptions& opt) {
   Contact k;
+  const double r_a = bodies[static_cast<std::size_t>(c.a)].radius_vox;
+  const double r_min = is_container(c.b) ? r_a : std::min(r_a, bodies[static_cast<std::size_t>(c.b)].radius_vox);
+  k.gap_sd_vox = c.gap_sd_vox;
+  k.p_touch = touch_probability(c.gap_vox, c.gap_sd_vox, (opt.max_axis_distance_d - 1.0) * 2.0 * r_min);
   k.a = c.a;
   k.b = c.b;
   k.id_a = bodies[static_cast<std::size_t>(c.a)].id;
@@ -675,7 +686,8 @@ void test_range(VolumeView<const std::uint16_t> grey, std::span<const ContactBod
     const std::size_t i = which[static_cast<std::size_t>(q)];
     const auto nb = contact_neighbours(bodies, cand[i], d_vox, opt.local);
     out[i].box_level = merge_level(grey, bodies, cand[i], nb, d_vox, opt.local, tube, floor).level;
-    out[i].level = cand[i].gap_vox <= opt.max_model_gap_vox ? out[i].box_level : -1;
+    out[i].image_level = out[i].box_level;
+    out[i].level = cand[i].gap_vox <= opt.max_model_gap_vox ? out[i].image_level : -1;
     if (opt.global_mode) {
       // The global mode's region may reach farther than the local box: its own neighbour list.
       LocalTestOptions wide = opt.local;
@@ -699,7 +711,7 @@ std::vector<Contact> detect_contacts(VolumeView<const std::uint16_t> grey, std::
   const FloorFit* floor = floor_fit ? &*floor_fit : nullptr;
   const auto cand = all_candidates(bodies, tube, floor, opt);
   std::vector<Contact> out;
-  for (const auto& c : cand) out.push_back(to_contact(bodies, c));
+  for (const auto& c : cand) out.push_back(to_contact(bodies, c, opt.search));
   std::vector<std::size_t> all(cand.size());
   std::iota(all.begin(), all.end(), std::size_t{0});
   test_range(grey, bodies, cand, all, d_vox, tube, floor, opt, out);
@@ -717,7 +729,7 @@ std::vector<Contact> detect_contacts(io::SlabReader& reader, std::span<const Con
   const FloorFit* floor = floor_fit ? &*floor_fit : nullptr;
   const auto cand = all_candidates(bodies, tube, floor, opt);
   std::vector<Contact> out;
-  for (const auto& c : cand) out.push_back(to_contact(bodies, c));
+  for (const auto& c : cand) out.push_back(to_contact(bodies, c, opt.search));
   // Each candidate's z range: the local box (and the global region), against a view of the whole volume's extent.
   const VolumeView<const std::uint16_t> whole(nullptr, sh, sh.nx, sh.nx * sh.ny);
   std::vector<std::pair<index_t, index_t>> zr(cand.size());
@@ -818,6 +830,58 @@ std::int64_t contrast_threshold(double background, double particle, double fract
   return static_cast<std::int64_t>(std::floor(background + fraction * (particle - background)));
 }
 
+double gap_sd_vox(const ContactBody& a, const Eigen::Vector3d& q_a, const ContactBody* b, const Eigen::Vector3d& q_b,
+                  const Eigen::Vector3d& n, double container_var_vox2) {
+  auto term = [&](const ContactBody& k, const Eigen::Vector3d& q) {
+    Eigen::Matrix<double, 6, 1> J;
+    J << n, (q - k.centre_vox).cross(n);
+    return J.dot(k.pose_cov * J) + k.radius_var_vox2;
+  };
+  const double var = term(a, q_a) + (b ? term(*b, q_b) : container_var_vox2);
+  return var >= 0 ? std::sqrt(var) : std::numeric_limits<double>::quiet_NaN();
+}
+
+double touch_probability(double g, double sd, double reach) {
+  if (std::isnan(sd) || std::isnan(g)) return std::numeric_limits<double>::quiet_NaN();
+  if (!(sd > 0)) return g <= 0 ? 1.0 : 0.0;
+  const double G = std::max(reach, 1e-9);
+  auto Phi = [](double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); };
+  const double z = g / sd;
+  const double touch = std::exp(-0.5 * z * z) / (std::sqrt(2 * M_PI) * sd);
+  const double apart = (Phi((G - g) / sd) - Phi(-z)) / G;
+  return touch + apart > 0 ? touch / (touch + apart) : (g <= 0 ? 1.0 : 0.0);
+}
+
+ContactNumberRange contact_number_range(std::span<const Contact> contacts, index_t n_bodies, std::int64_t t,
+                                        bool with_walls) {
+  ContactNumberRange r;
+  if (n_bodies <= 0) return r;
+  double n = 0, lo = 0, hi = 0, e = 0;
+  for (const Contact& c : contacts) {
+    const bool wall = is_container(c.b);
+    if (wall && !with_walls) continue;
+    const double w = wall ? 1.0 : 2.0;  // a particle pair counts for both bodies
+    if (c.holds(t)) n += w;
+    if (c.sure(t)) lo += w;
+    if (c.possible(t)) hi += w;
+    if (c.undecidable(t)) ++r.undecidable;
+    if (c.image_level > t) {
+      if (std::isfinite(c.p_touch))
+        e += w * c.p_touch;
+      else {
+        ++r.unknown_sd;
+        if (c.holds(t)) e += w;
+      }
+    }
+  }
+  const double N = double(n_bodies);
+  r.mean_z = n / N;
+  r.mean_z_min = lo / N;
+  r.mean_z_max = hi / N;
+  r.mean_z_expected = e / N;
+  return r;
+}
+
 std::vector<int> contact_numbers(std::span<const Contact> contacts, index_t n_bodies, std::int64_t t, bool with_walls) {
   std::vector<int> z(static_cast<std::size_t>(std::max<index_t>(0, n_bodies)), 0);
   for (const auto& c : contacts) {
@@ -840,8 +904,12 @@ std::pair<bool, bool> judge_containers_on_own_contrast(std::span<Contact> contac
   const double fw = factor(lv.wall), ff = factor(lv.floor);
   for (Contact& c : contacts) {
     const double f = c.b == kContactWall ? fw : c.b == kContactFloor ? ff : 1.0;
-    if (f == 1.0 || c.level < 0) continue;
-    c.level = static_cast<std::int64_t>(std::floor(b + (double(c.level) - b) * f));
+    if (f == 1.0) continue;
+    auto scaled = [&](std::int64_t v) {
+      return v < 0 ? v : static_cast<std::int64_t>(std::floor(b + (double(v) - b) * f));
+    };
+    c.level = scaled(c.level);  // level = image_level when the model gap passes: both scaled alike
+    c.image_level = scaled(c.image_level);
   }
   return {fw != 1.0, ff != 1.0};
 }
@@ -870,7 +938,7 @@ std::string contacts_csv(std::span<const Contact> contacts, std::span<const std:
   if (!thresholds.empty() && primary >= thresholds.size())
     throw ParameterError(
         fmt::format("contacts_csv: primary = {} outside the {} thresholds", primary, thresholds.size()));
-  std::string s = "id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at,box_level\n";
+  std::string s = "id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at,box_level,gap_sd_vox,p_touch\n";
   for (const auto& c : contacts) {
     if (!all_candidates && (thresholds.empty() || !c.holds(thresholds[primary]))) continue;
     std::string at;
@@ -879,13 +947,13 @@ std::string contacts_csv(std::span<const Contact> contacts, std::span<const std:
         if (!at.empty()) at += '|';
         at += std::to_string(t);
       }
-    s += fmt::format("{},{},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{},{},{:.4f},{},{},{}\n", c.id_a,
+    s += fmt::format("{},{},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{},{},{:.4f},{},{},{},{:.5f},{:.4f}\n", c.id_a,
                      c.id_b == kContactWall    ? std::string("wall")
                      : c.id_b == kContactFloor ? std::string("floor")
                                                : std::to_string(c.id_b),
                      c.point_vox.x(),
                      c.point_vox.y(), c.point_vox.z(), c.normal.x(), c.normal.y(), c.normal.z(), c.arm_a, c.arm_b,
-                     c.gap_vox, c.level, at, c.box_level);
+                     c.gap_vox, c.level, at, c.box_level, c.gap_sd_vox, c.p_touch);
   }
   return s;
 }

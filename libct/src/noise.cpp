@@ -138,6 +138,18 @@ NoiseEstimate estimate_noise(const Histogram& h, std::int64_t t) {
   return e;
 }
 
+double correlated_noise_variance_factor(double sc, double se) {
+  if (!(sc > 0) || !std::isfinite(sc)) return 1.0;
+  double L = 1;
+  for (int n = 1; n < 64; ++n) {
+    const double t = std::exp(-double(n) * n / (4 * sc * sc));
+    L += 2 * t;
+    if (t < 1e-12) break;
+  }
+  const double across = se > 0 ? L * se / std::sqrt(se * se + sc * sc) : 1.0;
+  return L * L * std::max(1.0, across);
+}
+
 void measure_noise_correlation(io::SlabReader& reader, NoiseEstimate& e, index_t sample_slices) {
   const Shape sh = reader.info().shape;
   if (sh.empty() || !(e.air_sigma > 0) || sh.nx < 8 || sh.ny < 8) return;

@@ -473,6 +473,9 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
     const SphereFit f = fit_sphere(crop.grey, lo, foreign, t, shape, sp, c0, p.match);
     r.pose.centre_vox = f.centre_vox;
     r.radius_vox = f.radius_vox;
+    r.pose_cov = PoseCovariance::Zero();
+    r.pose_cov.topLeftCorner<3, 3>() = f.centre_cov_vox;
+    r.radius_var_vox2 = f.radius_var_vox2;
     r.overlap = f.overlap;
     r.match.background_level = f.background_level;
     r.match.particle_level = f.particle_level;
@@ -482,6 +485,7 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   const Pose init = initial_pose(own, lo, shape, sp);
   r.match = match_template(crop.grey, lo, foreign, t, *model, init);
   r.pose = r.match.pose;
+  r.pose_cov = r.match.pose_cov;
   r.overlap = r.match.overlap;
   add_flag(r.flags, r.match.flags);
   // the skeleton of its own core, once: for the outputs and/or as the arm points
@@ -542,6 +546,7 @@ void measure_arms(ParticleCrop& crop, const Candidate& cand, bool crop_shared, c
     if (pr.pose.centre_vox.allFinite() && pr.pose.R.allFinite() &&
         (pr.pose.centre_vox - r.pose.centre_vox).norm() < 1.0) {
       r.pose = pr.pose;
+      r.pose_cov = pr.pose_cov;
       r.match.background_level = pr.background_level;
       r.match.particle_level = pr.particle_level;
     }
@@ -597,10 +602,15 @@ ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const Sta
   ContactResult c;
   std::vector<ContactBody> bodies;
   std::vector<double> bg, pk;
+  const double edge_sigma_vox = std::sqrt(p.match.psf_sigma_vox * p.match.psf_sigma_vox + 1.0 / 12.0);
+  c.pose_variance_factor =
+      correlated_noise_variance_factor(a.segmentation.noise.correlation_sigma_vox, edge_sigma_vox);
   for (const ParticleResult& r : a.particles) {
     if (r.failed()) continue;
     ContactBody b = body_from_pose(r.id, r.pose, shape, sp.x_mm);
     if (shape.is_sphere()) b.radius_vox = r.radius_vox;
+    b.pose_cov = c.pose_variance_factor * r.pose_cov;
+    b.radius_var_vox2 = c.pose_variance_factor * r.radius_var_vox2 + p.contact.surface_sd_vox * p.contact.surface_sd_vox;
     bodies.push_back(std::move(b));
     bg.push_back(r.match.background_level);
     pk.push_back(r.match.particle_level);
@@ -627,6 +637,8 @@ ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const Sta
   c.threshold_names = {"min", "median", "max", "contrast"};
   c.primary = 3;
   c.sweep = sweep_thresholds(c.contacts, c.bodies, c.thresholds);
+  c.z_range = contact_number_range(c.contacts, c.bodies, c.primary_threshold());
+  c.z_range_with_walls = contact_number_range(c.contacts, c.bodies, c.primary_threshold(), true);
   return c;  // detect_contacts gives the bodies' ids = the particle ids
 }
 
@@ -759,11 +771,13 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
     const ContactResult& c = *a.contacts;
     const ThresholdStats& s = c.sweep[c.primary];
     report.note("contacts", fmt::format("{} candidates; at the contrast threshold {}: {} contacts, {} with the wall, "
-                                        "{}<Z> = {:.2f}; thresholds min/median/max {}/{}/{} ({})",
+                                        "{}<Z> = {:.2f} (range {:.2f}–{:.2f} over {} undecidable pairs, expected "
+                                        "{:.2f}); thresholds min/median/max {}/{}/{} ({})",
                                         c.contacts.size(), s.threshold, s.contacts, s.wall_contacts,
                                         a.segmentation.floor ? fmt::format("{} with the floor, ", s.floor_contacts)
                                                              : std::string(),
-                                        s.mean_z,
+                                        s.mean_z, c.z_range.mean_z_min, c.z_range.mean_z_max, c.z_range.undecidable,
+                                        c.z_range.mean_z_expected,
                                         c.range.min, c.range.median, c.range.max, c.range.rule));
   }
   if (!p.analyses) {

@@ -58,6 +58,17 @@ ScanAnalyses scan_analyses(std::span<const ScanParticle> particles, std::span<co
       if (a >= 0 && a < 6) ++out.arm_contacts[i][std::size_t(a)];
     };
     std::set<std::pair<std::size_t, std::size_t>> pairs;  // distinct touching pairs (ordered set: deterministic)
+    std::set<std::pair<std::size_t, std::size_t>> sure, possible;  // the same over the undecidable pairs' readings
+    for (const Contact& c : contacts) {
+      if (is_container(c.id_b) || !c.possible(threshold)) continue;
+      const std::size_t a = at(c.id_a), b = at(c.id_b);
+      possible.insert({std::min(a, b), std::max(a, b)});
+      if (c.sure(threshold)) sure.insert({std::min(a, b), std::max(a, b)});
+    }
+    out.z_min.assign(n, 0);
+    out.z_max.assign(n, 0);
+    for (const auto& [a, b] : sure) ++out.z_min[a], ++out.z_min[b];
+    for (const auto& [a, b] : possible) ++out.z_max[a], ++out.z_max[b];
     for (const Contact& c : contacts) {
       if (!c.holds(threshold)) continue;
       const std::size_t a = at(c.id_a);
@@ -89,8 +100,17 @@ ScanAnalyses scan_analyses(std::span<const ScanParticle> particles, std::span<co
     cut.q_percent = q;
     cut.member = select_rigid_cluster(ids, out.theta_deg, q);
     cut.stats = cluster_stats(cut.member, out.theta_deg, contacts_measured ? std::span<const int>(out.z) : zero);
-    if (!contacts_measured)
-      cut.stats.mean_z = cut.stats.mean_z_cluster = cut.stats.mean_z_other = std::numeric_limits<double>::quiet_NaN();
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    cut.mean_z_range = cut.mean_z_cluster_range = cut.mean_z_other_range = {nan, nan};
+    if (!contacts_measured) {
+      cut.stats.mean_z = cut.stats.mean_z_cluster = cut.stats.mean_z_other = nan;
+    } else {
+      const ClusterStats lo = cluster_stats(cut.member, out.theta_deg, out.z_min);
+      const ClusterStats hi = cluster_stats(cut.member, out.theta_deg, out.z_max);
+      cut.mean_z_range = {lo.mean_z, hi.mean_z};
+      cut.mean_z_cluster_range = {lo.mean_z_cluster, hi.mean_z_cluster};
+      cut.mean_z_other_range = {lo.mean_z_other, hi.mean_z_other};
+    }
     const std::vector<Eigen::Vector3d> pts = cluster_points(centres, cut.member);
     if (!pts.empty()) cut.shape = cluster_shape(pts);
     out.clusters.push_back(std::move(cut));
@@ -171,6 +191,9 @@ nlohmann::json scan_analyses_json(const ScanAnalyses& a) {
                         {"mean_z", jnum(s.mean_z)},
                         {"mean_z_cluster", jnum(s.mean_z_cluster)},
                         {"mean_z_other", jnum(s.mean_z_other)},
+                        {"mean_z_range", {jnum(c.mean_z_range[0]), jnum(c.mean_z_range[1])}},
+                        {"mean_z_cluster_range", {jnum(c.mean_z_cluster_range[0]), jnum(c.mean_z_cluster_range[1])}},
+                        {"mean_z_other_range", {jnum(c.mean_z_other_range[0]), jnum(c.mean_z_other_range[1])}},
                         {"theta_sum_cluster_deg", jnum(s.theta_sum_cluster_deg)},
                         {"theta_sum_other_deg", jnum(s.theta_sum_other_deg)},
                         {"theta_total_deg", jnum(s.theta_total_deg)}};

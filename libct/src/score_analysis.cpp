@@ -233,6 +233,13 @@ std::vector<FoundContact> read_found_contacts(const std::filesystem::path& path)
   const Csv c = read_csv(path);
   const std::size_t a = c.col("id_a"), b = c.col("id_b"), x = c.col("x"), y = c.col("y"), z = c.col("z"),
                     nx = c.col("nx"), ny = c.col("ny"), nz = c.col("nz"), aa = c.col("arm_a"), ab = c.col("arm_b");
+  // optional columns (files written before them have neither)
+  constexpr std::size_t npos = std::size_t(-1);
+  auto optional_col = [&](const char* name) {
+    const auto it = std::find(c.header.begin(), c.header.end(), name);
+    return it == c.header.end() ? npos : std::size_t(it - c.header.begin());
+  };
+  const std::size_t gv = optional_col("gap_vox"), gs = optional_col("gap_sd_vox");
   std::vector<FoundContact> out;
   for (std::size_t r = 0; r < c.rows.size(); ++r) {
     FoundContact k;
@@ -244,6 +251,13 @@ std::vector<FoundContact> read_found_contacts(const std::filesystem::path& path)
     k.normal = {c.num(r, nx), c.num(r, ny), c.num(r, nz)};
     k.arm_a = int(c.num(r, aa));
     k.arm_b = int(c.num(r, ab));
+    // "nan" or empty: not measured
+    auto maybe = [&](std::size_t col) {
+      const std::string& v = c.rows[r].at(col);
+      return v.empty() || v == "nan" ? std::numeric_limits<double>::quiet_NaN() : c.num(r, col);
+    };
+    if (gv != npos) k.gap_vox = maybe(gv);
+    if (gs != npos) k.gap_sd_vox = maybe(gs);
     out.push_back(k);
   }
   return out;

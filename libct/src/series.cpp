@@ -169,7 +169,9 @@ Series series_analysis(std::span<const SeriesScan> scans, double max_move_vox, d
         c.arm_b = f.arm_b;
         c.point_vox = f.point_vox;
         c.normal = f.normal;
-        c.level = 1;  // holds at threshold 0 (the file's contacts are those that hold)
+        c.level = c.image_level = 1;  // holds at threshold 0 (the file's contacts are those that hold)
+        c.gap_vox = f.gap_vox;        // NaN σ (a file without the column): never undecidable
+        c.gap_sd_vox = f.gap_sd_vox;
         cs.push_back(c);
       }
     st.analyses = scan_analyses(sp, cs, sc.contacts.has_value(), 0, L_vox, params);
@@ -203,7 +205,11 @@ std::string series_csv(std::span<const SeriesScan> scans, const Series& s) {
   if (!s.steps.empty())
     for (const ClusterAtCut& c : s.steps[0].analyses.clusters)
       h += fmt::format(",n_c{0:g},mean_z_c{0:g},mean_z_o{0:g},i2_over_i1_c{0:g},i3_over_i1_c{0:g}", c.q_percent);
-  h += ",cluster_changed\n";
+  h += ",cluster_changed,mean_z_min,mean_z_max";
+  if (!s.steps.empty())
+    for (const ClusterAtCut& c : s.steps[0].analyses.clusters)
+      h += fmt::format(",mean_z_c{0:g}_min,mean_z_c{0:g}_max,mean_z_o{0:g}_min,mean_z_o{0:g}_max", c.q_percent);
+  h += "\n";
   std::string out = h;
   for (std::size_t k = 0; k < s.steps.size(); ++k) {
     const SeriesStep& st = s.steps[k];
@@ -216,7 +222,12 @@ std::string series_csv(std::span<const SeriesScan> scans, const Series& s) {
       out += fmt::format(",{},{},{},{},{}", c.stats.n_cluster, num(c.stats.mean_z_cluster), num(c.stats.mean_z_other),
                          num(i2), num(i3));
     }
-    out += fmt::format(",{}\n", num(st.cluster_changed));
+    const ClusterAtCut& k0 = st.analyses.clusters.front();
+    out += fmt::format(",{},{},{}", num(st.cluster_changed), num(k0.mean_z_range[0]), num(k0.mean_z_range[1]));
+    for (const ClusterAtCut& c : st.analyses.clusters)
+      out += fmt::format(",{},{},{},{}", num(c.mean_z_cluster_range[0]), num(c.mean_z_cluster_range[1]),
+                         num(c.mean_z_other_range[0]), num(c.mean_z_other_range[1]));
+    out += "\n";
   }
   return out;
 }

@@ -90,6 +90,7 @@
 // thread count (OpenMP over candidates, results in candidate order).
 #pragma once
 #include <Eigen/Dense>
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <limits>
@@ -126,6 +127,11 @@ struct ContactBody {
   Eigen::Vector3d centre_vox = Eigen::Vector3d::Zero();
   double radius_vox = 0;         // d/2
   std::vector<ArmSegment> arms;  // in the shape's arm order; a sphere: one point segment at the centre
+  // The pose's covariance (pose.hpp: voxels and radians, about centre_vox) and the radius' variance (voxels²: a
+  // sphere's fitted radius; 0 for the nominal d): the source of each gap's standard deviation. Zero: exact (a truth,
+  // a test's body); NaN: unknown (the gaps' σ NaN).
+  PoseCovariance pose_cov = PoseCovariance::Zero();
+  double radius_var_vox2 = 0;
 };
 // The straight particle at a pose (see the header comment). voxel_mm converts the shape's mm (isotropic voxels).
 ContactBody body_from_pose(std::int64_t id, const Pose& pose, const StarShape& shape, double voxel_mm);
@@ -140,7 +146,29 @@ struct ContactCandidate {
   Eigen::Vector3d point_vox = Eigen::Vector3d::Zero();
   Eigen::Vector3d normal = Eigen::Vector3d::UnitX();  // unit, from a towards b (into the wall)
   double gap_vox = 0;                                 // model surface gap (axis distance − r_a − r_b; wall: clearance)
+  double gap_sd_vox = 0;                              // its standard deviation from the poses (gap_sd_vox below)
 };
+// The standard deviation of a candidate's model gap from the bodies' pose covariances, to first order (the envelope
+// theorem: the closest points of two rigidly moved solids stay put to first order). A small motion (t, ω) of body
+// k moves its axis point q_k by t + ω × (q_k − c_k); the gap moves by n · (δq_b − δq_a) − δr_a − δr_b, n the unit
+// normal from a to b (into a container). So σ_g² = Σ_k J_kᵀ C_k J_k + var r_k with J_k = [n, (q_k − c_k) × n]; the two
+// bodies' fits taken as independent. A container's own geometry adds container_var_vox2 (the tube's inner radius:
+// rms_residual² / edge points; the floor: 0). q_a, q_b: the closest axis points (a container: q_a only).
+double gap_sd_vox(const ContactBody& a, const Eigen::Vector3d& q_a, const ContactBody* b, const Eigen::Vector3d& q_b,
+                  const Eigen::Vector3d& n, double container_var_vox2 = 0);
+// P(touching | gap g, σ): two hypotheses with equal prior odds — touching (true gap 0, g ~ N(0, σ²)) and apart (true
+// gap uniform on (0, G], G = reach_vox, the candidate search's reach, (max_axis_distance_d − 1) × d):
+//   P = N(g; 0, σ) / (N(g; 0, σ) + [Φ((G − g)/σ) − Φ(−g/σ)] / G).
+// σ = 0: 1 for g ≤ 0, else 0. NaN for a NaN σ. (The image test is not in it: a verdict's probability is this when
+// its box test holds, 0 when not.)
+double touch_probability(double gap_vox, double sd_vox, double reach_vox);
+// The poses' reading of a candidate whose box test holds at t (image_level > t; the image cannot rule it out):
+// SURE touching when the gap lies more than 2σ below 0, UNDECIDABLE within 2σ of 0, APART more than 2σ above it. A
+// contact number counted over the sure ones and over the sure plus undecidable ones brackets what the scan allows.
+// This is not the verdict (holds(t): the box test and gap ≤ max_model_gap_vox, a tolerance of a few σ): a verdict
+// can call a pair the poses place apart (on data-synthetic/pour-a3.3, σ ≈ 0.016 voxel, 26 of 89 called pairs lie
+// 0.03–0.23 voxel apart by the poses; their true gaps 0.02–0.30). With σ unknown (NaN) sure = possible = holds(t).
+inline constexpr double kUndecidableSigmas = 2.0;
 
 struct CandidateSearchOptions {
   double max_axis_distance_d = 1.1;  // arm pairs with axes closer than this × d
@@ -195,11 +223,28 @@ struct Contact {
   Eigen::Vector3d point_vox = Eigen::Vector3d::Zero();
   Eigen::Vector3d normal = Eigen::Vector3d::UnitX();
   double gap_vox = 0;               // from the model (the poses)
+  double gap_sd_vox = std::numeric_limits<double>::quiet_NaN();  // its σ (gap_sd_vox; NaN: unknown)
+  double p_touch = std::numeric_limits<double>::quiet_NaN();     // touch_probability of gap and σ (the poses alone)
+  std::int64_t image_level = -1;    // box_level on the particles' scale (judge_containers_on_own_contrast scales it
+                                    // for container contacts); level = image_level when the model gap passes
   std::int64_t level = -1;          // the verdict's merge level: holds at threshold t iff t < level (−1 when the
                                     // model gap exceeds ContactOptions::max_model_gap_vox)
   std::int64_t box_level = -1;      // the local box test's merge level alone (the paper's test)
   std::int64_t global_level = -1;   // the global-threshold mode's merge level (−1 when not computed)
   bool holds(std::int64_t t) const { return level > t; }
+  bool undecidable(std::int64_t t) const {
+    return image_level > t && std::abs(gap_vox) <= kUndecidableSigmas * gap_sd_vox;
+  }
+  // Touching in at least one reading of the undecidable pairs (sure or undecidable; see kUndecidableSigmas).
+  bool possible(std::int64_t t) const {
+    if (!(gap_sd_vox >= 0)) return holds(t);
+    return image_level > t && gap_vox <= kUndecidableSigmas * gap_sd_vox;
+  }
+  // Touching in every reading.
+  bool sure(std::int64_t t) const {
+    if (!(gap_sd_vox >= 0)) return holds(t);
+    return image_level > t && gap_vox < -kUndecidableSigmas * gap_sd_vox;
+  }
 };
 
 struct ContactOptions {
@@ -208,6 +253,12 @@ struct ContactOptions {
   bool walls = true;          // with a tube: particle–wall candidates too; with a floor: particle–floor ones
   bool global_mode = false;   // also compute global_level
   double max_model_gap_vox = 0.3;  // the fitted poses' gap must not exceed this (+inf: the box test alone)
+  // The model's own error in placing a body's surface (voxels), beyond its fit's statistical covariance, added in
+  // quadrature to each body of a gap's σ (ct::analyze adds its square to every body's radius_var_vox2). Chosen on the
+  // validation matrix's tuning set (bench/validation/gap_calibration.py): its hexapod contacts' gap errors over σ
+  // have median |z| 1.07 without it, 0.65 with 0.02 (a Gaussian's: 0.674); spheres 1.31 → 1.21 (their fitted radii
+  // carry a blur-dependent bias this does not describe: their σ stays ≈ 1.8× low).
+  double surface_sd_vox = 0.02;
   void validate() const;
 };
 // Candidates (and wall candidates) and the merge level of each, on a grey volume in memory (or the part of it the
@@ -287,13 +338,25 @@ struct ThresholdStats {
 };
 std::vector<ThresholdStats> sweep_thresholds(std::span<const Contact> contacts, index_t n_bodies,
                                              std::span<const std::int64_t> thresholds);
+// The mean contact number at t (the verdicts), its range by the poses (over the sure contacts, and over the sure and
+// the undecidable ones: kUndecidableSigmas) and its expectation (Σ touch_probability over the candidates whose box
+// test holds), counted as sweep_thresholds' mean_z (2 · particle–particle contacts / bodies, each arm-pair contact
+// once) and with_walls as its mean_z_with_walls. mean_z may lie above mean_z_max: verdicts the poses place apart.
+struct ContactNumberRange {
+  double mean_z = 0, mean_z_min = 0, mean_z_max = 0, mean_z_expected = 0;
+  index_t undecidable = 0;  // undecidable candidates (of the kinds counted)
+  index_t unknown_sd = 0;   // candidates whose box test holds but whose gap σ is unknown (kept at their verdict)
+};
+ContactNumberRange contact_number_range(std::span<const Contact> contacts, index_t n_bodies, std::int64_t t,
+                                        bool with_walls = false);
 // Per-body contact numbers at threshold t (particle–particle, and with_walls the wall and floor ones).
 std::vector<int> contact_numbers(std::span<const Contact> contacts, index_t n_bodies, std::int64_t t,
                                  bool with_walls = true);
 
-// contacts.csv: id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at,box_level — one row per contact that
+// contacts.csv: id_a,id_b,x,y,z,nx,ny,nz,arm_a,arm_b,gap_vox,level,holds_at,box_level,gap_sd_vox,p_touch — one row per contact that
 // holds at `thresholds[primary]` (all of them with all_candidates); id_b = "wall" / "floor"; holds_at = the thresholds of the
-// list at which it holds, '|'-separated; box_level the box test's level alone; x..nz with 4 decimals.
+// list at which it holds, '|'-separated; box_level the box test's level alone; gap_sd_vox the gap's σ (5 decimals),
+// p_touch its touch_probability; x..nz with 4 decimals.
 std::string contacts_csv(std::span<const Contact> contacts, std::span<const std::int64_t> thresholds,
                          std::size_t primary = 0, bool all_candidates = false);
 // Written atomically (io::AtomicFile); ResourceError when it cannot.

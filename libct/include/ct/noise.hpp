@@ -53,4 +53,15 @@ NoiseEstimate estimate_noise(const Histogram& h, std::int64_t otsu_threshold);
 // Adds ρ1 and the correlation length to `e` (its air level and σ set by estimate_noise).
 void measure_noise_correlation(io::SlabReader& reader, NoiseEstimate& e, index_t sample_slices = 8);
 
+// How much correlated noise inflates the variance of a least-squares fit of blurred edges over what its white-noise
+// formula σ̂² (JᵀJ)⁻¹ says (the template and sphere fits' covariances). Noise of correlation ρ(r) = exp(−r²/(4σ_c²))
+// (measure_noise_correlation's model) and a fit whose Jacobian is the edge profile's derivative, a Gaussian of
+// σ_e across the surface and smooth along it: Var_true / Var_white = Σ_{i,j} J_i J_j ρ(i − j) / Σ_i J_i², which is
+//   L(σ_c)² · max(1, L(σ_c) · σ_e / √(σ_e² + σ_c²)),   L(σ_c) = Σ_{n ∈ ℤ} exp(−n²/(4σ_c²))
+// (the two directions along the surface: the lattice sum of ρ; across it: the Gaussian overlap, its continuum form).
+// 1 for white noise (σ_c = 0). σ_c = 0.5, σ_e = 1.04: 5.0; σ_c = 1: 32 (test_noise: within 6 % of the lattice double
+// sum). On the validation matrix's correlated-noise tuning scenes (bench/validation/gap_calibration.py) the contact
+// gaps' median |error / σ| went from 3.3, 8.7 and 4.0 to 0.51, 1.45 and 0.67 with it (a Gaussian's: 0.674).
+double correlated_noise_variance_factor(double correlation_sigma_vox, double edge_sigma_vox);
+
 }  // namespace ct

@@ -170,6 +170,10 @@ struct ParticleResult {
   Candidate candidate;              // its component (or split piece), flags, core size (mask dropped)
   Pose pose;                        // centre (voxels) and rotation (columns = arm axes, lab frame)
   double radius_vox = 0;            // spheres: the fitted radius
+  // The final pose's covariance (pose.hpp; the fit's, for white noise; a sphere's rotation block 0) and a sphere's radius
+  // variance (voxels²; 0 for a hexapod, whose d is nominal): the contacts' gap σ. NaN: not measured.
+  PoseCovariance pose_cov = unmeasured_pose_covariance();
+  double radius_var_vox2 = 0;
   double overlap = 0;               // template (or ball) overlap with the binarized image
   MatchResult match;                // hexapods (pose = match.pose); spheres: the fitted levels only
   std::optional<BendResult> bends;  // hexapods with bends
@@ -194,6 +198,12 @@ struct ContactResult {
   std::vector<ThresholdStats> sweep;             // contacts and ⟨Z⟩ at each threshold
   index_t bodies = 0;                            // particles taken part (failed fits left out)
   ContrastLevels levels;                         // air, particles (the fits' medians), wall and floor (their stages)
+  // ⟨Z⟩ at the primary threshold with its range over the undecidable pairs and its expectation (contacts.hpp
+  // contact_number_range): particle–particle, and with the wall and floor contacts
+  ContactNumberRange z_range, z_range_with_walls;
+  // The fits' white-noise covariances scaled by the scan's noise correlation (noise.hpp
+  // correlated_noise_variance_factor of the measured correlation length; 1 in manual mode or for white noise)
+  double pose_variance_factor = 1;
   bool wall_on_own_contrast = false, floor_on_own_contrast = false;  // judge_containers_on_own_contrast scaled them
   std::int64_t primary_threshold() const { return thresholds[primary]; }
   // The contacts holding at the primary threshold (contacts.csv's rows), in candidate order.

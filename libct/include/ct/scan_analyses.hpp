@@ -47,6 +47,8 @@ struct ClusterAtCut {
   double q_percent = 0;
   std::vector<Member> member;         // per particle (input order)
   ClusterStats stats;                 // mean_z* from the distinct-neighbour Z (NaN when contacts were not measured)
+  // The same means over z_min and over z_max (ScanAnalyses): the range the undecidable pairs span (NaN likewise).
+  std::array<double, 2> mean_z_range{}, mean_z_cluster_range{}, mean_z_other_range{};
   std::optional<ClusterShape> shape;  // of C's centres; none when C is empty
 };
 
@@ -54,6 +56,10 @@ struct ScanAnalyses {
   std::vector<double> theta_deg;                        // per particle (input order)
   bool contacts_measured = false;
   std::vector<int> z, z_arm_pairs, z_wall;              // per particle; empty without contacts
+  // Distinct neighbours by the poses (contacts.hpp kUndecidableSigmas): with a sure arm-pair contact (Contact::sure),
+  // and with a sure or undecidable one (Contact::possible). z_min ≤ z_max; z may lie outside (the verdict's
+  // tolerance calls pairs the poses place apart).
+  std::vector<int> z_min, z_max;
   std::vector<std::array<int, 6>> arm_contacts;         // per particle; empty without contacts
   std::vector<ClusterAtCut> clusters;                   // one per cut of params.cluster_percents
   double shear_plane_z_vox = 0, profile_window_vox = 0;

@@ -20,6 +20,7 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <limits>
 #include <optional>
 #include <span>
 #include <string>
@@ -47,6 +48,8 @@ struct FoundContact {
   Eigen::Vector3d point_vox = Eigen::Vector3d::Zero();
   int arm_a = -1, arm_b = -1;
   Eigen::Vector3d normal = Eigen::Vector3d::UnitX();
+  // the model gap and its σ (contacts.csv's gap_vox, gap_sd_vox; NaN when the file has no such column)
+  double gap_vox = std::numeric_limits<double>::quiet_NaN(), gap_sd_vox = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct ContactScore {
