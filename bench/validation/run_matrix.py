@@ -40,6 +40,8 @@ except ImportError:
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 RENDERER = os.path.normpath(os.path.join(HERE, "..", "..", "tests", "peers", "independent_render.py"))
+sys.path.insert(0, HERE)
+import gap_calibration  # noqa: E402
 
 D_MM = 3.0
 
@@ -234,7 +236,9 @@ COLUMNS = ["set", "name", "seed", "kind", "n", "alpha", "d_vox", "d_spread", "co
            "orient_p95", "bend_med", "bend_p95", "tube_found", "floor_found", "contact_true", "contact_p",
            "contact_r", "contact_f1", "contact_f1_resolved", "contact_false_far", "floor_p", "floor_r", "floor_f1",
            "pp_true", "pp_p_own", "pp_r_own", "pp_f1_own", "wall_true", "wall_p_own", "wall_r_own", "wall_f1_own",
-           "floor_true", "floor_p_own", "floor_r_own", "floor_f1_own", "wall_s", "analyze_s", "error"]
+           "floor_true", "floor_p_own", "floor_r_own", "floor_f1_own", "gap_n", "gap_err_med", "gap_z_med", "gap_in_2sd",
+           "pairs_true", "pairs_sure", "pairs_possible", "pairs_called", "pairs_sure_false", "wall_s", "analyze_s",
+           "error"]
 
 
 def fmt(v, nd=3):
@@ -302,6 +306,15 @@ def one_scene(sc, set_name, args):
         row.update(breakdown(os.path.join(sdir, "scene.json"), adir, floor_found))
     except Exception as e:  # the breakdown is an extra; a failure is recorded, not fatal
         row["error"] = "breakdown: %s" % e
+    try:  # the gaps' σ against their true errors, and the touching pairs against the poses' range
+        g = gap_calibration.calibrate(os.path.join(sdir, "scene.json"), adir)
+        json.dump(g, open(os.path.join(base, "gap_calibration.json"), "w"))
+        row.update(gap_n=g["n"], gap_err_med=g.get("median_abs_error_vox", float("nan")),
+                   gap_z_med=g.get("median_abs_z", float("nan")), gap_in_2sd=g.get("within_2sigma", float("nan")),
+                   pairs_true=g["true_touching_pairs"], pairs_sure=g["sure_pairs"], pairs_possible=g["possible_pairs"],
+                   pairs_called=g["called_pairs"], pairs_sure_false=g["sure_not_true"])
+    except Exception as e:
+        row["error"] = "gap calibration: %s" % e
     if args.clean:
         os.remove(os.path.join(sdir, "volume.raw"))
     return row
@@ -402,12 +415,23 @@ def main(argv=None):
         t = time.time()
         row = one_scene(sc, args.set, args)
         rows.append(row)
-        if row["error"] and not row["error"].startswith("breakdown"):
+        if row["error"] and not row["error"].startswith(("breakdown", "gap calibration")):
             failed.append((sc["name"], row["error"]))
         print("[%d/%d] %-40s %5.1f s  recall %s  contact F1 %s  %s" % (
             k + 1, len(scenes), sc["name"], time.time() - t, fmt(row["recall"]), fmt(row["contact_f1"]),
             row["error"]), flush=True)
         write_outputs(rows, args.out)
+    # the gaps' σ pooled over the set, by kind (contacts.hpp surface_sd_vox was chosen on the tuning set's)
+    results = []
+    for sc in scenes:
+        path = os.path.join(args.out, sc["name"], "gap_calibration.json")
+        if os.path.exists(path):
+            results.append((json.load(open(path)), sc["kind"]))
+    pooled = gap_calibration.pooled_summary(results)
+    json.dump(pooled, open(os.path.join(args.out, "gap_calibration.json"), "w"), indent=1)
+    for kind, v in pooled.items():
+        print("gap σ, %s: %d contacts, median |error/σ| %.2f (a Gaussian's 0.67), %.0f %% within 2σ" % (
+            kind, v["n"], v["median_abs_z"], 100 * v["within_2sigma"]))
     print("%d scenes in %.0f s → %s" % (len(rows), time.time() - t0, os.path.join(args.out, "matrix.csv")))
     for name, err in failed:
         print("FAILED: %s: %s" % (name, err), file=sys.stderr)

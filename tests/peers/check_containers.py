@@ -3,7 +3,8 @@
 than the particles — polydisperse spheres (d ± 25 %, container at 0.4 of the contrast) and α = 3.3 hexapods
 (container at 0.4, correlated noise, a two-Gaussian PSF) — through `ct analyze` and `ct score` (bench/validation's
 tuning scenes t2 and t5): every particle found but the spheres' (≥ 95 %), the wall's and the floor's contacts found
-(recall ≥ 0.9; the spheres' floor ≥ 0.85), contact F1 over all pairs ≥ 0.9, no false contact at a gap ≥ 1 voxel.
+(recall ≥ 0.9; the spheres' floor ≥ 0.85), contact F1 over all pairs ≥ 0.9, no false contact at a gap ≥ 1 voxel; the
+contact gaps' σ against their true errors (bench/validation/gap_calibration.py).
 
     check_containers.py CT_BINARY WORK_DIR
 """
@@ -47,6 +48,18 @@ def main():
                 bad.append("%s: %s %.3f < %.2f" % (name, what, got, need))
         if int(num("contact_false_far")) != 0:
             bad.append("%s: %s contacts called at a gap ≥ 1 voxel" % (name, row["contact_false_far"]))
+        # the gaps' σ (contacts.hpp gap_sd_vox): no pair the poses call surely touching is apart; the hexapods'
+        # |error / σ| has a median within a factor 2 of a Gaussian's 0.674 and their true touching pairs lie in the
+        # range the poses allow; the spheres' σ is known to be low (their fitted radii's bias): within a factor 4
+        sure_false, z = int(num("pairs_sure_false")), num("gap_z_med")
+        z_max = 1.35 if name.startswith("t5") else 2.7
+        print("%-26s %-13s %.3f (need %.2f–%.2f); surely touching but apart: %d" % (name, "gap |z| med", z, 0.34,
+                                                                                   z_max, sure_false))
+        if sure_false or not 0.34 <= z <= z_max:
+            bad.append("%s: gap calibration: median |z| %.3f, %d sure pairs apart" % (name, z, sure_false))
+        if name.startswith("t5") and not num("pairs_sure") <= num("pairs_true") <= num("pairs_possible"):
+            bad.append("%s: true touching pairs %d outside the poses' range %d–%d" % (
+                name, num("pairs_true"), num("pairs_sure"), num("pairs_possible")))
     for b in bad:
         print("FAILED", b)
     return 1 if bad else 0
