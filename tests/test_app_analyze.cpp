@@ -201,8 +201,9 @@ TEST(AppAnalyze, AsksForLessRunsLess) {
       0)
       << log;
   EXPECT_TRUE(fs::exists(tmp / "a" / "contacts.csv"));
-  // --pictures: the three slices (126 × 126 × 83 voxels: xy 126 × 126, xz and yz 126 wide × 83 high), named in the
-  // report; they decode as PNG (the cv::imread check is test_slices')
+  // --pictures: the three slices (126 × 126 × 83 voxels at the automatic 7 pixels per voxel, ⌈800 / 126⌉: xy 882 ×
+  // 882, xz and yz 882 wide × 581 high, each with the legend strip of 28 pixels below), named in the report; they
+  // decode as PNG (the cv::imread check is test_slices')
   for (const char* f : {"slice_xy.png", "slice_xz.png", "slice_yz.png"}) {
     const std::string png = test::slurp(tmp / "a" / f);
     ASSERT_GT(png.size(), 8u) << f;
@@ -211,8 +212,8 @@ TEST(AppAnalyze, AsksForLessRunsLess) {
       return (unsigned(std::uint8_t(png[at])) << 24) | (unsigned(std::uint8_t(png[at + 1])) << 16) |
              (unsigned(std::uint8_t(png[at + 2])) << 8) | unsigned(std::uint8_t(png[at + 3]));
     };
-    EXPECT_EQ(be32(16), 126u) << f;                                       // IHDR width
-    EXPECT_EQ(be32(20), std::string(f) == "slice_xy.png" ? 126u : 83u) << f;  // IHDR height
+    EXPECT_EQ(be32(16), 882u) << f;                                                  // IHDR width
+    EXPECT_EQ(be32(20), (std::string(f) == "slice_xy.png" ? 882u : 581u) + 28u) << f;  // IHDR height
   }
   EXPECT_EQ(nlohmann::json::parse(test::slurp(tmp / "a" / "report.json"))["pictures"].size(), 3u);
   EXPECT_FALSE(fs::exists(tmp / "a" / "clusters.csv"));

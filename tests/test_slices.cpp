@@ -288,7 +288,7 @@ TEST(Slices, BadParametersAreRefused) {
   refused(o, "outside the volume");
   o.at_vox = Vector3d(10, 10, -0.6);
   refused(o, "outside the volume");
-  o = f.options(0);
+  o = f.options(std::numeric_limits<double>::quiet_NaN());
   refused(o, "scale");
   o = f.options(-2);
   refused(o, "scale");
@@ -316,7 +316,7 @@ TEST(Slices, PngWrittenAndDecodedIntact) {
     EXPECT_EQ(files[q].filename(), slice_file_name(pics[q].plane));
     const cv::Mat back = cv::imread(files[q].string(), cv::IMREAD_COLOR);
     ASSERT_FALSE(back.empty()) << files[q];
-    EXPECT_EQ(cv::norm(back, pics[q].image, cv::NORM_INF), 0) << files[q];
+    EXPECT_EQ(cv::norm(back, pics[q].composed(), cv::NORM_INF), 0) << files[q];
   }
   for (const auto& e : fs::directory_iterator(tmp.path))  // no temporary file left
     EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << e.path();
@@ -341,7 +341,8 @@ TEST(AppSlices, AnalyzeThenSlicesOfTheSingleHexapod) {
   for (const char* name : {"slice_xy.png", "slice_xz.png", "slice_yz.png"}) {
     const cv::Mat m = cv::imread((tmp / "pics" / name).string(), cv::IMREAD_COLOR);
     ASSERT_FALSE(m.empty()) << name;
-    EXPECT_EQ(m.size(), cv::Size(96, 96)) << name;  // 48³ × 2
+    // 48³ × 2, with the legend strip below (as wide as its text needs)
+    EXPECT_EQ(m.size(), cv::Size(kLegendMinWidth, 96 + kLegendHeight)) << name;
   }
   const cv::Mat xy = cv::imread((tmp / "pics" / "slice_xy.png").string(), cv::IMREAD_COLOR);
   const cv::Point pc(int(std::lround((c.x() + 0.5) * 2 - 0.5)), int(std::lround((c.y() + 0.5) * 2 - 0.5)));
@@ -350,7 +351,7 @@ TEST(AppSlices, AnalyzeThenSlicesOfTheSingleHexapod) {
   // default: into the analysis folder, through the volume centre
   ASSERT_EQ(test::ct_cli("slices " + volume.string() + " " + a, &log), 0) << log;
   const cv::Mat yz = cv::imread((tmp / "a" / "slice_yz.png").string(), cv::IMREAD_COLOR);
-  EXPECT_EQ(yz.size(), cv::Size(48, 48));
+  EXPECT_EQ(yz.size(), cv::Size(816, 816 + kLegendHeight));  // automatic: ⌈800 / 48⌉ = 17 pixels per voxel
 
   // bad input: the message names it, the exit is non-zero, nothing is written
   const std::string bad = (tmp / "bad").string();
@@ -371,4 +372,44 @@ TEST(AppSlices, AnalyzeThenSlicesOfTheSingleHexapod) {
   refused(volume.string() + " " + a + " --scale -2", "--scale");
   refused((src / "data-synthetic/pairs/volume.raw").string() + " " + a, "measured a volume");
   EXPECT_FALSE(fs::exists(tmp / "bad"));
+}
+
+// The default scale gives a picture a person reads, and the written strip carries a scale bar of a round length in mm
+// whose pixels match the scale.
+TEST(Slices, AutomaticScaleAndLegend) {
+  EXPECT_EQ(auto_slice_scale(Shape{224, 224, 224}), 4.0);  // 896 pixels
+  EXPECT_EQ(auto_slice_scale(Shape{1500, 1500, 1500}), 1.0);
+  EXPECT_EQ(auto_slice_scale(Shape{10, 800, 20}), 1.0);
+  EXPECT_EQ(auto_slice_scale(Shape{10, 799, 20}), 2.0);
+  Fixture f;
+  io::MemoryReader r(f.grey.view());
+  SliceOptions o = f.options(0);  // automatic
+  const auto pics = make_slices(r, found(f.scene), contacts(), o);
+  const double s = auto_slice_scale(f.grey.shape());
+  int longest = 0;  // over the three pictures: the volume's longest axis at ≥ 800 pixels
+  for (const SlicePicture& p : pics) longest = std::max({longest, p.image.cols, p.image.rows});
+  EXPECT_GE(longest, kReadablePictureSide);
+  for (const SlicePicture& p : pics) {
+    EXPECT_EQ(p.scale, s);
+    ASSERT_EQ(p.legend.rows, kLegendHeight);
+    // a round length: 1, 2 or 5 × 10^k mm, within a quarter of the strip, drawn scale_bar_mm / voxel_mm × s long
+    const double e = std::pow(10.0, std::floor(std::log10(p.scale_bar_mm)));
+    const double m = p.scale_bar_mm / e;
+    EXPECT_TRUE(std::abs(m - 1) < 1e-9 || std::abs(m - 2) < 1e-9 || std::abs(m - 5) < 1e-9) << p.scale_bar_mm;
+    EXPECT_EQ(p.scale_bar_px, int(std::lround(p.scale_bar_mm / o.voxel_mm * s)));
+    EXPECT_LE(p.scale_bar_px, 0.25 * p.legend.cols);
+    EXPECT_GT(p.scale_bar_px, 0.25 * p.legend.cols / 2.5);  // the longest round length that fits
+    // the bar's pixels are white on the strip's middle row, the strip black just past its end
+    const int y = kLegendHeight / 2;
+    EXPECT_EQ(p.legend.at<cv::Vec3b>(y, 8 + p.scale_bar_px / 2), cv::Vec3b(255, 255, 255));
+    EXPECT_EQ(p.legend.at<cv::Vec3b>(y - 4, 8 + p.scale_bar_px / 2), cv::Vec3b(0, 0, 0));
+    const cv::Mat c = p.composed();
+    EXPECT_EQ(c.rows, p.image.rows + kLegendHeight);
+    EXPECT_EQ(cv::norm(c(cv::Rect(0, 0, p.image.cols, p.image.rows)), p.image, cv::NORM_INF), 0);
+  }
+  o.legend = false;
+  for (const SlicePicture& p : make_slices(r, found(f.scene), contacts(), o)) {
+    EXPECT_TRUE(p.legend.empty());
+    EXPECT_EQ(p.composed().size(), p.image.size());
+  }
 }

@@ -20,8 +20,9 @@ void add_slices(CLI::App& app) {
     std::string volume, dir, out;
     VolumeArgs vol;
     std::vector<double> at;
-    double scale = 1.0;
+    double scale = 0.0;  // 0: automatic (≥ 800 pixels on the longest side)
     index_t slab = 16;
+    bool no_legend = false;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("volume", a->volume, "the volume ct analyze measured (.raw + .json, .tif, TIFF folder, .h5, .vol)")
@@ -31,12 +32,15 @@ void add_slices(CLI::App& app) {
   cmd->add_option("--out", a->out, "folder for slice_xy.png, slice_xz.png, slice_yz.png (default: the analysis folder)");
   cmd->add_option("--at", a->at, "the point X Y Z (voxels) the three planes pass through (default: the volume centre)")
       ->expected(3);
-  cmd->add_option("--scale", a->scale, "pixels per voxel (nearest neighbour; 2–4 makes small volumes legible)")
-      ->capture_default_str();
+  auto* scale_opt = cmd->add_option("--scale", a->scale,
+                  "pixels per voxel (nearest neighbour; default: the smallest whole number giving the longest side "
+                  "≥ 800 pixels)");
+  cmd->add_flag("--no-legend", a->no_legend, "no scale bar and colour strip below the pictures");
   cmd->add_option("--slab", a->slab, "slices per read")->capture_default_str();
   add_volume_options(*cmd, a->vol);
-  on_run(cmd, [a] {
-    if (!(a->scale > 0)) throw ParameterError(fmt::format("--scale {} must be > 0 (pixels per voxel)", a->scale));
+  on_run(cmd, [a, scale_opt] {
+    if (scale_opt->count() > 0 && !(a->scale > 0))
+      throw ParameterError(fmt::format("--scale {} must be > 0 (pixels per voxel)", a->scale));
     if (a->slab < 1) throw ParameterError(fmt::format("--slab {} must be ≥ 1", a->slab));
     const fs::path dir = a->dir, report = dir / "report.json", particles_csv = dir / "particles.csv",
                    contacts_csv = dir / "contacts.csv";
@@ -47,6 +51,7 @@ void add_slices(CLI::App& app) {
     o.voxel_mm = g.voxel_mm_zyx[2];
     o.shape = StarShape::from_d_L(g.d_mm, g.L_mm);  // as ct analyze
     o.scale = a->scale;
+    o.legend = !a->no_legend;
     o.slab_slices = a->slab;
     if (!a->at.empty()) o.at_vox = Eigen::Vector3d(a->at[0], a->at[1], a->at[2]);
     auto reader = io::open_volume(a->volume, a->vol.open_options());

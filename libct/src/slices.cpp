@@ -68,6 +68,44 @@ struct PlaneMap {
   }
 };
 
+// The strip below a picture: a scale bar of a round length in mm, the contact colours, what the fill means.
+void draw_legend(double voxel_mm, double scale, SlicePicture& pic) {
+  const int w = std::max(pic.image.cols, kLegendMinWidth), h = kLegendHeight;
+  pic.legend = cv::Mat(h, w, CV_8UC3, cv::Scalar(0, 0, 0));
+  const double px_per_mm = scale / voxel_mm, limit = 0.25 * w;
+  double bar = 0;
+  for (double k = std::pow(10.0, std::floor(std::log10(limit / px_per_mm)) - 1); k * px_per_mm <= limit * 10; k *= 10)
+    for (double m : {1.0, 2.0, 5.0})
+      if (m * k * px_per_mm <= limit) bar = std::max(bar, m * k);
+  const int bar_px = int(std::lround(bar * px_per_mm));
+  pic.scale_bar_mm = bar;
+  pic.scale_bar_px = bar_px;
+  const cv::Scalar white(255, 255, 255);
+  const int y = h / 2, x0 = 8;
+  if (bar_px > 0) {
+    cv::rectangle(pic.legend, cv::Point(x0, y - 2), cv::Point(x0 + bar_px - 1, y + 1), white, cv::FILLED);
+    cv::line(pic.legend, cv::Point(x0, y - 6), cv::Point(x0, y + 5), white);
+    cv::line(pic.legend, cv::Point(x0 + bar_px - 1, y - 6), cv::Point(x0 + bar_px - 1, y + 5), white);
+  }
+  const double font = 0.42;
+  int x = x0 + bar_px + 6;
+  auto text = [&](const std::string& t) {
+    cv::putText(pic.legend, t, cv::Point(x, y + 5), cv::FONT_HERSHEY_SIMPLEX, font, white, 1, cv::LINE_AA);
+    int base = 0;
+    x += cv::getTextSize(t, cv::FONT_HERSHEY_SIMPLEX, font, 1, &base).width + 10;
+  };
+  auto disc = [&](const cv::Vec3b& c) {
+    cv::circle(pic.legend, cv::Point(x + 5, y), 5, cv::Scalar(c[0], c[1], c[2]), cv::FILLED, cv::LINE_AA);
+    x += 14;
+  };
+  text(fmt::format("{:g} mm", bar));
+  disc(kContactColour);
+  text("contact");
+  disc(kWallContactColour);
+  text("wall/floor");
+  text("fill: particle id");
+}
+
 index_t picture_side(index_t n, double s) { return std::max<index_t>(1, index_t(std::llround(double(n) * s))); }
 
 PlaneMap plane_map(SlicePlane kind, const Shape& sh, const Eigen::Vector3d& at, double s) {
@@ -237,6 +275,15 @@ void draw_picture(const PlaneMap& m, const std::vector<float>& vox, std::span<co
 
 }  // namespace
 
+cv::Mat SlicePicture::composed() const {
+  if (legend.empty()) return image;
+  const int w = std::max(image.cols, legend.cols);
+  cv::Mat out(image.rows + legend.rows, w, CV_8UC3, cv::Scalar(0, 0, 0));
+  image.copyTo(out(cv::Rect(0, 0, image.cols, image.rows)));
+  legend.copyTo(out(cv::Rect(0, image.rows, legend.cols, legend.rows)));
+  return out;
+}
+
 std::string_view slice_plane_name(SlicePlane p) {
   switch (p) {
     case SlicePlane::xy: return "xy";
@@ -269,8 +316,15 @@ cv::Vec3b particle_colour(std::int64_t id) {
   return {b(rgb[2]), b(rgb[1]), b(rgb[0])};
 }
 
+double auto_slice_scale(const Shape& sh) {
+  const index_t n = std::max({sh.nx, sh.ny, sh.nz, index_t(1)});
+  return std::max(1.0, std::ceil(double(kReadablePictureSide) / double(n)));
+}
+
 void SliceOptions::validate(const io::VolumeInfo& info) const {
-  if (!(std::isfinite(scale) && scale > 0)) throw ParameterError(fmt::format("slices: scale {} must be > 0", scale));
+  if (!(std::isfinite(scale) && scale >= 0))
+    throw ParameterError(fmt::format("slices: scale {} must be > 0 (or 0: automatic)", scale));
+  const double scale = this->scale > 0 ? this->scale : auto_slice_scale(info.shape);
   if (!(std::isfinite(voxel_mm) && voxel_mm > 0))
     throw ParameterError(fmt::format("slices: voxel_mm {} must be > 0", voxel_mm));
   if (!(shape.d_mm > 0 && shape.L_mm >= shape.d_mm))
@@ -308,11 +362,12 @@ std::vector<SlicePicture> make_slices(io::SlabReader& reader, std::span<const Fo
   const io::VolumeInfo& info = reader.info();
   o.validate(info);
   const Shape sh = info.shape;
+  const double scale = o.scale > 0 ? o.scale : auto_slice_scale(sh);
   const Eigen::Vector3d at =
       o.at_vox.value_or(Eigen::Vector3d(0.5 * double(sh.nx - 1), 0.5 * double(sh.ny - 1), 0.5 * double(sh.nz - 1)));
   std::vector<PlaneMap> maps;
   for (SlicePlane p : {SlicePlane::xy, SlicePlane::xz, SlicePlane::yz})
-    if (o.planes[std::size_t(p)]) maps.push_back(plane_map(p, sh, at, o.scale));
+    if (o.planes[std::size_t(p)]) maps.push_back(plane_map(p, sh, at, scale));
   // the voxels of each picture, (v, u) in volume index order
   std::vector<std::vector<float>> vox(maps.size());
   for (std::size_t q = 0; q < maps.size(); ++q) vox[q].resize(std::size_t(maps[q].nu * maps[q].nv));
@@ -349,7 +404,11 @@ std::vector<SlicePicture> make_slices(io::SlabReader& reader, std::span<const Fo
   const double h = o.shape.arm_half_length_mm() / o.voxel_mm;
   for (const FoundParticle& p : particles) model.segments.push_back(model_segments(p, o.shape, h));
   std::vector<SlicePicture> out(maps.size());
-  for (std::size_t q = 0; q < maps.size(); ++q) draw_picture(maps[q], vox[q], particles, model, contacts, o, out[q]);
+  for (std::size_t q = 0; q < maps.size(); ++q) {
+    draw_picture(maps[q], vox[q], particles, model, contacts, o, out[q]);
+    out[q].scale = scale;
+    if (o.legend) draw_legend(o.voxel_mm, scale, out[q]);
+  }
   return out;
 }
 
@@ -367,7 +426,7 @@ std::vector<std::filesystem::path> write_slices(const std::filesystem::path& dir
   std::vector<std::filesystem::path> written;
   for (const SlicePicture& p : pictures) {
     written.push_back(dir / slice_file_name(p.plane));
-    write_png(written.back(), p.image);
+    write_png(written.back(), p.composed());
   }
   return written;
 }

@@ -28,6 +28,13 @@
 //      particles, kWallContactColour for a particle and the tube or the floor;
 //   5. the id of every particle whose centre lies within d/2 of the plane, in white on black just above-right of
 //      its centre (the centre pixel itself keeps the axes' colour).
+// Default scale (scale = 0): auto_slice_scale, the smallest whole number of pixels per voxel that gives the longest
+// volume axis at least kReadablePictureSide (800) pixels (1 for volumes that long already): a 224-voxel scan gives
+// 896-pixel pictures, a 1500³ one 1500.
+// Written files (SlicePicture::composed, write_slices): the picture with a strip below it (legend = true): a scale
+// bar of a round length in mm (1, 2 or 5 × 10^k, the longest within a quarter of the width; voxel_mm × the scale),
+// the contact colours and "fill: particle id"; the picture is padded with black on the right when the strip needs
+// more width (kLegendMinWidth). SlicePicture::image stays the drawing alone.
 // Reading: one pass over z in slabs of slab_slices (the xz and yz pictures need every slice; each slice is read
 // once, at most slab_slices · ny · nx voxels are held); only the xy picture → only slice i is read. Any file dtype
 // (uint8/16/32, float32). Indices and sizes are 64-bit.
@@ -57,7 +64,8 @@ struct SliceOptions {
   StarShape shape = StarShape::hexapod(3.0, 30.0);  // the model drawn for every particle (mm)
   double voxel_mm = 0.1;                              // mm per voxel (x spacing): d_vox = d_mm / voxel_mm
   std::optional<Eigen::Vector3d> at_vox;              // the point (x, y, z) the planes pass through; none: the centre
-  double scale = 1.0;                                 // pixels per voxel, > 0
+  double scale = 0.0;                                 // pixels per voxel, > 0; 0: auto_slice_scale of the volume
+  bool legend = true;                                 // the written files carry the scale bar and colour strip
   double low_percentile = 0.5, high_percentile = 99.5;  // grey window, percent of the picture's voxels
   double fill_alpha = 0.35;                           // weight of the particle colour inside a model
   index_t slab_slices = 16;                           // slices per read
@@ -72,7 +80,19 @@ struct SlicePicture {
   cv::Mat grey;               // CV_8UC1, the windowed grey alone
   cv::Mat image;              // CV_8UC3 (BGR), grey + drawing
   double window_low = 0, window_high = 0;  // grey values mapped to 0 and 255
+  double scale = 1;                        // pixels per voxel used
+  cv::Mat legend;                          // CV_8UC3, the strip written below the image (empty: none)
+  double scale_bar_mm = 0;                 // the bar's length in mm (0: no legend)
+  int scale_bar_px = 0;                    // and in pixels
+  // The image with the legend strip below it (the image alone when there is none): what write_slices writes.
+  cv::Mat composed() const;
 };
+
+inline constexpr int kReadablePictureSide = 800;
+inline constexpr int kLegendMinWidth = 420;
+inline constexpr int kLegendHeight = 28;
+// ceil(kReadablePictureSide / the longest axis), at least 1.
+double auto_slice_scale(const Shape& volume_shape);
 
 // Stable colour (BGR) of a particle id: a hue from a hash of the id, saturation 0.8, value 0.95 (never grey, never
 // the contact colours).
