@@ -160,10 +160,15 @@ for name, big in (('u16', False), ('f32', True)):
         assert b.shape == a.shape, (b.shape, a.shape)
         assert b.dtype == a.dtype, (b.dtype, a.dtype)
         assert np.array_equal(a, b), name
-        meta = json.loads(t.pages[0].description)
-        assert meta['voxel_size_mm'] == [0.08, 0.05, 0.03], meta
+        # ImageJ's hyperstack calibration, as Fiji reads it
+        assert t.is_imagej, name
+        meta = t.imagej_metadata
+        assert meta['unit'] == 'mm' and abs(meta['spacing'] - 0.08) < 1e-12, meta
+        assert meta['images'] == a.shape[0] and meta['slices'] == a.shape[0], meta
         xres = t.pages[0].tags['XResolution'].value
-        assert abs(xres[0] / xres[1] - 10 / 0.03) < 1e-3, xres
+        yres = t.pages[0].tags['YResolution'].value
+        assert abs(xres[0] / xres[1] - 1 / 0.03) < 1e-4 and abs(yres[0] / yres[1] - 1 / 0.05) < 1e-4, (xres, yres)
+        assert t.pages[0].tags['ResolutionUnit'].value == 1, 'resolution unit none'
 )", tmp.path);
 }
 
@@ -310,4 +315,41 @@ TEST(IoTiff, WriterFailureLeavesNothing) {
     w->write(v.view().slab(0, 2));
   }
   EXPECT_TRUE(names_in(tmp.path).empty());
+}
+
+// The voxel size from the metadata that ImageJ / Fiji and OME writers put in a TIFF (written here by tifffile, the
+// peer): ImageJ's unit, spacing and resolution in µm and in mm, OME-XML's PhysicalSize* in µm and nm; an unknown unit
+// or a non-positive size is an input error naming the file and the field; an uncalibrated ImageJ file has no size.
+TEST(IoTiff, VoxelSizeFromImageJAndOmeMetadata) {
+  TempDir tmp;
+  peer(R"(
+a = (np.arange(4 * 6 * 5, dtype=np.uint16).reshape(4, 6, 5) * 7)
+tifffile.imwrite(d + '/ij_um.tif', a, imagej=True, resolution=(1 / 30.0, 1 / 50.0), metadata={'spacing': 80.0, 'unit': 'um'})
+tifffile.imwrite(d + '/ij_micron.tif', a, imagej=True, resolution=(1 / 30.0, 1 / 50.0), metadata={'spacing': 80.0, 'unit': 'micron'})
+tifffile.imwrite(d + '/ij_mm.tif', a, imagej=True, resolution=(1 / 0.03, 1 / 0.05), metadata={'spacing': 0.08, 'unit': 'mm'})
+tifffile.imwrite(d + '/ij_pixel.tif', a, imagej=True)
+tifffile.imwrite(d + '/ij_furlong.tif', a, imagej=True, resolution=(1, 1), metadata={'spacing': 1.0, 'unit': 'furlong'})
+tifffile.imwrite(d + '/ij_negative.tif', a, imagej=True, resolution=(1, 1), metadata={'spacing': -2.0, 'unit': 'mm'})
+tifffile.imwrite(d + '/ome_um.ome.tif', a, ome=True, metadata={'axes': 'ZYX', 'PhysicalSizeX': 30.0,
+                 'PhysicalSizeY': 50.0, 'PhysicalSizeZ': 80.0, 'PhysicalSizeXUnit': 'µm', 'PhysicalSizeYUnit': 'µm',
+                 'PhysicalSizeZUnit': 'µm'})
+tifffile.imwrite(d + '/ome_nm.ome.tif', a, ome=True, metadata={'axes': 'ZYX', 'PhysicalSizeX': 30000.0,
+                 'PhysicalSizeY': 50000.0, 'PhysicalSizeZ': 80000.0, 'PhysicalSizeXUnit': 'nm',
+                 'PhysicalSizeYUnit': 'nm', 'PhysicalSizeZUnit': 'nm'})
+tifffile.imwrite(d + '/ome_zero.ome.tif', a, ome=True, metadata={'axes': 'ZYX', 'PhysicalSizeX': 0.0,
+                 'PhysicalSizeY': 50.0, 'PhysicalSizeZ': 80.0})
+)", tmp.path);
+  const Spacing want{0.08, 0.05, 0.03};  // z, y, x
+  for (const char* f : {"ij_um.tif", "ij_micron.tif", "ij_mm.tif", "ome_um.ome.tif", "ome_nm.ome.tif"}) {
+    auto r = open_volume(tmp / f);
+    EXPECT_TRUE(r->info().spacing_known) << f;
+    EXPECT_NEAR(r->info().spacing.z_mm, want.z_mm, 1e-9) << f;
+    EXPECT_NEAR(r->info().spacing.y_mm, want.y_mm, 1e-9) << f;
+    EXPECT_NEAR(r->info().spacing.x_mm, want.x_mm, 1e-9) << f;
+    EXPECT_EQ(r->info().shape, (Shape{4, 6, 5})) << f;
+  }
+  EXPECT_FALSE(open_volume(tmp / "ij_pixel.tif")->info().spacing_known);
+  EXPECT_TRUE(throws_with<InputError>([&] { open_volume(tmp / "ij_furlong.tif"); }, {"ij_furlong.tif", "unit", "furlong"}));
+  EXPECT_TRUE(throws_with<InputError>([&] { open_volume(tmp / "ij_negative.tif"); }, {"ij_negative.tif", "spacing"}));
+  EXPECT_TRUE(throws_with<InputError>([&] { open_volume(tmp / "ome_zero.ome.tif"); }, {"ome_zero.ome.tif", "PhysicalSizeX"}));
 }

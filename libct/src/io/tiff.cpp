@@ -4,12 +4,18 @@
 #include <tiffio.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
+#include <regex>
+#include <sstream>
+#include <string>
 #include <vector>
 
 #include "ct/io/atomic_file.hpp"
@@ -209,10 +215,93 @@ void check_tiff_file(const fs::path& p) {
                                  p.string(), b[0], b[1], b[2], b[3]));
 }
 
-// Voxel size from a JSON ImageDescription (write_tiff's, or any JSON with voxel_size_mm); never throws.
-std::optional<Spacing> spacing_from_description(TIFF* t) {
+// Millimetres per `unit` (ImageJ's and OME's length units); InputError naming the source and the field otherwise.
+double mm_per_unit(const std::string& unit, const std::string& where, const std::string& field) {
+  static const std::vector<std::pair<std::string_view, double>> units = {
+      {"mm", 1.0},        {"millimeter", 1.0}, {"millimetre", 1.0}, {"um", 1e-3},  {"µm", 1e-3},
+      {"\\u00B5m", 1e-3}, {"micron", 1e-3},    {"microns", 1e-3},   {"micrometer", 1e-3}, {"nm", 1e-6},
+      {"nanometer", 1e-6}, {"cm", 10.0},       {"m", 1000.0},       {"meter", 1000.0}, {"inch", 25.4},
+      {"in", 25.4}};
+  for (const auto& [name, mm] : units)
+    if (unit == name) return mm;
+  throw InputError(fmt::format("{}: {} '{}' is not a length unit libct knows (mm, µm/um/micron, nm, cm, m, inch)",
+                               where, field, unit));
+}
+
+double positive_length(double v, const std::string& where, const std::string& field) {
+  if (!(std::isfinite(v) && v > 0))
+    throw InputError(fmt::format("{}: {} = {} is not a positive length", where, field, v));
+  return v;
+}
+
+// ImageJ's description ("ImageJ=…\nunit=…\nspacing=…\n"): x and y from XResolution / YResolution (pixels per unit),
+// z from `spacing`. None without a unit, with the unit "pixel", or without `spacing`.
+std::optional<Spacing> imagej_spacing(TIFF* t, const std::string& d, const std::string& where) {
+  std::map<std::string, std::string> kv;
+  std::istringstream in(d);
+  for (std::string line; std::getline(in, line);)
+    if (const auto eq = line.find('='); eq != std::string::npos) kv[line.substr(0, eq)] = line.substr(eq + 1);
+  if (!kv.count("unit") || kv["unit"] == "pixel" || !kv.count("spacing")) return std::nullopt;
+  const double mm = mm_per_unit(kv["unit"], where, "ImageJ unit");
+  float xr = 0, yr = 0;
+  if (!TIFFGetField(t, TIFFTAG_XRESOLUTION, &xr) || !TIFFGetField(t, TIFFTAG_YRESOLUTION, &yr)) return std::nullopt;
+  double z = 0;
+  try {
+    z = std::stod(kv["spacing"]);
+  } catch (const std::exception&) {
+    throw InputError(fmt::format("{}: ImageJ spacing '{}' is not a number", where, kv["spacing"]));
+  }
+  // a TIFF resolution is a rational read as a float: its size carries 7 significant digits, no more (0.03 mm is
+  // stored as 33.33333 pixels per mm and read back as 0.03, not 0.0300000003)
+  auto float_digits = [](double v) { return std::stod(fmt::format("{:.7g}", v)); };
+  Spacing s;
+  s.x_mm = float_digits(mm / positive_length(xr, where, "XResolution"));
+  s.y_mm = float_digits(mm / positive_length(yr, where, "YResolution"));
+  s.z_mm = mm * positive_length(z, where, "ImageJ spacing");
+  return s;
+}
+
+// OME-XML's <Pixels PhysicalSizeX=… PhysicalSizeXUnit=…> (default unit µm). None unless all three sizes are there.
+std::optional<Spacing> ome_spacing(const std::string& d, const std::string& where) {
+  const auto p = d.find("<Pixels");
+  if (p == std::string::npos) return std::nullopt;
+  const std::string tag = d.substr(p, d.find('>', p) - p);
+  auto attr = [&](const std::string& name) -> std::optional<std::string> {
+    const std::regex re("\\b" + name + "\\s*=\\s*\"([^\"]*)\"");
+    std::smatch m;
+    if (std::regex_search(tag, m, re)) return m[1].str();
+    return std::nullopt;
+  };
+  std::array<double, 3> mm{};
+  const char* axes[3] = {"X", "Y", "Z"};
+  for (int a = 0; a < 3; ++a) {
+    const std::string field = std::string("PhysicalSize") + axes[a];
+    const auto v = attr(field);
+    if (!v) return std::nullopt;
+    double x = 0;
+    try {
+      x = std::stod(*v);
+    } catch (const std::exception&) {
+      throw InputError(fmt::format("{}: OME {} '{}' is not a number", where, field, *v));
+    }
+    mm[std::size_t(a)] = positive_length(x, where, "OME " + field) *
+                         mm_per_unit(attr(field + "Unit").value_or("µm"), where, "OME " + field + "Unit");
+  }
+  Spacing s;
+  s.x_mm = mm[0], s.y_mm = mm[1], s.z_mm = mm[2];
+  return s;
+}
+
+// Voxel size from the first page's ImageDescription: a JSON one (write_tiff's before it wrote ImageJ's, or any JSON
+// with voxel_size_mm), ImageJ's, or OME-XML's. InputError naming the source and the field for a unit libct does not
+// know or a size that is not positive; none when the description says nothing of the voxel size.
+std::optional<Spacing> spacing_from_description(TIFF* t, const std::string& where) {
   const char* d = nullptr;
-  if (!TIFFGetField(t, TIFFTAG_IMAGEDESCRIPTION, &d) || !d || d[0] != '{') return std::nullopt;
+  if (!TIFFGetField(t, TIFFTAG_IMAGEDESCRIPTION, &d) || !d) return std::nullopt;
+  const std::string desc(d);
+  if (desc.rfind("ImageJ=", 0) == 0) return imagej_spacing(t, desc, where);
+  if (desc.find("<OME") != std::string::npos) return ome_spacing(desc, where);
+  if (d[0] != '{') return std::nullopt;
   try {
     auto j = nlohmann::json::parse(d, nullptr, false);
     if (j.is_discarded() || !j.is_object() || !j.contains("voxel_size_mm")) return std::nullopt;
@@ -318,7 +407,7 @@ std::unique_ptr<SlabReader> open_tiff(const fs::path& file, const OpenOptions& o
   if (!t) throw InputError("'" + src + "' is not a readable TIFF file" + libtiff_says(*log));
   std::vector<std::uint64_t> ifds;
   Page first;
-  std::optional<Spacing> embedded = spacing_from_description(t.get());
+  std::optional<Spacing> embedded = spacing_from_description(t.get(), "'" + src + "'");
   const bool big = TIFFIsBigTIFF(t.get());
   do {
     const std::string where = fmt::format("'{}' page {}", src, ifds.size());
@@ -411,7 +500,7 @@ std::unique_ptr<SlabReader> open_tiff_stack(const fs::path& folder, const OpenOp
     Page p = read_page_layout(t.get(), where, file_size_of(f), log);
     if (z == 0) {
       first = p;
-      embedded = spacing_from_description(t.get());
+      embedded = spacing_from_description(t.get(), where);
     } else if (!p.same_as(first)) {
       throw InputError(fmt::format("{} is {}, but the first slice '{}' is {} (all slices must be alike)", where,
                                    p.text(), files[0].string(), first.text()));
@@ -476,16 +565,15 @@ class TiffWriter final : public SlabWriter {
       TIFFSetField(t, TIFFTAG_ROWSPERSTRIP, rows_per_strip_);
       TIFFSetField(t, TIFFTAG_PAGENUMBER, static_cast<std::uint16_t>(std::min<index_t>(page_, 65535)),
                    static_cast<std::uint16_t>(std::min<index_t>(info_.shape.nz, 65535)));
-      TIFFSetField(t, TIFFTAG_RESOLUTIONUNIT, static_cast<std::uint16_t>(RESUNIT_CENTIMETER));
-      TIFFSetField(t, TIFFTAG_XRESOLUTION, 10.0 / info_.spacing.x_mm);
-      TIFFSetField(t, TIFFTAG_YRESOLUTION, 10.0 / info_.spacing.y_mm);
+      // ImageJ's hyperstack calibration: x and y as pixels per mm (no TIFF resolution unit), z in the description
+      TIFFSetField(t, TIFFTAG_RESOLUTIONUNIT, static_cast<std::uint16_t>(RESUNIT_NONE));
+      TIFFSetField(t, TIFFTAG_XRESOLUTION, 1.0 / info_.spacing.x_mm);
+      TIFFSetField(t, TIFFTAG_YRESOLUTION, 1.0 / info_.spacing.y_mm);
       TIFFSetField(t, TIFFTAG_SOFTWARE, "libct");
       if (page_ == 0) {
-        nlohmann::json d;
-        d["shape"] = {info_.shape.nz, info_.shape.ny, info_.shape.nx};
-        d["dtype"] = std::string(dtype_name(info_.dtype));
-        d["voxel_size_mm"] = {info_.spacing.z_mm, info_.spacing.y_mm, info_.spacing.x_mm};
-        TIFFSetField(t, TIFFTAG_IMAGEDESCRIPTION, d.dump().c_str());
+        const std::string d = fmt::format("ImageJ=1.11a\nimages={0}\nslices={0}\nunit=mm\nspacing={1:.17g}\nloop=false\n",
+                                          info_.shape.nz, info_.spacing.z_mm);
+        TIFFSetField(t, TIFFTAG_IMAGEDESCRIPTION, d.c_str());
       }
       for (std::uint32_t s = 0, y0 = 0; y0 < h; ++s, y0 += rows_per_strip_) {
         const std::uint32_t rows = std::min(rows_per_strip_, h - y0);

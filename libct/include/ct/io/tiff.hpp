@@ -7,9 +7,13 @@
 // and tile extents are checked against the file size when opening, so a truncated file fails at open_*().
 //
 // Voxel size, first found of: OpenOptions::spacing; the sidecar (see raw_json.hpp: "vol.tif.json", "vol.json";
-// for a folder "<folder>.json" or "<folder>/volume.json"); the "voxel_size_mm" key of a JSON ImageDescription on
-// the first page (what write_tiff writes); otherwise unknown. A sidecar's (or the options') shape and dtype,
-// when present, must match the file: InputError otherwise (e.g. more pages than the sidecar says).
+// for a folder "<folder>.json" or "<folder>/volume.json"); the first page's ImageDescription — ImageJ's
+// ("ImageJ=…": `unit` and `spacing` (z) with x and y from XResolution / YResolution in pixels per unit; what
+// write_tiff writes), OME-XML's (<Pixels PhysicalSizeX/Y/Z=… PhysicalSize*Unit=…>, default µm) or a JSON one with
+// "voxel_size_mm" (libct's before ImageJ's); otherwise unknown (also for ImageJ's uncalibrated "pixel" unit or a
+// description without the z spacing). Units: mm, µm (um, micron, ImageJ's "\u00B5m"), nm, cm, m, inch; any other, or
+// a size that is not positive, is an InputError naming the file and the field. A sidecar's (or the options') shape
+// and dtype, when present, must match the file: InputError otherwise (e.g. more pages than the sidecar says).
 #pragma once
 #include <string_view>
 #include <vector>
@@ -28,8 +32,8 @@ std::vector<fs::path> list_tiff_slices(const fs::path& folder);
 bool natural_less(std::string_view a, std::string_view b);
 
 // Multi-page TIFF, uncompressed, rows in strips of about 1 MiB, native byte order, one page per z-slice; the first
-// page carries a JSON ImageDescription {"shape", "dtype", "voxel_size_mm": [z, y, x]} and every page the x/y
-// resolution in pixels per cm. BigTIFF when opts.bigtiff or when the file would exceed classic TIFF's 4 GiB.
+// page carries ImageJ's hyperstack description ("ImageJ=1.11a", images = slices = nz, unit=mm, spacing = the z
+// voxel size; Fiji and tifffile read it) and every page the x/y resolution in pixels per mm (resolution unit none). BigTIFF when opts.bigtiff or when the file would exceed classic TIFF's 4 GiB.
 void write_tiff(const fs::path& file, AnyView v, const WriteOptions& opts = {});
 std::unique_ptr<SlabWriter> open_tiff_writer(const fs::path& file, Shape shape, DType dtype, Spacing spacing,
                                              const WriteOptions& opts = {});
