@@ -285,9 +285,13 @@ TEST(Analyze, SpheresHaveCentreAndRadiusOnly) {
   EXPECT_TRUE(skeleton_skipped);
   EXPECT_TRUE(bends_skipped);
   EXPECT_FALSE(s.a.analyses);  // no bend angles to rank
-  bool analyses_skipped = false;
-  for (const auto& st : s.report.stages()) analyses_skipped |= st.name == "analyses" && !st.ran;
+  bool analyses_skipped = false, rerun = false;
+  for (const auto& st : s.report.stages()) {
+    analyses_skipped |= st.name == "analyses" && !st.ran;
+    rerun |= st.name == "polydisperse spheres";
+  }
   EXPECT_TRUE(analyses_skipped);
+  EXPECT_FALSE(rerun);  // equal spheres: no second analysis at the polydisperse erosion
 }
 
 namespace {

@@ -356,6 +356,11 @@ void AnalyzeParams::validate() const {
   segment.validate();
   if (!(std::isfinite(multi_volume_ratio) && multi_volume_ratio > 1))
     throw ParameterError(fmt::format("multi_volume_ratio = {} must be > 1", multi_volume_ratio));
+  if (!(polydisperse_erosion_fraction >= 0 && polydisperse_erosion_fraction < 0.5))
+    throw ParameterError(fmt::format("polydisperse erosion fraction {} must lie in [0, 0.5) (0: never)",
+                                     polydisperse_erosion_fraction));
+  if (!(polydisperse_p10_ratio > 0 && polydisperse_p10_ratio <= 1))
+    throw ParameterError(fmt::format("polydisperse_p10_ratio = {} must lie in (0, 1]", polydisperse_p10_ratio));
   match.validate();
   arms.validate();
   analysis.validate();
@@ -594,6 +599,30 @@ double median_of(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+// The fitted spheres' radii: how many, their 10th percentile over their median (1 when fewer than two), and the
+// median of the fits' own standard deviations (voxels, scaled by variance_factor: the noise correlation's).
+struct SizeSpread {
+  std::size_t n = 0;
+  double p10_over_median = 1, median_vox = 0, p10_vox = 0, median_sd_vox = 0;
+};
+SizeSpread fitted_radius_spread(const std::vector<ParticleResult>& particles, double variance_factor) {
+  std::vector<double> r, sd;
+  for (const ParticleResult& p : particles)
+    if (!p.failed() && p.radius_vox > 0) {
+      r.push_back(p.radius_vox);
+      sd.push_back(std::sqrt(std::max(0.0, variance_factor * p.radius_var_vox2)));
+    }
+  SizeSpread s;
+  s.n = r.size();
+  if (r.size() < 2) return s;
+  std::sort(r.begin(), r.end());
+  s.median_vox = r[r.size() / 2];
+  s.p10_vox = r[std::size_t(std::floor(0.1 * double(r.size() - 1)))];
+  s.p10_over_median = s.p10_vox / s.median_vox;
+  s.median_sd_vox = median_of(sd);
+  return s;
+}
+
 // Contacts between the fitted particles (the poses' capsule models own the voxels: the fitted arm lines, fitted
 // with the neighbours blanked, lose contacts) by the local box test, at the paper's thresholds and the contrast
 // threshold. Particles whose fit failed take no part.
@@ -762,6 +791,26 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
                                                         voxels, a.particles.size(), stage)
                                           : fmt::format("each core's, for the arm points (in '{}'; not kept)", stage));
     });
+  if (sphere && p.polydisperse_erosion_fraction > 0 && !p.segment.erosion_radius_vox &&
+      p.segment.erosion_fraction == SegmentParams{}.erosion_fraction) {
+    const double edge_sigma_vox = std::sqrt(p.match.psf_sigma_vox * p.match.psf_sigma_vox + 1.0 / 12.0);
+    const SizeSpread s = fitted_radius_spread(
+        a.particles, correlated_noise_variance_factor(seg.noise.correlation_sigma_vox, edge_sigma_vox));
+    // a spread the fits' own uncertainty does not explain
+    if (s.n >= 5 && s.p10_over_median < p.polydisperse_p10_ratio &&
+        s.median_vox - s.p10_vox > 3.0 * s.median_sd_vox) {
+      report.run("polydisperse spheres", [&] {
+        report.note("polydisperse spheres",
+                    fmt::format("fitted radii's p10 / median {:.3f} < {:g} ({} spheres; median − p10 = {:.2f} voxel, "
+                                "the fits' σ {:.3f}): the analysis again with the erosion at {:g} d",
+                                s.p10_over_median, p.polydisperse_p10_ratio, s.n, s.median_vox - s.p10_vox,
+                                s.median_sd_vox, p.polydisperse_erosion_fraction));
+      });
+      AnalyzeParams q = p;
+      q.segment.erosion_fraction = p.polydisperse_erosion_fraction;
+      return analyze(reader, q, report);
+    }
+  }
   if (!p.contacts) {
     report.skip("contacts", "not asked for");
   } else if (a.particles.empty()) {

@@ -150,6 +150,16 @@ struct AnalyzeParams {
   }();
   double multi_volume_ratio = 1.5;  // candidates: a core this many times a particle's is several particles
   bool split = true;                // split such components
+  // Spheres of several sizes: the nominal erosion (d/3) leaves the smallest spheres of a ±25 % packing (d ≈ 0.75–0.8
+  // of the nominal) a core under a voxel, and they are lost. When the fitted diameters' 10th percentile lies below
+  // polydisperse_p10_ratio × their median (at least 5 spheres fitted), the analysis runs once more with the erosion
+  // at polydisperse_erosion_fraction × d; the run report records it (stage "polydisperse spheres"). Only with the
+  // default erosion (a user's own --erosion-fraction / --erosion-vox is kept). 0: never. Chosen on the validation
+  // matrix's tuning set (bench/RESULTS.md): d/4 brings its polydisperse scenes t2 / t7 from recall 0.95 / 0.725 to
+  // 0.975 / 0.975 but costs the monodisperse ones (t1 contact F1 0.967 → 0.938, t18 recall 1.00 → 0.87), whose
+  // fitted diameters' p10 / median is 0.96–0.99, against 0.78–0.82 for t2 / t7.
+  double polydisperse_erosion_fraction = 0.25;
+  double polydisperse_p10_ratio = 0.9;
   MatchOptions match{};
   bool bends = true;                // hexapods: fit the arms and give the bend angles
   ArmPoints arm_points = ArmPoints::cylinder;
