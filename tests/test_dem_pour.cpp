@@ -57,8 +57,9 @@ void run_extreme(double L_mm, int n, int per_release, double tube_radius_m, doub
   for (int v : touches_particle) pp += v;
   std::printf("  %d of %d particles touch another particle (%zu contacts)\n", pp, n, cs.size());
   EXPECT_GE(pp, n / 2);
-  if (!r.settled) return;
-  // A settled pile: every particle touches something (floor, wall or another particle).
+  // A settled pile: every particle touches something (floor, wall or another particle). Asserted where settling is
+  // (require_settled, which asserted r.settled above); α = 1.2 rolls on for seconds (see above): its pile is not one.
+  if (!require_settled) return;
   std::vector<int> touched(n, 0);
   for (const auto& c : cs) {
     touched[c.i] = 1;
