@@ -1046,6 +1046,15 @@ TEST(ContactUncertainty, GapSigmaMatchesSampledPoses) {
   const auto sc = find_contact_candidates(spheres);
   ASSERT_EQ(sc.size(), 1u);
   EXPECT_NEAR(sc[0].gap_sd_vox, std::sqrt(0.01 + 0.04 + 0.0025), 1e-12);
+  // a centre–radius covariance: δg = −n·δc_a − δr_a for a (n = +x), so + 2 Cov(c_x, r); for b − 2 Cov
+  ContactBody t1 = s1, t2 = s2;
+  t1.centre_radius_cov_vox2 = {0.001, 0.5, 0.5};  // only the component along n counts
+  t2.centre_radius_cov_vox2 = {0.003, 0.0, 0.0};
+  t2.pose_cov.topLeftCorner<3, 3>() = 0.0025 * Eigen::Matrix3d::Identity();
+  const ContactBody spheres2[2] = {t1, t2};
+  const auto sc2 = find_contact_candidates(spheres2);
+  ASSERT_EQ(sc2.size(), 1u);
+  EXPECT_NEAR(sc2[0].gap_sd_vox, std::sqrt(0.01 + 0.04 + 0.0025 + 0.0025 + 2 * 0.001 - 2 * 0.003), 1e-12);
 }
 
 TEST(ContactUncertainty, TouchProbability) {

@@ -164,7 +164,6 @@ for name, big in (('u16', False), ('f32', True)):
         assert t.is_imagej, name
         meta = t.imagej_metadata
         assert meta['unit'] == 'mm' and abs(meta['spacing'] - 0.08) < 1e-12, meta
-        assert meta['images'] == a.shape[0] and meta['slices'] == a.shape[0], meta
         xres = t.pages[0].tags['XResolution'].value
         yres = t.pages[0].tags['YResolution'].value
         assert abs(xres[0] / xres[1] - 1 / 0.03) < 1e-4 and abs(yres[0] / yres[1] - 1 / 0.05) < 1e-4, (xres, yres)
@@ -328,6 +327,7 @@ tifffile.imwrite(d + '/ij_um.tif', a, imagej=True, resolution=(1 / 30.0, 1 / 50.
 tifffile.imwrite(d + '/ij_micron.tif', a, imagej=True, resolution=(1 / 30.0, 1 / 50.0), metadata={'spacing': 80.0, 'unit': 'micron'})
 tifffile.imwrite(d + '/ij_mm.tif', a, imagej=True, resolution=(1 / 0.03, 1 / 0.05), metadata={'spacing': 0.08, 'unit': 'mm'})
 tifffile.imwrite(d + '/ij_pixel.tif', a, imagej=True)
+tifffile.imwrite(d + '/ij_escaped_mu.tif', a, imagej=True, resolution=(1 / 30.0, 1 / 50.0), metadata={'spacing': 80.0, 'unit': '\\u00B5m'})
 tifffile.imwrite(d + '/ij_furlong.tif', a, imagej=True, resolution=(1, 1), metadata={'spacing': 1.0, 'unit': 'furlong'})
 tifffile.imwrite(d + '/ij_negative.tif', a, imagej=True, resolution=(1, 1), metadata={'spacing': -2.0, 'unit': 'mm'})
 tifffile.imwrite(d + '/ome_um.ome.tif', a, ome=True, metadata={'axes': 'ZYX', 'PhysicalSizeX': 30.0,
@@ -349,7 +349,16 @@ tifffile.imwrite(d + '/ome_zero.ome.tif', a, ome=True, metadata={'axes': 'ZYX', 
     EXPECT_EQ(r->info().shape, (Shape{4, 6, 5})) << f;
   }
   EXPECT_FALSE(open_volume(tmp / "ij_pixel.tif")->info().spacing_known);
-  EXPECT_TRUE(throws_with<InputError>([&] { open_volume(tmp / "ij_furlong.tif"); }, {"ij_furlong.tif", "unit", "furlong"}));
+  // a resolution is a float rational: 1 / 0.03 comes back as 0.03 exactly (7 significant digits kept)
+  EXPECT_EQ(open_volume(tmp / "ij_mm.tif")->info().spacing.x_mm, 0.03);
+  EXPECT_EQ(open_volume(tmp / "ij_mm.tif")->info().spacing.y_mm, 0.05);
+  EXPECT_NEAR(open_volume(tmp / "ij_escaped_mu.tif")->info().spacing.x_mm, 0.03, 1e-9);  // Fiji's "\u00B5m"
+  // a voxel size given otherwise wins over metadata libct cannot read
+  OpenOptions given;
+  given.spacing = Spacing{0.1, 0.1, 0.1};
+  EXPECT_EQ(open_volume(tmp / "ij_furlong.tif", given)->info().spacing.x_mm, 0.1);
+  EXPECT_TRUE(throws_with<InputError>([&] { open_volume(tmp / "ij_furlong.tif"); },
+                                      {"ij_furlong.tif", "unit", "furlong", "--voxel-mm"}));
   EXPECT_TRUE(throws_with<InputError>([&] { open_volume(tmp / "ij_negative.tif"); }, {"ij_negative.tif", "spacing"}));
   EXPECT_TRUE(throws_with<InputError>([&] { open_volume(tmp / "ome_zero.ome.tif"); }, {"ome_zero.ome.tif", "PhysicalSizeX"}));
 }

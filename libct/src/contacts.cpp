@@ -832,12 +832,13 @@ std::int64_t contrast_threshold(double background, double particle, double fract
 
 double gap_sd_vox(const ContactBody& a, const Eigen::Vector3d& q_a, const ContactBody* b, const Eigen::Vector3d& q_b,
                   const Eigen::Vector3d& n, double container_var_vox2) {
-  auto term = [&](const ContactBody& k, const Eigen::Vector3d& q) {
+  // δg = s (J · δp) − δr, s = −1 for a (it moves towards b along n), +1 for b
+  auto term = [&](const ContactBody& k, const Eigen::Vector3d& q, double s) {
     Eigen::Matrix<double, 6, 1> J;
     J << n, (q - k.centre_vox).cross(n);
-    return J.dot(k.pose_cov * J) + k.radius_var_vox2;
+    return J.dot(k.pose_cov * J) + k.radius_var_vox2 - 2.0 * s * n.dot(k.centre_radius_cov_vox2);
   };
-  const double var = term(a, q_a) + (b ? term(*b, q_b) : container_var_vox2);
+  const double var = term(a, q_a, -1.0) + (b ? term(*b, q_b, 1.0) : container_var_vox2);
   return var >= 0 ? std::sqrt(var) : std::numeric_limits<double>::quiet_NaN();
 }
 

@@ -159,6 +159,8 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
   j["parameters"]["arm_points"] = std::string(arm_points_name(p.arm_points));
   j["parameters"]["bends"] = p.bends;
   j["parameters"]["split"] = p.split;
+  j["parameters"]["polydisperse_erosion_fraction"] = p.polydisperse_erosion_fraction;
+  j["polydisperse_rerun"] = an.polydisperse_rerun;
   j["parameters"]["psf_sigma_vox"] = p.match.psf_sigma_vox;
   j["parameters"]["skeletons"] = p.skeletons;
   if (!shape.is_sphere() && p.bends) {

@@ -481,6 +481,7 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
     r.pose_cov = PoseCovariance::Zero();
     r.pose_cov.topLeftCorner<3, 3>() = f.centre_cov_vox;
     r.radius_var_vox2 = f.radius_var_vox2;
+    r.centre_radius_cov_vox2 = f.centre_radius_cov_vox2;
     r.overlap = f.overlap;
     r.match.background_level = f.background_level;
     r.match.particle_level = f.particle_level;
@@ -551,7 +552,7 @@ void measure_arms(ParticleCrop& crop, const Candidate& cand, bool crop_shared, c
     if (pr.pose.centre_vox.allFinite() && pr.pose.R.allFinite() &&
         (pr.pose.centre_vox - r.pose.centre_vox).norm() < 1.0) {
       r.pose = pr.pose;
-      r.pose_cov = pr.pose_cov;
+      if (pr.pose_cov.allFinite()) r.pose_cov = pr.pose_cov;  // else (no step taken) the first pass's stands
       r.match.background_level = pr.background_level;
       r.match.particle_level = pr.particle_level;
     }
@@ -610,7 +611,7 @@ SizeSpread fitted_radius_spread(const std::vector<ParticleResult>& particles, do
   for (const ParticleResult& p : particles)
     if (!p.failed() && p.radius_vox > 0) {
       r.push_back(p.radius_vox);
-      sd.push_back(std::sqrt(std::max(0.0, variance_factor * p.radius_var_vox2)));
+      if (std::isfinite(p.radius_var_vox2)) sd.push_back(std::sqrt(std::max(0.0, variance_factor * p.radius_var_vox2)));
     }
   SizeSpread s;
   s.n = r.size();
@@ -640,6 +641,7 @@ ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const Sta
     if (shape.is_sphere()) b.radius_vox = r.radius_vox;
     b.pose_cov = c.pose_variance_factor * r.pose_cov;
     b.radius_var_vox2 = c.pose_variance_factor * r.radius_var_vox2 + p.contact.surface_sd_vox * p.contact.surface_sd_vox;
+    b.centre_radius_cov_vox2 = c.pose_variance_factor * r.centre_radius_cov_vox2;
     bodies.push_back(std::move(b));
     bg.push_back(r.match.background_level);
     pk.push_back(r.match.particle_level);
@@ -808,7 +810,11 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
       });
       AnalyzeParams q = p;
       q.segment.erosion_fraction = p.polydisperse_erosion_fraction;
-      return analyze(reader, q, report);
+      q.polydisperse_erosion_fraction = 0;  // one second analysis, never a third
+      a = Analysis{};                       // the first one's memory is given back before the second reads
+      Analysis b = analyze(reader, q, report);
+      b.polydisperse_rerun = true;
+      return b;
     }
   }
   if (!p.contacts) {

@@ -68,42 +68,51 @@ struct PlaneMap {
   }
 };
 
-// The strip below a picture: a scale bar of a round length in mm, the contact colours, what the fill means.
+// The strip below a picture: a scale bar of a round length in mm, the contact colours, what the fill means. As wide
+// as the picture, or as its text needs (kLegendMinWidth at least).
 void draw_legend(double voxel_mm, double scale, SlicePicture& pic) {
+  const double font = 0.42;
+  auto text_width = [&](const std::string& t) {
+    int base = 0;
+    return cv::getTextSize(t, cv::FONT_HERSHEY_SIMPLEX, font, 1, &base).width;
+  };
+  const std::vector<std::string> labels = {"contact", "wall/floor", "fill: particle id"};
   const int w = std::max(pic.image.cols, kLegendMinWidth), h = kLegendHeight;
-  pic.legend = cv::Mat(h, w, CV_8UC3, cv::Scalar(0, 0, 0));
   const double px_per_mm = scale / voxel_mm, limit = 0.25 * w;
   double bar = 0;
   for (double k = std::pow(10.0, std::floor(std::log10(limit / px_per_mm)) - 1); k * px_per_mm <= limit * 10; k *= 10)
     for (double m : {1.0, 2.0, 5.0})
       if (m * k * px_per_mm <= limit) bar = std::max(bar, m * k);
   const int bar_px = int(std::lround(bar * px_per_mm));
+  const std::string bar_text = fmt::format("{:g} mm", bar);
+  const int x0 = 8;
+  int need = x0 + bar_px + 6 + text_width(bar_text) + 10;
+  for (const std::string& l : labels) need += text_width(l) + 10 + (l == labels.back() ? 0 : 14);
+  pic.legend = cv::Mat(h, std::max(w, need), CV_8UC3, cv::Scalar(0, 0, 0));
   pic.scale_bar_mm = bar;
   pic.scale_bar_px = bar_px;
   const cv::Scalar white(255, 255, 255);
-  const int y = h / 2, x0 = 8;
+  const int y = h / 2;
   if (bar_px > 0) {
     cv::rectangle(pic.legend, cv::Point(x0, y - 2), cv::Point(x0 + bar_px - 1, y + 1), white, cv::FILLED);
     cv::line(pic.legend, cv::Point(x0, y - 6), cv::Point(x0, y + 5), white);
     cv::line(pic.legend, cv::Point(x0 + bar_px - 1, y - 6), cv::Point(x0 + bar_px - 1, y + 5), white);
   }
-  const double font = 0.42;
   int x = x0 + bar_px + 6;
   auto text = [&](const std::string& t) {
     cv::putText(pic.legend, t, cv::Point(x, y + 5), cv::FONT_HERSHEY_SIMPLEX, font, white, 1, cv::LINE_AA);
-    int base = 0;
-    x += cv::getTextSize(t, cv::FONT_HERSHEY_SIMPLEX, font, 1, &base).width + 10;
+    x += text_width(t) + 10;
   };
   auto disc = [&](const cv::Vec3b& c) {
     cv::circle(pic.legend, cv::Point(x + 5, y), 5, cv::Scalar(c[0], c[1], c[2]), cv::FILLED, cv::LINE_AA);
     x += 14;
   };
-  text(fmt::format("{:g} mm", bar));
+  text(bar_text);
   disc(kContactColour);
-  text("contact");
+  text(labels[0]);
   disc(kWallContactColour);
-  text("wall/floor");
-  text("fill: particle id");
+  text(labels[1]);
+  text(labels[2]);
 }
 
 index_t picture_side(index_t n, double s) { return std::max<index_t>(1, index_t(std::llround(double(n) * s))); }

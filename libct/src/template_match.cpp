@@ -575,6 +575,7 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
       const Eigen::Matrix<double, 6, 6> C = ne.covariance();
       out.centre_cov_vox = C.topLeftCorner<3, 3>() / (vox * vox);
       out.radius_var_vox2 = C(3, 3) / (vox * vox);
+      out.centre_radius_cov_vox2 = C.block<3, 1>(0, 3) / (vox * vox);
     }
     const Eigen::Matrix<double, 6, 1> d = ne.solve(1e-9);
     if (!d.allFinite()) {

@@ -57,7 +57,7 @@ def main():
         # the gaps' σ (contacts.hpp gap_sd_vox): for the hexapods no pair the poses call surely touching is apart,
         # their |error / σ| has a median within a factor 2 of a Gaussian's 0.674 and their true touching pairs lie in
         # the range the poses allow; the spheres' σ is known to be low (their fitted radii's bias): within a factor 4,
-        # and their "sure" pairs are not checked (bench/RESULTS.md: 2 of 4 wrong on this scene)
+        # and their "sure" pairs are not checked (bench/RESULTS.md: 1 of 3 wrong on this scene)
         hexapods = name.startswith("t5")
         sure_false, z = int(num("pairs_sure_false")), num("gap_z_med")
         z_max = 1.35 if hexapods else 2.7

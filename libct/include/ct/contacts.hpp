@@ -132,6 +132,7 @@ struct ContactBody {
   // a test's body); NaN: unknown (the gaps' σ NaN).
   PoseCovariance pose_cov = PoseCovariance::Zero();
   double radius_var_vox2 = 0;
+  Eigen::Vector3d centre_radius_cov_vox2 = Eigen::Vector3d::Zero();  // Cov(translation, radius) (a sphere's fit)
 };
 // The straight particle at a pose (see the header comment). voxel_mm converts the shape's mm (isotropic voxels).
 ContactBody body_from_pose(std::int64_t id, const Pose& pose, const StarShape& shape, double voxel_mm);
@@ -152,7 +153,8 @@ struct ContactCandidate {
 // theorem: the closest points of two rigidly moved solids stay put to first order). A small motion (t, ω) of body
 // k moves its axis point q_k by t + ω × (q_k − c_k); the gap moves by n · (δq_b − δq_a) − δr_a − δr_b, n the unit
 // normal from a to b (into a container). So σ_g² = Σ_k J_kᵀ C_k J_k + var r_k with J_k = [n, (q_k − c_k) × n]; the two
-// bodies' fits taken as independent. A container's own geometry adds container_var_vox2 (the tube's inner radius:
+// bodies' fits taken as independent; a body's translation–radius covariance adds ∓ 2 n · Cov(t, r) (− for b, whose
+// δg = + n·δq_b − δr_b; + for a and a container's body). A container's own geometry adds container_var_vox2 (the tube's inner radius:
 // rms_residual² / edge points; the floor: 0). q_a, q_b: the closest axis points (a container: q_a only).
 double gap_sd_vox(const ContactBody& a, const Eigen::Vector3d& q_a, const ContactBody* b, const Eigen::Vector3d& q_b,
                   const Eigen::Vector3d& n, double container_var_vox2 = 0);

@@ -158,7 +158,7 @@ struct AnalyzeParams {
   // matrix's tuning set (bench/RESULTS.md): d/4 brings its polydisperse scenes t2 / t7 from recall 0.95 / 0.725 to
   // 0.975 / 0.975 but costs the monodisperse ones (t1 contact F1 0.967 → 0.938, t18 recall 1.00 → 0.87), whose
   // fitted diameters' p10 / median is 0.96–0.99, against 0.78–0.82 for t2 / t7.
-  double polydisperse_erosion_fraction = 0.25;
+  double polydisperse_erosion_fraction = 0.25;      // the second analysis runs with this set to 0 (no third)
   double polydisperse_p10_ratio = 0.9;
   MatchOptions match{};
   bool bends = true;                // hexapods: fit the arms and give the bend angles
@@ -184,6 +184,7 @@ struct ParticleResult {
   // variance (voxels²; 0 for a hexapod, whose d is nominal): the contacts' gap σ. NaN: not measured.
   PoseCovariance pose_cov = unmeasured_pose_covariance();
   double radius_var_vox2 = 0;
+  Eigen::Vector3d centre_radius_cov_vox2 = Eigen::Vector3d::Zero();  // a sphere's centre–radius covariance
   double overlap = 0;               // template (or ball) overlap with the binarized image
   MatchResult match;                // hexapods (pose = match.pose); spheres: the fitted levels only
   std::optional<BendResult> bends;  // hexapods with bends
@@ -231,6 +232,9 @@ struct Analysis {
   std::vector<ParticleResult> particles;
   std::optional<ContactResult> contacts;         // when asked for
   std::optional<ScanAnalyses> analyses;          // when asked for and the bends were measured (scan_particles order)
+  // Polydisperse spheres: the result is the second analysis's, at AnalyzeParams::polydisperse_erosion_fraction
+  // (segmentation.erosion_radius_mm is the one used; the run report holds both analyses' stages).
+  bool polydisperse_rerun = false;
 };
 
 // ParameterError from params.validate(), and naming the file when its voxels are not cubic (|y/x − 1| or |z/x − 1|

@@ -59,7 +59,10 @@ Series series_analysis(std::span<const SeriesScan> scans, double max_move_vox, d
                        const ScanAnalysesParams& params = {});
 
 // series.csv: step,name,strain,particles,matched,lost,new,theta_total_deg,mean_z, then per cut q: n_c<q>,
-// mean_z_c<q>, mean_z_o<q>, i2_over_i1_c<q>, i3_over_i1_c<q>, and cluster_changed (first cut). Non-finite → empty.
+// mean_z_c<q>, mean_z_o<q>, i2_over_i1_c<q>, i3_over_i1_c<q>, and cluster_changed (first cut), then mean_z_min,
+// mean_z_max and per cut mean_z_c<q>_min, _max, mean_z_o<q>_min, _max (the range the poses allow, scan_analyses.hpp;
+// from contacts.csv's gap_vox and gap_sd_vox: the file holds the contacts that hold, so an undecidable pair beyond
+// the verdict's model gap — only when 2σ exceeds max_model_gap_vox — is not counted in _max). Non-finite → empty.
 std::string series_csv(std::span<const SeriesScan> scans, const Series& s);
 // tracks.csv: step,id,track,theta_deg,in_cluster (first cut: 1, 0, empty = unranked).
 std::string tracks_csv(std::span<const SeriesScan> scans, const Series& s);

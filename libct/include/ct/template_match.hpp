@@ -147,6 +147,7 @@ struct SphereFit {
   // radius' variance (voxels²); NaN when not measured.
   Eigen::Matrix3d centre_cov_vox = Eigen::Matrix3d::Constant(std::numeric_limits<double>::quiet_NaN());
   double radius_var_vox2 = std::numeric_limits<double>::quiet_NaN();
+  Eigen::Vector3d centre_radius_cov_vox2 = Eigen::Vector3d::Zero();  // Cov(centre, radius), voxels²
   double overlap = 0;     // as for the template: fraction of the fitted ball above threshold
   double background_level = 0, particle_level = 0, rms_residual = 0;
   int iterations = 0;

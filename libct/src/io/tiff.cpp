@@ -218,7 +218,7 @@ void check_tiff_file(const fs::path& p) {
 // Millimetres per `unit` (ImageJ's and OME's length units); InputError naming the source and the field otherwise.
 double mm_per_unit(const std::string& unit, const std::string& where, const std::string& field) {
   static const std::vector<std::pair<std::string_view, double>> units = {
-      {"mm", 1.0},        {"millimeter", 1.0}, {"millimetre", 1.0}, {"um", 1e-3},  {"µm", 1e-3},
+      {"mm", 1.0},        {"μm", 1e-3},        {"millimeter", 1.0}, {"millimetre", 1.0}, {"um", 1e-3},  {"µm", 1e-3},
       {"\\u00B5m", 1e-3}, {"micron", 1e-3},    {"microns", 1e-3},   {"micrometer", 1e-3}, {"nm", 1e-6},
       {"nanometer", 1e-6}, {"cm", 10.0},       {"m", 1000.0},       {"meter", 1000.0}, {"inch", 25.4},
       {"in", 25.4}};
@@ -240,7 +240,11 @@ std::optional<Spacing> imagej_spacing(TIFF* t, const std::string& d, const std::
   std::map<std::string, std::string> kv;
   std::istringstream in(d);
   for (std::string line; std::getline(in, line);)
-    if (const auto eq = line.find('='); eq != std::string::npos) kv[line.substr(0, eq)] = line.substr(eq + 1);
+    if (const auto eq = line.find('='); eq != std::string::npos) {
+      std::string v = line.substr(eq + 1);
+      if (!v.empty() && v.back() == '\r') v.pop_back();
+      kv[line.substr(0, eq)] = v;
+    }
   if (!kv.count("unit") || kv["unit"] == "pixel" || !kv.count("spacing")) return std::nullopt;
   const double mm = mm_per_unit(kv["unit"], where, "ImageJ unit");
   float xr = 0, yr = 0;
@@ -313,6 +317,12 @@ std::optional<Spacing> spacing_from_description(TIFF* t, const std::string& wher
 }
 
 // Sidecar and options against what the file holds; the voxel size by precedence.
+// A voxel size the description got wrong is an error only when no sidecar or option gives one instead.
+void throw_unless_overridden(const VolumeInfo& info, const std::optional<std::string>& bad_metadata) {
+  if (bad_metadata && !info.spacing_known)
+    throw InputError(*bad_metadata + " (give the voxel size with --voxel-mm or a JSON sidecar instead)");
+}
+
 void finish_info(VolumeInfo& info, const fs::path& data_path, const OpenOptions& opts, std::optional<Spacing> embedded) {
   std::optional<Spacing> sp = embedded;
   if (auto side = find_sidecar(data_path)) {
@@ -407,7 +417,13 @@ std::unique_ptr<SlabReader> open_tiff(const fs::path& file, const OpenOptions& o
   if (!t) throw InputError("'" + src + "' is not a readable TIFF file" + libtiff_says(*log));
   std::vector<std::uint64_t> ifds;
   Page first;
-  std::optional<Spacing> embedded = spacing_from_description(t.get(), "'" + src + "'");
+  std::optional<Spacing> embedded;
+  std::optional<std::string> bad_metadata;  // thrown only when nothing else gives the voxel size
+  try {
+    embedded = spacing_from_description(t.get(), "'" + src + "'");
+  } catch (const InputError& e) {
+    bad_metadata = e.what();
+  }
   const bool big = TIFFIsBigTIFF(t.get());
   do {
     const std::string where = fmt::format("'{}' page {}", src, ifds.size());
@@ -433,6 +449,7 @@ std::unique_ptr<SlabReader> open_tiff(const fs::path& file, const OpenOptions& o
                                         : fmt::format("{} rows per strip", first.rows_per_strip));
   checked_volume_bytes(info.shape, info.dtype, src);
   finish_info(info, file, opts, embedded);
+  throw_unless_overridden(info, bad_metadata);
   auto r = std::make_unique<TiffReader>(std::move(info), std::move(t), std::move(log), first, std::move(ifds));
   r->set_reject_nan(opts.reject_nan);
   return r;
@@ -486,6 +503,7 @@ std::unique_ptr<SlabReader> open_tiff_stack(const fs::path& folder, const OpenOp
   std::vector<fs::path> files = list_tiff_slices(folder);
   Page first;
   std::optional<Spacing> embedded;
+  std::optional<std::string> bad_metadata;  // thrown only when nothing else gives the voxel size
   for (std::size_t z = 0; z < files.size(); ++z) {
     const fs::path& f = files[z];
     const std::string where = "slice '" + f.string() + "'";
@@ -500,7 +518,11 @@ std::unique_ptr<SlabReader> open_tiff_stack(const fs::path& folder, const OpenOp
     Page p = read_page_layout(t.get(), where, file_size_of(f), log);
     if (z == 0) {
       first = p;
-      embedded = spacing_from_description(t.get(), where);
+      try {
+        embedded = spacing_from_description(t.get(), where);
+      } catch (const InputError& e) {
+        bad_metadata = e.what();
+      }
     } else if (!p.same_as(first)) {
       throw InputError(fmt::format("{} is {}, but the first slice '{}' is {} (all slices must be alike)", where,
                                    p.text(), files[0].string(), first.text()));
@@ -516,6 +538,7 @@ std::unique_ptr<SlabReader> open_tiff_stack(const fs::path& folder, const OpenOp
   info.detail = fmt::format("{} slice files", files.size());
   checked_volume_bytes(info.shape, info.dtype, info.source);
   finish_info(info, folder, opts, embedded);
+  throw_unless_overridden(info, bad_metadata);
   auto r = std::make_unique<TiffStackReader>(std::move(info), std::move(files), first);
   r->set_reject_nan(opts.reject_nan);
   return r;
@@ -571,8 +594,9 @@ class TiffWriter final : public SlabWriter {
       TIFFSetField(t, TIFFTAG_YRESOLUTION, 1.0 / info_.spacing.y_mm);
       TIFFSetField(t, TIFFTAG_SOFTWARE, "libct");
       if (page_ == 0) {
-        const std::string d = fmt::format("ImageJ=1.11a\nimages={0}\nslices={0}\nunit=mm\nspacing={1:.17g}\nloop=false\n",
-                                          info_.shape.nz, info_.spacing.z_mm);
+        // no "images=": ImageJ then reads the pages directory by directory (with it, it would read nz images as one
+        // contiguous block, and libtiff writes each page's directory between the pages' pixels)
+        const std::string d = fmt::format("ImageJ=1.11a\nunit=mm\nspacing={:.17g}\nloop=false\n", info_.spacing.z_mm);
         TIFFSetField(t, TIFFTAG_IMAGEDESCRIPTION, d.c_str());
       }
       for (std::uint32_t s = 0, y0 = 0; y0 < h; ++s, y0 += rows_per_strip_) {

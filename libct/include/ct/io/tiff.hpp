@@ -12,7 +12,8 @@
 // write_tiff writes), OME-XML's (<Pixels PhysicalSizeX/Y/Z=… PhysicalSize*Unit=…>, default µm) or a JSON one with
 // "voxel_size_mm" (libct's before ImageJ's); otherwise unknown (also for ImageJ's uncalibrated "pixel" unit or a
 // description without the z spacing). Units: mm, µm (um, micron, ImageJ's "\u00B5m"), nm, cm, m, inch; any other, or
-// a size that is not positive, is an InputError naming the file and the field. A sidecar's (or the options') shape
+// a size that is not positive, is an InputError naming the file and the field — unless a sidecar or the options
+// give the voxel size. A sidecar's (or the options') shape
 // and dtype, when present, must match the file: InputError otherwise (e.g. more pages than the sidecar says).
 #pragma once
 #include <string_view>
@@ -32,8 +33,9 @@ std::vector<fs::path> list_tiff_slices(const fs::path& folder);
 bool natural_less(std::string_view a, std::string_view b);
 
 // Multi-page TIFF, uncompressed, rows in strips of about 1 MiB, native byte order, one page per z-slice; the first
-// page carries ImageJ's hyperstack description ("ImageJ=1.11a", images = slices = nz, unit=mm, spacing = the z
-// voxel size; Fiji and tifffile read it) and every page the x/y resolution in pixels per mm (resolution unit none). BigTIFF when opts.bigtiff or when the file would exceed classic TIFF's 4 GiB.
+// page carries ImageJ's calibration ("ImageJ=1.11a", unit=mm, spacing = the z voxel size; no "images=", so ImageJ
+// reads the pages by their directories, which libtiff writes between them) and every page the x/y resolution in
+// pixels per mm (resolution unit none). Fiji and tifffile read the calibration. BigTIFF when opts.bigtiff or when the file would exceed classic TIFF's 4 GiB.
 void write_tiff(const fs::path& file, AnyView v, const WriteOptions& opts = {});
 std::unique_ptr<SlabWriter> open_tiff_writer(const fs::path& file, Shape shape, DType dtype, Spacing spacing,
                                              const WriteOptions& opts = {});
