@@ -57,10 +57,11 @@ case "$mode" in
       # cover under the sanitizers, and the 1-vs-2-thread rerun of the whole pipeline — 10× slower under ASan, they
       # were a third of its time (Analyze.SameForOneAndTwoThreads alone 40 s).
       # Also the command-line runs that repeat a whole analysis (AppAnalyze.WritesEveryTable… keeps that path there;
-      # ct batch's failure and stop paths stay there through Batch.* and AppBatch.Sigint…; the floor's pour through
-      # synth / analyze / score, AppFloor.*, through Floor.* and Contacts.SphereAndArmOnTheFloor…); and the independent
+      # ct batch's failure and stop paths stay there through Batch.* and AppBatch.Sigint…); and the independent
       # renderer's Python tests (its scenes' paths run there through Floor.ContainerLessDense… and Contacts.Wall…).
-      slow='^(Analyze\.SameForOneAndTwoThreads|AppFloor\..*|ArmsRendered\.(BentAlpha3p3GreyMeetsTargetAtD30|StraightAlpha10GreyGivesSmallTheta|BentAlpha10GreyMeetsTarget)|AppAnalyze\.AsksForLessRunsLess|AppSynth\.BendsFromTheContactForces|AppScore\.EqualsThePythonScorerOnThePour|AppSeries\..*|AppBatch\.FailedScanIsReportedTheOthersCompleteAndARerunSkipsThem|independent_.*)$'
+      # AppFloor's pour → synth --floor-thickness-mm → analyze → score stays in (14 s here): mark_floor and
+      # truncated_floor run under the sanitizers.
+      slow='^(Analyze\.SameForOneAndTwoThreads|ArmsRendered\.(BentAlpha3p3GreyMeetsTargetAtD30|StraightAlpha10GreyGivesSmallTheta|BentAlpha10GreyMeetsTarget)|AppAnalyze\.AsksForLessRunsLess|AppSynth\.BendsFromTheContactForces|AppScore\.EqualsThePythonScorerOnThePour|AppSeries\..*|AppBatch\.FailedScanIsReportedTheOthersCompleteAndARerunSkipsThem|independent_.*)$'
       ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
         ctest --test-dir "$build-asan" --output-on-failure -j "$jobs" -E "$slow"
     fi
