@@ -49,23 +49,31 @@ def truth_pairs(truth):
     return c, d, out
 
 
-def calibrate(truth, adir):
-    """The calibration of one analysis against its truth (see the module's text); raises on unreadable input."""
-    tc, td, tp = truth_pairs(truth)
-    F = rows(os.path.join(adir, "particles.csv"))
-    C = rows(os.path.join(adir, "contacts.csv")) if os.path.exists(os.path.join(adir, "contacts.csv")) else []
-    fc = np.array([[float(r["x"]), float(r["y"]), float(r["z"])] for r in F]).reshape(-1, 3)
+def match_found(true_centres, true_d, found_rows):
+    """Found particle id → truth index: one to one, nearest first, within half the true diameter."""
+    fc = np.array([[float(r["x"]), float(r["y"]), float(r["z"])] for r in found_rows]).reshape(-1, 3)
     cand = []
     for i in range(len(fc)):
-        dist = np.linalg.norm(tc - fc[i], axis=1)
-        for j in np.nonzero(dist < 0.5 * td)[0]:
-            cand.append((dist[j], int(F[i]["id"]), int(j)))
+        dist = np.linalg.norm(true_centres - fc[i], axis=1)
+        for j in np.nonzero(dist < 0.5 * true_d)[0]:
+            cand.append((dist[j], int(found_rows[i]["id"]), int(j)))
     cand.sort()
     f2t, used = {}, set()
     for _, i, j in cand:
         if i in f2t or j in used:
             continue
-        f2t[i], used = j, used | {j}
+        f2t[i] = j
+        used.add(j)
+    return f2t
+
+
+def calibrate(truth, adir):
+    """The calibration of one analysis against its truth (see the module's text); raises on unreadable input."""
+    tc, td, tp = truth_pairs(truth)
+    F = rows(os.path.join(adir, "particles.csv"))
+    C = rows(os.path.join(adir, "contacts.csv")) if os.path.exists(os.path.join(adir, "contacts.csv")) else []
+    f2t = match_found(tc, td, F)
+    used = set(f2t.values())
     by_pair = {}
     for a, b, pt, g in tp:
         key = (a, b) if isinstance(b, str) else (min(a, b), max(a, b))

@@ -172,25 +172,8 @@ def prf(tp, fp, fn):
 def breakdown(scene_json, analysis_dir, floor_found):
     """Contact P/R/F1 per kind (pp, wall, floor) from the same files, own matching."""
     sc = json.load(open(scene_json))
-    vox = sc["volume"]["voxel_mm"]
-    org = np.array(sc["volume"]["origin_mm"])
-    true_c = np.array([(np.array(p["centre_mm"]) - org) / vox for p in sc["particles"]])
-    d_true = np.array([sc["shapes"][p["shape"]]["d_mm"] / vox for p in sc["particles"]])
-    found = read_csv(os.path.join(analysis_dir, "particles.csv"))
-    fc = np.array([[float(r["x"]), float(r["y"]), float(r["z"])] for r in found]).reshape(-1, 3)
-    fid = [int(r["id"]) for r in found]
-    pairs = []
-    for i in range(len(fc)):
-        dist = np.linalg.norm(true_c - fc[i], axis=1)
-        for j in np.nonzero(dist < 0.5 * d_true)[0]:
-            pairs.append((dist[j], i, int(j)))
-    pairs.sort()
-    f2t, used = {}, set()
-    for _, i, j in pairs:
-        if fid[i] in f2t or j in used:
-            continue
-        f2t[fid[i]] = j
-        used.add(j)
+    true_c, d_true, _ = gap_calibration.truth_pairs(scene_json)
+    f2t = gap_calibration.match_found(true_c, d_true, read_csv(os.path.join(analysis_dir, "particles.csv")))
     truth = {"pp": set(), "wall": set(), "floor": set()}
     for q in sc["meta"]["pairs"]:
         if q["gap_vox"] <= 0:

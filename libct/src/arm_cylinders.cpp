@@ -10,6 +10,7 @@
 
 #include "ct/error.hpp"
 #include "ct/geometry/segment_distance.hpp"
+#include "ct/template_match.hpp"
 #include "robust_fit.hpp"
 
 namespace ct {
@@ -130,7 +131,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
 
   const Eigen::Vector3d S(sp.x_mm, sp.y_mm, sp.z_mm);
   const double vox = (sp.x_mm + sp.y_mm + sp.z_mm) / 3.0;
-  const double sigma = std::sqrt(o.psf_sigma_vox * o.psf_sigma_vox + 1.0 / 12.0) * vox;
+  const double sigma = edge_sigma_vox(o.psf_sigma_vox) * vox;
   const double r = shape.radius_mm(), h = shape.arm_half_length_mm();
   const double half_band = o.band_sigmas * sigma + vox;
   const double c1 = o.curvature_correction ? sigma * sigma / (2 * r) : 0.0;

@@ -15,6 +15,7 @@
 #include "ct/geometry/segment_distance.hpp"
 #include "ct/io/atomic_file.hpp"
 #include "ct/io/reader.hpp"
+#include "robust_fit.hpp"
 
 namespace ct {
 
@@ -846,10 +847,9 @@ double touch_probability(double g, double sd, double reach) {
   if (std::isnan(sd) || std::isnan(g)) return std::numeric_limits<double>::quiet_NaN();
   if (!(sd > 0)) return g <= 0 ? 1.0 : 0.0;
   const double G = std::max(reach, 1e-9);
-  auto Phi = [](double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); };
   const double z = g / sd;
-  const double touch = std::exp(-0.5 * z * z) / (std::sqrt(2 * M_PI) * sd);
-  const double apart = (Phi((G - g) / sd) - Phi(-z)) / G;
+  const double touch = detail::normal_pdf(z) / sd;
+  const double apart = (detail::normal_cdf((G - g) / sd) - detail::normal_cdf(-z)) / G;
   return touch + apart > 0 ? touch / (touch + apart) : (g <= 0 ? 1.0 : 0.0);
 }
 

@@ -195,9 +195,9 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
                                                : nlohmann::json("inf")},
                      {"max_rule", c.range.rule},
                      {"thresholds", t}};
+    auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
     // ⟨Z⟩ at the primary threshold with the range the undecidable pairs span (contact_number_range)
-    auto zr = [](const ContactNumberRange& r) {
-      auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+    auto zr = [&](const ContactNumberRange& r) {
       return nlohmann::json{{"mean_z", num(r.mean_z)},
                             {"mean_z_min", num(r.mean_z_min)},
                             {"mean_z_max", num(r.mean_z_max)},
@@ -211,7 +211,6 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
     j["contacts"]["pose_variance_factor"] = c.pose_variance_factor;
     j["contacts"]["surface_sd_vox"] = p.contact.surface_sd_vox;
     // the grey levels the verdicts stand on, and each container's contrast as a fraction of the particles'
-    auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
     const ContrastLevels& lv = c.levels;
     j["contacts"]["levels"] = {{"background", num(lv.background)},
                                {"particle", num(lv.particle)},

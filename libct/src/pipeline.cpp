@@ -537,7 +537,7 @@ void measure_arms(ParticleCrop& crop, const Candidate& cand, bool crop_shared, c
                   std::span<const ContactBody> neighbours, bool mask_neighbours, ParticleResult& r) {
   // the wall (and the floor) is not in the model: its blurred halo (3 σ_e inside the inner surface) is left out
   // with it
-  const double halo = 3.0 * std::sqrt(p.match.psf_sigma_vox * p.match.psf_sigma_vox + 1.0 / 12.0);
+  const double halo = 3.0 * edge_sigma_vox(p.match.psf_sigma_vox);
   CropMasks cm;
   if (mask_neighbours) {
     crop_masks(crop, cand, crop_shared, seg, p.segment, reach_vox, halo, cm);
@@ -600,6 +600,12 @@ double median_of(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+// What the scan's measured noise correlation does to the fits' white-noise variances (noise.hpp; 1 without a
+// measurement, e.g. in manual threshold mode).
+double pose_variance_factor(const Segmentation& seg, const AnalyzeParams& p) {
+  return correlated_noise_variance_factor(seg.noise.correlation_sigma_vox, edge_sigma_vox(p.match.psf_sigma_vox));
+}
+
 // The fitted spheres' radii: how many, their 10th percentile over their median (1 when fewer than two), and the
 // median of the fits' own standard deviations (voxels, scaled by variance_factor: the noise correlation's).
 struct SizeSpread {
@@ -632,9 +638,7 @@ ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const Sta
   ContactResult c;
   std::vector<ContactBody> bodies;
   std::vector<double> bg, pk;
-  const double edge_sigma_vox = std::sqrt(p.match.psf_sigma_vox * p.match.psf_sigma_vox + 1.0 / 12.0);
-  c.pose_variance_factor =
-      correlated_noise_variance_factor(a.segmentation.noise.correlation_sigma_vox, edge_sigma_vox);
+  c.pose_variance_factor = pose_variance_factor(a.segmentation, p);
   for (const ParticleResult& r : a.particles) {
     if (r.failed()) continue;
     ContactBody b = body_from_pose(r.id, r.pose, shape, sp.x_mm);
@@ -795,9 +799,7 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
     });
   if (sphere && p.polydisperse_erosion_fraction > 0 && !p.segment.erosion_radius_vox &&
       p.segment.erosion_fraction == SegmentParams{}.erosion_fraction) {
-    const double edge_sigma_vox = std::sqrt(p.match.psf_sigma_vox * p.match.psf_sigma_vox + 1.0 / 12.0);
-    const SizeSpread s = fitted_radius_spread(
-        a.particles, correlated_noise_variance_factor(seg.noise.correlation_sigma_vox, edge_sigma_vox));
+    const SizeSpread s = fitted_radius_spread(a.particles, pose_variance_factor(seg, p));
     // a spread the fits' own uncertainty does not explain
     if (s.n >= 5 && s.p10_over_median < p.polydisperse_p10_ratio &&
         s.median_vox - s.p10_vox > 3.0 * s.median_sd_vox) {

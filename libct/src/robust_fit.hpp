@@ -42,10 +42,14 @@ struct NormalEquations {
     g += (w * e) * J;
     e2 += w * e * e;
     wsum += w;
+    ++n;
+  }
+  // add, plus the sums covariance() needs (Σ ψ², Σ ψ'): only the fits that report a covariance pay for the √w
+  void add_counted(const Eigen::Matrix<double, N, 1>& J, double w, double e) {
+    add(J, w, e);
     psi2 += w * w * e * e;
     const double sw = std::sqrt(w);
     dpsi += sw * (5 * sw - 4);
-    ++n;
   }
   double rms() const { return wsum > 0 ? std::sqrt(e2 / wsum) : 0.0; }
   Eigen::Matrix<double, N, N> full() const { return H.template selfadjointView<Eigen::Lower>(); }
@@ -53,7 +57,7 @@ struct NormalEquations {
   // weights: C = [n / (n − N)] · mean ψ² / (mean ψ')² · (Σ J Jᵀ)⁻¹, ψ(e) = w e, ψ' = √w (5√w − 4) (the biweight's
   // derivative written with its weight), Σ J Jᵀ ≈ H / mean w. Taking the weights as fixed (σ̂² H⁻¹) would be ≈ 8 %
   // low in σ for Gaussian noise at c = 4.685 σ (measured 9–12 %, test_template_match). NaN when H is singular or
-  // n ≤ N.
+  // n ≤ N, or when the samples were not added with add_counted.
   Eigen::Matrix<double, N, N> covariance() const {
     Eigen::Matrix<double, N, N> C = Eigen::Matrix<double, N, N>::Constant(std::numeric_limits<double>::quiet_NaN());
     if (n <= N || !(dpsi > 0)) return C;

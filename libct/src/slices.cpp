@@ -76,7 +76,6 @@ void draw_legend(double voxel_mm, double scale, SlicePicture& pic) {
     int base = 0;
     return cv::getTextSize(t, cv::FONT_HERSHEY_SIMPLEX, font, 1, &base).width;
   };
-  const std::vector<std::string> labels = {"contact", "wall/floor", "fill: particle id"};
   const int w = std::max(pic.image.cols, kLegendMinWidth), h = kLegendHeight;
   const double px_per_mm = scale / voxel_mm, limit = 0.25 * w;
   double bar = 0;
@@ -84,35 +83,34 @@ void draw_legend(double voxel_mm, double scale, SlicePicture& pic) {
     for (double m : {1.0, 2.0, 5.0})
       if (m * k * px_per_mm <= limit) bar = std::max(bar, m * k);
   const int bar_px = int(std::lround(bar * px_per_mm));
-  const std::string bar_text = fmt::format("{:g} mm", bar);
   const int x0 = 8;
-  int need = x0 + bar_px + 6 + text_width(bar_text) + 10;
-  for (const std::string& l : labels) need += text_width(l) + 10 + (l == labels.back() ? 0 : 14);
-  pic.legend = cv::Mat(h, std::max(w, need), CV_8UC3, cv::Scalar(0, 0, 0));
+  // drawn on a strip wide enough for any text, then cut to the picture's width or the text's end
+  cv::Mat strip(h, w + 1000, CV_8UC3, cv::Scalar(0, 0, 0));
   pic.scale_bar_mm = bar;
   pic.scale_bar_px = bar_px;
   const cv::Scalar white(255, 255, 255);
   const int y = h / 2;
   if (bar_px > 0) {
-    cv::rectangle(pic.legend, cv::Point(x0, y - 2), cv::Point(x0 + bar_px - 1, y + 1), white, cv::FILLED);
-    cv::line(pic.legend, cv::Point(x0, y - 6), cv::Point(x0, y + 5), white);
-    cv::line(pic.legend, cv::Point(x0 + bar_px - 1, y - 6), cv::Point(x0 + bar_px - 1, y + 5), white);
+    cv::rectangle(strip, cv::Point(x0, y - 2), cv::Point(x0 + bar_px - 1, y + 1), white, cv::FILLED);
+    cv::line(strip, cv::Point(x0, y - 6), cv::Point(x0, y + 5), white);
+    cv::line(strip, cv::Point(x0 + bar_px - 1, y - 6), cv::Point(x0 + bar_px - 1, y + 5), white);
   }
   int x = x0 + bar_px + 6;
   auto text = [&](const std::string& t) {
-    cv::putText(pic.legend, t, cv::Point(x, y + 5), cv::FONT_HERSHEY_SIMPLEX, font, white, 1, cv::LINE_AA);
+    cv::putText(strip, t, cv::Point(x, y + 5), cv::FONT_HERSHEY_SIMPLEX, font, white, 1, cv::LINE_AA);
     x += text_width(t) + 10;
   };
   auto disc = [&](const cv::Vec3b& c) {
-    cv::circle(pic.legend, cv::Point(x + 5, y), 5, cv::Scalar(c[0], c[1], c[2]), cv::FILLED, cv::LINE_AA);
+    cv::circle(strip, cv::Point(x + 5, y), 5, cv::Scalar(c[0], c[1], c[2]), cv::FILLED, cv::LINE_AA);
     x += 14;
   };
-  text(bar_text);
+  text(fmt::format("{:g} mm", bar));
   disc(kContactColour);
-  text(labels[0]);
+  text("contact");
   disc(kWallContactColour);
-  text(labels[1]);
-  text(labels[2]);
+  text("wall/floor");
+  text("fill: particle id");
+  pic.legend = strip(cv::Rect(0, 0, std::min(strip.cols, std::max(w, x)), h)).clone();
 }
 
 index_t picture_side(index_t n, double s) { return std::max<index_t>(1, index_t(std::llround(double(n) * s))); }
@@ -325,6 +323,8 @@ cv::Vec3b particle_colour(std::int64_t id) {
   return {b(rgb[2]), b(rgb[1]), b(rgb[0])};
 }
 
+double SliceOptions::scale_for(const Shape& volume) const { return scale > 0 ? scale : auto_slice_scale(volume); }
+
 double auto_slice_scale(const Shape& sh) {
   const index_t n = std::max({sh.nx, sh.ny, sh.nz, index_t(1)});
   return std::max(1.0, std::ceil(double(kReadablePictureSide) / double(n)));
@@ -333,7 +333,7 @@ double auto_slice_scale(const Shape& sh) {
 void SliceOptions::validate(const io::VolumeInfo& info) const {
   if (!(std::isfinite(scale) && scale >= 0))
     throw ParameterError(fmt::format("slices: scale {} must be > 0 (or 0: automatic)", scale));
-  const double scale = this->scale > 0 ? this->scale : auto_slice_scale(info.shape);
+  const double scale = scale_for(info.shape);
   if (!(std::isfinite(voxel_mm) && voxel_mm > 0))
     throw ParameterError(fmt::format("slices: voxel_mm {} must be > 0", voxel_mm));
   if (!(shape.d_mm > 0 && shape.L_mm >= shape.d_mm))
@@ -371,7 +371,7 @@ std::vector<SlicePicture> make_slices(io::SlabReader& reader, std::span<const Fo
   const io::VolumeInfo& info = reader.info();
   o.validate(info);
   const Shape sh = info.shape;
-  const double scale = o.scale > 0 ? o.scale : auto_slice_scale(sh);
+  const double scale = o.scale_for(sh);
   const Eigen::Vector3d at =
       o.at_vox.value_or(Eigen::Vector3d(0.5 * double(sh.nx - 1), 0.5 * double(sh.ny - 1), 0.5 * double(sh.nz - 1)));
   std::vector<PlaneMap> maps;

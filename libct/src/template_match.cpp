@@ -26,7 +26,7 @@ using detail::tukey;
 
 double mean_spacing(const Spacing& s) { return (s.x_mm + s.y_mm + s.z_mm) / 3.0; }
 double edge_sigma_mm(const MatchOptions& o, const Spacing& s) {
-  return std::sqrt(o.psf_sigma_vox * o.psf_sigma_vox + 1.0 / 12.0) * mean_spacing(s);
+  return edge_sigma_vox(o.psf_sigma_vox) * mean_spacing(s);
 }
 void append_flag(std::string& f, const char* s) {
   if (!f.empty()) f += '|';
@@ -244,7 +244,7 @@ VoxelRefine refine_on_voxels(const Image& img, const TemplateModel& m, Eigen::Ve
       const double dm = fsum < 1.0 ? delta * normal_pdf(z) / sigma : 0.0;  // ∂m/∂(−sd)
       Eigen::Matrix<double, 8, 1> J;
       J << dm * nl, dm * q.cross(nl), 1.0, f;
-      ne.add(J, w, e);
+      ne.add_counted(J, w, e);
     }
     out.rms = ne.rms();
     out.cov_mm = ne.covariance().topLeftCorner<6, 6>();
@@ -568,7 +568,7 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
       Eigen::Matrix<double, 6, 1> J;
       const Eigen::Vector3d u = rho > 0 ? Eigen::Vector3d(dx / rho) : Eigen::Vector3d::Zero();
       J << dm * u, dm * (1 + sigma * sigma / (r * r)), 1.0, f;  // ∂m/∂(c, r, b, Δ)
-      ne.add(J, w, e);
+      ne.add_counted(J, w, e);
     }
     out.rms_residual = ne.rms();
     {

@@ -61,7 +61,8 @@ void measure_noise_correlation(io::SlabReader& reader, NoiseEstimate& e, index_t
 // (the two directions along the surface: the lattice sum of ρ; across it: the Gaussian overlap, its continuum form).
 // 1 for white noise (σ_c = 0). σ_c = 0.5, σ_e = 1.04: 5.0; σ_c = 1: 32 (test_noise: within 6 % of the lattice double
 // sum). On the validation matrix's correlated-noise tuning scenes (bench/validation/gap_calibration.py) the contact
-// gaps' median |error / σ| went from 3.3, 8.7 and 4.0 to 0.51, 1.45 and 0.67 with it (a Gaussian's: 0.674).
+// gaps' median |error / σ| went from 3.3, 8.7 and 4.0 without it (and with a ≈ 10 % smaller weights-fixed covariance)
+// to 0.51, 1.45 and 0.57 with it and contacts.hpp's surface term (a Gaussian's: 0.674).
 // Limit: a fit that keeps only every k-th of its voxels (the template refinement beyond refine_max_voxels, a
 // paper-size α = 10 hexapod) has fewer correlated neighbours in it, and the factor then overstates its variance.
 double correlated_noise_variance_factor(double correlation_sigma_vox, double edge_sigma_vox);

@@ -66,6 +66,7 @@ struct SliceOptions {
   std::optional<Eigen::Vector3d> at_vox;              // the point (x, y, z) the planes pass through; none: the centre
   double scale = 0.0;                                 // pixels per voxel, > 0; 0: auto_slice_scale of the volume
   bool legend = true;                                 // the written files carry the scale bar and colour strip
+  double scale_for(const Shape& volume) const;        // scale, or auto_slice_scale(volume) when it is 0
   double low_percentile = 0.5, high_percentile = 99.5;  // grey window, percent of the picture's voxels
   double fill_alpha = 0.35;                           // weight of the particle colour inside a model
   index_t slab_slices = 16;                           // slices per read

@@ -53,6 +53,7 @@
 // threads); no copy of the image. Single-threaded per call (the pipeline runs particles in parallel).
 #pragma once
 #include <Eigen/Dense>
+#include <cmath>
 #include <cstdint>
 #include <limits>
 #include <span>
@@ -65,6 +66,10 @@
 #include "ct/volume.hpp"
 
 namespace ct {
+
+// The model edge width σ_e (voxels) of a scanner blur σ: √(σ² + 1/12), the blur plus the unit voxel's partial volume
+// (the template, the sphere fit, the arm cylinders and the pipeline's halos all use it).
+inline double edge_sigma_vox(double psf_sigma_vox) { return std::sqrt(psf_sigma_vox * psf_sigma_vox + 1.0 / 12.0); }
 
 struct MatchOptions {
   double psf_sigma_vox = 1.0;        // scanner blur (Gaussian σ, voxels); the edge model uses σ_e² = σ² + 1/12

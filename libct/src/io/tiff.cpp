@@ -299,7 +299,7 @@ std::optional<Spacing> ome_spacing(const std::string& d, const std::string& wher
 // Voxel size from the first page's ImageDescription: a JSON one (write_tiff's before it wrote ImageJ's, or any JSON
 // with voxel_size_mm), ImageJ's, or OME-XML's. InputError naming the source and the field for a unit libct does not
 // know or a size that is not positive; none when the description says nothing of the voxel size.
-std::optional<Spacing> spacing_from_description(TIFF* t, const std::string& where) {
+std::optional<Spacing> description_spacing(TIFF* t, const std::string& where) {
   const char* d = nullptr;
   if (!TIFFGetField(t, TIFFTAG_IMAGEDESCRIPTION, &d) || !d) return std::nullopt;
   const std::string desc(d);
@@ -316,13 +316,23 @@ std::optional<Spacing> spacing_from_description(TIFF* t, const std::string& wher
   }
 }
 
-// Sidecar and options against what the file holds; the voxel size by precedence.
 // A voxel size the description got wrong is an error only when no sidecar or option gives one instead.
 void throw_unless_overridden(const VolumeInfo& info, const std::optional<std::string>& bad_metadata) {
   if (bad_metadata && !info.spacing_known)
     throw InputError(*bad_metadata + " (give the voxel size with --voxel-mm or a JSON sidecar instead)");
 }
 
+// The same, its error kept in `error` (throw_unless_overridden decides once the sidecar and options are known).
+std::optional<Spacing> spacing_from_description(TIFF* t, const std::string& where, std::optional<std::string>& error) {
+  try {
+    return description_spacing(t, where);
+  } catch (const InputError& e) {
+    error = e.what();
+    return std::nullopt;
+  }
+}
+
+// Sidecar and options against what the file holds; the voxel size by precedence.
 void finish_info(VolumeInfo& info, const fs::path& data_path, const OpenOptions& opts, std::optional<Spacing> embedded) {
   std::optional<Spacing> sp = embedded;
   if (auto side = find_sidecar(data_path)) {
@@ -417,13 +427,8 @@ std::unique_ptr<SlabReader> open_tiff(const fs::path& file, const OpenOptions& o
   if (!t) throw InputError("'" + src + "' is not a readable TIFF file" + libtiff_says(*log));
   std::vector<std::uint64_t> ifds;
   Page first;
-  std::optional<Spacing> embedded;
   std::optional<std::string> bad_metadata;  // thrown only when nothing else gives the voxel size
-  try {
-    embedded = spacing_from_description(t.get(), "'" + src + "'");
-  } catch (const InputError& e) {
-    bad_metadata = e.what();
-  }
+  std::optional<Spacing> embedded = spacing_from_description(t.get(), "'" + src + "'", bad_metadata);
   const bool big = TIFFIsBigTIFF(t.get());
   do {
     const std::string where = fmt::format("'{}' page {}", src, ifds.size());
@@ -518,11 +523,7 @@ std::unique_ptr<SlabReader> open_tiff_stack(const fs::path& folder, const OpenOp
     Page p = read_page_layout(t.get(), where, file_size_of(f), log);
     if (z == 0) {
       first = p;
-      try {
-        embedded = spacing_from_description(t.get(), where);
-      } catch (const InputError& e) {
-        bad_metadata = e.what();
-      }
+      embedded = spacing_from_description(t.get(), where, bad_metadata);
     } else if (!p.same_as(first)) {
       throw InputError(fmt::format("{} is {}, but the first slice '{}' is {} (all slices must be alike)", where,
                                    p.text(), files[0].string(), first.text()));
