@@ -270,6 +270,15 @@ TEST(Analyze, SpheresHaveCentreAndRadiusOnly) {
   const Percentiles c = s.m.error_stats;
   EXPECT_LE(c.median, 0.2);
   EXPECT_LE(c.p95, 0.5);
+  // the refit with the neighbours and the container in the model (AnalyzeParams::sphere_passes): 24 touching spheres
+  // of d = 19 voxels at CNR 10, centre median 0.092 voxel with the neighbours masked, 0.019 with them modelled
+  EXPECT_LE(c.median, 0.04);
+  EXPECT_LE(c.p95, 0.06);
+  {
+    AnalyzeParams q = p;
+    q.sphere_passes = 0;
+    EXPECT_GT(run("spheres", q).m.error_stats.median, 0.06);
+  }
   const double r_true = 0.5 * s.scene.shapes.at(0).d_mm / s.scene.volume.voxel_mm;
   for (const auto& r : s.a.particles) {
     EXPECT_NEAR(r.radius_vox, r_true, 0.2);
@@ -288,7 +297,7 @@ TEST(Analyze, SpheresHaveCentreAndRadiusOnly) {
   bool analyses_skipped = false, rerun = false;
   for (const auto& st : s.report.stages()) {
     analyses_skipped |= st.name == "analyses" && !st.ran;
-    rerun |= st.name == "polydisperse spheres";
+    rerun |= st.name == "polydisperse spheres" && st.ran;
   }
   EXPECT_TRUE(analyses_skipped);
   EXPECT_FALSE(rerun);  // equal spheres: no second analysis at the polydisperse erosion

@@ -492,3 +492,82 @@ TEST(TemplateMatch, SphereCovariancePredictsTheSpreadOverNoise) {
   EXPECT_GT(rr, 0.55);
   EXPECT_LT(rr, 1.45);
 }
+
+// refine_sphere_with_neighbours: three touching spheres (d = 12 voxels) and a floor lighter than the particles (half
+// their contrast): A rests on the floor, C beside it on the floor touching it, B on top of A. The first fit, neighbours and floor masked as the pipeline's crops mask them (their balls grown
+// by a voxel, the floor and a voxel above it), is pulled by the halos it leaves; with them in the model the fit
+// meets the noise's own precision.
+TEST(TemplateMatch, SphereRefitWithNeighboursAndFloorModelled) {
+  synth::Scene sc;
+  sc.volume.shape = Shape{40, 40, 44};
+  sc.volume.voxel_mm = 1.0;
+  sc.shapes.push_back(StarShape::sphere(12.0));
+  sc.floor = synth::Floor{8.0, 6.0};
+  const Eigen::Vector3d a(20.3, 20.1, 14.0), c = a + Eigen::Vector3d(-12.0, 0.0, 0.0),
+                        b = a + 12.0 * Eigen::Vector3d(0.3, 0.2, 0.93).normalized();
+  for (const Eigen::Vector3d& p : {a, b, c}) {
+    synth::SceneParticle q;
+    q.id = static_cast<std::int64_t>(sc.particles.size());
+    q.centre_mm = p;
+    sc.particles.push_back(q);
+  }
+  synth::RenderParams rp = paper_like_render(31, 1.0, 0.0);
+  rp.wall_level = kBackground + 0.5 * (kParticle - kBackground);
+  rp.noise_sigma = 0.03 * (kParticle - kBackground);
+  const auto grey = synth::render_slab(sc, rp, 0, sc.volume.shape.nz);
+  const Spacing sp = Spacing::isotropic(1.0);
+  const StarShape shape = StarShape::sphere(12.0);
+  FloorFit floor;
+  floor.z_vox = sc.volume.to_vox(Eigen::Vector3d(0, 0, 8.0)).z();
+  floor.median_level = rp.wall_level;
+  std::vector<Eigen::Vector3d> truth;
+  for (const auto& p : sc.particles) truth.push_back(sc.volume.to_vox(p.centre_mm));
+  double worst_first = 0, worst_refit = 0, worst_radius = 0;
+  for (std::size_t i = 0; i < truth.size(); ++i) {
+    Mask foreign(grey.shape(), sp, {});
+    for (index_t z = 0; z < grey.nz(); ++z)
+      for (index_t y = 0; y < grey.ny(); ++y)
+        for (index_t x = 0; x < grey.nx(); ++x) {
+          const Eigen::Vector3d v{double(x), double(y), double(z)};
+          bool m = double(z) <= floor.z_vox + 1.0;
+          for (std::size_t j = 0; j < truth.size(); ++j) m = m || (j != i && (v - truth[j]).norm() <= 7.0);
+          foreign(z, y, x) = m;
+        }
+    const SphereFit f = fit_sphere(grey.view(), {}, foreign.view(), 0.5 * (kBackground + kParticle), shape, sp,
+                                   truth[i] + Eigen::Vector3d(0.4, -0.3, 0.2));
+    ASSERT_EQ(f.flags.find("failed"), std::string::npos) << f.flags;
+    std::vector<ContactBody> nb;
+    for (std::size_t j = 0; j < truth.size(); ++j)
+      if (j != i) {
+        ContactBody k;
+        k.centre_vox = truth[j];
+        k.radius_vox = 6.0;
+        nb.push_back(k);
+      }
+    SphereSurroundings s;
+    s.neighbours = nb;
+    s.floor = &floor;
+    s.floor_level = floor.median_level;
+    const SphereFit g = refine_sphere_with_neighbours(grey.view(), {}, MaskView{}, sp, f, s);
+    EXPECT_TRUE(g.converged);
+    worst_first = std::max(worst_first, (f.centre_vox - truth[i]).norm());
+    worst_refit = std::max(worst_refit, (g.centre_vox - truth[i]).norm());
+    worst_radius = std::max(worst_radius, std::abs(g.radius_vox - 6.0));
+    // its covariance: the noise's (3 % of the contrast), a few thousandths of a voxel
+    EXPECT_LT(std::sqrt(g.centre_cov_vox.trace()), 0.02);
+  }
+  std::printf("3 touching spheres on a light floor: worst centre error %.4f (masked) → %.4f voxel (modelled), "
+              "radius %.4f\n", worst_first, worst_refit, worst_radius);
+  EXPECT_LT(worst_refit, 0.03);
+  EXPECT_LT(worst_radius, 0.03);
+  EXPECT_GT(worst_first, 2.0 * worst_refit);  // what the model removes
+  // bad input
+  SphereFit bad;
+  EXPECT_THROW(refine_sphere_with_neighbours(grey.view(), {}, MaskView{}, sp, bad, {}), ParameterError);
+  SphereFit ok;
+  ok.centre_vox = truth[0], ok.radius_mm = 6.0, ok.radius_vox = 6.0, ok.background_level = kBackground,
+  ok.particle_level = kParticle;
+  EXPECT_THROW(refine_sphere_with_neighbours(grey.view(), {}, MaskView{}, sp, ok, {}, {}, -1), ParameterError);
+  Mask wrong(Shape{3, 3, 3}, sp, {});
+  EXPECT_THROW(refine_sphere_with_neighbours(grey.view(), {}, wrong.view(), sp, ok, {}), ParameterError);
+}

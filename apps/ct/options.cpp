@@ -127,8 +127,12 @@ void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a) {
       ->capture_default_str()->group("Measurement");
   cmd.add_flag("--no-split", a.no_split, "do not split components that hold several particles")->group("Measurement");
   cmd.add_option("--polydisperse-erosion-fraction", a.polydisperse_erosion_fraction,
-                 "spheres whose fitted diameters spread (p10 below 0.9 × the median) are analysed again with this "
+                 "spheres whose fitted diameters spread (p10 below 0.95 × the median) are analysed again with this "
                  "erosion (fraction of d; 0: never; only with the default erosion)")
+      ->capture_default_str()->group("Measurement");
+  cmd.add_option("--sphere-passes", a.sphere_passes,
+                 "spheres: sweeps of the refit with the neighbours and the container in the model (0: the first fit, "
+                 "neighbours masked)")
       ->capture_default_str()->group("Measurement");
   cmd.add_flag("--no-bends", a.no_bends, "pose only: no arm fits, no bend angles")->group("Measurement");
   cmd.add_option("--arm-points", a.arm_points, "how the arm lines are measured: cylinder (each arm's blurred cylinder fitted to the grey image; default), or lines through grey, core or skeleton points")
@@ -177,6 +181,7 @@ AnalyzeParams AnalyzeArgs::params() const {
   p.multi_volume_ratio = multi_ratio;
   p.split = !no_split;
   p.polydisperse_erosion_fraction = polydisperse_erosion_fraction;
+  p.sphere_passes = sphere_passes;
   p.bends = !no_bends;
   p.arm_points = parse_arm_points(arm_points);
   p.skeleton.preserve_thin = true;

@@ -60,6 +60,7 @@ struct AnalyzeArgs {
   std::string write_labels;  // file name in the output folder, empty: none
   std::optional<double> shear_plane_z_vox;
   double polydisperse_erosion_fraction = AnalyzeParams{}.polydisperse_erosion_fraction;
+  int sphere_passes = AnalyzeParams{}.sphere_passes;
   double psf_sigma_vox = 1.0, multi_ratio = 1.5, contact_box_d = 0.6, contact_fraction = kContactFraction,
          contact_max_gap_vox = ContactOptions{}.max_model_gap_vox;
   AnalyzeParams params() const;  // validated (ParameterError naming the parameter)

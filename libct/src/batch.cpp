@@ -158,6 +158,7 @@ nlohmann::json analyze_parameters_json(const AnalyzeParams& p, const io::OpenOpt
   j["bends"] = p.bends;
   j["arm_points"] = std::string(arm_points_name(p.arm_points));
   j["refine_with_neighbours"] = p.refine_with_neighbours;
+  j["sphere_passes"] = p.sphere_passes;
   j["skeleton_preserve_thin"] = p.skeleton.preserve_thin;
   j["skeletons"] = p.skeletons;
   j["contacts"] = p.contacts;

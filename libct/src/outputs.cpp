@@ -160,6 +160,7 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
   j["parameters"]["bends"] = p.bends;
   j["parameters"]["split"] = p.split;
   j["parameters"]["polydisperse_erosion_fraction"] = p.polydisperse_erosion_fraction;
+  j["parameters"]["sphere_passes"] = p.sphere_passes;
   j["polydisperse_rerun"] = an.polydisperse_rerun;
   j["parameters"]["psf_sigma_vox"] = p.match.psf_sigma_vox;
   j["parameters"]["skeletons"] = p.skeletons;

@@ -361,6 +361,8 @@ void AnalyzeParams::validate() const {
                                      polydisperse_erosion_fraction));
   if (!(polydisperse_p10_ratio > 0 && polydisperse_p10_ratio <= 1))
     throw ParameterError(fmt::format("polydisperse_p10_ratio = {} must lie in (0, 1]", polydisperse_p10_ratio));
+  if (sphere_passes < 0 || sphere_passes > 10)
+    throw ParameterError(fmt::format("sphere passes {} must lie in 0..10", sphere_passes));
   match.validate();
   arms.validate();
   analysis.validate();
@@ -573,6 +575,43 @@ std::vector<std::pair<ParticleCrop*, std::size_t>> crop_jobs(std::vector<Particl
   return jobs;
 }
 
+// The second pass of a sphere, once every sphere has a first fit: refined with the neighbours' balls at their first
+// fits and the container (wall, floor at their own grey levels) in the model instead of masked (template_match.hpp
+// refine_sphere_with_neighbours) — unless a neighbour's fit failed (mask_neighbours: then the first pass's foreign
+// mask, the container modelled all the same where it is not masked).
+void refine_sphere(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
+                   const Segmentation& seg, index_t reach_vox, std::span<const ContactBody> neighbours,
+                   bool mask_neighbours, ParticleResult& r) {
+  if (r.failed()) return;
+  const Spacing sp = crop.grey.spacing();
+  CropMasks cm;
+  if (mask_neighbours) crop_masks(crop, cand, crop_shared, seg, p.segment, reach_vox, 0.0, cm);
+  SphereFit first;
+  first.centre_vox = r.pose.centre_vox;
+  first.radius_vox = r.radius_vox;
+  first.radius_mm = r.radius_vox * sp.x_mm;
+  first.background_level = r.match.background_level;
+  first.particle_level = r.match.particle_level;
+  first.centre_cov_vox = r.pose_cov.topLeftCorner<3, 3>();
+  first.radius_var_vox2 = r.radius_var_vox2;
+  first.centre_radius_cov_vox2 = r.centre_radius_cov_vox2;
+  if (!(first.radius_mm > 0) || !(first.particle_level > first.background_level)) return;
+  SphereSurroundings s;
+  s.neighbours = neighbours;
+  if (seg.tube) s.tube = &*seg.tube, s.wall_level = seg.tube->wall_level;
+  if (seg.floor) s.floor = &*seg.floor, s.floor_level = seg.floor->median_level;
+  const SphereFit f =
+      refine_sphere_with_neighbours(crop.grey, crop.grey.offset(), cm.foreign, sp, first, s, p.match);
+  if (f.iterations == 0 || (f.centre_vox - first.centre_vox).norm() > 1.0) return;  // no step, or a jump: keep
+  r.pose.centre_vox = f.centre_vox;
+  r.radius_vox = f.radius_vox;
+  r.pose_cov.topLeftCorner<3, 3>() = f.centre_cov_vox;
+  r.radius_var_vox2 = f.radius_var_vox2;
+  r.centre_radius_cov_vox2 = f.centre_radius_cov_vox2;
+  r.match.background_level = f.background_level;
+  r.match.particle_level = f.particle_level;
+}
+
 // For each body, the other bodies whose centres are closer than `reach_vox` (sorted by z, a sweep over the window).
 std::vector<std::vector<std::size_t>> neighbour_lists(const std::vector<ContactBody>& bodies, double reach_vox) {
   std::vector<std::size_t> order(bodies.size());
@@ -752,16 +791,11 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
         r.candidate.mask.reset();
       }
     });
-    if (!sphere && p.bends && p.arm_points == ArmPoints::cylinder) {
-      // the neighbours of each particle as straight bodies at their fitted poses (failed fits left out: their
-      // region stays masked)
-      std::vector<ContactBody> bodies(a.particles.size());
-      std::vector<char> usable(a.particles.size(), 0);
-      for (std::size_t i = 0; i < a.particles.size(); ++i) {
-        bodies[i] = body_from_pose(std::int64_t(i), a.particles[i].pose, shape, sp.x_mm);
-        usable[i] = !a.particles[i].failed();
-      }
-      const auto near = neighbour_lists(bodies, 2.0 * bounding_radius_mm(shape) / sp.x_mm + 2.0 * co.pad_vox);
+    // One more pass over the crops, each particle with its usable neighbours (centres closer than reach_vox; failed
+    // fits left out, any_failed then true): the second passes below.
+    auto with_neighbours = [&](const std::vector<ContactBody>& bodies, const std::vector<char>& usable,
+                               double reach_vox, auto&& fn) {
+      const auto near = neighbour_lists(bodies, reach_vox);
       for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
         const auto jobs = crop_jobs(batch, by_label);
 #pragma omp parallel for schedule(dynamic)
@@ -773,21 +807,61 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
             if (usable[k]) nb.push_back(bodies[k]);
             any_failed = any_failed || !usable[k];
           }
-          const bool shared = by_label[jobs[j].first->label].size() > 1;
-          measure_arms(*jobs[j].first, a.candidates.candidates[i], shared, p, seg, shape, *model, reach, nb,
-                       any_failed, a.particles[i]);
+          fn(*jobs[j].first, i, by_label[jobs[j].first->label].size() > 1, std::span<const ContactBody>(nb),
+             any_failed);
         }
       });
+    };
+    // spheres: the second pass, sphere_passes sweeps, each from the sweep before (Jacobi: the same for any thread
+    // count); the neighbours as balls at their last fits (failed fits left out: their region stays masked). Each sweep
+    // moves the spheres about a quarter of the sweep before (150 spheres at CNR 8: median 0.13, 0.03, 0.008 voxel).
+    for (int sweep = 0; sphere && p.refine_with_neighbours && sweep < p.sphere_passes; ++sweep) {
+      std::vector<ContactBody> bodies(a.particles.size());
+      std::vector<char> usable(a.particles.size(), 0);
+      double r_max = 0;
+      for (std::size_t i = 0; i < a.particles.size(); ++i) {
+        bodies[i] = body_from_pose(std::int64_t(i), a.particles[i].pose, shape, sp.x_mm);
+        bodies[i].radius_vox = a.particles[i].radius_vox;
+        usable[i] = !a.particles[i].failed() && a.particles[i].radius_vox > 0;
+        if (usable[i]) r_max = std::max(r_max, a.particles[i].radius_vox);
+      }
+      // a neighbour within reach of the band (3 σ_e) and its own blur (5 σ_e)
+      with_neighbours(bodies, usable, 2.0 * r_max + 9.0 * edge_sigma_vox(p.match.psf_sigma_vox) + 1.0,
+                      [&](ParticleCrop& crop, std::size_t i, bool shared, std::span<const ContactBody> nb,
+                          bool any_failed) {
+                        refine_sphere(crop, a.candidates.candidates[i], shared, p, seg, reach, nb, any_failed,
+                                      a.particles[i]);
+                      });
+    }
+    if (!sphere && p.bends && p.arm_points == ArmPoints::cylinder) {
+      // the neighbours of each particle as straight bodies at their fitted poses (failed fits left out: their
+      // region stays masked)
+      std::vector<ContactBody> bodies(a.particles.size());
+      std::vector<char> usable(a.particles.size(), 0);
+      for (std::size_t i = 0; i < a.particles.size(); ++i) {
+        bodies[i] = body_from_pose(std::int64_t(i), a.particles[i].pose, shape, sp.x_mm);
+        usable[i] = !a.particles[i].failed();
+      }
+      with_neighbours(bodies, usable, 2.0 * bounding_radius_mm(shape) / sp.x_mm + 2.0 * co.pad_vox,
+                      [&](ParticleCrop& crop, std::size_t i, bool shared, std::span<const ContactBody> nb,
+                          bool any_failed) {
+                        measure_arms(crop, a.candidates.candidates[i], shared, p, seg, shape, *model, reach, nb,
+                                     any_failed, a.particles[i]);
+                      });
     }
     for (std::size_t i = 0; i < a.particles.size(); ++i) a.particles[i].id = static_cast<int>(i);
     index_t low = 0;
     for (const auto& r : a.particles) low += r.overlap < p.match.overlap_bent;
     const bool second = !sphere && p.bends && p.arm_points == ArmPoints::cylinder;
+    const bool second_sphere = sphere && p.refine_with_neighbours && p.sphere_passes > 0;
     report.note(stage, fmt::format("{} particles, {} with overlap < {:.2f}{}", a.particles.size(), low,
                                    p.match.overlap_bent,
                                    second ? fmt::format("; second pass: {}arm cylinders with the neighbours modelled",
                                                         p.refine_with_neighbours ? "poses re-refined, " : "")
-                                          : std::string()));
+                                   : second_sphere ? fmt::format("; second pass ({} sweep{}): each sphere with its "
+                                                                 "neighbours and the container modelled",
+                                                                 p.sphere_passes, p.sphere_passes > 1 ? "s" : "")
+                                                   : std::string()));
   });
   if (skeletons)  // its work was done per particle in the stage above (and its time is that stage's)
     report.run("skeleton", [&] {
@@ -818,6 +892,11 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
       b.polydisperse_rerun = true;
       return b;
     }
+    report.skip("polydisperse spheres",
+                fmt::format("fitted radii's p10 / median {:.3f} ({} spheres; median − p10 = {:.2f} voxel, the fits' "
+                            "σ {:.3f}): one size (the line: < {:g} and more than 3 σ)",
+                            s.p10_over_median, s.n, s.median_vox - s.p10_vox, s.median_sd_vox,
+                            p.polydisperse_p10_ratio));
   }
   if (!p.contacts) {
     report.skip("contacts", "not asked for");

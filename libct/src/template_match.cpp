@@ -3,6 +3,7 @@
 #include <fmt/core.h>
 
 #include <algorithm>
+#include <array>
 #include <limits>
 #include <span>
 #include <cmath>
@@ -486,34 +487,105 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
   return match_template(grey, crop_lo, foreign, threshold, build_template(shape, spacing, opt), init);
 }
 
-SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView foreign, double threshold,
-                     const StarShape& shape, const Spacing& sp, const Eigen::Vector3d& init_centre_vox,
-                     const MatchOptions& opt) {
-  opt.validate();
-  check_spacing(sp, "fit_sphere");
+namespace {
+
+// What a sphere's band voxels see besides the sphere itself: the neighbours' blurred balls (particle occupancy
+// f_nb) and the container's blurred wall and floor (occupancy f_c, grey g_c = Σ level · occupancy). All zero in the
+// first pass (the neighbours and the container masked instead).
+struct SphereBandVoxel {
+  Eigen::Vector3d x;  // mm
+  double v;           // grey
+  double f_nb = 0, f_c = 0, g_c = 0;
+  double rho = 0, z = 0, f = 0;  // this iteration's |x − c|, edge coordinate and own occupancy Φ(−z)
+};
+
+constexpr double kFarSigmas = 5.0;  // a blurred surface further than this many σ_e adds nothing measurable
+
+// The others' occupancies at x (mm; voxel = x / vox, cubic voxels in the pipeline's second pass).
+void add_surroundings(const SphereSurroundings& s, std::span<const std::size_t> near, double vox, double sigma,
+                      SphereBandVoxel& p) {
+  const double sv = sigma / vox;  // σ_e in voxels
+  const Eigen::Vector3d xv = p.x / vox;
+  for (std::size_t j : near) {
+    const ContactBody& n = s.neighbours[j];
+    const double rj = n.radius_vox, z = ((xv - n.centre_vox).norm() - rj + sv * sv / rj) / sv;
+    if (z < kFarSigmas) p.f_nb += normal_cdf(-z);  // beyond: < 3·10⁻⁷ of Δ
+  }
+  if (s.floor && xv.z() - s.floor->z_vox < kFarSigmas * sv) {
+    const double f = normal_cdf((s.floor->z_vox - xv.z()) / sv);
+    p.f_c += f, p.g_c += s.floor_level * f;
+  }
+  if (s.tube) {
+    const double rho = tube_radial_distance_vox(*s.tube, xv);
+    if (s.tube->inner_radius_vox - rho < kFarSigmas * sv) {
+      const double f =
+          normal_cdf((rho - s.tube->inner_radius_vox) / sv) - normal_cdf((rho - s.tube->outer_radius_vox) / sv);
+      p.f_c += f, p.g_c += s.wall_level * f;
+    }
+  }
+}
+
+// Gauss–Newton on (centre, radius, b, Δ) over the voxels within the band of the current ball, the model
+//   m(x) = b (1 − f_c) + g_c + Δ · min(1, Φ(−(|x − c| − r + σ²/r)/σ) + f_nb)
+// (a blurred ball's half level lies σ²/r inside its surface; the others as SphereBandVoxel says; exact for disjoint
+// bodies up to that curvature term), Tukey-weighted. `levels_first`: b, Δ by least squares at the starting geometry
+// (the first pass, no others). Writes centre, radius, levels, covariance, rms, iterations and converged into out;
+// false when the fit failed (too few voxels, a singular step, r or Δ not positive).
+bool sphere_gauss_newton(VolumeView<const std::uint16_t> grey, Offset lo, MaskView foreign, const Spacing& sp,
+                         const MatchOptions& opt, const SphereSurroundings* others, bool levels_first, int iterations,
+                         Eigen::Vector3d& c, double& r, double& b, double& delta, SphereFit& out) {
   const bool has_foreign = foreign.data() != nullptr;
-  if (has_foreign && !(foreign.shape() == grey.shape()))
-    throw ParameterError("fit_sphere: the foreign mask's shape " + to_string(foreign.shape()) +
-                         " differs from the grey crop's " + to_string(grey.shape()));
   const Eigen::Vector3d S(sp.x_mm, sp.y_mm, sp.z_mm);
   const Eigen::Vector3d L(double(lo.x), double(lo.y), double(lo.z));
   const double vox = mean_spacing(sp);
   const double sigma = edge_sigma_mm(opt, sp);
   const double wband = opt.band_sigmas * sigma;
-  if (!init_centre_vox.allFinite()) throw ParameterError("fit_sphere: the initial centre is not finite");
-  Eigen::Vector3d c = init_centre_vox.cwiseProduct(S);
-  double r = shape.radius_mm(), b = 0, delta = 0;
-  SphereFit out;
-  // Voxel list of the box around the current sphere, rebuilt each iteration (the sphere moves little).
-  struct V {
-    Eigen::Vector3d x;
-    double v;
-  };
-  std::vector<V> vox_list;
+  std::vector<SphereBandVoxel> band;
   std::vector<double> abs_e;
-  std::vector<double> rwv;
+  std::vector<std::size_t> near;
+  // Voxel list of the box around the current sphere, rebuilt each iteration (the sphere moves little).
+  // The surroundings' occupancies do not depend on this sphere's parameters: computed once per voxel (lazily, in a
+  // box around the start with a voxel of room; outside it, directly), from the neighbours that can reach the box.
+  SphereSurroundings local;
+  index_t bi0 = 0, bj0 = 0, bk0 = 0, bnz = 0, bny = 0, bnx = 0;
+  std::vector<std::array<double, 3>> cache;  // f_nb, f_c, g_c; NaN = not yet computed
+  if (others) {
+    local = *others;
+    const double room = r + 2 * wband + 2 * vox + kFarSigmas * sigma;  // mm, from the start's centre
+    const Eigen::Vector3d cv = c / vox;
+    for (std::size_t j = 0; j < others->neighbours.size(); ++j) {
+      const ContactBody& n = others->neighbours[j];
+      if ((n.centre_vox - cv).norm() < room / vox + n.radius_vox) near.push_back(j);
+    }
+    if (local.floor && cv.z() - room / vox >= local.floor->z_vox) local.floor = nullptr;
+    if (local.tube && tube_wall_clearance_vox(*local.tube, cv) >= room / vox) local.tube = nullptr;
+    const double ext = r + wband + 2 * vox;
+    const Eigen::Vector3d a = (c - Eigen::Vector3d::Constant(ext)).cwiseQuotient(S) - L;
+    const Eigen::Vector3d z = (c + Eigen::Vector3d::Constant(ext)).cwiseQuotient(S) - L;
+    bk0 = std::max<index_t>(0, index_t(std::floor(a.x()))), bnx = std::min(grey.nx() - 1, index_t(std::ceil(z.x()))) - bk0 + 1;
+    bj0 = std::max<index_t>(0, index_t(std::floor(a.y()))), bny = std::min(grey.ny() - 1, index_t(std::ceil(z.y()))) - bj0 + 1;
+    bi0 = std::max<index_t>(0, index_t(std::floor(a.z()))), bnz = std::min(grey.nz() - 1, index_t(std::ceil(z.z()))) - bi0 + 1;
+    if (bnx > 0 && bny > 0 && bnz > 0)
+      cache.assign(std::size_t(bnx * bny * bnz), {std::numeric_limits<double>::quiet_NaN(), 0.0, 0.0});
+  }
+  const bool any_other = !near.empty() || local.floor || local.tube;
+  auto surroundings = [&](index_t i, index_t j, index_t k, SphereBandVoxel& p) {
+    const index_t ci = i - bi0, cj = j - bj0, ck = k - bk0;
+    if (ci < 0 || cj < 0 || ck < 0 || ci >= bnz || cj >= bny || ck >= bnx) {
+      add_surroundings(local, near, vox, sigma, p);
+      return;
+    }
+    std::array<double, 3>& e = cache[std::size_t((ci * bny + cj) * bnx + ck)];
+    if (std::isnan(e[0])) {
+      SphereBandVoxel q{p.x, p.v};
+      add_surroundings(local, near, vox, sigma, q);
+      e = {q.f_nb, q.f_c, q.g_c};
+    }
+    p.f_nb = e[0], p.f_c = e[1], p.g_c = e[2];
+  };
+  // Voxel list of the box around the current sphere, rebuilt each iteration (the sphere moves little).
   auto collect = [&]() {
-    vox_list.clear();
+    band.clear();
     const double ext = r + wband + vox;
     const Eigen::Vector3d a = (c - Eigen::Vector3d::Constant(ext)).cwiseQuotient(S) - L;
     const Eigen::Vector3d z = (c + Eigen::Vector3d::Constant(ext)).cwiseQuotient(S) - L;
@@ -529,45 +601,46 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
           if (has_foreign && foreign(i, j, k)) continue;
           const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + L).cwiseProduct(S);
           if (std::abs((x - c).norm() - r) >= wband) continue;
-          vox_list.push_back({x, double(grey(i, j, k))});
+          SphereBandVoxel p{x, double(grey(i, j, k))};
+          if (any_other) surroundings(i, j, k, p);
+          band.push_back(p);
         }
   };
-  bool conv = false, failed = false;
-  for (int it = 0; it < opt.max_iterations; ++it) {
+  auto own = [&](const SphereBandVoxel& p) {
+    return normal_cdf(-((p.x - c).norm() - r + sigma * sigma / r) / sigma);
+  };
+  bool conv = false;
+  for (int it = 0; it < iterations; ++it) {
     collect();
-    if (vox_list.size() < 16) {
-      failed = true;
-      break;
-    }
-    // levels by LS at the current geometry (first pass; afterwards they are GN parameters)
-    rwv.assign(vox_list.size(), 1.0);
-    if (it == 0) {
+    if (band.size() < 16) return false;
+    if (it == 0 && levels_first) {  // levels by LS at the starting geometry (afterwards they are GN parameters)
       double sw = 0, swf = 0, swff = 0, swv = 0, swfv = 0;
-      for (const V& p : vox_list) {
-        const double f = normal_cdf(-((p.x - c).norm() - r + sigma * sigma / r) / sigma);
+      for (const SphereBandVoxel& p : band) {
+        const double f = own(p);
         sw += 1, swf += f, swff += f * f, swv += p.v, swfv += f * p.v;
       }
-      if (!solve_levels(sw, swf, swff, swv, swfv, b, delta) || !(delta > 0)) {
-        failed = true;
-        break;
-      }
+      if (!solve_levels(sw, swf, swff, swv, swfv, b, delta) || !(delta > 0)) return false;
     }
     abs_e.clear();
-    for (const V& p : vox_list)
-      abs_e.push_back(std::abs(p.v - b - delta * normal_cdf(-((p.x - c).norm() - r + sigma * sigma / r) / sigma)));
+    for (SphereBandVoxel& p : band) {  // one erfc per voxel and iteration
+      p.rho = (p.x - c).norm();
+      p.z = (p.rho - r + sigma * sigma / r) / sigma;  // blur moves a ball's half level in by σ²/r
+      p.f = normal_cdf(-p.z);
+      abs_e.push_back(std::abs(p.v - b * (1 - p.f_c) - p.g_c - delta * std::min(1.0, p.f + p.f_nb)));
+    }
     const double cut = opt.robust ? kTukey * robust_scale(abs_e) : 0.0;
     NormalEquations<6> ne;
-    for (const V& p : vox_list) {
+    for (const SphereBandVoxel& p : band) {
       const Eigen::Vector3d dx = p.x - c;
-      const double rho = dx.norm();
-      const double z = (rho - r + sigma * sigma / r) / sigma;  // blur moves a ball's half level in by σ²/r
-      const double f = normal_cdf(-z), dm = delta * normal_pdf(z) / sigma;
-      const double e = p.v - b - delta * f;
+      const double rho = p.rho, z = p.z, f = p.f + p.f_nb;
+      const bool clamped = f > 1;
+      const double dm = clamped ? 0.0 : delta * normal_pdf(z) / sigma;
+      const double e = p.v - b * (1 - p.f_c) - p.g_c - delta * (clamped ? 1.0 : f);
       const double w = opt.robust ? tukey(e, cut) : 1.0;
       if (w == 0) continue;
       Eigen::Matrix<double, 6, 1> J;
       const Eigen::Vector3d u = rho > 0 ? Eigen::Vector3d(dx / rho) : Eigen::Vector3d::Zero();
-      J << dm * u, dm * (1 + sigma * sigma / (r * r)), 1.0, f;  // ∂m/∂(c, r, b, Δ)
+      J << dm * u, dm * (1 + sigma * sigma / (r * r)), 1 - p.f_c, clamped ? 1.0 : f;  // ∂m/∂(c, r, b, Δ)
       ne.add_counted(J, w, e);
     }
     out.rms_residual = ne.rms();
@@ -578,34 +651,58 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
       out.centre_radius_cov_vox2 = C.block<3, 1>(0, 3) / (vox * vox);
     }
     const Eigen::Matrix<double, 6, 1> d = ne.solve(1e-9);
-    if (!d.allFinite()) {
-      failed = true;
-      break;
-    }
+    if (!d.allFinite()) return false;
     Eigen::Vector3d dc = d.head<3>();
     double dr = d[3];
     const double st = std::max(dc.norm(), std::abs(dr)) / (0.5 * wband);
     if (st > 1) dc /= st, dr /= st;
     c += dc, r += dr, b += d[4], delta += d[5];
     ++out.iterations;
-    if (!(r > 0) || !(delta > 0)) {
-      failed = true;
-      break;
-    }
+    if (!(r > 0) || !(delta > 0)) return false;
     if (dc.norm() < opt.tol_centre_vox * vox && std::abs(dr) < opt.tol_centre_vox * vox) {
       conv = true;
       break;
     }
   }
-  out.centre_vox = c.cwiseQuotient(S);
+  out.converged = conv;
+  return true;
+}
+
+void store_sphere(const Eigen::Vector3d& c, double r, double b, double delta, const Spacing& sp, SphereFit& out) {
+  out.centre_vox = c.cwiseQuotient(Eigen::Vector3d(sp.x_mm, sp.y_mm, sp.z_mm));
   out.radius_mm = r;
-  out.radius_vox = r / vox;
+  out.radius_vox = r / mean_spacing(sp);
   out.background_level = b;
   out.particle_level = b + delta;
-  out.converged = conv && !failed;
-  // Overlap: voxel centres inside the fitted ball shrunk by the blur's half-level shift σ²/r.
+}
+
+}  // namespace
+
+SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView foreign, double threshold,
+                     const StarShape& shape, const Spacing& sp, const Eigen::Vector3d& init_centre_vox,
+                     const MatchOptions& opt) {
+  opt.validate();
+  check_spacing(sp, "fit_sphere");
+  const bool has_foreign = foreign.data() != nullptr;
+  if (has_foreign && !(foreign.shape() == grey.shape()))
+    throw ParameterError("fit_sphere: the foreign mask's shape " + to_string(foreign.shape()) +
+                         " differs from the grey crop's " + to_string(grey.shape()));
+  const Eigen::Vector3d S(sp.x_mm, sp.y_mm, sp.z_mm);
+  const Eigen::Vector3d L(double(lo.x), double(lo.y), double(lo.z));
+  const double sigma = edge_sigma_mm(opt, sp);
+  if (!init_centre_vox.allFinite()) throw ParameterError("fit_sphere: the initial centre is not finite");
+  Eigen::Vector3d c = init_centre_vox.cwiseProduct(S);
+  double r = shape.radius_mm(), b = 0, delta = 0;
+  SphereFit out;
+  const bool ok = sphere_gauss_newton(grey, lo, foreign, sp, opt, nullptr, true, opt.max_iterations, c, r, b, delta, out);
+  store_sphere(c, r, b, delta, sp, out);
+  out.converged = out.converged && ok;
+  // Overlap: voxel centres inside the fitted ball shrunk by the blur's half-level shift σ²/r; and the overlap a
+  // perfect fit would have under the fit's own residual noise σ_n: Σ Φ((m − t)/σ_n) over the same voxels, m the
+  // model grey there (at a CNR of 2–3 the noise alone takes 10–15 % of a correctly fitted ball below t).
   const double r_bin = r - sigma * sigma / r;
-  double n_in = 0, n_fg = 0;
+  const double sigma_n = out.rms_residual;
+  double n_in = 0, n_fg = 0, n_expected = 0;
   {
     const Eigen::Vector3d a = (c - Eigen::Vector3d::Constant(r)).cwiseQuotient(S) - L;
     const Eigen::Vector3d z = (c + Eigen::Vector3d::Constant(r)).cwiseQuotient(S) - L;
@@ -615,14 +712,39 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
         for (index_t k = std::max<index_t>(0, index_t(std::ceil(a.x()))); k <= std::min(grey.nx() - 1, index_t(z.x()));
              ++k) {
           const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + L).cwiseProduct(S);
-          if ((x - c).norm() >= r_bin || (has_foreign && foreign(i, j, k))) continue;
+          const double rho = (x - c).norm();
+          if (rho >= r_bin || (has_foreign && foreign(i, j, k))) continue;
           n_in += 1;
           if (double(grey(i, j, k)) > threshold) n_fg += 1;
+          const double m = b + delta * normal_cdf(-(rho - r + sigma * sigma / r) / sigma);
+          n_expected += sigma_n > 0 ? normal_cdf((m - threshold) / sigma_n) : double(m > threshold);
         }
   }
   out.overlap = n_in > 0 ? n_fg / n_in : 0;
-  if (failed || out.overlap < opt.overlap_failed) append_flag(out.flags, "failed");
+  out.expected_overlap = n_in > 0 ? n_expected / n_in : 0;
+  if (!ok || out.overlap < opt.overlap_failed * out.expected_overlap) append_flag(out.flags, "failed");
   if (!out.converged) append_flag(out.flags, "not_converged");
+  return out;
+}
+
+SphereFit refine_sphere_with_neighbours(VolumeView<const std::uint16_t> grey, Offset lo, MaskView foreign,
+                                        const Spacing& sp, const SphereFit& first, const SphereSurroundings& others,
+                                        const MatchOptions& opt, int iterations) {
+  opt.validate();
+  check_spacing(sp, "refine_sphere_with_neighbours");
+  if (iterations < 0) throw ParameterError("refine_sphere_with_neighbours: iterations must be ≥ 0");
+  if (foreign.data() != nullptr && !(foreign.shape() == grey.shape()))
+    throw ParameterError("refine_sphere_with_neighbours: the foreign mask's shape " + to_string(foreign.shape()) +
+                         " differs from the grey crop's " + to_string(grey.shape()));
+  if (!first.centre_vox.allFinite() || !(first.radius_mm > 0) || !(first.particle_level > first.background_level))
+    throw ParameterError("refine_sphere_with_neighbours: the first fit is not usable (centre, radius or levels)");
+  Eigen::Vector3d c = first.centre_vox.cwiseProduct(Eigen::Vector3d(sp.x_mm, sp.y_mm, sp.z_mm));
+  double r = first.radius_mm, b = first.background_level, delta = first.particle_level - first.background_level;
+  SphereFit out = first;
+  out.iterations = 0;
+  out.converged = false;
+  if (!sphere_gauss_newton(grey, lo, foreign, sp, opt, &others, false, iterations, c, r, b, delta, out)) return first;
+  store_sphere(c, r, b, delta, sp, out);
   return out;
 }
 

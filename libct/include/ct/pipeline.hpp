@@ -157,13 +157,21 @@ struct AnalyzeParams {
   // default erosion (a user's own --erosion-fraction / --erosion-vox is kept). 0: never. Chosen on the validation
   // matrix's tuning set (bench/RESULTS.md): d/4 brings its polydisperse scenes t2 / t7 from recall 0.95 / 0.725 to
   // 0.975 / 0.975 but costs the monodisperse ones (t1 contact F1 0.967 → 0.938, t18 recall 1.00 → 0.87), whose
-  // fitted diameters' p10 / median is 0.96–0.99, against 0.78–0.82 for t2 / t7.
+  // fitted diameters' p10 / median is 0.96–0.99, against 0.78–0.82 for t2 / t7. The line: with the spheres refitted
+  // with their neighbours modelled (sphere_passes) the monodisperse tuning scenes measure 0.984–0.996 (t18 the
+  // lowest) and t2 / t7 0.816 / 0.809; 0.95 lies twice the lowest one's distance from 1 below 1, and the spread
+  // must also exceed 3 × the fits' σ (t3's scatter, 0.58, fails that).
   double polydisperse_erosion_fraction = 0.25;      // the second analysis runs with this set to 0 (no third)
-  double polydisperse_p10_ratio = 0.9;
+  double polydisperse_p10_ratio = 0.95;
   MatchOptions match{};
   bool bends = true;                // hexapods: fit the arms and give the bend angles
   ArmPoints arm_points = ArmPoints::cylinder;
-  bool refine_with_neighbours = true;  // cylinder: first re-refine each pose with the neighbours in the model
+  bool refine_with_neighbours = true;  // cylinder: first re-refine each pose with the neighbours in the model;
+                                       // spheres: refit with the neighbours and the container modelled
+  // Spheres: how many sweeps of that refit (each from the last one's fits). Chosen on the validation matrix's tuning
+  // set (bench/RESULTS.md): centre error median over its sphere scenes, none → 1 → 2 → 3 sweeps: t1 0.121 → 0.048 →
+  // 0.040 → 0.038 voxel, t18 (CNR 3) 0.250 → 0.139 → 0.116 → 0.107; contact F1 the same for 1–3.
+  int sphere_passes = 2;
   ArmOptions arms{};
   SkeletonOptions skeleton{};       // with ArmPoints::skeleton or skeletons
   bool skeletons = false;           // hexapods: keep each particle's skeleton for the outputs (skeleton_vox)

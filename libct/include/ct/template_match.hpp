@@ -154,6 +154,10 @@ struct SphereFit {
   double radius_var_vox2 = std::numeric_limits<double>::quiet_NaN();
   Eigen::Vector3d centre_radius_cov_vox2 = Eigen::Vector3d::Zero();  // Cov(centre, radius), voxels²
   double overlap = 0;     // as for the template: fraction of the fitted ball above threshold
+  // The overlap a perfect fit would have under the fit's residual noise (Σ Φ((m − t)/σ_n) / n over the same voxels,
+  // m the model's grey): "failed" when overlap < overlap_failed × expected_overlap (1 without noise; at a CNR of 2–3
+  // ≈ 0.9, where the plain overlap test failed correctly fitted spheres).
+  double expected_overlap = 1;
   double background_level = 0, particle_level = 0, rms_residual = 0;
   int iterations = 0;
   bool converged = false;
@@ -165,6 +169,32 @@ struct SphereFit {
 SphereFit fit_sphere(VolumeView<const std::uint16_t> grey_crop, Offset crop_lo, MaskView foreign, double threshold,
                      const StarShape& shape, const Spacing& spacing, const Eigen::Vector3d& init_centre_vox,
                      const MatchOptions& opt = {});
+
+// What surrounds a sphere in its second fit: the neighbours' balls (centre_vox, radius_vox; nothing else of them is
+// used) and the container — the tube's wall (inner and outer cylinder) and the floor's half-space below z_vox — each
+// a blurred occupancy at its own grey level (the tube's wall_level, the floor's median_level: a container lighter or
+// denser than the particles). Null pointers: no tube, no floor.
+struct SphereSurroundings {
+  std::span<const ContactBody> neighbours;
+  const TubeFit* tube = nullptr;
+  double wall_level = 0;
+  const FloorFit* floor = nullptr;
+  double floor_level = 0;
+};
+// The second pass of a sphere (as refine_pose_with_neighbours for the hexapods): centre, radius and levels refined
+// from `first` with the surroundings in the model instead of masked,
+//   I = b (1 − f_c) + Σ_c level_c f_c + Δ · min(1, f + Σ_j f_j),   f = Φ(−(|x − c| − r + σ_e²/r)/σ_e)
+// (f_j the neighbours' balls, f_c the wall's Φ((ρ − r_in)/σ_e) − Φ((ρ − r_out)/σ_e) and the floor's
+// Φ((z_floor − z)/σ_e); exact for disjoint bodies up to the curvature term). A first pass with the neighbours masked
+// leaves their halo — 2–3 voxels of blur beyond the mask — in a sphere's band and pulls the centre towards them
+// (a gravity packing: down), and the floor's mask takes the band's lower half and couples z with r. `foreign`:
+// what must still be left out (e.g. a neighbour whose fit failed). Returns `first` unchanged when the refinement
+// fails; overlap and flags are the first pass's. ParameterError for bad options or spacing, a `foreign` of another
+// shape, iterations < 0, or a first fit without a finite centre, a positive radius and Δ > 0.
+SphereFit refine_sphere_with_neighbours(VolumeView<const std::uint16_t> grey_crop, Offset crop_lo, MaskView foreign,
+                                        const Spacing& spacing, const SphereFit& first,
+                                        const SphereSurroundings& surroundings, const MatchOptions& opt = {},
+                                        int iterations = 8);
 
 // The voxel-domain refinement of a matched pose (the last stage of match_template) with the neighbours in the model:
 // their blurred occupancies added (I = b + Δ · min(1, f + Σ_j Φ(−sd_j/σ_e)), sd_j of body j's straight capsules at
