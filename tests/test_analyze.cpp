@@ -195,18 +195,28 @@ TEST(Analyze, PouredPackingInATube) {
     std::getline(csv, line);
     ASSERT_NE(line.find(",contacts,wall_contacts,floor_contacts"), std::string::npos);
     // one column per name: a reader that keys columns by name (csv.DictReader, pandas) must see the centre's z
-    {
-      std::set<std::string> names;
-      std::istringstream h(line);
-      for (std::string col; std::getline(h, col, ',');) EXPECT_TRUE(names.insert(col).second) << "column " << col << " twice";
-    }
+    auto split = [](const std::string& l) {
+      std::vector<std::string> out;
+      std::istringstream h(l);
+      for (std::string col; std::getline(h, col, ',');) out.push_back(col);
+      if (!l.empty() && l.back() == ',') out.emplace_back();
+      return out;
+    };
+    std::map<std::string, std::size_t> column;
+    for (const std::string& col : split(line)) EXPECT_TRUE(column.emplace(col, column.size()).second) << "column " << col << " twice";
     int rows = 0, total = 0;
     while (std::getline(csv, line)) {
-      const std::int64_t id = std::stoll(line.substr(0, line.find(',')));
-      const auto c3 = line.rfind(','), c2 = line.rfind(',', c3 - 1), c1 = line.rfind(',', c2 - 1);
-      EXPECT_EQ(std::stoi(line.substr(c1 + 1, c2 - c1 - 1)), zz[id]) << "particle " << id;
-      EXPECT_EQ(std::stoi(line.substr(c2 + 1, c3 - c2 - 1)), zw[id]) << "particle " << id;
-      EXPECT_EQ(std::stoi(line.substr(c3 + 1)), 0) << "particle " << id;  // no floor found in this scan
+      const std::vector<std::string> f = split(line);
+      ASSERT_EQ(f.size(), column.size()) << line;
+      const std::int64_t id = std::stoll(f[0]);
+      EXPECT_EQ(std::stoi(f[column.at("contacts")]), zz[id]) << "particle " << id;
+      EXPECT_EQ(std::stoi(f[column.at("wall_contacts")]), zw[id]) << "particle " << id;
+      EXPECT_EQ(std::stoi(f[column.at("floor_contacts")]), 0) << "particle " << id;  // no floor found in this scan
+      // the fit's σ: a hexapod's centre and orientation measured, no radius
+      EXPECT_GT(std::stod(f[column.at("centre_sd_vox")]), 0.0);
+      EXPECT_LT(std::stod(f[column.at("centre_sd_vox")]), 0.05);
+      EXPECT_GT(std::stod(f[column.at("orientation_sd_deg")]), 0.0);
+      EXPECT_TRUE(f[column.at("radius_sd_vox")].empty());
       total += zz[id];
       ++rows;
     }
@@ -377,4 +387,13 @@ TEST(Analyze, SameForOneAndTwoThreads) {
   ASSERT_TRUE(one.a.analyses && two.a.analyses);
   EXPECT_EQ(clusters_csv(scan_particles(one.a), *one.a.analyses), clusters_csv(scan_particles(two.a), *two.a.analyses));
   EXPECT_EQ(profile_csv(*one.a.analyses), profile_csv(*two.a.analyses));
+  // spheres: the refit's Jacobi sweeps (each sphere from the sweep before's neighbours)
+  AnalyzeParams q;
+  omp_set_num_threads(1);
+  const Scored s1 = run("spheres", q);
+  omp_set_num_threads(2);
+  const Scored s2 = run("spheres", q);
+  EXPECT_EQ(particles_csv(s1.a), particles_csv(s2.a));
+  ASSERT_TRUE(s1.a.contacts && s2.a.contacts);
+  EXPECT_EQ(s1.a.contacts->contacts.size(), s2.a.contacts->contacts.size());
 }

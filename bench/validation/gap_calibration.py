@@ -119,6 +119,42 @@ def calibrate(truth, adir):
     return out
 
 
+def pose_calibration(truth, adir):
+    """The fits' own σ (particles.csv centre_sd_vox, orientation_sd_deg: per axis) against their errors: per matched
+    particle z = |error| / σ, whose median for a Gaussian error is 1.538 (a χ with 3 degrees of freedom); the
+    orientation error is the smallest rotation angle over the hexapod's 24 labellings. Independent scenes only (a
+    scene.json with rotations)."""
+    sc = json.load(open(truth))
+    vox = sc["volume"]["voxel_mm"]
+    org = np.array(sc["volume"]["origin_mm"])
+    tc = np.array([(np.array(p["centre_mm"]) - org) / vox for p in sc["particles"]])
+    td = np.array([sc["shapes"][p["shape"]]["d_mm"] / vox for p in sc["particles"]])
+    F = rows(os.path.join(adir, "particles.csv"))
+    f2t = match_found(tc, td, F)
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+    from score_analyze import angle_deg, proper_signed_permutations  # the hexapod's 24 labellings, as ct score
+    sym = proper_signed_permutations()
+    cz, oz = [], []
+    for r in F:
+        if int(r["id"]) not in f2t or "failed" in r["flags"].split("|"):
+            continue
+        p = sc["particles"][f2t[int(r["id"])]]
+        c = np.array([float(r["x"]), float(r["y"]), float(r["z"])])
+        if r.get("centre_sd_vox"):
+            cz.append(np.linalg.norm(c - tc[f2t[int(r["id"])]]) / float(r["centre_sd_vox"]))
+        if r.get("orientation_sd_deg") and "rotation" in p:
+            Rf = np.array([float(r["r%d%d" % (i, j)]) for i in range(3) for j in range(3)]).reshape(3, 3)
+            Rt = np.array(p["rotation"])
+            ang = min(angle_deg(Rf, Rt @ S) for S in sym)
+            oz.append(ang / float(r["orientation_sd_deg"]))
+    out = {"n_centre": len(cz), "n_orientation": len(oz), "centre_z": cz, "orientation_z": oz}
+    if cz:
+        out["centre_z_med"] = float(np.median(cz))
+    if oz:
+        out["orientation_z_med"] = float(np.median(oz))
+    return out
+
+
 def pooled_summary(results):
     """Median |z| and the fraction within 2σ over every contact of several calibrations, by kind."""
     out = {}

@@ -220,8 +220,8 @@ COLUMNS = ["set", "name", "seed", "kind", "n", "alpha", "d_vox", "d_spread", "co
            "contact_r", "contact_f1", "contact_f1_resolved", "contact_false_far", "floor_p", "floor_r", "floor_f1",
            "pp_true", "pp_p_own", "pp_r_own", "pp_f1_own", "wall_true", "wall_p_own", "wall_r_own", "wall_f1_own",
            "floor_true", "floor_p_own", "floor_r_own", "floor_f1_own", "gap_n", "gap_err_med", "gap_z_med", "gap_in_2sd",
-           "pairs_true", "pairs_sure", "pairs_possible", "pairs_called", "pairs_sure_false", "wall_s", "analyze_s",
-           "error"]
+           "pairs_true", "pairs_sure", "pairs_possible", "pairs_called", "pairs_sure_false", "centre_z_med",
+           "orient_z_med", "wall_s", "analyze_s", "error"]
 
 
 def fmt(v, nd=3):
@@ -298,6 +298,12 @@ def one_scene(sc, set_name, args):
                    pairs_called=g["called_pairs"], pairs_sure_false=g["sure_not_true"])
     except Exception as e:
         row["error"] = "gap calibration: %s" % e
+    try:  # the fits' own σ (particles.csv) against their errors: a Gaussian's median |error| / σ is 1.54
+        pc = gap_calibration.pose_calibration(os.path.join(sdir, "scene.json"), adir)
+        json.dump(pc, open(os.path.join(base, "pose_calibration.json"), "w"))
+        row.update(centre_z_med=pc.get("centre_z_med", ""), orient_z_med=pc.get("orientation_z_med", ""))
+    except Exception as e:
+        row["error"] = "pose calibration: %s" % e
     if args.clean:
         os.remove(os.path.join(sdir, "volume.raw"))
     return row
@@ -398,7 +404,7 @@ def main(argv=None):
         t = time.time()
         row = one_scene(sc, args.set, args)
         rows.append(row)
-        if row["error"] and not row["error"].startswith(("breakdown", "gap calibration")):
+        if row["error"] and not row["error"].startswith(("breakdown", "gap calibration", "pose calibration")):
             failed.append((sc["name"], row["error"]))
         print("[%d/%d] %-40s %5.1f s  recall %s  contact F1 %s  %s" % (
             k + 1, len(scenes), sc["name"], time.time() - t, fmt(row["recall"]), fmt(row["contact_f1"]),
@@ -415,6 +421,20 @@ def main(argv=None):
     for kind, v in pooled.items():
         print("gap σ, %s: %d contacts, median |error/σ| %.2f (a Gaussian's 0.67), %.0f %% within 2σ" % (
             kind, v["n"], v["median_abs_z"], 100 * v["within_2sigma"]))
+    pose = {}
+    for sc in scenes:
+        path = os.path.join(args.out, sc["name"], "pose_calibration.json")
+        if os.path.exists(path):
+            pc = json.load(open(path))
+            pose.setdefault(sc["kind"], {"centre_z": [], "orientation_z": []})
+            for k in ("centre_z", "orientation_z"):
+                pose[sc["kind"]][k] += pc.get(k, [])
+    pooled_pose = {kind: {k + "_med": float(np.median(v[k])) if v[k] else None for k in v} | {"n": len(v["centre_z"])}
+                   for kind, v in pose.items()}
+    json.dump(pooled_pose, open(os.path.join(args.out, "pose_calibration.json"), "w"), indent=1)
+    for kind, v in pooled_pose.items():
+        print("pose σ, %s: %d particles, median |error|/σ centre %s, orientation %s (a Gaussian's 1.54)" % (
+            kind, v["n"], fmt(v["centre_z_med"]), fmt(v["orientation_z_med"])))
     print("%d scenes in %.0f s → %s" % (len(rows), time.time() - t0, os.path.join(args.out, "matrix.csv")))
     for name, err in failed:
         print("FAILED: %s: %s" % (name, err), file=sys.stderr)

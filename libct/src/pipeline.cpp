@@ -440,6 +440,14 @@ void mark_container(const Segmentation& seg, const SegmentParams& p, double extr
   if (seg.floor) mark_floor(*seg.floor, p.floor_margin_vox + extra_vox, m);
 }
 
+// The fits' options with the scan's measured noise σ (the overlaps' expected value; 0 — the fits' own rms — without a
+// measurement, e.g. with a manual threshold).
+MatchOptions scan_match_options(const AnalyzeParams& p, const Segmentation& seg) {
+  MatchOptions m = p.match;
+  m.noise_sigma = std::isfinite(seg.noise.air_sigma) && seg.noise.air_sigma > 0 ? seg.noise.air_sigma : 0.0;
+  return m;
+}
+
 // The masks a particle is measured with: its own core (a split piece gets its own) and the foreign mask — the
 // neighbours' cores dilated by reach_vox (as cut with the crop), the other pieces of a split component, the tube
 // wall. Copies where the crop's masks are shared by several pieces or must change.
@@ -477,7 +485,7 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   const double t = seg.threshold;
   if (shape.is_sphere()) {
     const Eigen::Vector3d c0 = cand.centroid_vox;
-    const SphereFit f = fit_sphere(crop.grey, lo, foreign, t, shape, sp, c0, p.match);
+    const SphereFit f = fit_sphere(crop.grey, lo, foreign, t, shape, sp, c0, scan_match_options(p, seg));
     r.pose.centre_vox = f.centre_vox;
     r.radius_vox = f.radius_vox;
     r.pose_cov = PoseCovariance::Zero();
@@ -595,7 +603,8 @@ void refine_sphere(ParticleCrop& crop, const Candidate& cand, bool crop_shared, 
   first.centre_cov_vox = r.pose_cov.topLeftCorner<3, 3>();
   first.radius_var_vox2 = r.radius_var_vox2;
   first.centre_radius_cov_vox2 = r.centre_radius_cov_vox2;
-  if (!(first.radius_mm > 0) || !(first.particle_level > first.background_level)) return;
+  if (!first.centre_vox.allFinite() || !(first.radius_mm > 0) || !(first.particle_level > first.background_level))
+    return;
   SphereSurroundings s;
   s.neighbours = neighbours;
   if (seg.tube) s.tube = &*seg.tube, s.wall_level = seg.tube->wall_level;
@@ -677,7 +686,7 @@ ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const Sta
   ContactResult c;
   std::vector<ContactBody> bodies;
   std::vector<double> bg, pk;
-  c.pose_variance_factor = pose_variance_factor(a.segmentation, p);
+  c.pose_variance_factor = a.pose_variance_factor;
   for (const ParticleResult& r : a.particles) {
     if (r.failed()) continue;
     ContactBody b = body_from_pose(r.id, r.pose, shape, sp.x_mm);
@@ -729,6 +738,7 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
                                      reader.info().source, in.z_mm, in.y_mm, in.x_mm));
   Analysis a;
   a.segmentation = segment(reader, p.segment, report);
+  a.pose_variance_factor = pose_variance_factor(a.segmentation, p);
   const Segmentation& seg = a.segmentation;
   const Spacing sp = seg.input.spacing;
   const bool sphere = p.segment.L_mm <= p.segment.d_mm;
@@ -753,7 +763,7 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
 
   // Per-particle stages on crops from one more pass.
   std::optional<TemplateModel> model;
-  if (!sphere) model = report.run("template", [&] { return build_template(shape, sp, p.match); });
+  if (!sphere) model = report.run("template", [&] { return build_template(shape, sp, scan_match_options(p, seg)); });
   else report.skip("template", "spheres: centre and radius fit, no orientation");
   if (sphere) report.skip("bends", "spheres have no arms");
   else if (!p.bends) report.skip("bends", "not asked for");
@@ -818,12 +828,15 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
     for (int sweep = 0; sphere && p.refine_with_neighbours && sweep < p.sphere_passes; ++sweep) {
       std::vector<ContactBody> bodies(a.particles.size());
       std::vector<char> usable(a.particles.size(), 0);
-      double r_max = 0;
+      double r_max = 0.5 * shape.d_mm / sp.x_mm;
       for (std::size_t i = 0; i < a.particles.size(); ++i) {
         bodies[i] = body_from_pose(std::int64_t(i), a.particles[i].pose, shape, sp.x_mm);
         bodies[i].radius_vox = a.particles[i].radius_vox;
-        usable[i] = !a.particles[i].failed() && a.particles[i].radius_vox > 0;
+        usable[i] = !a.particles[i].failed() && a.particles[i].radius_vox > 0 &&
+                    a.particles[i].pose.centre_vox.allFinite();
         if (usable[i]) r_max = std::max(r_max, a.particles[i].radius_vox);
+        // a failed fit may have wandered off: its neighbours are found by its core's centroid (and mask it)
+        else bodies[i].centre_vox = a.candidates.candidates[i].centroid_vox;
       }
       // a neighbour within reach of the band (3 σ_e) and its own blur (5 σ_e)
       with_neighbours(bodies, usable, 2.0 * r_max + 9.0 * edge_sigma_vox(p.match.psf_sigma_vox) + 1.0,
@@ -957,7 +970,7 @@ std::string particles_csv(const Analysis& a) {
   for (int q = 0; q < 12; ++q) s += fmt::format(",bend_{}", q);
   s += ",theta_sum,flags,radius_vox,core_voxels,label";
   for (int q = 0; q < 12; ++q) s += fmt::format(",bend_sigma_{}", q);
-  s += ",contacts,wall_contacts,floor_contacts\n";
+  s += ",contacts,wall_contacts,floor_contacts,centre_sd_vox,orientation_sd_deg,radius_sd_vox\n";
   // contact numbers at the primary threshold: particle–particle contacts (a neighbour touched by two arm pairs counts
   // twice, as in contacts.csv), wall and floor contacts
   std::vector<int> z(a.particles.size(), 0), z_wall(a.particles.size(), 0), z_floor(a.particles.size(), 0);
@@ -992,10 +1005,18 @@ std::string particles_csv(const Analysis& a) {
     else
       s += std::string(12, ',');
     if (a.contacts)
-      s += fmt::format(",{},{},{}\n", z[static_cast<std::size_t>(r.id)], z_wall[static_cast<std::size_t>(r.id)],
+      s += fmt::format(",{},{},{}", z[static_cast<std::size_t>(r.id)], z_wall[static_cast<std::size_t>(r.id)],
                        z_floor[static_cast<std::size_t>(r.id)]);
     else
-      s += ",,,\n";
+      s += ",,,";
+    const double f = a.pose_variance_factor, kDeg = 180.0 / 3.14159265358979323846;
+    const double c_sd = std::sqrt(f * r.pose_cov.topLeftCorner<3, 3>().trace() / 3);
+    const double w_sd = kDeg * std::sqrt(f * r.pose_cov.bottomRightCorner<3, 3>().trace() / 3);
+    const double r_sd = std::sqrt(f * r.radius_var_vox2);
+    const bool is_sphere = r.radius_vox > 0;
+    s += std::isfinite(c_sd) ? fmt::format(",{:.6g}", c_sd) : std::string(",");
+    s += !is_sphere && std::isfinite(w_sd) ? fmt::format(",{:.6g}", w_sd) : std::string(",");
+    s += is_sphere && std::isfinite(r_sd) ? fmt::format(",{:.6g}\n", r_sd) : std::string(",\n");
   }
   return s;
 }

@@ -284,6 +284,7 @@ void MatchOptions::validate() const {
   if (refine_iterations < 0) bad("refine_iterations", refine_iterations, "must be ≥ 0");
   if (refine_max_voxels < 1000) bad("refine_max_voxels", double(refine_max_voxels), "must be ≥ 1000");
   if (!std::isfinite(overlap_spacing_vox)) bad("overlap_spacing_vox", overlap_spacing_vox, "must be finite");
+  if (!(noise_sigma >= 0 && std::isfinite(noise_sigma))) bad("noise_sigma", noise_sigma, "must be ≥ 0");
 }
 
 TemplateModel build_template(const StarShape& shape, const Spacing& spacing, const MatchOptions& opt) {
@@ -341,7 +342,8 @@ TemplateModel build_template(const StarShape& shape, const Spacing& spacing, con
       arm_shell_samples(shape.arms[a], h, rho, dr, so, j, [&](const Eigen::Vector3d& p, double wt) {
         const Nearest n = nearest_arm(shape, p);
         if (n.arm != a || n.dist >= r_bin) return;
-        m.interior.push_back({{float(p.x()), float(p.y()), float(p.z())}, float(wt)});
+        const double f = normal_cdf(-(n.dist - r + sigma_e * sigma_e / (2 * r)) / sigma_e);
+        m.interior.push_back({{float(p.x()), float(p.y()), float(p.z())}, float(wt), float(f)});
       });
     }
   return m;
@@ -458,7 +460,11 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
   // were fitted: a global threshold away from it (Otsu on a packing in a tube: 10 % of Δ above the mid level on
   // data-synthetic/pour-a3.3) moves the binarized surface by a quarter of a voxel and costs a d = 10 particle 5 %.
   const double level = have_levels && delta != 0 ? b + 0.5 * delta : threshold;
-  double in_all = 0, in_ok = 0, in_fg = 0, in_out = 0;
+  // and the overlap a perfect fit would have under the noise σ_n (MatchOptions::noise_sigma, else the fit's residual
+  // rms): Σ w Φ((b + Δ f − level)/σ_n) over the same samples — at a CNR of 2–3 the noise alone takes 15–20 % of a
+  // correctly fitted particle below its mid level, and the paper's 0.87 failed every particle of such a scan
+  const double sigma_n = opt.noise_sigma > 0 ? opt.noise_sigma : res.rms_residual;
+  double in_all = 0, in_ok = 0, in_fg = 0, in_out = 0, in_expected = 0;
   for (const InteriorSample& t : model.interior) {
     const Eigen::Vector3d q = c + R * Eigen::Vector3d(t.p[0], t.p[1], t.p[2]);
     double v = 0;
@@ -468,13 +474,16 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
     if (at != Image::At::ok) continue;
     in_ok += t.w;
     if (v > level) in_fg += t.w;
+    const double m = b + delta * double(t.f);
+    in_expected += t.w * (have_levels && sigma_n > 0 ? normal_cdf((m - level) / sigma_n) : double(m > level));
   }
   res.overlap = in_ok > 0 ? in_fg / in_ok : 0.0;
-  if (failed || !have_levels)
+  res.expected_overlap = in_ok > 0 && have_levels ? in_expected / in_ok : 1.0;
+  if (failed || !have_levels || in_ok == 0)
     append_flag(res.flags, "failed");
-  else if (res.overlap < opt.overlap_failed)
+  else if (res.overlap < opt.overlap_failed * res.expected_overlap)
     append_flag(res.flags, "failed");
-  if (res.overlap < opt.overlap_bent) append_flag(res.flags, "bent");
+  if (res.overlap < opt.overlap_bent * res.expected_overlap) append_flag(res.flags, "bent");
   if (!res.converged) append_flag(res.flags, "not_converged");
   if (in_all > 0 && in_out > 0.02 * in_all) append_flag(res.flags, "truncated");
   if (in_all > 0 && in_all - in_ok - in_out > 0.02 * in_all) append_flag(res.flags, "masked");
@@ -501,28 +510,27 @@ struct SphereBandVoxel {
 
 constexpr double kFarSigmas = 5.0;  // a blurred surface further than this many σ_e adds nothing measurable
 
-// The others' occupancies at x (mm; voxel = x / vox, cubic voxels in the pipeline's second pass).
-void add_surroundings(const SphereSurroundings& s, std::span<const std::size_t> near, double vox, double sigma,
-                      SphereBandVoxel& p) {
-  const double sv = sigma / vox;  // σ_e in voxels
-  const Eigen::Vector3d xv = p.x / vox;
+// The others' occupancies at x (mm; its voxel coordinates x ⊘ S, the others' geometry in voxels of the x size —
+// the pipeline's voxels are cubic).
+void add_surroundings(const SphereSurroundings& s, std::span<const std::size_t> near, const Eigen::Vector3d& S,
+                      double sigma, SphereBandVoxel& p) {
+  const double sv = sigma / S.x();  // σ_e in voxels
+  const Eigen::Vector3d xv = p.x.cwiseQuotient(S);
   for (std::size_t j : near) {
     const ContactBody& n = s.neighbours[j];
     const double rj = n.radius_vox, z = ((xv - n.centre_vox).norm() - rj + sv * sv / rj) / sv;
     if (z < kFarSigmas) p.f_nb += normal_cdf(-z);  // beyond: < 3·10⁻⁷ of Δ
   }
-  if (s.floor && xv.z() - s.floor->z_vox < kFarSigmas * sv) {
-    const double f = normal_cdf((s.floor->z_vox - xv.z()) / sv);
-    p.f_c += f, p.g_c += s.floor_level * f;
-  }
+  // the container: the union of floor and wall (where they meet, the floor's level)
+  double f_floor = 0, f_wall = 0;
+  if (s.floor && xv.z() - s.floor->z_vox < kFarSigmas * sv) f_floor = normal_cdf((s.floor->z_vox - xv.z()) / sv);
   if (s.tube) {
     const double rho = tube_radial_distance_vox(*s.tube, xv);
-    if (s.tube->inner_radius_vox - rho < kFarSigmas * sv) {
-      const double f =
-          normal_cdf((rho - s.tube->inner_radius_vox) / sv) - normal_cdf((rho - s.tube->outer_radius_vox) / sv);
-      p.f_c += f, p.g_c += s.wall_level * f;
-    }
+    if (s.tube->inner_radius_vox - rho < kFarSigmas * sv)
+      f_wall = normal_cdf((rho - s.tube->inner_radius_vox) / sv) - normal_cdf((rho - s.tube->outer_radius_vox) / sv);
   }
+  p.f_c = f_floor + f_wall * (1 - f_floor);
+  p.g_c = s.floor_level * f_floor + s.wall_level * f_wall * (1 - f_floor);
 }
 
 // Gauss–Newton on (centre, radius, b, Δ) over the voxels within the band of the current ball, the model
@@ -551,14 +559,19 @@ bool sphere_gauss_newton(VolumeView<const std::uint16_t> grey, Offset lo, MaskVi
   std::vector<std::array<double, 3>> cache;  // f_nb, f_c, g_c; NaN = not yet computed
   if (others) {
     local = *others;
-    const double room = r + 2 * wband + 2 * vox + kFarSigmas * sigma;  // mm, from the start's centre
-    const Eigen::Vector3d cv = c / vox;
+    const double room = (r + 2 * wband + 2 * vox + kFarSigmas * sigma) / S.x();  // voxels, from the start's centre
+    const Eigen::Vector3d cv = c.cwiseQuotient(S);
     for (std::size_t j = 0; j < others->neighbours.size(); ++j) {
       const ContactBody& n = others->neighbours[j];
-      if ((n.centre_vox - cv).norm() < room / vox + n.radius_vox) near.push_back(j);
+      if ((n.centre_vox - cv).norm() < room + n.radius_vox) near.push_back(j);
     }
-    if (local.floor && cv.z() - room / vox >= local.floor->z_vox) local.floor = nullptr;
-    if (local.tube && tube_wall_clearance_vox(*local.tube, cv) >= room / vox) local.tube = nullptr;
+    if (local.floor && cv.z() - room >= local.floor->z_vox) local.floor = nullptr;
+    if (local.tube) {  // the clearance at the box's top and bottom too (a split cell's upper tube is offset)
+      double clearance = tube_wall_clearance_vox(*local.tube, cv);
+      for (double dz : {-room, room})
+        clearance = std::min(clearance, tube_wall_clearance_vox(*local.tube, cv + Eigen::Vector3d(0, 0, dz)));
+      if (clearance >= room) local.tube = nullptr;
+    }
     const double ext = r + wband + 2 * vox;
     const Eigen::Vector3d a = (c - Eigen::Vector3d::Constant(ext)).cwiseQuotient(S) - L;
     const Eigen::Vector3d z = (c + Eigen::Vector3d::Constant(ext)).cwiseQuotient(S) - L;
@@ -572,13 +585,13 @@ bool sphere_gauss_newton(VolumeView<const std::uint16_t> grey, Offset lo, MaskVi
   auto surroundings = [&](index_t i, index_t j, index_t k, SphereBandVoxel& p) {
     const index_t ci = i - bi0, cj = j - bj0, ck = k - bk0;
     if (ci < 0 || cj < 0 || ck < 0 || ci >= bnz || cj >= bny || ck >= bnx) {
-      add_surroundings(local, near, vox, sigma, p);
+      add_surroundings(local, near, S, sigma, p);
       return;
     }
     std::array<double, 3>& e = cache[std::size_t((ci * bny + cj) * bnx + ck)];
     if (std::isnan(e[0])) {
       SphereBandVoxel q{p.x, p.v};
-      add_surroundings(local, near, vox, sigma, q);
+      add_surroundings(local, near, S, sigma, q);
       e = {q.f_nb, q.f_c, q.g_c};
     }
     p.f_nb = e[0], p.f_c = e[1], p.g_c = e[2];
@@ -701,7 +714,7 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
   // perfect fit would have under the fit's own residual noise σ_n: Σ Φ((m − t)/σ_n) over the same voxels, m the
   // model grey there (at a CNR of 2–3 the noise alone takes 10–15 % of a correctly fitted ball below t).
   const double r_bin = r - sigma * sigma / r;
-  const double sigma_n = out.rms_residual;
+  const double sigma_n = opt.noise_sigma > 0 ? opt.noise_sigma : out.rms_residual;
   double n_in = 0, n_fg = 0, n_expected = 0;
   {
     const Eigen::Vector3d a = (c - Eigen::Vector3d::Constant(r)).cwiseQuotient(S) - L;
@@ -722,7 +735,7 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
   }
   out.overlap = n_in > 0 ? n_fg / n_in : 0;
   out.expected_overlap = n_in > 0 ? n_expected / n_in : 0;
-  if (!ok || out.overlap < opt.overlap_failed * out.expected_overlap) append_flag(out.flags, "failed");
+  if (!ok || n_in == 0 || out.overlap < opt.overlap_failed * out.expected_overlap) append_flag(out.flags, "failed");
   if (!out.converged) append_flag(out.flags, "not_converged");
   return out;
 }

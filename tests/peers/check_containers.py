@@ -4,7 +4,7 @@ than the particles — polydisperse spheres (d ± 25 %, container at 0.4 of the 
 (container at 0.4, correlated noise, a two-Gaussian PSF) — through `ct analyze` and `ct score` (bench/validation's
 tuning scenes t2 and t5): every particle found but the spheres' (≥ 97.5 %, after the polydisperse re-run), the wall's and the floor's contacts found
 (recall ≥ 0.9; the spheres' floor ≥ 0.85), contact F1 over all pairs ≥ 0.9, no false contact at a gap ≥ 1 voxel; the
-contact gaps' σ against their true errors (bench/validation/gap_calibration.py).
+contact gaps' σ and the fits' own σ against their true errors (bench/validation/gap_calibration.py).
 
     check_containers.py CT_BINARY WORK_DIR
 """
@@ -54,17 +54,24 @@ def main():
             bad.append("%s: the polydisperse re-run %s" % (name, "did not run" if name.startswith("t2") else "ran"))
         if int(num("contact_false_far")) != 0:
             bad.append("%s: %s contacts called at a gap ≥ 1 voxel" % (name, row["contact_false_far"]))
-        # the gaps' σ (contacts.hpp gap_sd_vox): for the hexapods no pair the poses call surely touching is apart,
-        # their |error / σ| has a median within a factor 2 of a Gaussian's 0.674 and their true touching pairs lie in
-        # the range the poses allow; the spheres' σ is known to be low (their fitted radii's bias): within a factor 4,
-        # and their "sure" pairs are not checked (bench/RESULTS.md: 1 of 3 wrong on this scene)
+        # the gaps' σ (contacts.hpp gap_sd_vox): no pair the poses call surely touching is apart, the |error / σ|
+        # has a median within a factor 2 of a Gaussian's 0.674 (the spheres since their refit with the neighbours
+        # modelled: 0.78 here, 1.3 before) and, for the hexapods, the true touching pairs lie in the range the poses
+        # allow
         hexapods = name.startswith("t5")
         sure_false, z = int(num("pairs_sure_false")), num("gap_z_med")
-        z_max = 1.35 if hexapods else 2.7
         print("%-26s %-13s %.3f (need %.2f–%.2f); surely touching but apart: %d" % (name, "gap |z| med", z, 0.34,
-                                                                                   z_max, sure_false))
-        if (hexapods and sure_false) or not 0.34 <= z <= z_max:
+                                                                                   1.35, sure_false))
+        if sure_false or not 0.34 <= z <= 1.35:
             bad.append("%s: gap calibration: median |z| %.3f, %d sure pairs apart" % (name, z, sure_false))
+        # the fits' own σ (particles.csv centre_sd_vox, orientation_sd_deg) against their errors: the median of
+        # |error| / σ within a factor 3 of a Gaussian's 1.54 (t2 2.5, t5 0.91 and 0.69: its correlated noise's
+        # factor overstates σ)
+        for col in ("centre_z_med",) + (("orient_z_med",) if hexapods else ()):
+            zc = num(col)
+            print("%-26s %-13s %.3f (need 0.51–4.6)" % (name, col, zc))
+            if not 0.51 <= zc <= 4.6:
+                bad.append("%s: pose calibration: %s %.3f outside 0.51–4.6" % (name, col, zc))
         if name.startswith("t5") and not num("pairs_sure") <= num("pairs_true") <= num("pairs_possible"):
             bad.append("%s: true touching pairs %d outside the poses' range %d–%d" % (
                 name, num("pairs_true"), num("pairs_sure"), num("pairs_possible")))

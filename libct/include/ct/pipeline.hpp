@@ -243,6 +243,10 @@ struct Analysis {
   // Polydisperse spheres: the result is the second analysis's, at AnalyzeParams::polydisperse_erosion_fraction
   // (segmentation.erosion_radius_mm is the one used; the run report holds both analyses' stages).
   bool polydisperse_rerun = false;
+  // What the scan's measured noise correlation does to the fits' white-noise variances (noise.hpp
+  // correlated_noise_variance_factor; 1 for white noise or without a measurement): particles.csv's σ columns and the
+  // contacts' gap σ carry it.
+  double pose_variance_factor = 1;
 };
 
 // ParameterError from params.validate(), and naming the file when its voxels are not cubic (|y/x − 1| or |z/x − 1|
@@ -253,9 +257,12 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& params, RunReport&
 std::vector<ScanParticle> scan_particles(const Analysis& a);
 
 // particles.csv: id,x,y,z,r00,r01,r02,r10,r11,r12,r20,r21,r22,overlap,bend_0..bend_11,theta_sum,flags, then
-// radius_vox,core_voxels,label,bend_sigma_0..bend_sigma_11,contacts,wall_contacts,floor_contacts (see README). Bends
-// are empty for spheres and when bends were not asked for; contacts (particle–particle contacts at the primary
-// threshold), wall_contacts and floor_contacts are empty when contacts did not run.
+// radius_vox,core_voxels,label,bend_sigma_0..bend_sigma_11,contacts,wall_contacts,floor_contacts,centre_sd_vox,
+// orientation_sd_deg,radius_sd_vox (see README). Bends are empty for spheres and when bends were not asked for;
+// contacts (particle–particle contacts at the primary threshold), wall_contacts and floor_contacts are empty when
+// contacts did not run. The σ columns: the final fit's covariance times Analysis::pose_variance_factor, per axis
+// (√(trace/3) of the translation block; of the rotation block in degrees — |error| of a Gaussian has its median at
+// 1.54 σ); radius_sd_vox for spheres; empty when not measured.
 std::string particles_csv(const Analysis& a);
 
 // skeletons.csv: id,x,y,z — one row per skeleton voxel (ParticleResult::skeleton_vox), particle by particle in

@@ -34,8 +34,11 @@
 // threshold off the mid level would move the binarized surface and the overlap with it), samples outside the crop or in foreign voxels not counted. The template's solid is first shrunk by the
 // blur's half-level shift σ_e²/(2r) (a blurred cylinder of radius r crosses the mid level that far inside its
 // surface; without it a straight d = 10 voxel arm scores 0.91 at σ = 1.5 and 0.81 at σ = 2), so a straight
-// particle scores ≈ 1 whatever the blur and bends or failures lower it. Flags ('|'-separated): "bent" (overlap <
-// overlap_bent, 0.95), "failed" (overlap < overlap_failed, 0.87, or no fit), "not_converged", "truncated" (more
+// particle scores ≈ 1 whatever the blur and bends or failures lower it. Noise lowers it too (at a CNR of 2–3 by
+// 15–20 %): the flags compare it with expected_overlap, the overlap a perfect fit would have under the noise σ_n
+// (MatchOptions::noise_sigma, else the fit's residual rms; ≈ 1 at a CNR of 8 and above). Flags ('|'-separated):
+// "bent" (overlap < overlap_bent × expected_overlap, 0.95), "failed" (overlap < overlap_failed × expected_overlap,
+// 0.87, or no fit), "not_converged", "truncated" (more
 // than 2 % of the template's interior outside the crop), "masked" (more than 2 % of it in foreign voxels: a touching
 // neighbour or the tube wall), "few_samples" (under 50 % of the band usable).
 //
@@ -43,12 +46,14 @@
 // the voxels in the band ||x − c| − r| < band_sigmas · σ_e, same robust weights and foreign mask; no orientation.
 // The profile is Φ((r − σ_e²/r − |x − c|)/σ_e): a blurred ball's half level lies σ²/r inside its surface (exact
 // to first order in σ/r; without it the radius comes out 0.11 voxel short for r = 10, σ = 1).
-// Its overlap counts the voxel centres inside the fitted ball shrunk by σ_e²/r.
+// Its overlap counts the voxel centres inside the fitted ball shrunk by σ_e²/r; "failed" when it lies below
+// overlap_failed × the overlap a perfect fit would have under the noise (SphereFit::expected_overlap), or when no
+// voxel centre lies inside.
 //
 // Conventions: positions (x, y, z) in voxels of the whole volume (voxel [i, j, k] of a crop at (k + lo.x,
 // j + lo.y, i + lo.z)); geometry in mm through the spacing (anisotropic allowed; σ_e uses the mean spacing).
 // Rotation columns = body axes in the lab frame. foreign: uint8, the grey crop's shape, non-zero = ignore; an
-// empty view (data() == nullptr) = none. Memory: 44 bytes per band sample and 16 per interior sample (about 1 to
+// empty view (data() == nullptr) = none. Memory: 44 bytes per band sample and 20 per interior sample (about 1 to
 // 3 MB for a paper-size α = 10 particle; the TemplateModel is built once per shape and shared read-only by
 // threads); no copy of the image. Single-threaded per call (the pipeline runs particles in parallel).
 #pragma once
@@ -87,6 +92,9 @@ struct MatchOptions {
   double overlap_spacing_vox = 0.0;       // interior sample spacing for the overlap; ≤ 0: max(1, d_vox / 12)
   double overlap_bent = 0.95;             // flag "bent" below this overlap (paper: bending)
   double overlap_failed = 0.87;           // flag "failed" below this overlap (paper: failure)
+  // fit_sphere: the scan's noise σ (grey) its expected overlap assumes; 0: the fit's own residual rms (which also
+  // holds its misfit: more lenient the worse the fit — the pipeline gives the measured air σ)
+  double noise_sigma = 0;
   void validate() const;                  // ParameterError naming the option
 };
 
@@ -100,6 +108,7 @@ struct TemplateSample {
 struct InteriorSample {
   float p[3];  // position (body mm)
   float w;     // volume element (mm³)
+  float f;     // the model's occupancy there, Φ(−(dist − r + σ_e²/(2r))/σ_e) (the expected overlap's grey)
 };
 struct TemplateLevel {
   double sigma_mm = 0;  // model edge width σ_k
@@ -124,6 +133,9 @@ struct MatchResult {
   // without that stage (refine_iterations = 0, or too few voxels).
   PoseCovariance pose_cov = unmeasured_pose_covariance();
   double overlap = 0;           // fraction of the template volume above threshold (see above)
+  // the overlap a perfect fit would have under the noise (as SphereFit::expected_overlap): "failed" and "bent" are
+  // judged on overlap / expected_overlap
+  double expected_overlap = 1;
   double background_level = 0;  // fitted b
   double particle_level = 0;    // fitted b + Δ
   double rms_residual = 0;      // weighted RMS of e at the end (grey units)
@@ -154,9 +166,10 @@ struct SphereFit {
   double radius_var_vox2 = std::numeric_limits<double>::quiet_NaN();
   Eigen::Vector3d centre_radius_cov_vox2 = Eigen::Vector3d::Zero();  // Cov(centre, radius), voxels²
   double overlap = 0;     // as for the template: fraction of the fitted ball above threshold
-  // The overlap a perfect fit would have under the fit's residual noise (Σ Φ((m − t)/σ_n) / n over the same voxels,
-  // m the model's grey): "failed" when overlap < overlap_failed × expected_overlap (1 without noise; at a CNR of 2–3
-  // ≈ 0.9, where the plain overlap test failed correctly fitted spheres).
+  // The overlap a perfect fit would have under the noise (Σ Φ((m − t)/σ_n) / n over the same voxels, m the model's
+  // grey, σ_n = MatchOptions::noise_sigma or the fit's residual rms): "failed" when overlap < overlap_failed ×
+  // expected_overlap (1 without noise for a threshold below the mid level; at a CNR of 2–3 ≈ 0.9, where the plain
+  // overlap test failed correctly fitted spheres).
   double expected_overlap = 1;
   double background_level = 0, particle_level = 0, rms_residual = 0;
   int iterations = 0;
