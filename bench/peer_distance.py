@@ -2,18 +2,20 @@
 
 Driver (run it with Debian's python, the one that has scipy):
     /usr/bin/python3 bench/peer_distance.py run --bench BUILD/bench/bench_distance [--sizes 256 512]
-        [--workdir DIR] [--reps 3] [--scipy-runs 3 1] [--threads 2]
+        [--workdir DIR] [--reps 3] [--threads 2]
   1. `bench_distance --write-npy N DIR/hexapod_mask_N.npy` writes the mask (uint8, C order) once per size;
-  2. Google Benchmark timings of libct (median of --reps repetitions; the bench reads the same .npy);
-  3. one process per function (`bench_distance --once FUNC FILE`) for the peak RSS (ru_maxrss) before/after;
-  4. one process per scipy run (`peer_distance.py scipy FILE R`): distance_transform_edt, then (edt >= R) for the
-     erosion, with its ru_maxrss before/after; --scipy-runs gives the number of runs per size (36 s and 6.5 GB at
-     512³: once is enough);
+  2. --reps interleaved rounds, each a fresh process per call: scipy (`peer_distance.py scipy FILE R`:
+     distance_transform_edt, then (edt >= R) for the erosion, single-threaded), then each libct function
+     (`bench_distance --once FUNC FILE`: one call's time and its ru_maxrss before/after) at 1 thread and at
+     --threads, then ITK (below); medians with min–max. The like-for-like ratio is libct at 1 thread against
+     scipy (which does not thread); ITK, which threads, is compared at --threads;
   5. when Debian's ITK is installed (apt-get install libinsighttoolkit5-dev; --no-itk skips it), ITK's
      SignedMaurerDistanceMapImageFilter on the same mask, same threads (built once from the source below into
      DIR/itk with cmake). Its inside distances are measured to the object's boundary, a different definition:
      only its time and memory are compared;
-  6. checks that both sides agree (Σ of the distances, number of voxels kept by the erosion) and prints the table.
+  6. checks that both sides agree in every round (Σ of the distances, number of voxels kept by the erosion; exit
+     non-zero otherwise) and prints the table. (Google Benchmark timings of the same functions:
+     `CT_BENCH_MASK_DIR=DIR bench_distance --benchmark_filter=/512/`.)
 Bytes per voxel "beyond input and output" = (peak RSS after − peak RSS before − output bytes) / voxels, where
 "before" is measured after the mask has been loaded.
 """
@@ -150,6 +152,10 @@ def last_json(text):
     return json.loads([l for l in text.splitlines() if l.startswith("{")][-1])
 
 
+def med_range(v):
+    return statistics.median(v), min(v), max(v)
+
+
 def run(args):
     import argparse
 
@@ -157,62 +163,67 @@ def run(args):
     p.add_argument("--bench", required=True)
     p.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
     p.add_argument("--workdir", default="/tmp/ct-bench-distance")
-    p.add_argument("--reps", type=int, default=3)
-    p.add_argument("--scipy-runs", type=int, nargs="+", default=[3, 1], help="runs per size, in --sizes order")
-    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--reps", type=int, default=3, help="interleaved rounds per size (each side once per round)")
+    p.add_argument("--threads", type=int, default=2, help="libct's second thread count (and ITK's); the first is 1")
     p.add_argument("--radius", type=float, default=4.0, help="must match bench_distance's kRadius (d/3, voxels)")
     p.add_argument("--no-itk", action="store_true")
     a = p.parse_args(args)
+    if a.reps < 1:
+        sys.exit("peer_distance: --reps must be ≥ 1")
     os.makedirs(a.workdir, exist_ok=True)
     itk = None if a.no_itk else build_itk(a.workdir)
-    env = dict(os.environ, OMP_NUM_THREADS=str(a.threads), CT_BENCH_MASK_DIR=a.workdir)
+    funcs = ("edt_sq", "edt", "erode", "erode_stream")
+    threads = sorted({1, a.threads})
     rows = []
-    for idx, n in enumerate(a.sizes):
+    for n in a.sizes:
         path = os.path.join(a.workdir, f"hexapod_mask_{n}.npy")
         if not os.path.exists(path):
             info = last_json(sh([a.bench, "--write-npy", str(n), path]))
             print(f"mask {n}³ written: foreground {info['foreground']:.4f}", flush=True)
         nvox = n ** 3
-        # libct timings (Google Benchmark, median of the repetitions)
-        gb = json.loads(sh([a.bench, f"--benchmark_filter=/{n}/", f"--benchmark_repetitions={a.reps}",
-                            "--benchmark_report_aggregates_only=true", "--benchmark_format=json"], env))
-        med = {b["run_name"].split("/")[0]: b["real_time"] / 1e3 for b in gb["benchmarks"]
-               if b.get("aggregate_name") == "median"}  # ms → s
-        once = {f: last_json(sh([a.bench, "--once", f, path], env)) for f in ("edt_sq", "edt", "erode", "erode_stream")}
-        runs = a.scipy_runs[min(idx, len(a.scipy_runs) - 1)]
-        sp = [last_json(sh([sys.executable, __file__, "scipy", path, str(a.radius)])) for _ in range(runs)]
-        sp_edt = statistics.median(r["edt_seconds"] for r in sp)
-        sp_erode = statistics.median(r["edt_seconds"] + r["threshold_seconds"] for r in sp)
+        # interleaved rounds: scipy, then every libct function at each thread count, then ITK; a fresh process each
+        sp, once, it = [], {(f, t): [] for f in funcs for t in threads}, []
+        for rep in range(a.reps):
+            sp.append(last_json(sh([sys.executable, __file__, "scipy", path, str(a.radius)])))
+            for t in threads:
+                env = dict(os.environ, OMP_NUM_THREADS=str(t), OMP_WAIT_POLICY="PASSIVE")
+                for f in funcs:
+                    once[(f, t)].append(last_json(sh([a.bench, "--once", f, path], env)))
+            if itk:
+                it.append(last_json(sh([itk, path, str(a.threads)])))
+            print(f"{n}³ round {rep + 1}/{a.reps} done", flush=True)
+        sp_edt = med_range([r["edt_seconds"] for r in sp])
+        sp_erode = med_range([r["edt_seconds"] + r["threshold_seconds"] for r in sp])
         s0 = sp[0]
-        it = last_json(sh([itk, path, str(a.threads)])) if itk else None
         sp_peak = s0["maxrss_after"]
         sp_extra = (s0["maxrss_after"] - s0["maxrss_before"] - s0["output_bytes"]) / nvox
-        # agreement: Σ distance (float32 vs float64) and the eroded voxel count (must be equal)
-        rel = abs(once["edt"]["sum"] - s0["sum"]) / s0["sum"]
-        agree_kept = once["erode"]["kept"] == s0["kept"] == once["erode_stream"]["kept"]
-        print(f"\n{n}³ ({nvox} voxels), {a.threads} threads, scipy {s0['scipy']} ({runs} run(s)); "
-              f"Σ distance rel. diff {rel:.2e}; eroded voxels kept: libct {once['erode']['kept']}, "
-              f"streaming {once['erode_stream']['kept']}, scipy {s0['kept']} -> {'EQUAL' if agree_kept else 'DIFFER'}")
-        hdr = f"{'function':28s} {'libct s':>9s} {'Mvox/s':>8s} {'peak MB':>8s} {'B/vox*':>7s} " \
-              f"{'scipy s':>8s} {'peak MB':>8s} {'B/vox*':>7s} {'speed-up':>9s}"
-        print(hdr)
-        for name, bm, f, sp_t in (("distance_transform_sq", "BM_DistanceTransformSq", "edt_sq", sp_edt),
-                                  ("distance_transform", "BM_DistanceTransform", "edt", sp_edt),
-                                  ("erode (r = 4 vox)", "BM_Erode", "erode", sp_erode),
-                                  ("Eroder, slabs of 16", "BM_ErodeStreaming", "erode_stream", sp_erode)):
-            o = once[f]
+        # agreement in every round: Σ distance (float32 vs float64) and the eroded voxel count (must be equal)
+        rel = max(abs(o["sum"] - s["sum"]) / s["sum"] for t in threads for o, s in zip(once[("edt", t)], sp))
+        kept = {o["kept"] for t in threads for f in ("erode", "erode_stream") for o in once[(f, t)]} | \
+               {s["kept"] for s in sp}
+        agree_kept = len(kept) == 1
+        print(f"\n{n}³ ({nvox} voxels), {a.reps} interleaved rounds, scipy {s0['scipy']} (1 thread); "
+              f"Σ distance rel. diff ≤ {rel:.2e}; eroded voxels kept: {sorted(kept)} -> "
+              f"{'EQUAL' if agree_kept else 'DIFFER'}")
+        print(f"{'function':24s} {'libct 1 thread s':>22s} {'libct %d threads s' % a.threads:>22s} "
+              f"{'peak MB':>8s} {'B/vox*':>7s} {'scipy s':>22s} {'peak MB':>8s} {'B/vox*':>7s} {'1 vs 1':>7s}")
+        for name, f, sp_t in (("distance_transform_sq", "edt_sq", sp_edt), ("distance_transform", "edt", sp_edt),
+                              ("erode (r = 4 vox)", "erode", sp_erode), ("Eroder, slabs of 16", "erode_stream", sp_erode)):
+            t1 = med_range([o["seconds"] for o in once[(f, 1)]])
+            tn = med_range([o["seconds"] for o in once[(f, threads[-1])]])
+            o = once[(f, 1)][0]
             extra = (o["maxrss_after"] - o["maxrss_before"] - o["output_bytes"]) / nvox
-            t = med[bm]
-            row = (f"{name:28s} {t:9.3f} {nvox / t / 1e6:8.0f} {o['maxrss_after'] / 1e6:8.0f} {extra:7.2f} "
-                   f"{sp_t:8.2f} {sp_peak / 1e6:8.0f} {sp_extra:7.2f} {sp_t / t:8.1f}x")
-            print(row)
-            rows.append((n, name, t, sp_t))
+            cell = lambda m: f"{m[0]:.3f} ({m[1]:.3f}–{m[2]:.3f})"
+            print(f"{name:24s} {cell(t1):>22s} {cell(tn):>22s} {o['maxrss_after'] / 1e6:8.0f} {extra:7.2f} "
+                  f"{cell(sp_t):>22s} {sp_peak / 1e6:8.0f} {sp_extra:7.2f} {sp_t[0] / t1[0]:6.1f}x")
+            rows.append((n, name, t1[0], tn[0], sp_t[0]))
         if it:
-            t = med["BM_DistanceTransform"]
-            extra = (it["maxrss_after"] - it["maxrss_before"] - it["output_bytes"]) / nvox
-            print(f"{'ITK SignedMaurer (float32)':28s} {it['seconds']:9.3f} {nvox / it['seconds'] / 1e6:8.0f} "
-                  f"{it['maxrss_after'] / 1e6:8.0f} {extra:7.2f}   -> distance_transform is "
-                  f"{it['seconds'] / t:.1f}x faster than ITK")
+            ti = med_range([r["seconds"] for r in it])
+            tn = statistics.median(o["seconds"] for o in once[("edt", threads[-1])])
+            extra = (it[0]["maxrss_after"] - it[0]["maxrss_before"] - it[0]["output_bytes"]) / nvox
+            print(f"{'ITK SignedMaurer':24s} {ti[0]:.3f} ({ti[1]:.3f}–{ti[2]:.3f}) s at {a.threads} threads, "
+                  f"{it[0]['maxrss_after'] / 1e6:.0f} MB, {extra:.2f} B/vox -> distance_transform at the same "
+                  f"threads is {ti[0] / tn:.1f}x faster")
         print("* B/vox: peak bytes per voxel beyond the input mask and the output (scipy's output is float64)")
         if not agree_kept or rel > 1e-6:
             sys.exit("libct and scipy disagree")
