@@ -316,7 +316,8 @@ def write_outputs(rows, out):
         for r in rows:
             w.writerow([fmt(r.get(c, "")) for c in COLUMNS])
     md_cols = [("name", "scene"), ("shape", "shape"), ("cnr", "CNR"), ("cnr_measured", "CNR meas"),
-               ("container_fraction", "cf"), ("psf", "psf"), ("psf_sigma", "σ"), ("artefacts", "artefacts"),
+               ("container_fraction", "cf"), ("d_spread", "d ±"), ("psf", "psf"), ("psf_sigma", "σ"),
+               ("artefacts", "artefacts"), ("fbp_views", "FBP views"), ("fbp_dose", "dose"),
                ("recall", "recall"), ("precision", "prec"), ("centre_med", "ctr med"), ("centre_p95", "ctr p95"),
                ("orient_med", "ori med°"), ("orient_p95", "ori p95°"), ("bend_med", "bend med°"),
                ("bend_p95", "bend p95°"), ("contact_p", "cP"), ("contact_r", "cR"), ("contact_f1", "cF1"),
@@ -374,6 +375,54 @@ def write_outputs(rows, out):
         fig.savefig(os.path.join(out, "matrix.png"), dpi=90)
     except ValueError as e:  # nothing plottable yet (every scene failed)
         print("matrix.png not written: %s" % e)
+    plt.close(fig)
+    plot_errors(rows, out, plt, num)
+
+
+def plot_errors(rows, out, plt, num):
+    """matrix-errors.png: every accuracy figure and the run time (rows) against each imaging condition (columns):
+    the measured CNR, the container's grey, the size spread, the PSF's σ over the σ the fit assumes (1 voxel) and
+    the dose of the FBP scenes; one point per scene, by kind."""
+    ys = [("recall", "particle recall", False), ("contact_f1", "contact F1", False),
+          ("centre_med", "centre median (vox)", True), ("orient_med", "orientation median (°)", True),
+          ("bend_p95", "bend p95 (°)", True), ("analyze_s", "ct analyze (s)", True)]
+    xs = [("cnr_measured", "CNR (measured)", True), ("container_fraction", "container fraction", False),
+          ("d_spread", "size spread (± fraction)", False), ("psf_ratio", "PSF σ / assumed σ", True),
+          ("fbp_dose", "FBP dose (photons)", True)]
+    fig, axes = plt.subplots(len(ys), len(xs), figsize=(3.2 * len(xs), 2.4 * len(ys)), squeeze=False)
+    for i, (yk, ylab, ylog) in enumerate(ys):
+        for j, (xk, xlab, xlog) in enumerate(xs):
+            ax = axes[i][j]
+            for kind, mk, colour in (("spheres", "o", "C0"), ("hexapods", "^", "C1")):
+                pts = []
+                for r in rows:
+                    if r["kind"] != kind:
+                        continue
+                    x = num(r, "psf_sigma") / 1.0 if xk == "psf_ratio" else num(r, xk)
+                    if xk == "fbp_dose" and not num(r, "fbp_views") > 0:
+                        continue
+                    y = num(r, yk)
+                    if not (math.isnan(x) or math.isnan(y)) and (not ylog or y > 0) and (not xlog or x > 0):
+                        pts.append((x, y))
+                if pts:
+                    ax.scatter(*zip(*pts), marker=mk, s=25, label=kind, color=colour)
+            if xlog:
+                ax.set_xscale("log")
+            if ylog:
+                ax.set_yscale("log")
+            if i == len(ys) - 1:
+                ax.set_xlabel(xlab, fontsize=8)
+            if j == 0:
+                ax.set_ylabel(ylab, fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle("validation matrix (%s): errors and run time against the imaging conditions" % rows[0]["set"])
+    try:
+        fig.tight_layout()
+        fig.savefig(os.path.join(out, "matrix-errors.png"), dpi=80)
+    except ValueError as e:
+        print("matrix-errors.png not written: %s" % e)
     plt.close(fig)
 
 
