@@ -162,6 +162,7 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
   j["parameters"]["polydisperse_erosion_fraction"] = p.polydisperse_erosion_fraction;
   j["parameters"]["sphere_passes"] = p.sphere_passes;
   j["polydisperse_rerun"] = an.polydisperse_rerun;
+  j["polydisperse_rerun_rejected"] = an.polydisperse_rerun_rejected;
   j["parameters"]["psf_sigma_vox"] = p.match.psf_sigma_vox;
   j["parameters"]["skeletons"] = p.skeletons;
   if (!shape.is_sphere() && p.bends) {

@@ -890,26 +890,40 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
     // a spread the fits' own uncertainty does not explain
     if (s.n >= 5 && s.p10_over_median < p.polydisperse_p10_ratio &&
         s.median_vox - s.p10_vox > 3.0 * s.median_sd_vox) {
-      report.run("polydisperse spheres", [&] {
-        report.note("polydisperse spheres",
-                    fmt::format("fitted radii's p10 / median {:.3f} < {:g} ({} spheres; median − p10 = {:.2f} voxel, "
-                                "the fits' σ {:.3f}): the analysis again with the erosion at {:g} d",
-                                s.p10_over_median, p.polydisperse_p10_ratio, s.n, s.median_vox - s.p10_vox,
-                                s.median_sd_vox, p.polydisperse_erosion_fraction));
-      });
+      const std::string why = fmt::format("fitted radii's p10 / median {:.3f} < {:g} ({} spheres; median − p10 = "
+                                          "{:.2f} voxel, the fits' σ {:.3f}): the analysis again with the erosion at "
+                                          "{:g} d",
+                                          s.p10_over_median, p.polydisperse_p10_ratio, s.n, s.median_vox - s.p10_vox,
+                                          s.median_sd_vox, p.polydisperse_erosion_fraction);
+      report.run("polydisperse spheres", [&] { report.note("polydisperse spheres", why); });
       AnalyzeParams q = p;
       q.segment.erosion_fraction = p.polydisperse_erosion_fraction;
       q.polydisperse_erosion_fraction = 0;  // one second analysis, never a third
-      a = Analysis{};                       // the first one's memory is given back before the second reads
+      // The second analysis is there to find the small spheres the first one's erosion lost: it is kept only when
+      // it fits more spheres. (Correlated noise can join the cores at the lower erosion into a few components whose
+      // split pieces fit worse — held-out h102: 35 → 3 components, 37 spheres either way, centre median 0.17 →
+      // 0.33 voxel.) The first analysis is held meanwhile (its particles and component runs, no volume).
+      const auto fitted = [](const Analysis& x) {
+        return std::count_if(x.particles.begin(), x.particles.end(), [](const ParticleResult& r) { return !r.failed(); });
+      };
       Analysis b = analyze(reader, q, report);
-      b.polydisperse_rerun = true;
-      return b;
+      const auto n_first = fitted(a), n_second = fitted(b);
+      if (n_second <= n_first) {
+        report.note("polydisperse spheres",
+                    fmt::format("{}; the second analysis fitted {} spheres, the first {}: the first kept", why,
+                                n_second, n_first));
+        a.polydisperse_rerun_rejected = true;
+      } else {
+        b.polydisperse_rerun = true;
+        return b;
+      }
+    } else {
+      report.skip("polydisperse spheres",
+                  fmt::format("fitted radii's p10 / median {:.3f} ({} spheres; median − p10 = {:.2f} voxel, the fits' "
+                              "σ {:.3f}): one size (the line: < {:g} and more than 3 σ)",
+                              s.p10_over_median, s.n, s.median_vox - s.p10_vox, s.median_sd_vox,
+                              p.polydisperse_p10_ratio));
     }
-    report.skip("polydisperse spheres",
-                fmt::format("fitted radii's p10 / median {:.3f} ({} spheres; median − p10 = {:.2f} voxel, the fits' "
-                            "σ {:.3f}): one size (the line: < {:g} and more than 3 σ)",
-                            s.p10_over_median, s.n, s.median_vox - s.p10_vox, s.median_sd_vox,
-                            p.polydisperse_p10_ratio));
   }
   if (!p.contacts) {
     report.skip("contacts", "not asked for");

@@ -153,7 +153,8 @@ struct AnalyzeParams {
   // Spheres of several sizes: the nominal erosion (d/3) leaves the smallest spheres of a ±25 % packing (d ≈ 0.75–0.8
   // of the nominal) a core under a voxel, and they are lost. When the fitted diameters' 10th percentile lies below
   // polydisperse_p10_ratio × their median (at least 5 spheres fitted), the analysis runs once more with the erosion
-  // at polydisperse_erosion_fraction × d; the run report records it (stage "polydisperse spheres"). Only with the
+  // at polydisperse_erosion_fraction × d, whose result is kept when it fits more spheres than the first (else the
+  // first is; Analysis::polydisperse_rerun / _rejected); the run report records it (stage "polydisperse spheres"). Only with the
   // default erosion (a user's own --erosion-fraction / --erosion-vox is kept). 0: never. Chosen on the validation
   // matrix's tuning set (bench/RESULTS.md): d/4 brings its polydisperse scenes t2 / t7 from recall 0.95 / 0.725 to
   // 0.975 / 0.975 but costs the monodisperse ones (t1 contact F1 0.967 → 0.938, t18 recall 1.00 → 0.87), whose
@@ -243,6 +244,9 @@ struct Analysis {
   // Polydisperse spheres: the result is the second analysis's, at AnalyzeParams::polydisperse_erosion_fraction
   // (segmentation.erosion_radius_mm is the one used; the run report holds both analyses' stages).
   bool polydisperse_rerun = false;
+  // The second analysis ran but fitted no more spheres than this first one, which was kept (report stage
+  // "polydisperse spheres" says so).
+  bool polydisperse_rerun_rejected = false;
   // What the scan's measured noise correlation does to the fits' white-noise variances (noise.hpp
   // correlated_noise_variance_factor; 1 for white noise or without a measurement): particles.csv's σ columns and the
   // contacts' gap σ carry it.
