@@ -571,3 +571,31 @@ TEST(TemplateMatch, SphereRefitWithNeighboursAndFloorModelled) {
   Mask wrong(Shape{3, 3, 3}, sp, {});
   EXPECT_THROW(refine_sphere_with_neighbours(grey.view(), {}, wrong.view(), sp, ok, {}), ParameterError);
 }
+
+// A large sphere (d = 60 voxels: 70 000 band voxels) is fitted on a thinned band (MatchOptions::refine_max_voxels,
+// every second lattice plane here): still within a few thousandths of a voxel at 10 % noise, its σ the thinned
+// band's (≈ √2 × the full band's).
+TEST(TemplateMatch, LargeSphereOnAThinnedBand) {
+  const synth::RandomPackingParams pp = sphere_packing(Shape{72, 72, 72}, 6.0, 1, 9);
+  const auto sc = synth::random_packing(pp);
+  ASSERT_EQ(sc.particles.size(), 1u);
+  const Eigen::Vector3d c = sc.volume.to_vox(sc.particles[0].centre_mm);
+  const auto grey = synth::render_slab(sc, paper_like_render(41), 0, sc.volume.shape.nz);
+  const double thr = 0.5 * (kBackground + kParticle);
+  MatchOptions full;
+  full.refine_max_voxels = 1000000;  // no thinning
+  const SphereFit f = fit_sphere(grey.view(), {}, MaskView{}, thr, pp.shape, Spacing::isotropic(0.1),
+                                 c + Eigen::Vector3d(0.5, -0.4, 0.3));
+  const SphereFit g = fit_sphere(grey.view(), {}, MaskView{}, thr, pp.shape, Spacing::isotropic(0.1),
+                                 c + Eigen::Vector3d(0.5, -0.4, 0.3), full);
+  std::printf("d = 60 sphere: centre error %.4f (thinned) / %.4f (full) voxel, radius %.4f / %.4f, σ ratio %.2f\n",
+              (f.centre_vox - c).norm(), (g.centre_vox - c).norm(), f.radius_vox - 30.0, g.radius_vox - 30.0,
+              std::sqrt(f.centre_cov_vox.trace() / g.centre_cov_vox.trace()));
+  EXPECT_TRUE(f.converged);
+  EXPECT_EQ(f.flags.find("failed"), std::string::npos);
+  EXPECT_LT((f.centre_vox - c).norm(), 0.015);
+  EXPECT_LT(std::abs(f.radius_vox - 30.0), 0.015);
+  const double ratio = std::sqrt(f.centre_cov_vox.trace() / g.centre_cov_vox.trace());
+  EXPECT_GT(ratio, 1.2);  // the band was thinned ...
+  EXPECT_LT(ratio, 1.7);  // ... by about half
+}

@@ -597,6 +597,11 @@ bool sphere_gauss_newton(VolumeView<const std::uint16_t> grey, Offset lo, MaskVi
     p.f_nb = e[0], p.f_c = e[1], p.g_c = e[2];
   };
   // Voxel list of the box around the current sphere, rebuilt each iteration (the sphere moves little).
+  // A large sphere's band is thinned to about refine_max_voxels (as the template's voxel stage): the voxels on every
+  // stride-th plane of the lattice X + 3Y + 7Z ≡ 0 (mod stride), X, Y, Z the volume's voxel indices — the same voxels
+  // whatever the crop and from one iteration to the next. d = 60 voxels at σ_e = 1: 70 000 band voxels, stride 2.
+  const double band_voxels = 4 * 3.14159265358979323846 * (r / vox) * (r / vox) * 2 * (wband / vox);
+  const auto stride = static_cast<index_t>(std::max(1.0, std::ceil(band_voxels / double(opt.refine_max_voxels))));
   auto collect = [&]() {
     band.clear();
     const double ext = r + wband + vox;
@@ -611,6 +616,7 @@ bool sphere_gauss_newton(VolumeView<const std::uint16_t> grey, Offset lo, MaskVi
     for (index_t i = i0; i <= i1; ++i)
       for (index_t j = j0; j <= j1; ++j)
         for (index_t k = k0; k <= k1; ++k) {
+          if (stride > 1 && ((k + lo.x) + 3 * (j + lo.y) + 7 * (i + lo.z)) % stride != 0) continue;
           if (has_foreign && foreign(i, j, k)) continue;
           const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + L).cwiseProduct(S);
           if (std::abs((x - c).norm() - r) >= wband) continue;

@@ -46,6 +46,8 @@
 // the voxels in the band ||x − c| − r| < band_sigmas · σ_e, same robust weights and foreign mask; no orientation.
 // The profile is Φ((r − σ_e²/r − |x − c|)/σ_e): a blurred ball's half level lies σ²/r inside its surface (exact
 // to first order in σ/r; without it the radius comes out 0.11 voxel short for r = 10, σ = 1).
+// A band of more than refine_max_voxels voxels (d ≳ 50 voxels) is thinned to about that many, every stride-th plane
+// of the lattice X + 3Y + 7Z (volume voxel indices; test: d = 60, σ × √2 as expected, error 0.003 voxel).
 // Its overlap counts the voxel centres inside the fitted ball shrunk by σ_e²/r; "failed" when it lies below
 // overlap_failed × the overlap a perfect fit would have under the noise (SphereFit::expected_overlap), or when no
 // voxel centre lies inside.
@@ -88,7 +90,7 @@ struct MatchOptions {
   double tol_angle_deg = 2e-3;       // ... and below this (degrees)
   bool robust = true;                // Tukey biweight on the residuals
   int refine_iterations = 5;         // final voxel-domain Gauss–Newton steps (0 skips)
-  std::size_t refine_max_voxels = 50000;  // band voxels used by that stage (every k-th beyond)
+  std::size_t refine_max_voxels = 50000;  // band voxels used by that stage (every k-th beyond; a sphere's fit too)
   double overlap_spacing_vox = 0.0;       // interior sample spacing for the overlap; ≤ 0: max(1, d_vox / 12)
   double overlap_bent = 0.95;             // flag "bent" below this overlap (paper: bending)
   double overlap_failed = 0.87;           // flag "failed" below this overlap (paper: failure)
