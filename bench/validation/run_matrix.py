@@ -255,7 +255,8 @@ def one_scene(sc, set_name, args):
     if os.path.isdir(adir):
         shutil.rmtree(adir)
     rc, t = run([args.ct, "analyze", os.path.join(sdir, "volume.raw"), "--out", adir, "--d-mm", "%.10g" % d_mm,
-                 "--L-mm", "%.10g" % L_mm], os.path.join(base, "analyze.log"), args.nice)
+                 "--L-mm", "%.10g" % L_mm] + list(getattr(args, "analyze_arg", [])), os.path.join(base, "analyze.log"),
+                args.nice)
     row["analyze_s"] = round(t, 2)
     if rc != 0:
         row["error"] = "analyze failed (rc %d, %s)" % (rc, os.path.join(base, "analyze.log"))
@@ -435,6 +436,9 @@ def main(argv=None):
     ap.add_argument("--only", default="", help="comma-separated scene names (prefixes) to run")
     ap.add_argument("--nice", type=int, default=0, help="run the renderer and ct under nice -n N")
     ap.add_argument("--clean", action="store_true", help="delete each volume.raw once scored")
+    ap.add_argument("--analyze-arg", action="append", default=[],
+                    help="one more argument to every `ct analyze` (repeat it, e.g. --analyze-arg=--sphere-passes "
+                         "--analyze-arg=1): a default measured against its alternatives")
     args = ap.parse_args(argv)
     args.ct = os.path.abspath(args.ct)
     if not os.access(args.ct, os.X_OK):

@@ -886,7 +886,7 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
     });
   if (sphere && p.polydisperse_erosion_fraction > 0 && !p.segment.erosion_radius_vox &&
       p.segment.erosion_fraction == SegmentParams{}.erosion_fraction) {
-    const SizeSpread s = fitted_radius_spread(a.particles, pose_variance_factor(seg, p));
+    const SizeSpread s = fitted_radius_spread(a.particles, a.pose_variance_factor);
     // a spread the fits' own uncertainty does not explain
     if (s.n >= 5 && s.p10_over_median < p.polydisperse_p10_ratio &&
         s.median_vox - s.p10_vox > 3.0 * s.median_sd_vox) {

@@ -479,7 +479,7 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
   }
   res.overlap = in_ok > 0 ? in_fg / in_ok : 0.0;
   res.expected_overlap = in_ok > 0 && have_levels ? in_expected / in_ok : 1.0;
-  if (failed || !have_levels || in_ok == 0)
+  if (failed || !have_levels)
     append_flag(res.flags, "failed");
   else if (res.overlap < opt.overlap_failed * res.expected_overlap)
     append_flag(res.flags, "failed");
@@ -551,7 +551,6 @@ bool sphere_gauss_newton(VolumeView<const std::uint16_t> grey, Offset lo, MaskVi
   std::vector<SphereBandVoxel> band;
   std::vector<double> abs_e;
   std::vector<std::size_t> near;
-  // Voxel list of the box around the current sphere, rebuilt each iteration (the sphere moves little).
   // The surroundings' occupancies do not depend on this sphere's parameters: computed once per voxel (lazily, in a
   // box around the start with a voxel of room; outside it, directly), from the neighbours that can reach the box.
   SphereSurroundings local;
@@ -717,8 +716,9 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
   store_sphere(c, r, b, delta, sp, out);
   out.converged = out.converged && ok;
   // Overlap: voxel centres inside the fitted ball shrunk by the blur's half-level shift σ²/r; and the overlap a
-  // perfect fit would have under the fit's own residual noise σ_n: Σ Φ((m − t)/σ_n) over the same voxels, m the
-  // model grey there (at a CNR of 2–3 the noise alone takes 10–15 % of a correctly fitted ball below t).
+  // perfect fit would have under the noise σ_n (MatchOptions::noise_sigma, else the fit's residual rms):
+  // Σ Φ((m − t)/σ_n) over the same voxels, m the model grey there (at a CNR of 2–3 the noise alone takes 10–15 % of
+  // a correctly fitted ball below t). No voxel inside: overlap 0 against 1, failed (as the template's).
   const double r_bin = r - sigma * sigma / r;
   const double sigma_n = opt.noise_sigma > 0 ? opt.noise_sigma : out.rms_residual;
   double n_in = 0, n_fg = 0, n_expected = 0;
@@ -740,8 +740,8 @@ SphereFit fit_sphere(VolumeView<const std::uint16_t> grey, Offset lo, MaskView f
         }
   }
   out.overlap = n_in > 0 ? n_fg / n_in : 0;
-  out.expected_overlap = n_in > 0 ? n_expected / n_in : 0;
-  if (!ok || n_in == 0 || out.overlap < opt.overlap_failed * out.expected_overlap) append_flag(out.flags, "failed");
+  out.expected_overlap = n_in > 0 ? n_expected / n_in : 1.0;
+  if (!ok || out.overlap < opt.overlap_failed * out.expected_overlap) append_flag(out.flags, "failed");
   if (!out.converged) append_flag(out.flags, "not_converged");
   return out;
 }
