@@ -49,7 +49,9 @@ case "$mode" in
     if [ "${CT_SKIP_ASAN:-0}" != 1 ]; then
       # Same tests under AddressSanitizer + UndefinedBehaviorSanitizer (benchmarks and consumer test left out).
       # -O1 -g1 (line tables for the reports) compiles in half the time of -O2 -g (scene.cpp: 32 s vs 66 s).
-      cmake -S . -B "$build-asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCT_SANITIZE=ON \
+      # With MPI as above: `mpiexec -n 2 ct batch` (AppBatchMpi, apps/ct/mpi_share.cpp) runs under the sanitizers
+      # too; Open MPI's own start-up leaks are named in tests/support/lsan_openmpi.supp.
+      cmake -S . -B "$build-asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCT_SANITIZE=ON -DCT_MPI=ON \
             -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
             -DCT_BUILD_BENCH=OFF -DCT_CONSUMER_TEST=OFF -DCT_DATA_TEST=OFF
       cmake --build "$build-asan" -j "$jobs"

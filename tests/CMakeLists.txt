@@ -35,6 +35,9 @@ endforeach()
 # Slice pictures: the test decodes the PNGs it wrote (libct itself brings OpenCV's core only).
 target_link_libraries(test_slices PRIVATE opencv_imgcodecs)
 target_link_libraries(test_app_score PRIVATE opencv_imgcodecs)
+# The HDF5 test switches libhdf5's free lists off, so that LeakSanitizer sees each block's true allocation stack.
+target_include_directories(test_io_hdf5 SYSTEM PRIVATE ${HDF5_C_INCLUDE_DIRS})
+target_link_libraries(test_io_hdf5 PRIVATE ${HDF5_C_LIBRARIES})
 if(CT_MPI)
   target_compile_definitions(test_app_batch_mpi PRIVATE CT_MPIEXEC="${MPIEXEC_EXECUTABLE}")
   target_compile_definitions(test_app_batch PRIVATE CT_TEST_MPI=1)

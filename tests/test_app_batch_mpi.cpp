@@ -36,6 +36,18 @@ int mpi_run(std::string launch, std::string* output) {
   // containers often forbid the cross-memory attach of Open MPI's shared-memory transport: copy through the buffer
   setenv("OMPI_MCA_btl_vader_single_copy_mechanism", "none", 1);
   setenv("OMPI_MCA_plm", "isolated", 1);  // this machine only: no ssh / rsh agent needed to start the processes
+  // Under the sanitizers: Open MPI's own leaks are ignored (support/lsan_openmpi.supp names the calls), which needs
+  // the slow unwinder to see through libmpi's frames; every other leak in ct still fails the run.
+  const auto append = [](const char* var, const std::string& opt) {
+    const char* old = std::getenv(var);
+    setenv(var, (old != nullptr && *old != '\0' ? std::string(old) + ":" + opt : opt).c_str(), 1);
+  };
+  static const bool once = [&] {
+    append("LSAN_OPTIONS", "suppressions=" + std::string(CT_TEST_SOURCE_DIR) + "/support/lsan_openmpi.supp");
+    append("ASAN_OPTIONS", "fast_unwind_on_malloc=0");
+    return true;
+  }();
+  (void)once;
   const std::string ct = std::string(CT_BINARY_DIR) + "/apps/ct";
   for (std::size_t at = 0; (at = launch.find(" ct ", at)) != std::string::npos; at += ct.size() + 2)
     launch.replace(at + 1, 2, ct);

@@ -1,6 +1,7 @@
 // HDF5 volumes: round trips (chunked, deflate), streaming writes of uneven slabs, files written by h5py and ours
 // read by h5py, and every rejection of issue 2.
 #include <gtest/gtest.h>
+#include <hdf5.h>
 #include <malloc.h>
 
 #include "ct/io/hdf5.hpp"
@@ -10,11 +11,16 @@ using namespace ct;
 using namespace ct::io;
 using namespace ct::test;
 
-// libhdf5 1.10 loses one chunk buffer when a chunk write fails (WriterFailureLeavesNothing provokes exactly that).
-// The leak is inside libhdf5 (its stack has no libct frame); LeakSanitizer is told to ignore that library only.
-extern "C" const char* __lsan_default_suppressions() { return "leak:libhdf5_serial.so\n"; }
+// libhdf5 1.10 loses memory on two failures these tests provoke on purpose, both inside libhdf5 (no libct frame):
+// the chunk buffer of a chunk write that fails (WriterFailureLeavesNothing: H5Dwrite → H5D__write) and the root
+// group's object header of an H5Fopen that fails on a corrupt file (FuzzRegressions' hdf5_open_leak.h5:
+// H5Fopen → H5G_mkroot). LeakSanitizer ignores exactly those two call paths; any other leak still fails the test.
+// HDF5's free lists would hand a freed block to the next allocation, so a leaked block's recorded stack could be
+// any earlier test's: they are switched off (HdfFreeListsOff below) so that each stack is the true one.
+extern "C" const char* __lsan_default_suppressions() { return "leak:H5D__write\nleak:H5G_mkroot\n"; }
 // A corrupt length makes libhdf5 ask malloc for exabytes (tests/data/io/hdf5_huge_alloc.h5); it handles NULL.
-extern "C" const char* __asan_default_options() { return "allocator_may_return_null=1"; }
+// libhdf5 has no frame pointers: the slow unwinder is needed for a stack that reaches the suppressed functions.
+extern "C" const char* __asan_default_options() { return "allocator_may_return_null=1:fast_unwind_on_malloc=0"; }
 
 #if defined(__SANITIZE_ADDRESS__)
 #define CT_UNDER_ASAN 1
@@ -25,6 +31,16 @@ extern "C" const char* __asan_default_options() { return "allocator_may_return_n
 #endif
 
 namespace {
+
+#ifdef CT_UNDER_ASAN
+// H5set_free_list_limits(0, …): every block HDF5 frees goes back to malloc at once (see the suppressions above).
+// Only under the sanitizers: elsewhere nothing checks leaks, and the use-after-free test below depends on the
+// process's malloc history.
+struct HdfFreeListsOff : ::testing::Environment {
+  void SetUp() override { ASSERT_GE(H5set_free_list_limits(0, 0, 0, 0, 0, 0), 0); }
+};
+const auto* const kHdfFreeListsOff = ::testing::AddGlobalTestEnvironment(new HdfFreeListsOff);
+#endif
 
 const Spacing kAniso{0.08, 0.05, 0.03};
 
