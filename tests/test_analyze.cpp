@@ -397,3 +397,55 @@ TEST(Analyze, SameForOneAndTwoThreads) {
   ASSERT_TRUE(s1.a.contacts && s2.a.contacts);
   EXPECT_EQ(s1.a.contacts->contacts.size(), s2.a.contacts->contacts.size());
 }
+
+// The scan read once into memory (a budget that holds it) and streamed from the file (the default, or a budget one
+// byte short of scan + working set) give the same particles and contacts bit for bit; the report says which ran,
+// and the budget's edges (0 and one byte short: stream; exactly scan + working set: held) hold.
+TEST(Analyze, HeldInMemoryOrStreamedTheSame) {
+  const auto read_stage = [](const RunReport& r) {
+    for (const StageRecord& s : r.stages())
+      if (s.name == "read into memory") return s;
+    ADD_FAILURE() << "no 'read into memory' record";
+    return StageRecord{};
+  };
+  auto reader = io::open_volume(scene_dir("pour-a3.3") / "volume.raw");
+  const std::uint64_t need = io::checked_volume_bytes(reader->info().shape, reader->info().dtype, "pour-a3.3") +
+                             streamed_working_set_bytes(reader->info());
+  AnalyzeParams hp;
+  hp.segment.memory_limit_bytes = std::uint64_t{16} << 30;
+  const Scored held = run("pour-a3.3", hp);
+  const StageRecord h = read_stage(held.report);
+  EXPECT_TRUE(h.ran) << h.note;
+  EXPECT_NE(h.note.find("read once"), std::string::npos) << h.note;
+  EXPECT_NE(h.note.find("17.18 GB"), std::string::npos) << h.note;
+
+  const Scored streamed = run("pour-a3.3");  // the default
+  const StageRecord s = read_stage(streamed.report);
+  EXPECT_FALSE(s.ran) << s.note;
+  EXPECT_NE(s.note.find("no memory limit given"), std::string::npos) << s.note;
+  EXPECT_EQ(particles_csv(held.a), particles_csv(streamed.a));
+  ASSERT_TRUE(held.a.contacts && streamed.a.contacts);
+  ASSERT_EQ(held.a.contacts->contacts.size(), streamed.a.contacts->contacts.size());
+  EXPECT_GT(held.a.contacts->contacts.size(), 20u);
+  for (std::size_t c = 0; c < held.a.contacts->contacts.size(); ++c) {
+    const Contact& x = held.a.contacts->contacts[c];
+    const Contact& y = streamed.a.contacts->contacts[c];
+    EXPECT_EQ(x.a, y.a);
+    EXPECT_EQ(x.b, y.b);
+    EXPECT_EQ(x.gap_vox, y.gap_vox);
+    EXPECT_EQ(x.level, y.level);
+  }
+  // the edges, on the segmentation alone (analyze's segmentation parameters)
+  SegmentParams q = AnalyzeParams{}.segment;
+  q.d_mm = held.scene.shapes.at(0).d_mm;
+  q.L_mm = held.scene.shapes.at(0).L_mm;
+  for (const std::uint64_t limit : {std::uint64_t{0}, need - 1, need}) {
+    q.memory_limit_bytes = limit;
+    RunReport r;
+    const Segmentation seg = segment(*reader, q, r);
+    const StageRecord st = read_stage(r);
+    EXPECT_EQ(st.ran, limit == need) << limit;
+    if (limit != need) EXPECT_NE(st.note.find("exceed the memory limit"), std::string::npos) << st.note;
+    EXPECT_EQ(seg.components.n_components, held.a.segmentation.components.n_components);
+  }
+}

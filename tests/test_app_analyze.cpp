@@ -251,6 +251,8 @@ TEST(AppAnalyze, BadInputNamesTheCulpritAndExitsNonZero) {
   EXPECT_NE(log.find("shear"), std::string::npos) << log;
   EXPECT_NE(test::ct_cli("analyze " + kScene + out + kShape + " --no-such-option", &log), 0);
   EXPECT_NE(log.find("no-such-option"), std::string::npos) << log;
+  EXPECT_NE(test::ct_cli("analyze " + kScene + out + kShape + " --memory-limit lots", &log), 0);
+  EXPECT_NE(log.find("memory-limit"), std::string::npos) << log;
   // L < d, a contact box of size 0: parameter errors (exit 3) naming the parameter
   EXPECT_EQ(test::ct_cli("analyze " + kScene + out + " --d-mm 3 --L-mm 2", &log), 3) << log;
   EXPECT_NE(log.find("L"), std::string::npos) << log;
@@ -303,6 +305,34 @@ TEST(AppAnalyze, EmptyVolumeIsAnEmptyResultAndFloatDataIsRefused) {
     if (!st["ran"].get<bool>()) note[st["stage"].get<std::string>()] = st.value("note", "");
   EXPECT_EQ(note.at("contacts"), "no particles");
   EXPECT_EQ(note.at("analyses"), "no particles");
+  EXPECT_NE(note.at("read into memory").find("no memory limit given"), std::string::npos);  // the default: stream
+  // --memory-limit 1M (221 kB + 512 MiB of working set do not fit): streamed, and the report says why
+  ASSERT_EQ(test::ct_cli("analyze " + (tmp / "empty.raw").string() + " --out " + (tmp / "e0").string() + kShape +
+                             " --memory-limit 1M",
+                         &log),
+            0)
+      << log;
+  auto stage_note = [](const nlohmann::json& rj, bool* ran) {
+    for (const auto& st : rj["report"]["stages"])
+      if (st["stage"] == "read into memory") {
+        *ran = st["ran"].get<bool>();
+        return st.value("note", "");
+      }
+    return std::string();
+  };
+  bool ran = true;
+  const std::string streamed = stage_note(nlohmann::json::parse(test::slurp(tmp / "e0" / "report.json")), &ran);
+  EXPECT_FALSE(ran);
+  EXPECT_NE(streamed.find("exceed the memory limit 0.00 GB"), std::string::npos) << streamed;
+  // --memory-limit 2GiB: held in memory
+  ASSERT_EQ(test::ct_cli("analyze " + (tmp / "empty.raw").string() + " --out " + (tmp / "e2").string() + kShape +
+                             " --memory-limit 2GiB",
+                         &log),
+            0)
+      << log;
+  const std::string held = stage_note(nlohmann::json::parse(test::slurp(tmp / "e2" / "report.json")), &ran);
+  EXPECT_TRUE(ran);
+  EXPECT_NE(held.find("memory limit 2.15 GB"), std::string::npos) << held;
   Volume<float> f(Shape{20, 20, 20}, Spacing::isotropic(0.3));
   std::fill(f.data(), f.data() + f.size(), 1.0f);
   f(3, 4, 5) = std::numeric_limits<float>::quiet_NaN();

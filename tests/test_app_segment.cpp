@@ -77,18 +77,21 @@ TEST(AppSegment, WritesComponentsAndReportEqualToTheLibrary) {
   const auto j = nlohmann::json::parse(test::slurp(tmp / "out" / "report.json"));
   EXPECT_EQ(j["segmentation"]["threshold"].get<int>(), s.threshold);
   EXPECT_EQ(j["segmentation"]["components"].get<index_t>(), s.components.n_components);
-  // histogram, noise, denoise, tube and floor (ct segment looks for them by default: none in this scan), the bore's
-  // threshold (skipped: no tube), binarize+erode, label, write-labels
-  ASSERT_EQ(j["report"]["stages"].size(), 9u);
-  EXPECT_EQ(j["report"]["stages"][1]["stage"], "noise");
-  EXPECT_EQ(j["report"]["stages"][2]["stage"], "denoise");
-  EXPECT_EQ(j["report"]["stages"][3]["stage"], "tube");
-  EXPECT_EQ(j["report"]["stages"][4]["stage"], "floor");
-  EXPECT_EQ(j["report"]["stages"][5]["stage"], "bore threshold");
-  EXPECT_FALSE(j["report"]["stages"][5]["ran"].get<bool>());
+  // read into memory (skipped: streamed by default), histogram, noise, denoise, tube and floor (ct segment
+  // looks for them by default: none in this scan), the bore's threshold (skipped: no tube), binarize+erode, label,
+  // write-labels
+  ASSERT_EQ(j["report"]["stages"].size(), 10u);
+  EXPECT_EQ(j["report"]["stages"][0]["stage"], "read into memory");
+  EXPECT_FALSE(j["report"]["stages"][0]["ran"].get<bool>());
+  EXPECT_EQ(j["report"]["stages"][2]["stage"], "noise");
+  EXPECT_EQ(j["report"]["stages"][3]["stage"], "denoise");
+  EXPECT_EQ(j["report"]["stages"][4]["stage"], "tube");
+  EXPECT_EQ(j["report"]["stages"][5]["stage"], "floor");
+  EXPECT_EQ(j["report"]["stages"][6]["stage"], "bore threshold");
+  EXPECT_FALSE(j["report"]["stages"][6]["ran"].get<bool>());
   EXPECT_TRUE(j["noise"]["material"].get<bool>());
   EXPECT_GT(j["noise"]["cnr"].get<double>(), 3.5);  // no denoising of this scan
-  EXPECT_FALSE(j["report"]["stages"][2]["ran"].get<bool>());
+  EXPECT_FALSE(j["report"]["stages"][3]["ran"].get<bool>());
   EXPECT_TRUE(j["tube"].is_null());
   EXPECT_TRUE(j["floor"].is_null());
 

@@ -58,11 +58,15 @@ TEST(Pipeline, StreamedSegmentationEqualsTheComposedStages) {
     EXPECT_EQ(s.components.stats, expect.stats) << "slab " << slab;
     EXPECT_EQ(s.components.runs, expect.runs) << "slab " << slab;
     EXPECT_FALSE(s.core.has_value());
-    // histogram, noise, denoise (skipped: noise-free), tube and floor (skipped: mode none is segment's default), the
-    // bore's threshold (skipped: no tube), erode, label
-    ASSERT_EQ(rep.stages().size(), 8u);
+    // read into memory (skipped: a MemoryReader is in memory already), histogram, noise, denoise (skipped:
+    // noise-free), tube and floor (skipped: mode none is segment's default), the bore's threshold (skipped: no
+    // tube), erode, label
+    ASSERT_EQ(rep.stages().size(), 9u);
+    EXPECT_EQ(rep.stages().front().name, "read into memory");
+    EXPECT_EQ(rep.stages().front().note, "the scan is in memory already");
     for (const auto& st : rep.stages())
-      EXPECT_EQ(st.ran, st.name != "tube" && st.name != "floor" && st.name != "bore threshold" && st.name != "denoise")
+      EXPECT_EQ(st.ran, st.name != "tube" && st.name != "floor" && st.name != "bore threshold" &&
+                            st.name != "denoise" && st.name != "read into memory")
           << st.name;
   }
 }
@@ -89,8 +93,9 @@ TEST(Pipeline, PerSliceAndManualModes) {
   RunReport rep2;
   const Segmentation s2 = segment(r2, m, rep2);
   EXPECT_EQ(s2.threshold, 16000);
-  EXPECT_FALSE(rep2.stages().front().ran);  // no histogram pass for a manual threshold
-  EXPECT_EQ(rep2.stages().front().name, "histogram");
+  ASSERT_GE(rep2.stages().size(), 2u);
+  EXPECT_FALSE(rep2.stages()[1].ran);  // no histogram pass for a manual threshold
+  EXPECT_EQ(rep2.stages()[1].name, "histogram");
 }
 
 TEST(Pipeline, EightBitInputIsWidened) {

@@ -79,6 +79,12 @@ void add_segment_options(CLI::App& cmd, SegmentArgs& a) {
       ->capture_default_str()
       ->group("Segmentation");
   cmd.add_option("--slab", a.slab, "slices per slab when streaming")->capture_default_str()->group("Segmentation");
+  cmd.add_option("--memory-limit", a.memory_limit_bytes,
+                 "read the scan once into memory when it and the streamed run's working set (1.2 byte per voxel "
+                 "+ 512 MiB) fit this budget, per process (e.g. 12G, 800MiB); default: every stage streams from "
+                 "the file, which measured faster where the page cache holds the scan (bench/RESULTS.md)")
+      ->transform(CLI::AsSizeValue(true))
+      ->group("Segmentation");
   cmd.add_option("--min-cnr", a.min_cnr,
                  "below this measured contrast-to-noise ratio nothing is measured (an empty result saying why)")
       ->capture_default_str()
@@ -108,6 +114,7 @@ SegmentParams SegmentArgs::params() const {
   p.min_component_fraction = min_fraction;
   p.min_component_voxels = min_voxels;
   p.slab_slices = slab;
+  p.memory_limit_bytes = memory_limit_bytes;
   p.tube = parse_tube_mode(tube);
   p.tube_margin_vox = tube_margin_vox;
   p.floor = parse_detect_mode(floor, "floor");

@@ -32,6 +32,7 @@ struct SegmentArgs {
   std::optional<int> manual_t;
   int connectivity = 26;
   index_t slab = 32;
+  std::optional<std::uint64_t> memory_limit_bytes;  // --memory-limit (bytes; suffixes k, M, G, KiB, MiB, GiB…)
   // seeded from the library's defaults
   double min_cnr = SegmentParams{}.min_cnr, denoise_below_cnr = SegmentParams{}.denoise_below_cnr,
          denoise_sigma_vox = SegmentParams{}.denoise_sigma_vox;

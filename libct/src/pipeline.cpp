@@ -6,6 +6,7 @@
 
 #include "ct/crops.hpp"
 #include "ct/denoise.hpp"
+#include "ct/io/memory_reader.hpp"
 #include "ct/particle.hpp"
 #include "ct/pose.hpp"
 
@@ -68,6 +69,12 @@ void SegmentParams::validate() const {
     bad(fmt::format("denoise_sigma_vox = {} must be in (0, 5]", denoise_sigma_vox));
 }
 
+std::uint64_t streamed_working_set_bytes(const io::VolumeInfo& info) {
+  // The streamed run's peak (bench/RESULTS.md, 1500³ α = 10: 3.6 GiB = 1.14 byte per voxel): the eroded core mask
+  // (1 byte per voxel) and, above it, slabs, the eroder's window, the component runs and the crops' windows.
+  return static_cast<std::uint64_t>(1.2 * static_cast<double>(info.shape.size())) + (std::uint64_t{512} << 20);
+}
+
 double expected_core_voxels(const SegmentParams& p, const Spacing& sp) {
   // The eroded particle is (to first order) the particle with its surface moved in by r: d' = d − 2r, L' = L − 2r.
   const double r_mm = p.erosion_fraction * p.d_mm;
@@ -89,10 +96,41 @@ index_t count_foreground(VolumeView<const std::uint8_t> m) {
   return n;
 }
 
-}  // namespace
+// The scan read once into memory when it fits the budget (SegmentParams::memory_limit_bytes), else nothing: the
+// stages then stream from the file, one read each. The report says which, and why.
+std::unique_ptr<io::MemoryReader> hold_in_memory_if_it_fits(io::SlabReader& reader, const SegmentParams& p,
+                                                            RunReport& report) {
+  if (dynamic_cast<io::MemoryReader*>(&reader) != nullptr) {
+    report.skip("read into memory", "the scan is in memory already");
+    return nullptr;
+  }
+  const io::VolumeInfo& info = reader.info();
+  if (!p.memory_limit_bytes) {
+    report.skip("read into memory", "streamed (each stage reads the file; the page cache keeps what fits): no "
+                                    "memory limit given");
+    return nullptr;
+  }
+  const double gb = 1e9;
+  const std::uint64_t scan = io::checked_volume_bytes(info.shape, info.dtype, info.source);
+  const std::uint64_t streamed = streamed_working_set_bytes(info);
+  const std::uint64_t limit = *p.memory_limit_bytes;
+  const std::string budget = fmt::format("the memory limit {:.2f} GB", limit / gb);
+  if (scan + streamed > limit) {
+    report.skip("read into memory",
+                fmt::format("streamed (each stage reads the file): the scan {:.2f} GB and the streamed run's working "
+                            "set {:.2f} GB exceed {}", scan / gb, streamed / gb, budget));
+    return nullptr;
+  }
+  return report.run("read into memory", [&] {
+    auto held = io::MemoryReader::read_whole(reader);
+    report.note("read into memory", fmt::format("the scan ({:.2f} GB) read once; every stage runs on that copy: it and "
+                                                "the streamed run's working set {:.2f} GB fit {}",
+                                                scan / gb, streamed / gb, budget));
+    return held;
+  });
+}
 
-Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& report) {
-  p.validate();
+Segmentation segment_scan(io::SlabReader& reader, const SegmentParams& p, RunReport& report) {
   Segmentation out;
   out.input = reader.info();
   const io::VolumeInfo& info = out.input;
@@ -323,6 +361,14 @@ Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& 
   });
   if (!p.keep_core) out.core.reset();
   return out;
+}
+
+}  // namespace
+
+Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& report) {
+  p.validate();
+  const auto held = hold_in_memory_if_it_fits(reader, p, report);
+  return segment_scan(held ? *held : reader, p, report);
 }
 
 }  // namespace ct
@@ -727,8 +773,10 @@ ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const Sta
 
 }  // namespace
 
-Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& report) {
-  p.validate();
+namespace {
+
+// The analysis on a reader the caller has chosen (the file, or the scan held in memory).
+Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport& report) {
   // The stages after the segmentation measure in voxels of one size (d_vox = d / x_mm; capsules, contact boxes and
   // arm fits in voxel units): cubic voxels only. The segmentation alone (ct segment) is exact for any spacing.
   if (const Spacing& in = reader.info().spacing;
@@ -737,7 +785,7 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
                                      "voxels (resample the volume, or give --voxel-mm if the file's size is wrong)",
                                      reader.info().source, in.z_mm, in.y_mm, in.x_mm));
   Analysis a;
-  a.segmentation = segment(reader, p.segment, report);
+  a.segmentation = segment_scan(reader, p.segment, report);
   a.pose_variance_factor = pose_variance_factor(a.segmentation, p);
   const Segmentation& seg = a.segmentation;
   const Spacing sp = seg.input.spacing;
@@ -906,7 +954,7 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
       const auto fitted = [](const Analysis& x) {
         return std::count_if(x.particles.begin(), x.particles.end(), [](const ParticleResult& r) { return !r.failed(); });
       };
-      Analysis b = analyze(reader, q, report);
+      Analysis b = analyze_scan(reader, q, report);
       const auto n_first = fitted(a), n_second = fitted(b);
       if (n_second <= n_first) {
         report.note("polydisperse spheres",
@@ -964,6 +1012,14 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
                                         c.stats.mean_z_other, a.contacts ? "" : " (no contacts: Z not measured)"));
   }
   return a;
+}
+
+}  // namespace
+
+Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& report) {
+  p.validate();
+  const auto held = hold_in_memory_if_it_fits(reader, p.segment, report);
+  return analyze_scan(held ? *held : reader, p, report);
 }
 
 std::vector<ScanParticle> scan_particles(const Analysis& a) {

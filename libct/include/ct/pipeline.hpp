@@ -89,7 +89,14 @@ struct SegmentParams {
   // Components smaller than this fraction of one particle's expected eroded core are specks, dropped.
   double min_component_fraction = 0.1;
   std::optional<index_t> min_component_voxels;  // overrides the fraction when given
-  // Streaming.
+  // Streaming. Each stage streams the scan from the file in slabs of slab_slices (histogram, binarize + erode, the
+  // crops' passes, the contacts: one read each) unless memory_limit_bytes is given and the scan plus the streamed
+  // run's working set (streamed_working_set_bytes) fit in it: then the scan is read once into memory and every
+  // stage runs on that copy. The results are the same either way. Streaming is the default because it measured
+  // faster (1500³, bench/RESULTS.md "One read"): a scan that fits in memory stays in the page cache, so the re-reads
+  // run at memory speed, while an own copy is 6.75 GB of fresh memory to fault in (4–17 s on the 2-core VM). Hold
+  // it where re-reads are slow: a network file system, or a page cache that other work evicts.
+  std::optional<std::uint64_t> memory_limit_bytes;
   index_t slab_slices = 32;
   bool keep_core = false;  // keep the eroded mask in the result (else freed after labelling)
 
@@ -121,6 +128,10 @@ struct Segmentation {
 // otherwise, naming the file); the voxel size must be known (from the file or set on the reader) unless
 // erosion_radius_vox is given (ParameterError otherwise).
 Segmentation segment(io::SlabReader& reader, const SegmentParams& params, RunReport& report);
+
+// What a streamed run holds besides the slabs it reads: 1.2 byte per voxel (the eroded core mask and the runs) and
+// 512 MiB (slabs, windows, tables). A scan is held in memory when its bytes and this fit the budget.
+std::uint64_t streamed_working_set_bytes(const io::VolumeInfo& info);
 
 // The expected eroded core of one particle, in voxels (the speck size is a fraction of it).
 double expected_core_voxels(const SegmentParams& p, const Spacing& spacing);
