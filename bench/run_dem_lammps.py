@@ -615,7 +615,7 @@ def main():
     ap.add_argument("--max-time-s", type=float, default=2.0,
                     help="max simulated time, libct's pour and LAMMPS's phase B (default 2)")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--rounds", type=int, default=1, help="libct/LAMMPS pairs of runs, interleaved (default 1)")
+    ap.add_argument("--rounds", type=int, default=3, help="libct/LAMMPS pairs of runs, interleaved (default 3)")
     ap.add_argument("--spacing-d", type=float, default=0.5, help="largest arm-sphere spacing in d (default 0.5)")
     ap.add_argument("--rayleigh-fraction", type=float, default=0.2, help="dt <= this x T_R, both codes (0.2)")
     ap.add_argument("--steps-per-collision", type=float, default=50, help="dt <= t_c / this, both codes (50)")
@@ -627,6 +627,8 @@ def main():
     ap.add_argument("--workdir", default=None, help="keep the LAMMPS inputs, logs and dumps here")
     ap.add_argument("--bench-dem", default=os.path.join(REPO, "build", "bench", "bench_dem"))
     args = ap.parse_args()
+    if args.rounds < 1:
+        ap.error("--rounds must be at least 1")
     if args.paper:
         args.L_mm, args.n, args.per_release, args.max_time_s = 30.0, 250, 5, 30.0
     if args.L_mm <= 3.0:
@@ -839,7 +841,7 @@ def main():
         for f in failed:
             print("FAIL:", f)
         sys.exit(1)
-    if args.min_ratio is not None and out.get("libct_advantage_cpu_per_sim_s", 0) < args.min_ratio:
+    if args.min_ratio is not None and not (out.get("libct_advantage_cpu_per_sim_s", 0) >= args.min_ratio):  # NaN fails
         print(f"FAIL: libct's advantage x{out.get('libct_advantage_cpu_per_sim_s', 0):.2f} < --min-ratio {args.min_ratio}")
         sys.exit(1)
 

@@ -35,7 +35,7 @@ endforeach()
 # Slice pictures: the test decodes the PNGs it wrote (libct itself brings OpenCV's core only).
 target_link_libraries(test_slices PRIVATE opencv_imgcodecs)
 target_link_libraries(test_app_score PRIVATE opencv_imgcodecs)
-# The HDF5 test switches libhdf5's free lists off, so that LeakSanitizer sees each block's true allocation stack.
+# The HDF5 test switches libhdf5's free lists off under ASan, so that each block is allocated where it is used.
 target_include_directories(test_io_hdf5 SYSTEM PRIVATE ${HDF5_C_INCLUDE_DIRS})
 target_link_libraries(test_io_hdf5 PRIVATE ${HDF5_C_LIBRARIES})
 if(CT_MPI)

@@ -417,7 +417,7 @@ TEST(Analyze, HeldInMemoryOrStreamedTheSame) {
   const StageRecord h = read_stage(held.report);
   EXPECT_TRUE(h.ran) << h.note;
   EXPECT_NE(h.note.find("read once"), std::string::npos) << h.note;
-  EXPECT_NE(h.note.find("17.18 GB"), std::string::npos) << h.note;
+  EXPECT_NE(h.note.find("memory limit 16.0 GiB (17179869184 B)"), std::string::npos) << h.note;
 
   const Scored streamed = run("pour-a3.3");  // the default
   const StageRecord s = read_stage(streamed.report);
@@ -427,14 +427,9 @@ TEST(Analyze, HeldInMemoryOrStreamedTheSame) {
   ASSERT_TRUE(held.a.contacts && streamed.a.contacts);
   ASSERT_EQ(held.a.contacts->contacts.size(), streamed.a.contacts->contacts.size());
   EXPECT_GT(held.a.contacts->contacts.size(), 20u);
-  for (std::size_t c = 0; c < held.a.contacts->contacts.size(); ++c) {
-    const Contact& x = held.a.contacts->contacts[c];
-    const Contact& y = streamed.a.contacts->contacts[c];
-    EXPECT_EQ(x.a, y.a);
-    EXPECT_EQ(x.b, y.b);
-    EXPECT_EQ(x.gap_vox, y.gap_vox);
-    EXPECT_EQ(x.level, y.level);
-  }
+  const ContactResult &ch = *held.a.contacts, &cs = *streamed.a.contacts;
+  EXPECT_EQ(contacts_csv(ch.contacts, ch.thresholds, ch.primary, true),
+            contacts_csv(cs.contacts, cs.thresholds, cs.primary, true));  // every candidate, grey-level verdicts too
   // the edges, on the segmentation alone (analyze's segmentation parameters)
   SegmentParams q = AnalyzeParams{}.segment;
   q.d_mm = held.scene.shapes.at(0).d_mm;

@@ -323,7 +323,7 @@ TEST(AppAnalyze, EmptyVolumeIsAnEmptyResultAndFloatDataIsRefused) {
   bool ran = true;
   const std::string streamed = stage_note(nlohmann::json::parse(test::slurp(tmp / "e0" / "report.json")), &ran);
   EXPECT_FALSE(ran);
-  EXPECT_NE(streamed.find("exceed the memory limit 0.00 GB"), std::string::npos) << streamed;
+  EXPECT_NE(streamed.find("exceed the memory limit 976.6 KiB (1000000 B)"), std::string::npos) << streamed;  // M: 10⁶
   // --memory-limit 2GiB: held in memory
   ASSERT_EQ(test::ct_cli("analyze " + (tmp / "empty.raw").string() + " --out " + (tmp / "e2").string() + kShape +
                              " --memory-limit 2GiB",
@@ -332,7 +332,7 @@ TEST(AppAnalyze, EmptyVolumeIsAnEmptyResultAndFloatDataIsRefused) {
       << log;
   const std::string held = stage_note(nlohmann::json::parse(test::slurp(tmp / "e2" / "report.json")), &ran);
   EXPECT_TRUE(ran);
-  EXPECT_NE(held.find("memory limit 2.15 GB"), std::string::npos) << held;
+  EXPECT_NE(held.find("memory limit 2.0 GiB (2147483648 B)"), std::string::npos) << held;
   Volume<float> f(Shape{20, 20, 20}, Spacing::isotropic(0.3));
   std::fill(f.data(), f.data() + f.size(), 1.0f);
   f(3, 4, 5) = std::numeric_limits<float>::quiet_NaN();

@@ -36,22 +36,23 @@ int mpi_run(std::string launch, std::string* output) {
   // containers often forbid the cross-memory attach of Open MPI's shared-memory transport: copy through the buffer
   setenv("OMPI_MCA_btl_vader_single_copy_mechanism", "none", 1);
   setenv("OMPI_MCA_plm", "isolated", 1);  // this machine only: no ssh / rsh agent needed to start the processes
-  // Under the sanitizers: Open MPI's own leaks are ignored (support/lsan_openmpi.supp names the calls), which needs
-  // the slow unwinder to see through libmpi's frames; every other leak in ct still fails the run.
-  const auto append = [](const char* var, const std::string& opt) {
-    const char* old = std::getenv(var);
-    setenv(var, (old != nullptr && *old != '\0' ? std::string(old) + ":" + opt : opt).c_str(), 1);
-  };
-  static const bool once = [&] {
-    append("LSAN_OPTIONS", "suppressions=" + std::string(CT_TEST_SOURCE_DIR) + "/support/lsan_openmpi.supp");
-    append("ASAN_OPTIONS", "fast_unwind_on_malloc=0");
-    return true;
-  }();
-  (void)once;
   const std::string ct = std::string(CT_BINARY_DIR) + "/apps/ct";
   for (std::size_t at = 0; (at = launch.find(" ct ", at)) != std::string::npos; at += ct.size() + 2)
     launch.replace(at + 1, 2, ct);
-  return test::run_command("timeout 300 " + std::string(CT_MPIEXEC) + " --oversubscribe " + launch, output);
+  // Under the sanitizers: Open MPI's own leaks are ignored (support/lsan_openmpi.supp names the calls), which needs
+  // the slow unwinder to see through libmpi's frames — for this command only; every other report fails the test.
+  std::string env = "env";
+  const auto add = [&env](const char* var, const std::string& opt) {
+    const char* old = std::getenv(var);
+    env += " " + std::string(var) + "='" + (old != nullptr && *old != '\0' ? std::string(old) + ":" : "") + opt + "'";
+  };
+  add("LSAN_OPTIONS", "suppressions=" + std::string(CT_TEST_SOURCE_DIR) + "/support/lsan_openmpi.supp");
+  add("ASAN_OPTIONS", "fast_unwind_on_malloc=0");
+  const int rc =
+      test::run_command("timeout 300 " + env + " " + std::string(CT_MPIEXEC) + " --oversubscribe " + launch, output);
+  for (const char* report : {"LeakSanitizer", "AddressSanitizer", "runtime error:"})
+    EXPECT_EQ(output->find(report), std::string::npos) << "a process reported " << report << ":\n" << *output;
+  return rc;
 }
 
 // `mpiexec -n 2 ct ARGS`.

@@ -12,15 +12,13 @@ using namespace ct::io;
 using namespace ct::test;
 
 // libhdf5 1.10 loses memory on two failures these tests provoke on purpose, both inside libhdf5 (no libct frame):
-// the chunk buffer of a chunk write that fails (WriterFailureLeavesNothing: H5Dwrite → H5D__write) and the root
-// group's object header of an H5Fopen that fails on a corrupt file (FuzzRegressions' hdf5_open_leak.h5:
-// H5Fopen → H5G_mkroot). LeakSanitizer ignores exactly those two call paths; any other leak still fails the test.
-// HDF5's free lists would hand a freed block to the next allocation, so a leaked block's recorded stack could be
-// any earlier test's: they are switched off (HdfFreeListsOff below) so that each stack is the true one.
-extern "C" const char* __lsan_default_suppressions() { return "leak:H5D__write\nleak:H5G_mkroot\n"; }
+// the chunk buffer of a chunk write that fails (WriterFailureLeavesNothing) and the root group's object header of an
+// H5Fopen that fails on a corrupt file (FuzzRegressions' hdf5_open_leak.h5). LeakSanitizer ignores what is
+// allocated during exactly those two calls (LeaksIgnoredHere, a ScopedDisabler); any other leak fails the test.
+// HDF5's free lists would hand an earlier block to those calls (allocated outside the scope, so reported), so they
+// are switched off under the sanitizers (HdfFreeListsOff below).
 // A corrupt length makes libhdf5 ask malloc for exabytes (tests/data/io/hdf5_huge_alloc.h5); it handles NULL.
-// libhdf5 has no frame pointers: the slow unwinder is needed for a stack that reaches the suppressed functions.
-extern "C" const char* __asan_default_options() { return "allocator_may_return_null=1:fast_unwind_on_malloc=0"; }
+extern "C" const char* __asan_default_options() { return "allocator_may_return_null=1"; }
 
 #if defined(__SANITIZE_ADDRESS__)
 #define CT_UNDER_ASAN 1
@@ -30,10 +28,19 @@ extern "C" const char* __asan_default_options() { return "allocator_may_return_n
 #endif
 #endif
 
+#ifdef CT_UNDER_ASAN
+#include <sanitizer/lsan_interface.h>
+using LeaksIgnoredHere = __lsan::ScopedDisabler;
+#else
+struct LeaksIgnoredHere {
+  LeaksIgnoredHere() {}  // nothing to disable without LeakSanitizer
+};
+#endif
+
 namespace {
 
 #ifdef CT_UNDER_ASAN
-// H5set_free_list_limits(0, …): every block HDF5 frees goes back to malloc at once (see the suppressions above).
+// H5set_free_list_limits(0, …): every block HDF5 frees goes back to malloc at once (see above).
 // Only under the sanitizers: elsewhere nothing checks leaks, and the use-after-free test below depends on the
 // process's malloc history.
 struct HdfFreeListsOff : ::testing::Environment {
@@ -249,7 +256,10 @@ TEST(IoHdf5, WriterFailureLeavesNothing) {
     auto w = open_writer(tmp / "late.h5", big.shape(), DType::u16, kAniso, o);
     {
       FileSizeLimit limit(20000);
-      EXPECT_TRUE(throws_with<ResourceError>([&] { w->write(big); }, {"late.h5"}));
+      EXPECT_TRUE(throws_with<ResourceError>([&] {
+        const LeaksIgnoredHere libhdf5_loses_the_chunk_buffer;
+        w->write(big);
+      }, {"late.h5"}));
     }
     EXPECT_THROW(w->commit(), ResourceError);
   }
@@ -268,7 +278,10 @@ TEST(IoHdf5, FuzzRegressions) {
     return throws_with<InputError>([&] { open_volume(dir / name)->read_all(); }, parts);
   };
   // libhdf5 leaked memory inside a failing H5Fopen (suppressed above); the reader must still just refuse it.
-  EXPECT_TRUE(refused("hdf5_open_leak.h5", {"cannot be opened as HDF5"}));
+  {
+    const LeaksIgnoredHere libhdf5_loses_the_root_group_header;
+    EXPECT_TRUE(refused("hdf5_open_leak.h5", {"cannot be opened as HDF5"}));
+  }
   // Chunks larger than the fixed extent: libhdf5 read past its chunk buffer; now refused before any read.
   EXPECT_TRUE(refused("hdf5_chunk_beyond_extent.h5", {"corrupt", "chunks (1, 117440516, 4)", "(2, 8, 520)"}));
   EXPECT_TRUE(refused("hdf5_chunk_beyond_extent2.h5", {"corrupt", "chunks (1, 53, 4)", "(2, 8, 8)"}));

@@ -81,8 +81,9 @@ void add_segment_options(CLI::App& cmd, SegmentArgs& a) {
   cmd.add_option("--slab", a.slab, "slices per slab when streaming")->capture_default_str()->group("Segmentation");
   cmd.add_option("--memory-limit", a.memory_limit_bytes,
                  "read the scan once into memory when it and the streamed run's working set (1.2 byte per voxel "
-                 "+ 512 MiB) fit this budget, per process (e.g. 12G, 800MiB); default: every stage streams from "
-                 "the file, which measured faster where the page cache holds the scan (bench/RESULTS.md)")
+                 "+ 512 MiB) fit this budget, per process (bytes; k, M, G are 10³, 10⁶, 10⁹, KiB, MiB, GiB 2¹⁰, 2²⁰, "
+                 "2³⁰: e.g. 12G, 800MiB); default: every stage streams from the file, which measured faster where "
+                 "the page cache holds the scan (bench/RESULTS.md)")
       ->transform(CLI::AsSizeValue(true))
       ->group("Segmentation");
   cmd.add_option("--min-cnr", a.min_cnr,

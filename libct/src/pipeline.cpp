@@ -70,7 +70,7 @@ void SegmentParams::validate() const {
 }
 
 std::uint64_t streamed_working_set_bytes(const io::VolumeInfo& info) {
-  // The streamed run's peak (bench/RESULTS.md, 1500³ α = 10: 3.6 GiB = 1.14 byte per voxel): the eroded core mask
+  // The streamed run's peak (bench/RESULTS.md, 1500³ α = 10: 3.53 GiB = 1.12 byte per voxel): the eroded core mask
   // (1 byte per voxel) and, above it, slabs, the eroder's window, the component runs and the crops' windows.
   return static_cast<std::uint64_t>(1.2 * static_cast<double>(info.shape.size())) + (std::uint64_t{512} << 20);
 }
@@ -85,6 +85,15 @@ double expected_core_voxels(const SegmentParams& p, const Spacing& sp) {
 }
 
 namespace {
+
+// "976.6 KiB (1000000 B)": binary units with the exact count, so that a budget and a size are never both "0.00".
+std::string format_bytes(std::uint64_t b) {
+  static const char* const unit[] = {"B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"};
+  double v = static_cast<double>(b);
+  int u = 0;
+  while (v >= 1024 && u < 6) v /= 1024, ++u;
+  return u == 0 ? fmt::format("{} B", b) : fmt::format("{:.1f} {} ({} B)", v, unit[u], b);
+}
 
 index_t count_foreground(VolumeView<const std::uint8_t> m) {
   index_t n = 0;
@@ -110,36 +119,40 @@ std::unique_ptr<io::MemoryReader> hold_in_memory_if_it_fits(io::SlabReader& read
                                     "memory limit given");
     return nullptr;
   }
-  const double gb = 1e9;
   const std::uint64_t scan = io::checked_volume_bytes(info.shape, info.dtype, info.source);
   const std::uint64_t streamed = streamed_working_set_bytes(info);
   const std::uint64_t limit = *p.memory_limit_bytes;
-  const std::string budget = fmt::format("the memory limit {:.2f} GB", limit / gb);
-  if (scan + streamed > limit) {
+  const std::string budget = "the memory limit " + format_bytes(limit);
+  if (streamed > limit || scan > limit - streamed) {
     report.skip("read into memory",
-                fmt::format("streamed (each stage reads the file): the scan {:.2f} GB and the streamed run's working "
-                            "set {:.2f} GB exceed {}", scan / gb, streamed / gb, budget));
+                fmt::format("streamed (each stage reads the file): the scan {} and the streamed run's working set {} "
+                            "exceed {}", format_bytes(scan), format_bytes(streamed), budget));
     return nullptr;
   }
   return report.run("read into memory", [&] {
     auto held = io::MemoryReader::read_whole(reader);
-    report.note("read into memory", fmt::format("the scan ({:.2f} GB) read once; every stage runs on that copy: it and "
-                                                "the streamed run's working set {:.2f} GB fit {}",
-                                                scan / gb, streamed / gb, budget));
+    report.note("read into memory", fmt::format("the scan ({}) read once; every stage runs on that copy: it and the "
+                                                "streamed run's working set {} fit {}",
+                                                format_bytes(scan), format_bytes(streamed), budget));
     return held;
   });
 }
 
-Segmentation segment_scan(io::SlabReader& reader, const SegmentParams& p, RunReport& report) {
-  Segmentation out;
-  out.input = reader.info();
-  const io::VolumeInfo& info = out.input;
+// What the segmentation refuses, checked before anything is read (or held).
+void check_segment_input(const io::VolumeInfo& info, const SegmentParams& p) {
   if (info.dtype != DType::u16 && info.dtype != DType::u8)
     throw InputError(fmt::format("'{}' holds {} voxels; segmentation takes 8- or 16-bit integer CT data", info.source,
                                  dtype_name(info.dtype)));
   if (!info.spacing_known && !p.erosion_radius_vox)
     throw ParameterError(fmt::format(
         "the voxel size of '{}' is unknown: give it (e.g. --voxel-mm) or an erosion radius in voxels", info.source));
+}
+
+Segmentation segment_scan(io::SlabReader& reader, const SegmentParams& p, RunReport& report) {
+  Segmentation out;
+  out.input = reader.info();
+  const io::VolumeInfo& info = out.input;
+  check_segment_input(info, p);
   const Shape shape = info.shape;
   const index_t slab = std::min<index_t>(p.slab_slices, std::max<index_t>(shape.nz, 1));
 
@@ -367,6 +380,7 @@ Segmentation segment_scan(io::SlabReader& reader, const SegmentParams& p, RunRep
 
 Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& report) {
   p.validate();
+  check_segment_input(reader.info(), p);
   const auto held = hold_in_memory_if_it_fits(reader, p, report);
   return segment_scan(held ? *held : reader, p, report);
 }
@@ -775,15 +789,17 @@ ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const Sta
 
 namespace {
 
-// The analysis on a reader the caller has chosen (the file, or the scan held in memory).
-Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport& report) {
-  // The stages after the segmentation measure in voxels of one size (d_vox = d / x_mm; capsules, contact boxes and
-  // arm fits in voxel units): cubic voxels only. The segmentation alone (ct segment) is exact for any spacing.
-  if (const Spacing& in = reader.info().spacing;
-      std::abs(in.y_mm / in.x_mm - 1) > 1e-3 || std::abs(in.z_mm / in.x_mm - 1) > 1e-3)
+// The stages after the segmentation measure in voxels of one size (d_vox = d / x_mm; capsules, contact boxes and arm
+// fits in voxel units): cubic voxels only. The segmentation alone (ct segment) is exact for any spacing.
+void check_cubic(const io::VolumeInfo& info) {
+  if (const Spacing& in = info.spacing; std::abs(in.y_mm / in.x_mm - 1) > 1e-3 || std::abs(in.z_mm / in.x_mm - 1) > 1e-3)
     throw ParameterError(fmt::format("{}: voxels of {} × {} × {} mm (z y x) are not cubic; the analysis needs cubic "
                                      "voxels (resample the volume, or give --voxel-mm if the file's size is wrong)",
-                                     reader.info().source, in.z_mm, in.y_mm, in.x_mm));
+                                     info.source, in.z_mm, in.y_mm, in.x_mm));
+}
+
+// The analysis on a reader the caller has chosen (the file, or the scan held in memory).
+Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport& report) {
   Analysis a;
   a.segmentation = segment_scan(reader, p.segment, report);
   a.pose_variance_factor = pose_variance_factor(a.segmentation, p);
@@ -1018,6 +1034,8 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
 
 Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& report) {
   p.validate();
+  check_cubic(reader.info());
+  check_segment_input(reader.info(), p.segment);
   const auto held = hold_in_memory_if_it_fits(reader, p.segment, report);
   return analyze_scan(held ? *held : reader, p, report);
 }

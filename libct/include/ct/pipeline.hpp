@@ -94,7 +94,7 @@ struct SegmentParams {
   // run's working set (streamed_working_set_bytes) fit in it: then the scan is read once into memory and every
   // stage runs on that copy. The results are the same either way. Streaming is the default because it measured
   // faster (1500³, bench/RESULTS.md "One read"): a scan that fits in memory stays in the page cache, so the re-reads
-  // run at memory speed, while an own copy is 6.75 GB of fresh memory to fault in (4–17 s on the 2-core VM). Hold
+  // run at memory speed, while an own copy is 6.75 GB of fresh memory to fault in (4–20 s on the 2-core VM). Hold
   // it where re-reads are slow: a network file system, or a page cache that other work evicts.
   std::optional<std::uint64_t> memory_limit_bytes;
   index_t slab_slices = 32;
@@ -129,8 +129,9 @@ struct Segmentation {
 // erosion_radius_vox is given (ParameterError otherwise).
 Segmentation segment(io::SlabReader& reader, const SegmentParams& params, RunReport& report);
 
-// What a streamed run holds besides the slabs it reads: 1.2 byte per voxel (the eroded core mask and the runs) and
-// 512 MiB (slabs, windows, tables). A scan is held in memory when its bytes and this fit the budget.
+// What a streamed run holds besides the slabs it reads, a heuristic from one scan (1500³, 240 α = 10 hexapods): 1.2
+// byte per voxel (the eroded core mask and the runs) and 512 MiB (slabs, windows, tables). A scan is held in memory
+// when its bytes and this fit the budget.
 std::uint64_t streamed_working_set_bytes(const io::VolumeInfo& info);
 
 // The expected eroded core of one particle, in voxels (the speck size is a fraction of it).

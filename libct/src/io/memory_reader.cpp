@@ -24,13 +24,15 @@ MemoryReader::MemoryReader(VolumeInfo info, AnyVolume owned) : SlabReader(std::m
   stride_z_ = info_.shape.ny * info_.shape.nx;
 }
 
-std::unique_ptr<MemoryReader> MemoryReader::read_whole(SlabReader& source) {
-  // In slabs of ~256 MiB rather than one read of the whole file: one multi-GB read() ran at a quarter of the disk's
-  // sequential rate here (1500³, page cache cold: 19 s against 4.5 s for the same bytes in slabs).
+std::unique_ptr<MemoryReader> MemoryReader::read_whole(SlabReader& source, index_t slab_slices) {
+  // In slabs (~256 MiB by default) straight into the copy, as the stages read: no multi-GB request to the reader.
   const VolumeInfo& info = source.info();
   const Shape s = info.shape;
   const auto slice_bytes = static_cast<std::uint64_t>(s.ny * s.nx) * dtype_size(info.dtype);
-  const index_t slab = std::max<index_t>(1, static_cast<index_t>((std::uint64_t{256} << 20) / std::max<std::uint64_t>(slice_bytes, 1)));
+  const index_t slab =
+      slab_slices > 0 ? slab_slices
+                      : std::max<index_t>(1, static_cast<index_t>((std::uint64_t{256} << 20) /
+                                                                  std::max<std::uint64_t>(slice_bytes, 1)));
   AnyVolume owned = [&]() -> AnyVolume {
     switch (info.dtype) {
       case DType::u8: return Volume<std::uint8_t>::uninitialized(s, info.spacing);

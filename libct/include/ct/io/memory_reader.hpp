@@ -17,10 +17,14 @@ class MemoryReader final : public SlabReader {
       : SlabReader(make_info(v.shape(), dtype_of<std::remove_const_t<T>>::value, v.spacing(), std::move(name))),
         data_(v.data()), stride_y_(v.stride_y()), stride_z_(v.stride_z()) {}
 
-  // Reads every slice of `source` once, in order (InputError etc. as source.read), and serves them from memory:
-  // nz·ny·nx·dtype_size bytes. info() is the source's (name, spacing, detail), so what the stages report is
-  // unchanged. ResourceError when the memory cannot be allocated.
-  static std::unique_ptr<MemoryReader> read_whole(SlabReader& source);
+  // Not copyable: a copy would point into the original's data.
+  MemoryReader(const MemoryReader&) = delete;
+  MemoryReader& operator=(const MemoryReader&) = delete;
+
+  // Reads every slice of `source` once, in order, `slab_slices` per read (0: as many as fill 256 MiB), InputError
+  // etc. as source.read, and serves them from memory: nz·ny·nx·dtype_size bytes. info() is the source's (name,
+  // spacing, detail), so what the stages report is unchanged. ResourceError when the memory cannot be allocated.
+  static std::unique_ptr<MemoryReader> read_whole(SlabReader& source, index_t slab_slices = 0);
 
  protected:
   void read_impl(index_t z0, index_t n, void* dst) override;
