@@ -339,6 +339,13 @@ TEST(AppAnalyze, EmptyVolumeIsAnEmptyResultAndFloatDataIsRefused) {
   io::write_volume(tmp / "nan.raw", f.view());
   EXPECT_NE(test::ct_cli("analyze " + (tmp / "nan.raw").string() + " --out " + (tmp / "n").string() + kShape, &log), 0);
   EXPECT_NE(log.find("nan.raw"), std::string::npos) << log;
+  // the same refusal with a memory limit that would hold the scan (checked before anything is read or held)
+  EXPECT_EQ(test::ct_cli("analyze " + (tmp / "nan.raw").string() + " --out " + (tmp / "n").string() + kShape +
+                             " --memory-limit 2GiB",
+                         &log),
+            2)
+      << log;
+  EXPECT_NE(log.find("float32 voxels; segmentation takes 8- or 16-bit"), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(tmp / "n" / "particles.csv"));
 }
 
