@@ -165,29 +165,26 @@ TEST(IoCommon, ReadAllKeepsSpacingAndOffsetZero) {
   EXPECT_EQ(format_name(r->info().format), "tiff");
 }
 
-// MemoryReader::read_whole: every slab in its place (slabs of 3 over 10 slices: a short last one; and the default,
-// one slab), each dtype, the source's info kept, the slabs it serves equal to the file's.
+// MemoryReader::read_whole: each dtype held whole, the source's info kept, any slab it serves equal to the file's.
 template <class T>
 void expect_read_whole_equals_file(const char* name) {
   TempDir tmp;
   auto v = random_volume<T>({10, 7, 6}, {0.1, 0.2, 0.3}, 5);
   write_volume(tmp / name, v);
-  for (const index_t slab : {index_t{3}, index_t{0}}) {
-    auto file = open_volume(tmp / name);
-    const auto held = MemoryReader::read_whole(*file, slab);
-    EXPECT_EQ(held->info().source, file->info().source);
-    EXPECT_EQ(held->info().shape, v.shape());
-    EXPECT_EQ(held->info().spacing, v.spacing());
-    EXPECT_EQ(held->info().spacing_known, file->info().spacing_known);
-    const auto all = held->read_slab<T>(0, 10);
-    EXPECT_TRUE(std::equal(all.begin(), all.end(), v.begin())) << name << " slab " << slab;
-    const auto part = held->read_slab<T>(8, 2), want = file->read_slab<T>(8, 2);
-    EXPECT_TRUE(std::equal(part.begin(), part.end(), want.begin())) << name << " slab " << slab;
-    EXPECT_EQ(part.offset(), (Offset{8, 0, 0}));
-  }
+  auto file = open_volume(tmp / name);
+  const auto held = MemoryReader::read_whole(*file);
+  EXPECT_EQ(held->info().source, file->info().source);
+  EXPECT_EQ(held->info().shape, v.shape());
+  EXPECT_EQ(held->info().spacing, v.spacing());
+  EXPECT_EQ(held->info().spacing_known, file->info().spacing_known);
+  const auto all = held->read_slab<T>(0, 10);
+  EXPECT_TRUE(std::equal(all.begin(), all.end(), v.begin())) << name;
+  const auto part = held->read_slab<T>(8, 2), want = file->read_slab<T>(8, 2);
+  EXPECT_TRUE(std::equal(part.begin(), part.end(), want.begin())) << name;
+  EXPECT_EQ(part.offset(), (Offset{8, 0, 0}));
 }
 
-TEST(IoCommon, ReadWholeHoldsEverySlabInItsPlace) {
+TEST(IoCommon, ReadWholeHoldsTheFile) {
   expect_read_whole_equals_file<std::uint8_t>("a.raw");
   expect_read_whole_equals_file<std::uint16_t>("b.tif");
   expect_read_whole_equals_file<float>("c.h5");

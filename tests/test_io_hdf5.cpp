@@ -30,16 +30,12 @@ extern "C" const char* __asan_default_options() { return "allocator_may_return_n
 
 #ifdef CT_UNDER_ASAN
 #include <sanitizer/lsan_interface.h>
-using LeaksIgnoredHere = __lsan::ScopedDisabler;
-#else
-struct LeaksIgnoredHere {
-  LeaksIgnoredHere() {}  // nothing to disable without LeakSanitizer
-};
 #endif
 
 namespace {
 
 #ifdef CT_UNDER_ASAN
+using LeaksIgnoredHere = __lsan::ScopedDisabler;
 // H5set_free_list_limits(0, …): every block HDF5 frees goes back to malloc at once (see above).
 // Only under the sanitizers: elsewhere nothing checks leaks, and the use-after-free test below depends on the
 // process's malloc history.
@@ -47,6 +43,10 @@ struct HdfFreeListsOff : ::testing::Environment {
   void SetUp() override { ASSERT_GE(H5set_free_list_limits(0, 0, 0, 0, 0, 0), 0); }
 };
 const auto* const kHdfFreeListsOff = ::testing::AddGlobalTestEnvironment(new HdfFreeListsOff);
+#else
+struct LeaksIgnoredHere {
+  LeaksIgnoredHere() {}  // nothing to disable without LeakSanitizer
+};
 #endif
 
 const Spacing kAniso{0.08, 0.05, 0.03};

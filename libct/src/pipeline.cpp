@@ -151,8 +151,7 @@ void check_segment_input(const io::VolumeInfo& info, const SegmentParams& p) {
 Segmentation segment_scan(io::SlabReader& reader, const SegmentParams& p, RunReport& report) {
   Segmentation out;
   out.input = reader.info();
-  const io::VolumeInfo& info = out.input;
-  check_segment_input(info, p);
+  const io::VolumeInfo& info = out.input;  // checked by segment() / analyze() (check_segment_input)
   const Shape shape = info.shape;
   const index_t slab = std::min<index_t>(p.slab_slices, std::max<index_t>(shape.nz, 1));
 

@@ -1,7 +1,5 @@
 #include "ct/io/memory_reader.hpp"
 
-#include <algorithm>
-#include <cstdint>
 #include <cstring>
 #include <variant>
 
@@ -24,30 +22,8 @@ MemoryReader::MemoryReader(VolumeInfo info, AnyVolume owned) : SlabReader(std::m
   stride_z_ = info_.shape.ny * info_.shape.nx;
 }
 
-std::unique_ptr<MemoryReader> MemoryReader::read_whole(SlabReader& source, index_t slab_slices) {
-  // In slabs (~256 MiB by default) straight into the copy, as the stages read: no multi-GB request to the reader.
-  const VolumeInfo& info = source.info();
-  const Shape s = info.shape;
-  const auto slice_bytes = static_cast<std::uint64_t>(s.ny * s.nx) * dtype_size(info.dtype);
-  const index_t slab =
-      slab_slices > 0 ? slab_slices
-                      : std::max<index_t>(1, static_cast<index_t>((std::uint64_t{256} << 20) /
-                                                                  std::max<std::uint64_t>(slice_bytes, 1)));
-  AnyVolume owned = [&]() -> AnyVolume {
-    switch (info.dtype) {
-      case DType::u8: return Volume<std::uint8_t>::uninitialized(s, info.spacing);
-      case DType::u16: return Volume<std::uint16_t>::uninitialized(s, info.spacing);
-      case DType::u32: return Volume<std::uint32_t>::uninitialized(s, info.spacing);
-      case DType::f32: return Volume<float>::uninitialized(s, info.spacing);
-    }
-    throw InputError("'" + info.source + "': unknown dtype");
-  }();
-  auto* dst = static_cast<char*>(std::visit([](auto& v) -> void* { return v.data(); }, owned));
-  for (index_t z0 = 0; z0 < s.nz; z0 += slab) {
-    const index_t n = std::min(slab, s.nz - z0);
-    source.read(z0, n, dst + static_cast<std::uint64_t>(z0) * slice_bytes);
-  }
-  return std::unique_ptr<MemoryReader>(new MemoryReader(info, std::move(owned)));
+std::unique_ptr<MemoryReader> MemoryReader::read_whole(SlabReader& source) {
+  return std::unique_ptr<MemoryReader>(new MemoryReader(source.info(), source.read_all()));
 }
 
 void MemoryReader::read_impl(index_t z0, index_t n, void* dst) {

@@ -21,10 +21,10 @@ class MemoryReader final : public SlabReader {
   MemoryReader(const MemoryReader&) = delete;
   MemoryReader& operator=(const MemoryReader&) = delete;
 
-  // Reads every slice of `source` once, in order, `slab_slices` per read (0: as many as fill 256 MiB), InputError
-  // etc. as source.read, and serves them from memory: nz·ny·nx·dtype_size bytes. info() is the source's (name,
-  // spacing, detail), so what the stages report is unchanged. ResourceError when the memory cannot be allocated.
-  static std::unique_ptr<MemoryReader> read_whole(SlabReader& source, index_t slab_slices = 0);
+  // Reads all of `source` once (read_all: InputError etc. as source.read) and serves it from memory:
+  // nz·ny·nx·dtype_size bytes. info() is the source's (name, spacing, detail), so what the stages report is
+  // unchanged. ResourceError when the memory cannot be allocated.
+  static std::unique_ptr<MemoryReader> read_whole(SlabReader& source);
 
  protected:
   void read_impl(index_t z0, index_t n, void* dst) override;
