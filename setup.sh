@@ -61,9 +61,13 @@ case "$mode" in
       # Also the command-line runs that repeat a whole analysis (AppAnalyze.WritesEveryTable… keeps that path there;
       # ct batch's failure and stop paths stay there through Batch.* and AppBatch.Sigint…); and the independent
       # renderer's Python tests (its scenes' paths run there through Floor.ContainerLessDense… and Contacts.Wall…).
+      # The two extreme-shape pours (DemPour.ExtremeShape*: 0.6 s and 2 s of simulated time, 67 s and 86 s under ASan)
+      # are physics checks on long runs; the same DEM code runs there through DemPour.SceneRoundTrip…, DemShear.*,
+      # DemNeighbor.* and DemApp.*. Analyze.HeldInMemoryOrStreamedTheSame (two whole analyses, 44 s) keeps its held
+      # path there through IoCommon.ReadWholeHoldsTheFile and AppAnalyze's --memory-limit runs.
       # AppFloor's pour → synth --floor-thickness-mm → analyze → score stays in (14 s here): mark_floor and
       # truncated_floor run under the sanitizers.
-      slow='^(Analyze\.SameForOneAndTwoThreads|ArmsRendered\.(BentAlpha3p3GreyMeetsTargetAtD30|StraightAlpha10GreyGivesSmallTheta|BentAlpha10GreyMeetsTarget)|AppAnalyze\.AsksForLessRunsLess|AppSynth\.BendsFromTheContactForces|AppScore\.EqualsThePythonScorerOnThePour|AppSeries\..*|AppBatch\.FailedScanIsReportedTheOthersCompleteAndARerunSkipsThem|independent_.*)$'
+      slow='^(Analyze\.(SameForOneAndTwoThreads|HeldInMemoryOrStreamedTheSame)|DemPour\.ExtremeShape.*|ArmsRendered\.(BentAlpha3p3GreyMeetsTargetAtD30|StraightAlpha10GreyGivesSmallTheta|BentAlpha10GreyMeetsTarget)|AppAnalyze\.AsksForLessRunsLess|AppSynth\.BendsFromTheContactForces|AppScore\.EqualsThePythonScorerOnThePour|AppSeries\..*|AppBatch\.FailedScanIsReportedTheOthersCompleteAndARerunSkipsThem|independent_.*)$'
       ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
         ctest --test-dir "$build-asan" --output-on-failure -j "$jobs" -E "$slow"
     fi

@@ -29,6 +29,13 @@ foreach(src ${CT_TEST_SOURCES})
   else()
     target_precompile_headers(${name} REUSE_FROM ${ct_pch_owner})
   endif()
+  # Under the sanitizers, UBSan's null and alignment checks are left out of the test bodies: they are 40 % of a test
+  # file's compile time (test_contacts.cpp: 40 s with them, 22 s without; 15 s with no sanitizer) and check the
+  # tests' own references, not libct's. libct and the apps keep every check (but an inline libct function that a test
+  # instantiates out of line may be the copy the dynamic linker binds libct's calls to); ASan instruments the tests too.
+  if(CT_SANITIZE)
+    target_compile_options(${name} PRIVATE -fno-sanitize=null,alignment)
+  endif()
   # Passive OpenMP waiting: spinning threads starve the working one when ctest -j runs tests side by side.
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 ENVIRONMENT OMP_WAIT_POLICY=PASSIVE)
 endforeach()
