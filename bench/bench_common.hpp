@@ -22,6 +22,13 @@ inline double peak_rss_bytes() {
   return double(u.ru_maxrss) * 1024.0;
 }
 
+// CPU seconds (user + system) of this process, all threads.
+inline double cpu_seconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * double(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 // n³ voxels of hexapods (three orthogonal capsules of diameter d_vox and span L_vox) at random poses, no overlap
 // check; grey 10000 background, 30000 particle, a one-voxel linear partial-volume ramp, Gaussian noise σ = 1500.
 inline Volume<std::uint16_t> hexapod_volume(index_t n, double d_vox = 12.0, double L_vox = 40.0,

@@ -4,8 +4,8 @@
 //   bench_distance [--benchmark_...]         Google Benchmark timings (the mask is generated, or read from
 //                                            $CT_BENCH_MASK_DIR/hexapod_mask_<N>.npy when that file exists)
 //   bench_distance --write-npy N FILE        write the N³ mask (uint8 .npy) for the peer script
-//   bench_distance --once FUNC FILE          load the mask, run FUNC once, print one JSON line with the time and the
-//                                            peak RSS before/after (ru_maxrss of this process); FUNC is one of
+//   bench_distance --once FUNC FILE          load the mask, run FUNC once, print one JSON line with the wall and CPU
+//                                            time (user + system, all threads) and the peak RSS before/after (ru_maxrss of this process); FUNC is one of
 //                                            edt_sq, edt, erode, erode_stream
 // Erosion radius: d/3 of the arm diameter d = 12 voxels, i.e. 4 voxels (the paper's rule).
 #include <benchmark/benchmark.h>
@@ -150,10 +150,14 @@ BENCHMARK(BM_ErodeStreaming)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond)-
 int run_once(const std::string& func, const std::string& file) {
   const ct::Mask m = read_mask_npy(file);
   const double before = ct::bench::peak_rss_bytes();
+  const double c0 = ct::bench::cpu_seconds();
   const auto t0 = std::chrono::steady_clock::now();
-  double out_bytes = 0, sum = 0, secs = 0;
+  double out_bytes = 0, sum = 0, secs = 0, cpu = 0;
   long long kept = -1;
-  auto stop = [&] { secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+  auto stop = [&] {
+    secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    cpu = ct::bench::cpu_seconds() - c0;
+  };
   auto total = [&](const ct::Volume<float>& d) {  // a checksum for the peer: Σ over the voxels, in double
     double acc = 0;
 #pragma omp parallel for reduction(+ : acc) schedule(static)
@@ -185,9 +189,9 @@ int run_once(const std::string& func, const std::string& file) {
   }
   const double after = ct::bench::peak_rss_bytes();
   std::printf(
-      "{\"func\": \"%s\", \"n\": %lld, \"threads\": %d, \"seconds\": %.4f, \"maxrss_before\": %.0f, "
-      "\"maxrss_after\": %.0f, \"output_bytes\": %.0f, \"kept\": %lld, \"sum\": %.17g}\n",
-      func.c_str(), (long long)m.nz(), omp_get_max_threads(), secs, before, after, out_bytes, kept, sum);
+      "{\"func\": \"%s\", \"n\": %lld, \"threads\": %d, \"seconds\": %.4f, \"cpu_seconds\": %.4f, "
+      "\"maxrss_before\": %.0f, \"maxrss_after\": %.0f, \"output_bytes\": %.0f, \"kept\": %lld, \"sum\": %.17g}\n",
+      func.c_str(), (long long)m.nz(), omp_get_max_threads(), secs, cpu, before, after, out_bytes, kept, sum);
   return 0;
 }
 

@@ -162,12 +162,6 @@ ct::Mask read_mask_npy(const std::string& file) {
   return m;
 }
 
-double cpu_seconds() {  // user + system of this process, all threads
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return double(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * double(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
-
 double current_rss_bytes() {
   std::ifstream f("/proc/self/statm");
   long long pages_total = 0, pages_resident = 0;
@@ -361,14 +355,14 @@ int main(int argc, char** argv) {
       for (int r = 0; r < reps; ++r) {
         double s_time = 0, v_time = 0, r_time = 0;
         auto ours = [&] {
-          const double c0 = cpu_seconds();
+          const double c0 = ct::bench::cpu_seconds();
           auto t0 = std::chrono::steady_clock::now();
           n_ours = call(Fn::volume, m, cc);
           auto t1 = std::chrono::steady_clock::now();
-          const double c1 = cpu_seconds();
+          const double c1 = ct::bench::cpu_seconds();
           call(Fn::runs, m, cc);
           auto t2 = std::chrono::steady_clock::now();
-          const double c2 = cpu_seconds();
+          const double c2 = ct::bench::cpu_seconds();
           v_time = std::chrono::duration<double>(t1 - t0).count();
           r_time = std::chrono::duration<double>(t2 - t1).count();
           cv.push_back(c1 - c0);

@@ -31,20 +31,15 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
-double cpu_seconds() {
-  timespec t{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
-  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
-}
 
 // The machine is shared: the figures are process CPU seconds (all threads), the best of `reps`.
 template <class F>
 double best_of(int reps, F&& f) {
   double best = 1e300;
   for (int r = 0; r < reps; ++r) {
-    const double c0 = cpu_seconds();
+    const double c0 = ct::bench::cpu_seconds();
     f();
-    best = std::min(best, cpu_seconds() - c0);
+    best = std::min(best, ct::bench::cpu_seconds() - c0);
   }
   return best;
 }

@@ -6,7 +6,7 @@ Driver (run it with Debian's python, the one that has scipy):
   1. `bench_distance --write-npy N DIR/hexapod_mask_N.npy` writes the mask (uint8, C order) once per size;
   2. --reps interleaved rounds, each a fresh process per call: scipy (`peer_distance.py scipy FILE R`:
      distance_transform_edt, then (edt >= R) for the erosion, single-threaded), then each libct function
-     (`bench_distance --once FUNC FILE`: one call's time and its ru_maxrss before/after) at 1 thread and at
+     (`bench_distance --once FUNC FILE`: one call's wall and CPU time and its ru_maxrss before/after) at 1 thread and at
      --threads, then ITK (below); medians with min–max. The like-for-like ratio is libct at 1 thread against
      scipy (which does not thread); ITK, which threads, is compared at --threads;
   5. when Debian's ITK is installed (apt-get install libinsighttoolkit5-dev; --no-itk skips it), ITK's
@@ -38,14 +38,15 @@ def scipy_once(path, radius_vox):
 
     m = np.load(path)
     before = maxrss_bytes()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     d = ndimage.distance_transform_edt(m)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     e = d >= radius_vox
     e &= m.astype(bool)
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     after = maxrss_bytes()
     print(json.dumps({"n": int(m.shape[0]), "edt_seconds": t1 - t0, "threshold_seconds": t2 - t1,
+                      "edt_cpu_seconds": c1 - c0, "threshold_cpu_seconds": c2 - c1,
                       "maxrss_before": before, "maxrss_after": after, "output_bytes": int(d.nbytes),
                       "sum": float(d.sum(dtype=np.float64)), "kept": int(e.sum()),
                       "scipy": __import__("scipy").__version__}))
@@ -66,6 +67,10 @@ ITK_SOURCE = r"""
 #include <string>
 #include <vector>
 static double rss() { rusage u{}; getrusage(RUSAGE_SELF, &u); return double(u.ru_maxrss) * 1024.0; }
+static double cpu() {
+  rusage u{}; getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * double(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
 int main(int argc, char** argv) {
   if (argc < 3) return 2;
   const int threads = std::atoi(argv[2]);
@@ -89,6 +94,7 @@ int main(int argc, char** argv) {
   imp->Update();
   itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(threads);
   const double before = rss();
+  const double c0 = cpu();
   auto t0 = std::chrono::steady_clock::now();
   auto dm = itk::SignedMaurerDistanceMapImageFilter<In, Out>::New();
   dm->SetInput(imp->GetOutput());
@@ -99,12 +105,14 @@ int main(int argc, char** argv) {
   dm->SetNumberOfWorkUnits(threads);
   dm->Update();
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double cpu_secs = cpu() - c0;
   const double after = rss();
   const float* d = dm->GetOutput()->GetBufferPointer();
   double sum = 0;
   for (std::size_t i = 0; i < n; ++i) if (d[i] > 0) sum += d[i];
-  std::printf("{\"n\": %lld, \"threads\": %d, \"seconds\": %.4f, \"maxrss_before\": %.0f, \"maxrss_after\": %.0f, "
-              "\"output_bytes\": %.0f, \"sum_inside\": %.17g}\n", nz, threads, secs, before, after, double(n) * 4, sum);
+  std::printf("{\"n\": %lld, \"threads\": %d, \"seconds\": %.4f, \"cpu_seconds\": %.4f, \"maxrss_before\": %.0f, "
+              "\"maxrss_after\": %.0f, \"output_bytes\": %.0f, \"sum_inside\": %.17g}\n", nz, threads, secs, cpu_secs,
+              before, after, double(n) * 4, sum);
   delete[] buf;
   return 0;
 }
@@ -194,6 +202,8 @@ def run(args):
             print(f"{n}³ round {rep + 1}/{a.reps} done", flush=True)
         sp_edt = med_range([r["edt_seconds"] for r in sp])
         sp_erode = med_range([r["edt_seconds"] + r["threshold_seconds"] for r in sp])
+        sp_edt_cpu = statistics.median(r["edt_cpu_seconds"] for r in sp)
+        sp_erode_cpu = statistics.median(r["edt_cpu_seconds"] + r["threshold_cpu_seconds"] for r in sp)
         s0 = sp[0]
         sp_peak = s0["maxrss_after"]
         sp_extra = (s0["maxrss_after"] - s0["maxrss_before"] - s0["output_bytes"]) / nvox
@@ -205,23 +215,31 @@ def run(args):
         print(f"\n{n}³ ({nvox} voxels), {a.reps} interleaved rounds, scipy {s0['scipy']} (1 thread); "
               f"Σ distance rel. diff ≤ {rel:.2e}; eroded voxels kept: {sorted(kept)} -> "
               f"{'EQUAL' if agree_kept else 'DIFFER'}")
-        print(f"{'function':24s} {'libct 1 thread s':>22s} {'libct %d threads s' % a.threads:>22s} "
-              f"{'peak MB':>8s} {'B/vox*':>7s} {'scipy s':>22s} {'peak MB':>8s} {'B/vox*':>7s} {'1 vs 1':>7s}")
-        for name, f, sp_t in (("distance_transform_sq", "edt_sq", sp_edt), ("distance_transform", "edt", sp_edt),
-                              ("erode (r = 4 vox)", "erode", sp_erode), ("Eroder, slabs of 16", "erode_stream", sp_erode)):
+        print("wall s: median (min–max); CPU s: median of user + system over all threads")
+        print(f"{'function':24s} {'libct 1 thread wall s':>22s} {'CPU s':>6s} {'libct %d threads wall s' % a.threads:>23s} "
+              f"{'CPU s':>6s} {'peak MB':>8s} {'B/vox*':>7s} {'scipy wall s':>22s} {'CPU s':>6s} {'peak MB':>8s} "
+              f"{'B/vox*':>7s} {'1 vs 1':>7s} {'CPU 1:1':>7s}")
+        for name, f, sp_t, sp_c in (("distance_transform_sq", "edt_sq", sp_edt, sp_edt_cpu),
+                                    ("distance_transform", "edt", sp_edt, sp_edt_cpu),
+                                    ("erode (r = 4 vox)", "erode", sp_erode, sp_erode_cpu),
+                                    ("Eroder, slabs of 16", "erode_stream", sp_erode, sp_erode_cpu)):
             t1 = med_range([o["seconds"] for o in once[(f, 1)]])
             tn = med_range([o["seconds"] for o in once[(f, threads[-1])]])
+            c1 = statistics.median(o["cpu_seconds"] for o in once[(f, 1)])
+            cn = statistics.median(o["cpu_seconds"] for o in once[(f, threads[-1])])
             o = once[(f, 1)][0]
             extra = (o["maxrss_after"] - o["maxrss_before"] - o["output_bytes"]) / nvox
             cell = lambda m: f"{m[0]:.3f} ({m[1]:.3f}–{m[2]:.3f})"
-            print(f"{name:24s} {cell(t1):>22s} {cell(tn):>22s} {o['maxrss_after'] / 1e6:8.0f} {extra:7.2f} "
-                  f"{cell(sp_t):>22s} {sp_peak / 1e6:8.0f} {sp_extra:7.2f} {sp_t[0] / t1[0]:6.1f}x")
+            print(f"{name:24s} {cell(t1):>22s} {c1:6.3f} {cell(tn):>23s} {cn:6.3f} {o['maxrss_after'] / 1e6:8.0f} "
+                  f"{extra:7.2f} {cell(sp_t):>22s} {sp_c:6.3f} {sp_peak / 1e6:8.0f} {sp_extra:7.2f} "
+                  f"{sp_t[0] / t1[0]:6.1f}x {sp_c / c1:6.1f}x")
             rows.append((n, name, t1[0], tn[0], sp_t[0]))
         if it:
             ti = med_range([r["seconds"] for r in it])
+            ci = statistics.median(r["cpu_seconds"] for r in it)
             tn = statistics.median(o["seconds"] for o in once[("edt", threads[-1])])
             extra = (it[0]["maxrss_after"] - it[0]["maxrss_before"] - it[0]["output_bytes"]) / nvox
-            print(f"{'ITK SignedMaurer':24s} {ti[0]:.3f} ({ti[1]:.3f}–{ti[2]:.3f}) s at {a.threads} threads, "
+            print(f"{'ITK SignedMaurer':24s} {ti[0]:.3f} ({ti[1]:.3f}–{ti[2]:.3f}) s wall, {ci:.3f} s CPU at {a.threads} threads, "
                   f"{it[0]['maxrss_after'] / 1e6:.0f} MB, {extra:.2f} B/vox -> distance_transform at the same "
                   f"threads is {ti[0] / tn:.1f}x faster")
         print("* B/vox: peak bytes per voxel beyond the input mask and the output (scipy's output is float64)")

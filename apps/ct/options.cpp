@@ -131,6 +131,9 @@ void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a) {
   add_segment_options(cmd, a.seg);
   cmd.add_option("--psf-sigma-vox", a.psf_sigma_vox, "scanner blur σ (voxels) in the template's edge model")
       ->capture_default_str()->group("Measurement");
+  cmd.add_flag("--no-edge-width", a.no_edge_width,
+               "do not measure the scan's edge width (PSF σ) on the fitted particles (report.json edge_width)")
+      ->group("Measurement");
   cmd.add_option("--multi-ratio", a.multi_ratio, "a core this many times one particle's holds several particles")
       ->capture_default_str()->group("Measurement");
   cmd.add_flag("--no-split", a.no_split, "do not split components that hold several particles")->group("Measurement");
@@ -199,6 +202,7 @@ AnalyzeParams AnalyzeArgs::params() const {
   p.contact_fraction = contact_fraction;
   p.contact.max_model_gap_vox = contact_max_gap_vox;
   p.analyses = !no_analyses;
+  p.edge_width = !no_edge_width;
   p.analysis.shear_plane_z_vox = shear_plane_z_vox;
   p.validate();
   return p;

@@ -214,7 +214,7 @@ def breakdown(scene_json, analysis_dir, floor_found):
 
 
 COLUMNS = ["set", "name", "seed", "kind", "n", "alpha", "d_vox", "d_spread", "container_fraction", "cnr",
-           "cnr_measured", "noise_corr", "psf", "psf_sigma", "artefacts", "fbp_views", "fbp_dose", "shape",
+           "cnr_measured", "noise_corr", "psf", "psf_sigma", "psf_measured", "psf_measured_sd", "artefacts", "fbp_views", "fbp_dose", "shape",
            "render_s", "recall", "precision", "false", "missed", "centre_med", "centre_p95", "orient_med",
            "orient_p95", "bend_med", "bend_p95", "tube_found", "floor_found", "contact_true", "contact_p",
            "contact_r", "contact_f1", "contact_f1_resolved", "contact_false_far", "floor_p", "floor_r", "floor_f1",
@@ -263,6 +263,10 @@ def one_scene(sc, set_name, args):
         return row
     rep = json.load(open(os.path.join(adir, "report.json")))
     row["wall_s"] = round(rep.get("report", {}).get("total_wall_s", float("nan")), 3)
+    ew = rep.get("edge_width") or {}  # the scan's blur as ct analyze measured it (null: not measured)
+    if ew.get("psf_sigma_vox") is not None:
+        row["psf_measured"] = ew["psf_sigma_vox"]
+        row["psf_measured_sd"] = ew.get("edge_sigma_sd_vox") if ew.get("edge_sigma_sd_vox") is not None else ""
     floor_found = bool(rep.get("floor")) and rep["floor"].get("z_floor_vox") is not None
     row["floor_found"] = int(floor_found)
     row["tube_found"] = int(bool(rep.get("tube")) and rep["tube"].get("inner_radius_vox") is not None)
@@ -318,6 +322,7 @@ def write_outputs(rows, out):
             w.writerow([fmt(r.get(c, "")) for c in COLUMNS])
     md_cols = [("name", "scene"), ("shape", "shape"), ("cnr", "CNR"), ("cnr_measured", "CNR meas"),
                ("container_fraction", "cf"), ("d_spread", "d ±"), ("psf", "psf"), ("psf_sigma", "σ"),
+               ("psf_measured", "σ meas"),
                ("artefacts", "artefacts"), ("fbp_views", "FBP views"), ("fbp_dose", "dose"),
                ("recall", "recall"), ("precision", "prec"), ("centre_med", "ctr med"), ("centre_p95", "ctr p95"),
                ("orient_med", "ori med°"), ("orient_p95", "ori p95°"), ("bend_med", "bend med°"),

@@ -166,6 +166,7 @@ nlohmann::json analyze_parameters_json(const AnalyzeParams& p, const io::OpenOpt
   j["contact_fraction"] = num(p.contact_fraction);
   j["contact_max_model_gap_vox"] = num(p.contact.max_model_gap_vox);
   j["analyses"] = p.analyses;
+  j["edge_width"] = p.edge_width;
   j["shear_plane_z_vox"] = opt(p.analysis.shear_plane_z_vox);
   j["open"] = {{"format", o.format == io::Format::automatic ? "auto" : std::string(io::format_name(o.format))},
                {"shape_zyx", o.shape ? nlohmann::json{o.shape->nz, o.shape->ny, o.shape->nx} : nlohmann::json()},

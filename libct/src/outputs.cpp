@@ -172,6 +172,25 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
                               fr.to_mm / an.segmentation.input.spacing.x_mm};
   }
   j["particles"] = an.particles.size();
+  j["parameters"]["edge_width"] = p.edge_width;
+  // the scan's edge width measured on the fitted particles (null when not asked for or not measured), against the
+  // PSF σ the fits assumed (parameters.psf_sigma_vox)
+  if (an.edge_width && an.edge_width->measured()) {
+    auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+    const EdgeWidthFit& e = *an.edge_width;
+    j["edge_width"] = {{"edge_sigma_vox", num(e.edge_sigma_vox)},
+                       {"edge_sigma_sd_vox", num(e.edge_sigma_sd_vox)},
+                       {"psf_sigma_vox", num(e.psf_sigma_vox)},
+                       {"assumed_psf_sigma_vox", p.match.psf_sigma_vox},
+                       {"assumed_edge_sigma_vox", edge_sigma_vox(p.match.psf_sigma_vox)},
+                       {"median_shift_vox", num(e.median_shift_vox)},
+                       {"particles", e.particles},
+                       {"profiles", e.profiles},
+                       {"samples", e.samples},
+                       {"converged", e.converged}};
+  } else {
+    j["edge_width"] = nullptr;
+  }
   write_text_file(dir / "particles.vtk", particles_vtk(an, shape, an.segmentation.input.spacing.x_mm));
   if (an.contacts) {
     const ContactResult& c = *an.contacts;

@@ -6,6 +6,7 @@
 
 #include "ct/crops.hpp"
 #include "ct/denoise.hpp"
+#include "ct/edge_profile.hpp"
 #include "ct/io/memory_reader.hpp"
 #include "ct/particle.hpp"
 #include "ct/pose.hpp"
@@ -701,6 +702,95 @@ std::vector<std::vector<std::size_t>> neighbour_lists(const std::vector<ContactB
   return out;
 }
 
+// One more pass over the crops, each particle with its usable neighbours (centres closer than reach_vox; failed
+// fits left out, any_failed then true): the second passes and the edge width.
+template <class Fn>
+void for_each_with_neighbours(io::SlabReader& reader, const Segmentation& seg, const CropOptions& co,
+                              const std::vector<std::vector<std::size_t>>& by_label,
+                              const std::vector<ContactBody>& bodies, const std::vector<char>& usable,
+                              double reach_vox, Fn&& fn) {
+  const auto near = neighbour_lists(bodies, reach_vox);
+  for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
+    const auto jobs = crop_jobs(batch, by_label);
+#pragma omp parallel for schedule(dynamic)
+    for (std::size_t j = 0; j < jobs.size(); ++j) {
+      const std::size_t i = jobs[j].second;
+      std::vector<ContactBody> nb;
+      bool any_failed = false;
+      for (std::size_t k : near[i]) {
+        if (usable[k]) nb.push_back(bodies[k]);
+        any_failed = any_failed || !usable[k];
+      }
+      fn(*jobs[j].first, i, by_label[jobs[j].first->label].size() > 1, std::span<const ContactBody>(nb), any_failed);
+    }
+  });
+}
+
+// The scan's edge width from the fitted particles (edge_profile.hpp): their straight bodies (a hexapod's arms on
+// their fitted lines when the bends were measured, a sphere at its fitted radius) with the neighbours' bodies kept
+// clear of, the container and its halo (3 σ_e) left out, and a failed neighbour's region as in the first pass.
+EdgeWidthFit measure_edge_width(io::SlabReader& reader, const Analysis& a, const StarShape& shape,
+                                const AnalyzeParams& p, const CropOptions& co,
+                                const std::vector<std::vector<std::size_t>>& by_label, index_t reach_vox) {
+  const Segmentation& seg = a.segmentation;
+  const double x_mm = seg.input.spacing.x_mm;
+  std::vector<ContactBody> bodies(a.particles.size());
+  std::vector<char> usable(a.particles.size(), 0);
+  for (std::size_t i = 0; i < a.particles.size(); ++i) {
+    const ParticleResult& r = a.particles[i];
+    bodies[i] = r.bends ? body_from_fit(std::int64_t(i), r.pose, *r.bends, shape, x_mm)
+                        : body_from_pose(std::int64_t(i), r.pose, shape, x_mm);
+    if (shape.is_sphere()) bodies[i].radius_vox = r.radius_vox;
+    usable[i] = !r.failed() && r.pose.centre_vox.allFinite() && bodies[i].radius_vox > 0;
+    if (!usable[i]) bodies[i].centre_vox = a.candidates.candidates[i].centroid_vox;
+  }
+  EdgeSampleOptions eo;
+  eo.edge_sigma_vox = edge_sigma_vox(p.match.psf_sigma_vox);
+  const double halo = 3.0 * eo.edge_sigma_vox;
+  double r_max = 0.5 * shape.d_mm / x_mm;
+  for (const ContactBody& b : bodies) r_max = std::max(r_max, b.radius_vox);
+  const double reach = 2.0 * (bounding_radius_mm(shape) / x_mm + r_max) + eo.band_vox +
+                       eo.margin_sigmas * eo.edge_sigma_vox + 1.0;
+  std::vector<std::vector<EdgeSamples>> samples(a.particles.size());
+  for_each_with_neighbours(reader, seg, co, by_label, bodies, usable, reach,
+                           [&](ParticleCrop& crop, std::size_t i, bool shared, std::span<const ContactBody> nb,
+                               bool any_failed) {
+                             if (!usable[i]) return;
+                             CropMasks cm;
+                             if (any_failed) {
+                               crop_masks(crop, a.candidates.candidates[i], shared, seg, p.segment, reach_vox, halo, cm);
+                             } else if (seg.tube || seg.floor) {
+                               cm.foreign_copy = Mask(crop.grey.shape(), crop.grey.spacing(), crop.grey.offset());
+                               cm.foreign = cm.foreign_copy->view();
+                               mark_container(seg, p.segment, halo, cm.foreign);
+                             }
+                             samples[i] = edge_samples(crop.grey, crop.grey.offset(), cm.foreign, bodies[i], nb, eo);
+                           });
+  std::vector<EdgeSamples> groups;  // in particle order
+  for (auto& g : samples)
+    for (EdgeSamples& e : g) groups.push_back(std::move(e));
+  EdgeWidthOptions wo;
+  wo.start_edge_sigma_vox = eo.edge_sigma_vox;
+  EdgeWidthFit f = fit_edge_width(groups, wo);
+  f.edge_sigma_sd_vox *= std::sqrt(a.pose_variance_factor);  // correlated noise (noise.hpp)
+  return f;
+}
+
+// The run report's line: the measured edge width against the one the fits assume.
+std::string describe_edge_width(const EdgeWidthFit& f, double assumed_psf_sigma_vox) {
+  if (!f.measured()) return "not measured: no fitted particle has enough samples clear of its neighbours";
+  std::string s = fmt::format("σ_e = {:.3f} ± {:.3f} voxel from {} particles ({} profiles, {} samples): PSF σ {:.2f} "
+                              "voxel; the fits assume {:.2f} (σ_e {:.3f})",
+                              f.edge_sigma_vox, f.edge_sigma_sd_vox, f.particles, f.profiles, f.samples, f.psf_sigma_vox,
+                              assumed_psf_sigma_vox, edge_sigma_vox(assumed_psf_sigma_vox));
+  const double ratio = f.edge_sigma_vox / edge_sigma_vox(assumed_psf_sigma_vox);
+  if ((ratio > 1.2 || ratio < 1 / 1.2) && std::abs(f.edge_sigma_vox - edge_sigma_vox(assumed_psf_sigma_vox)) >
+                                              3 * f.edge_sigma_sd_vox)
+    s += fmt::format(" — the scan's blur differs from the fits' by a factor {:.2f} in σ_e: --psf-sigma-vox {:.2f} "
+                     "matches it", ratio, f.psf_sigma_vox);
+  return s;
+}
+
 double median_of(std::vector<double> v) {
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
@@ -845,11 +935,11 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
   const index_t reach = static_cast<index_t>(std::ceil(seg.erosion_radius_mm / sp.x_mm)) + 1;
   const std::string stage = sphere ? std::string("pose (sphere fit)")
                                    : std::string("pose") + (skeletons ? "+skeleton" : "") + (p.bends ? "+bends" : "");
+  CropOptions co;
+  co.pad_vox = reach + 4 + static_cast<index_t>(std::ceil(3 * p.match.psf_sigma_vox));
+  co.foreign_reach_vox = reach;
+  co.slab_slices = p.segment.slab_slices;
   report.run(stage, [&] {
-    CropOptions co;
-    co.pad_vox = reach + 4 + static_cast<index_t>(std::ceil(3 * p.match.psf_sigma_vox));
-    co.foreign_reach_vox = reach;
-    co.slab_slices = p.segment.slab_slices;
     for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
       const auto jobs = crop_jobs(batch, by_label);
 #pragma omp parallel for schedule(dynamic)
@@ -864,26 +954,9 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
         r.candidate.mask.reset();
       }
     });
-    // One more pass over the crops, each particle with its usable neighbours (centres closer than reach_vox; failed
-    // fits left out, any_failed then true): the second passes below.
     auto with_neighbours = [&](const std::vector<ContactBody>& bodies, const std::vector<char>& usable,
                                double reach_vox, auto&& fn) {
-      const auto near = neighbour_lists(bodies, reach_vox);
-      for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
-        const auto jobs = crop_jobs(batch, by_label);
-#pragma omp parallel for schedule(dynamic)
-        for (std::size_t j = 0; j < jobs.size(); ++j) {
-          const std::size_t i = jobs[j].second;
-          std::vector<ContactBody> nb;
-          bool any_failed = false;
-          for (std::size_t k : near[i]) {
-            if (usable[k]) nb.push_back(bodies[k]);
-            any_failed = any_failed || !usable[k];
-          }
-          fn(*jobs[j].first, i, by_label[jobs[j].first->label].size() > 1, std::span<const ContactBody>(nb),
-             any_failed);
-        }
-      });
+      for_each_with_neighbours(reader, seg, co, by_label, bodies, usable, reach_vox, fn);
     };
     // spheres: the second pass, sphere_passes sweeps, each from the sweep before (Jacobi: the same for any thread
     // count); the neighbours as balls at their last fits (failed fits left out: their region stays masked). Each sweep
@@ -987,6 +1060,14 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
                               s.p10_over_median, s.n, s.median_vox - s.p10_vox, s.median_sd_vox,
                               p.polydisperse_p10_ratio));
     }
+  }
+  if (!p.edge_width) {
+    report.skip("edge width", "not asked for");
+  } else if (a.particles.empty()) {
+    report.skip("edge width", "no particles");
+  } else {
+    a.edge_width = report.run("edge width", [&] { return measure_edge_width(reader, a, shape, p, co, by_label, reach); });
+    report.note("edge width", describe_edge_width(*a.edge_width, p.match.psf_sigma_vox));
   }
   if (!p.contacts) {
     report.skip("contacts", "not asked for");

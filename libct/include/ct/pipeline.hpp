@@ -24,6 +24,7 @@
 #include "ct/candidates.hpp"
 #include "ct/contacts.hpp"
 #include "ct/distance.hpp"
+#include "ct/edge_profile.hpp"
 #include "ct/floor.hpp"
 #include "ct/io/reader.hpp"
 #include "ct/label.hpp"
@@ -192,6 +193,7 @@ struct AnalyzeParams {
   ContactOptions contact{};
   double contact_fraction = kContactFraction;  // the contrast threshold of the primary verdict (fraction of Δ)
   bool analyses = true;             // rigid cluster, Z, profile, fabric (needs the bends; Z and fabric the contacts)
+  bool edge_width = true;           // measure the scan's edge width on the fitted particles (edge_profile.hpp)
   ScanAnalysesParams analysis{};
   void validate() const;
 };
@@ -253,6 +255,9 @@ struct Analysis {
   std::vector<ParticleResult> particles;
   std::optional<ContactResult> contacts;         // when asked for
   std::optional<ScanAnalyses> analyses;          // when asked for and the bends were measured (scan_particles order)
+  // The scan's edge width measured on the fitted particles (edge_profile.hpp), against the fits' assumed PSF σ;
+  // when asked for and there are particles.
+  std::optional<EdgeWidthFit> edge_width;
   // Polydisperse spheres: the result is the second analysis's, at AnalyzeParams::polydisperse_erosion_fraction
   // (segmentation.erosion_radius_mm is the one used; the run report holds both analyses' stages).
   bool polydisperse_rerun = false;
