@@ -180,6 +180,8 @@ def run(args):
         sys.exit("peer_distance: --reps must be ≥ 1")
     os.makedirs(a.workdir, exist_ok=True)
     itk = None if a.no_itk else build_itk(a.workdir)
+    if not a.no_itk and not itk:
+        print("ITK: not installed (apt-get install libinsighttoolkit5-dev) or not built: its row is skipped")
     funcs = ("edt_sq", "edt", "erode", "erode_stream")
     threads = sorted({1, a.threads})
     rows = []
