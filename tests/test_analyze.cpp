@@ -387,6 +387,9 @@ TEST(Analyze, SameForOneAndTwoThreads) {
   ASSERT_TRUE(one.a.analyses && two.a.analyses);
   EXPECT_EQ(clusters_csv(scan_particles(one.a), *one.a.analyses), clusters_csv(scan_particles(two.a), *two.a.analyses));
   EXPECT_EQ(profile_csv(*one.a.analyses), profile_csv(*two.a.analyses));
+  ASSERT_TRUE(one.a.edge_width && two.a.edge_width && one.a.edge_width->measured());
+  EXPECT_EQ(one.a.edge_width->edge_sigma_vox, two.a.edge_width->edge_sigma_vox);  // bit for bit
+  EXPECT_EQ(one.a.edge_width->samples, two.a.edge_width->samples);
   // spheres: the refit's Jacobi sweeps (each sphere from the sweep before's neighbours)
   AnalyzeParams q;
   omp_set_num_threads(1);
@@ -394,6 +397,8 @@ TEST(Analyze, SameForOneAndTwoThreads) {
   omp_set_num_threads(2);
   const Scored s2 = run("spheres", q);
   EXPECT_EQ(particles_csv(s1.a), particles_csv(s2.a));
+  ASSERT_TRUE(s1.a.edge_width && s2.a.edge_width && s1.a.edge_width->measured());
+  EXPECT_EQ(s1.a.edge_width->edge_sigma_vox, s2.a.edge_width->edge_sigma_vox);
   ASSERT_TRUE(s1.a.contacts && s2.a.contacts);
   EXPECT_EQ(s1.a.contacts->contacts.size(), s2.a.contacts->contacts.size());
 }

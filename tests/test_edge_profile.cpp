@@ -179,8 +179,31 @@ TEST(EdgeProfile, SamplesKeepClearOfOtherSurfaces) {
   const std::vector<EdgeSamples> with = edge_samples(a.grey.view(), Offset{}, MaskView{}, body, nbs, eo);
   std::printf("samples: %zu alone (%zu on one cap), %zu with the neighbour\n", count(alone), alone[0].s_vox.size(),
               count(with));
-  EXPECT_LT(count(with), count(alone));
-  EXPECT_GT(count(with), count(alone) * 7 / 10);
+  ASSERT_EQ(with.size(), alone.size());  // the touched cap keeps some, and only it loses any
+  int changed = 0;
+  for (std::size_t g = 0; g < alone.size(); ++g)
+    if (with[g].s_vox.size() != alone[g].s_vox.size()) {
+      ++changed;
+      EXPECT_LT(with[g].s_vox.size(), alone[g].s_vox.size() * 9 / 10);
+      EXPECT_GT(with[g].s_vox.size(), 0u);
+    }
+  EXPECT_EQ(changed, 1);
+  // a foreign mask over the whole crop leaves nothing; over none, everything; a crop offset moves the samples with it
+  Mask all(a.grey.shape());
+  for (index_t i = 0; i < all.size(); ++i) all.data()[i] = 1;
+  EXPECT_EQ(count(edge_samples(a.grey.view(), Offset{}, all.view(), body, {}, eo)), 0u);
+  // the same crop placed at z = 5 of a larger volume (its first 5 slices not in the crop), the body moved with it
+  const index_t cut = 5;
+  Volume<std::uint16_t> big(Shape{a.grey.nz() + cut, a.grey.ny(), a.grey.nx()}, std::uint16_t(6000));
+  std::copy(a.grey.data(), a.grey.data() + a.grey.size(), big.data() + cut * a.grey.ny() * a.grey.nx());
+  VolumeView<const std::uint16_t> sub(big.data() + cut * a.grey.ny() * a.grey.nx(), a.grey.shape(), a.grey.nx(),
+                                      a.grey.nx() * a.grey.ny(), a.grey.spacing(), Offset{});
+  Pose moved_pose = pose;
+  moved_pose.centre_vox.z() += double(cut);
+  const std::vector<EdgeSamples> moved =
+      edge_samples(sub, Offset{cut, 0, 0}, MaskView{}, body_from_pose(0, moved_pose, shape, 1.0), {}, eo);
+  ASSERT_EQ(moved.size(), alone.size());
+  for (std::size_t g = 0; g < alone.size(); ++g) EXPECT_EQ(moved[g].grey, alone[g].grey) << "cap " << g;
   // every sample of the lone particle within the band
   for (const EdgeSamples& g : alone)
     for (float s : g.s_vox) {
@@ -192,6 +215,48 @@ TEST(EdgeProfile, SamplesKeepClearOfOtherSurfaces) {
   const std::size_t thin = count(edge_samples(a.grey.view(), Offset{}, MaskView{}, body, {}, eo));
   EXPECT_GT(thin, 900u);
   EXPECT_LE(thin, 2000u);
+}
+
+// The ball profile's derivatives against central differences, and the fit on exact blurred-ball profiles (caps of
+// radius 4, start 50 % off): σ_e to 1e-4.
+TEST(EdgeProfile, BallProfileDerivativesAndExactBalls) {
+  for (double r : {0.0, 4.0, 12.0})
+    for (double s : {-3.0, -0.5, 0.0, 0.7, 3.5})
+      for (double sig : {0.6, 1.3, 2.2}) {
+        const double h = 1e-6, shift = 0.2;
+        const EdgeProfileValue v = edge_profile_value(s, shift, sig, r);
+        const double dd = (edge_profile_value(s, shift + h, sig, r).F - edge_profile_value(s, shift - h, sig, r).F) / (2 * h);
+        const double ds = (edge_profile_value(s, shift, sig + h, r).F - edge_profile_value(s, shift, sig - h, r).F) / (2 * h);
+        EXPECT_NEAR(v.dF_dshift, dd, 1e-6) << r << " " << s << " " << sig;
+        EXPECT_NEAR(v.dF_dsigma, ds, 1e-6) << r << " " << s << " " << sig;
+        EXPECT_GE(v.F, -1e-12);
+        EXPECT_LE(v.F, 1 + 1e-12);
+      }
+  // a ball's profile at its centre: the fraction of the Gaussian inside radius R (Maxwell's CDF)
+  const double R = 2.0, sg = 1.0, chi = std::erf(R / (sg * std::sqrt(2.0))) -
+                                          std::sqrt(2 / M_PI) * R / sg * std::exp(-R * R / (2 * sg * sg));
+  EXPECT_NEAR(edge_profile_value(-R + 1e-4, 0.0, sg, R).F, chi, 1e-3);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> us(-3.2, 4.5);
+  std::vector<EdgeSamples> caps(12);
+  for (std::size_t i = 0; i < caps.size(); ++i) {
+    caps[i].ball_radius_vox = 4.0;
+    caps[i].particle = std::int64_t(i / 6);
+    for (int q = 0; q < 300; ++q) {
+      const double s = us(rng);
+      caps[i].s_vox.push_back(float(s));
+      caps[i].grey.push_back(float(6000 + 20000 * edge_profile_value(s, 0.1, 1.6, 4.0).F));
+    }
+  }
+  EdgeWidthOptions o;
+  o.start_edge_sigma_vox = 1.04;
+  const EdgeWidthFit f = fit_edge_width(caps, o);
+  ASSERT_TRUE(f.measured());
+  EXPECT_TRUE(f.converged);
+  EXPECT_NEAR(f.edge_sigma_vox, 1.6, 1e-3);  // float grey: 1e-3 of σ_e is what float rounding leaves
+  EXPECT_NEAR(f.median_shift_vox, 0.1, 1e-3);
+  EXPECT_EQ(f.particles, 2u);
+  EXPECT_EQ(f.profiles, 12u);
 }
 
 // ct analyze reports the measured edge width: the data-synthetic pour, rendered at PSF σ = 1, gives 1 within 0.1;

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 
 #include "ct/error.hpp"
 #include "robust_fit.hpp"
@@ -106,7 +107,7 @@ std::vector<EdgeSamples> edge_samples(VolumeView<const std::uint16_t> grey, Offs
   // The lattice stride that keeps about 4 × max_samples of the balls' shells (x + 3y + 7z ≡ 0 mod stride, as the
   // sphere fit thins its band; a cap's usable cone is a fraction of its ball), the rest thinned at the end.
   const double rin = std::max(0.0, r - inside);
-  const double shell = double(body.arms.size()) * 4.0 / 3.0 * M_PI * (reach * reach * reach - rin * rin * rin);
+  const double shell = double(body.arms.size()) * 4.0 / 3.0 * std::numbers::pi * (reach * reach * reach - rin * rin * rin);
   const index_t stride = std::max<index_t>(1, static_cast<index_t>(std::ceil(shell / (4.0 * double(opt.max_samples)))));
   std::vector<EdgeSamples> out;
   std::vector<double> nb_radii;
@@ -159,11 +160,13 @@ std::vector<EdgeSamples> edge_samples(VolumeView<const std::uint16_t> grey, Offs
   // more than max_samples: every k-th of each group
   std::size_t total = 0;
   for (const EdgeSamples& g : out) total += g.s_vox.size();
-  if (total > opt.max_samples) {
+  if (total > opt.max_samples) {  // every k-th sample counted over all groups: at most max_samples in all
     const std::size_t k = (total + opt.max_samples - 1) / opt.max_samples;
+    std::size_t count = 0;
     for (EdgeSamples& g : out) {
       std::size_t m = 0;
-      for (std::size_t q = 0; q < g.s_vox.size(); q += k, ++m) g.s_vox[m] = g.s_vox[q], g.grey[m] = g.grey[q];
+      for (std::size_t q = 0; q < g.s_vox.size(); ++q, ++count)
+        if (count % k == 0) g.s_vox[m] = g.s_vox[q], g.grey[m] = g.grey[q], ++m;
       g.s_vox.resize(m);
       g.grey.resize(m);
     }
@@ -183,10 +186,12 @@ struct ParticleState {
 // (ball_r > 0) the exact Gaussian-blurred ball of radius R = ball_r + δ at ρ = s + ball_r from its centre,
 //   F = Φ(u) + Φ(v) − 1 − (σ/ρ) (φ(u) − φ(v)),  u = (R − ρ)/σ, v = (R + ρ)/σ
 // (the ball's indicator convolved with the isotropic Gaussian; → Φ(u) as R → ∞).
-struct Profile {
-  double F, dF_dshift, dF_dsigma;
-};
-Profile profile(double s, double shift, double sigma, double ball_r) {
+using Profile = EdgeProfileValue;
+Profile profile(double s, double shift, double sigma, double ball_r) { return edge_profile_value(s, shift, sigma, ball_r); }
+
+}  // namespace
+
+EdgeProfileValue edge_profile_value(double s, double shift, double sigma, double ball_r) {
   using detail::normal_cdf;
   using detail::normal_pdf;
   if (ball_r <= 0) {
@@ -201,6 +206,8 @@ Profile profile(double s, double shift, double sigma, double ball_r) {
   const double dsig = -(u * fu + v * fv) / sigma - (fu - fv) / rho - (u * u * fu - v * v * fv) / rho;
   return {F, dR, dsig};
 }
+
+namespace {
 
 double median_of(std::vector<double> v) {
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
@@ -296,19 +303,23 @@ EdgeWidthFit fit_edge_width(std::span<const EdgeSamples> groups, const EdgeWidth
   for (int it = 0; it < opt.max_iterations; ++it) {
     // the normal equations at the current parameters, each group's scale held for this step
     psi2 = dpsi = wsum = 0, n_used = 0;
+    // per group in parallel, summed in group order below: the same for any thread count
+#pragma omp parallel for schedule(dynamic) private(abs_e)
     for (std::size_t i = 0; i < ng; ++i) {
       ParticleState& p = st[i];
       if (!p.active) continue;
       p.scale = group_scale(groups[i], p, sigma, abs_e);
       eq[i] = group_equations(groups[i], p, sigma);
       cost[i] = group_cost(groups[i], p, sigma);
-      psi2 += eq[i].psi2, dpsi += eq[i].dpsi, wsum += eq[i].wsum, n_used += eq[i].n;
     }
+    for (std::size_t i = 0; i < ng; ++i)
+      if (st[i].active) psi2 += eq[i].psi2, dpsi += eq[i].dpsi, wsum += eq[i].wsum, n_used += eq[i].n;
     // Levenberg–Marquardt: the step of the damped equations (diagonal × (1 + λ)), σ_e's at most a factor 1.5; λ grown
     // until the cost goes down over the groups that stay valid (a group the step takes to Δ ≤ 0 leaves the fit)
     bool taken = false;
+    double undamped = 0;  // |the undamped Gauss–Newton step in σ_e|
     for (int attempt = 0; attempt < 12 && !taken; ++attempt, lambda *= 4) {
-      double S_l = 0, rhs = 0;
+      double S_l = 0, rhs = 0, rhs0 = 0;
       S = 0;
       std::vector<Eigen::LDLT<Eigen::Matrix3d>> Af(ng);
       for (std::size_t i = 0; i < ng; ++i) {
@@ -323,34 +334,39 @@ EdgeWidthFit fit_edge_width(std::span<const EdgeSamples> groups, const EdgeWidth
         }
         S_l += eq[i].d * (1 + lambda) - eq[i].c.dot(Af[i].solve(eq[i].c));
         rhs += eq[i].h - eq[i].c.dot(Af[i].solve(eq[i].g));
-        S += eq[i].d - eq[i].c.dot(A0.solve(eq[i].c));  // undamped: the variance below
+        S += eq[i].d - eq[i].c.dot(A0.solve(eq[i].c));  // undamped: the variance below and the convergence test
+        rhs0 += eq[i].h - eq[i].c.dot(A0.solve(eq[i].g));
       }
       if (!(S_l > 0)) return EdgeWidthFit{};
+      if (attempt == 0) undamped = S > 0 ? std::abs(rhs0 / S) : 0.0;
       const double ds = std::clamp(rhs / S_l, sigma / 1.5 - sigma, 0.5 * sigma), next = sigma + ds;
       if (!(next > 0.05)) continue;
       std::vector<ParticleState> trial = st;
-      double trial_cost = 0, base_cost = 0;
+      std::vector<double> tcost(ng, 0.0);
+#pragma omp parallel for schedule(dynamic)
       for (std::size_t i = 0; i < ng; ++i) {
         ParticleState& p = trial[i];
         if (!p.active) continue;
         const Eigen::Vector3d d = Af[i].solve(eq[i].g - eq[i].c * ds);
         p.b += d(0), p.delta += d(1), p.shift += d(2);
         p.active = p.delta > 0 && std::isfinite(p.b + p.delta + p.shift);
-        if (!p.active) continue;
-        trial_cost += group_cost(groups[i], p, next);
-        base_cost += cost[i];
+        if (p.active) tcost[i] = group_cost(groups[i], p, next);
       }
+      double trial_cost = 0, base_cost = 0;
+      for (std::size_t i = 0; i < ng; ++i)
+        if (trial[i].active) trial_cost += tcost[i], base_cost += cost[i];
       if (trial_cost <= base_cost && base_cost > 0) {
         st = std::move(trial);
         sigma = next;
         taken = true;
         lambda /= 16;  // the ×4 of the loop's step follows: net ÷4
-        fit.converged = std::abs(ds) < opt.tol_vox;
       }
     }
     fit.iterations = it + 1;
-    if (!taken) fit.converged = true;  // no step lowers the cost: at its minimum (to the damping's resolution)
-    if (fit.converged) break;
+    // converged when the undamped step is below the tolerance (a damped one can be small far from the minimum); no
+    // step that lowers the cost and a large undamped one: stopped, not converged
+    fit.converged = undamped < opt.tol_vox;
+    if (fit.converged || !taken) break;
   }
   std::vector<double> shifts;
   std::vector<std::int64_t> ids;
@@ -371,6 +387,8 @@ EdgeWidthFit fit_edge_width(std::span<const EdgeSamples> groups, const EdgeWidth
   // their groups' σ: the inverse Schur complement is the σ_e block of the normal equations' inverse.
   const double N = 1.0 + 3.0 * double(fit.profiles), n = double(n_used);
   if (n > N && dpsi > 0 && S > 0) fit.edge_sigma_sd_vox = std::sqrt(psi2 * n * wsum / ((n - N) * dpsi * dpsi) / S);
+  // dσ/dσ_e = σ_e/σ (σ² = σ_e² − 1/12)
+  fit.psf_sigma_sd_vox = fit.psf_sigma_vox > 0 ? fit.edge_sigma_sd_vox * sigma / fit.psf_sigma_vox : NAN;
   return fit;
 }
 

@@ -726,9 +726,10 @@ void for_each_with_neighbours(io::SlabReader& reader, const Segmentation& seg, c
   });
 }
 
-// The scan's edge width from the fitted particles (edge_profile.hpp): their straight bodies (a hexapod's arms on
-// their fitted lines when the bends were measured, a sphere at its fitted radius) with the neighbours' bodies kept
-// clear of, the container and its halo (3 σ_e) left out, and a failed neighbour's region as in the first pass.
+// The scan's edge width from the fitted particles (edge_profile.hpp): their straight bodies (a hexapod's arm tips in
+// the fitted arm directions when the bends were measured, body_from_fit; a sphere at its fitted radius) with the
+// neighbours' bodies kept clear of, and the first pass's foreign mask (the neighbours' cores grown by reach_vox —
+// components that are no body, a failed fit —, the container and its halo of 3 σ_e) left out.
 EdgeWidthFit measure_edge_width(io::SlabReader& reader, const Analysis& a, const StarShape& shape,
                                 const AnalyzeParams& p, const CropOptions& co,
                                 const std::vector<std::vector<std::size_t>>& by_label, index_t reach_vox) {
@@ -746,33 +747,43 @@ EdgeWidthFit measure_edge_width(io::SlabReader& reader, const Analysis& a, const
   }
   EdgeSampleOptions eo;
   eo.edge_sigma_vox = edge_sigma_vox(p.match.psf_sigma_vox);
+  // about 400 000 samples in all (240 particles of the 1500³ scan at 6000 each: 1.1 million, σ_e ± 0.001 voxel, 7.4 s
+  // for the stage), at most 6000 and at least 1000 per particle
+  const auto n_usable = static_cast<std::size_t>(std::count(usable.begin(), usable.end(), char(1)));
+  eo.max_samples = std::clamp<std::size_t>(400000 / std::max<std::size_t>(1, n_usable), 1000, 6000);
   const double halo = 3.0 * eo.edge_sigma_vox;
   double r_max = 0.5 * shape.d_mm / x_mm;
   for (const ContactBody& b : bodies) r_max = std::max(r_max, b.radius_vox);
   const double reach = 2.0 * (bounding_radius_mm(shape) / x_mm + r_max) + eo.band_vox +
                        eo.margin_sigmas * eo.edge_sigma_vox + 1.0;
-  std::vector<std::vector<EdgeSamples>> samples(a.particles.size());
-  for_each_with_neighbours(reader, seg, co, by_label, bodies, usable, reach,
-                           [&](ParticleCrop& crop, std::size_t i, bool shared, std::span<const ContactBody> nb,
-                               bool any_failed) {
-                             if (!usable[i]) return;
-                             CropMasks cm;
-                             if (any_failed) {
-                               crop_masks(crop, a.candidates.candidates[i], shared, seg, p.segment, reach_vox, halo, cm);
-                             } else if (seg.tube || seg.floor) {
-                               cm.foreign_copy = Mask(crop.grey.shape(), crop.grey.spacing(), crop.grey.offset());
-                               cm.foreign = cm.foreign_copy->view();
-                               mark_container(seg, p.segment, halo, cm.foreign);
-                             }
-                             samples[i] = edge_samples(crop.grey, crop.grey.offset(), cm.foreign, bodies[i], nb, eo);
-                           });
-  std::vector<EdgeSamples> groups;  // in particle order
-  for (auto& g : samples)
-    for (EdgeSamples& e : g) groups.push_back(std::move(e));
-  EdgeWidthOptions wo;
-  wo.start_edge_sigma_vox = eo.edge_sigma_vox;
-  EdgeWidthFit f = fit_edge_width(groups, wo);
-  f.edge_sigma_sd_vox *= std::sqrt(a.pose_variance_factor);  // correlated noise (noise.hpp)
+  // the samples with their margins set by the blur σ_e_sel, and the fit
+  auto measure_at = [&](double sigma_e_sel) {
+    eo.edge_sigma_vox = sigma_e_sel;
+    std::vector<std::vector<EdgeSamples>> samples(a.particles.size());
+    for_each_with_neighbours(reader, seg, co, by_label, bodies, usable, reach + 3.0 * sigma_e_sel,
+                             [&](ParticleCrop& crop, std::size_t i, bool shared, std::span<const ContactBody> nb,
+                                 bool /*any_failed: the first pass's mask below holds a failed fit's region*/) {
+                               if (!usable[i]) return;
+                               CropMasks cm;  // what no body stands for: components not fitted, the container
+                               crop_masks(crop, a.candidates.candidates[i], shared, seg, p.segment, reach_vox,
+                                          std::max(halo, 3.0 * sigma_e_sel), cm);
+                               samples[i] = edge_samples(crop.grey, crop.grey.offset(), cm.foreign, bodies[i], nb, eo);
+                             });
+    std::vector<EdgeSamples> groups;  // in particle order
+    for (auto& g : samples)
+      for (EdgeSamples& e : g) groups.push_back(std::move(e));
+    EdgeWidthOptions wo;
+    wo.start_edge_sigma_vox = sigma_e_sel;
+    EdgeWidthFit f = fit_edge_width(groups, wo);
+    f.margin_edge_sigma_vox = sigma_e_sel;
+    f.edge_sigma_sd_vox *= std::sqrt(a.pose_variance_factor);  // correlated noise (noise.hpp)
+    f.psf_sigma_sd_vox *= std::sqrt(a.pose_variance_factor);
+    return f;
+  };
+  // The margins follow the assumed blur only. Chosen again with a measured wider one they leave too few samples on
+  // small caps: the pour-a3.3 scene rendered at PSF σ 1.8 read 1.80 ± 0.03 from 110 caps with the margins of σ 1,
+  // 1.54 ± 0.39 from 25 caps with those of σ 1.8.
+  EdgeWidthFit f = measure_at(eo.edge_sigma_vox);
   return f;
 }
 

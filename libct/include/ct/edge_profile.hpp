@@ -26,14 +26,16 @@
 // are visited row by row inside each ball of radius r + band_vox, on the lattice x + 3y + 7z ≡ 0 (mod m) whose m
 // keeps about 4 × max_samples of the balls' shells, then every k-th (more than max_samples: k = ⌈n / max_samples⌉).
 //
-// Fit (fit_edge_width). Gauss–Newton on (σ_e; b_g, Δ_g, δ_g for every group) over all samples at once, the
+// Fit (fit_edge_width). Levenberg–Marquardt on (σ_e; b_g, Δ_g, δ_g for every group) over all samples at once, the
 // per-group 3 × 3 blocks eliminated by their Schur complement (the block-arrowhead normal equations of bundle
 // adjustment: Triggs et al., "Bundle adjustment — a modern synthesis", 2000, sec. 6.1), Tukey's biweight per
 // group (c = 4.685 × 1.4826 × the median |residual|: a bent arm's or a misfitted particle's samples drop out), each
-// group's residuals in its own noise σ, steps on σ_e damped to a factor 1.5 at most. sd: the Schur complement's
+// group's residuals in its own noise σ, the levels started by linear least squares, a step kept only when it lowers
+// Σ Tukey ρ, σ_e's at most a factor 1.5; converged when the undamped step in σ_e is below tol_vox. sd: the Schur complement's
 // inverse by Huber's M-estimator formula (robust_fit.hpp) — white noise; the caller scales it for correlated noise.
 // Groups with fewer than min_samples samples, or whose levels leave no contrast (Δ_g ≤ 0), are left out.
-// Deterministic: samples in crop order, groups in the order given.
+// Deterministic: samples in crop order, groups in the order given, per-group sums in parallel (OpenMP) added in
+// group order.
 //
 // Conventions: positions (x, y, z) in voxels of the whole volume; voxel [i, j, k] of a crop at (k + lo.x,
 // j + lo.y, i + lo.z). Memory: 8 bytes per sample.
@@ -51,6 +53,13 @@ namespace ct {
 
 // The PSF σ whose edge width is sigma_e (voxels): √(σ_e² − 1/12), 0 below the unit voxel's own width.
 double psf_sigma_from_edge(double edge_sigma_vox);
+
+// The model profile P at signed distance s_vox from a group's surface and its derivatives in the offset δ
+// (shift_vox) and in σ_e: the blurred ball of radius ball_radius_vox + δ (ball_radius_vox > 0), else the plane edge.
+struct EdgeProfileValue {
+  double F, dF_dshift, dF_dsigma;
+};
+EdgeProfileValue edge_profile_value(double s_vox, double shift_vox, double edge_sigma_vox, double ball_radius_vox);
 
 struct EdgeSampleOptions {
   double band_vox = 4.5;          // |s| ≤ band: the samples' half-width across the surface
@@ -79,7 +88,7 @@ std::vector<EdgeSamples> edge_samples(VolumeView<const std::uint16_t> grey_crop,
 
 struct EdgeWidthOptions {
   double start_edge_sigma_vox = 1.04;  // σ_e to start from (the fits' assumption)
-  std::size_t min_samples = 50;        // per particle
+  std::size_t min_samples = 50;        // per group (a cap, a sphere)
   int max_iterations = 30;
   double tol_vox = 1e-4;               // converged when a step changes σ_e by less
   void validate() const;               // ParameterError naming the option
@@ -89,7 +98,10 @@ struct EdgeWidthFit {
   double edge_sigma_vox = std::numeric_limits<double>::quiet_NaN();     // σ_e
   double edge_sigma_sd_vox = std::numeric_limits<double>::quiet_NaN();  // its standard deviation (white noise)
   double psf_sigma_vox = std::numeric_limits<double>::quiet_NaN();      // psf_sigma_from_edge(σ_e)
+  double psf_sigma_sd_vox = std::numeric_limits<double>::quiet_NaN();   // its standard deviation (σ_e / σ · sd)
   double median_shift_vox = std::numeric_limits<double>::quiet_NaN();   // the groups' δ_g, median
+  // the σ_e the samples' margins were chosen for (EdgeSampleOptions::edge_sigma_vox; set by the caller, NaN: unknown)
+  double margin_edge_sigma_vox = std::numeric_limits<double>::quiet_NaN();
   std::size_t profiles = 0;  // profile groups in the fit
   std::size_t particles = 0; // the particles they belong to (distinct EdgeSamples::particle)
   std::size_t samples = 0;   // their samples
