@@ -726,64 +726,84 @@ void for_each_with_neighbours(io::SlabReader& reader, const Segmentation& seg, c
   });
 }
 
-// The scan's edge width from the fitted particles (edge_profile.hpp): their straight bodies (a hexapod's arm tips in
-// the fitted arm directions when the bends were measured, body_from_fit; a sphere at its fitted radius) with the
-// neighbours' bodies kept clear of, and the first pass's foreign mask (the neighbours' cores grown by reach_vox —
-// components that are no body, a failed fit —, the container and its halo of 3 σ_e) left out.
-EdgeWidthFit measure_edge_width(io::SlabReader& reader, const Analysis& a, const StarShape& shape,
-                                const AnalyzeParams& p, const CropOptions& co,
-                                const std::vector<std::vector<std::size_t>>& by_label, index_t reach_vox) {
+// The edge width's sample options (edge_profile.hpp): margins for the assumed blur; about 400 000 samples in all (240
+// particles of the 1500³ scan at 6000 each: 1.1 million, σ_e ± 0.001 voxel), at most 6000 and at least 1000 per
+// particle.
+EdgeSampleOptions edge_sample_options(const AnalyzeParams& p, std::size_t n_particles) {
+  EdgeSampleOptions eo;
+  eo.edge_sigma_vox = edge_sigma_vox(p.match.psf_sigma_vox);
+  eo.max_samples = std::clamp<std::size_t>(400000 / std::max<std::size_t>(1, n_particles), 1000, 6000);
+  return eo;
+}
+
+// The body whose caps the edge width samples: the fitted particle (a hexapod's arm tips in the fitted arm directions
+// when the bends were measured, body_from_fit; a sphere at its fitted radius); none when the fit failed.
+std::optional<ContactBody> edge_body(const ParticleResult& r, std::size_t i, const StarShape& shape, double x_mm) {
+  if (r.failed() || !r.pose.centre_vox.allFinite()) return std::nullopt;
+  ContactBody b = r.bends ? body_from_fit(std::int64_t(i), r.pose, *r.bends, shape, x_mm)
+                          : body_from_pose(std::int64_t(i), r.pose, shape, x_mm);
+  if (shape.is_sphere()) b.radius_vox = r.radius_vox;
+  if (!(b.radius_vox > 0)) return std::nullopt;
+  return b;
+}
+
+// One particle's cap samples in its crop, clear of its neighbours' bodies, the first pass's foreign mask (the
+// neighbours' cores grown by reach_vox — components that are no body, a failed fit —, the container and its halo of
+// 3 σ_e) left out.
+std::vector<EdgeSamples> particle_edge_samples(ParticleCrop& crop, const Candidate& cand, bool shared,
+                                               const Segmentation& seg, const AnalyzeParams& p, index_t reach_vox,
+                                               const ContactBody& body, std::span<const ContactBody> nb,
+                                               const EdgeSampleOptions& eo) {
+  CropMasks cm;
+  crop_masks(crop, cand, shared, seg, p.segment, reach_vox, 3.0 * eo.edge_sigma_vox, cm);
+  return edge_samples(crop.grey, crop.grey.offset(), cm.foreign, body, nb, eo);
+}
+
+// The samples in a pass of their own, for runs without a second pass over the crops (bends not fitted by cylinders,
+// spheres without the refit): every fitted body against the others.
+std::vector<std::vector<EdgeSamples>> edge_samples_pass(io::SlabReader& reader, const Analysis& a, const StarShape& shape,
+                                                        const AnalyzeParams& p, const CropOptions& co,
+                                                        const std::vector<std::vector<std::size_t>>& by_label,
+                                                        index_t reach_vox, const EdgeSampleOptions& eo) {
   const Segmentation& seg = a.segmentation;
   const double x_mm = seg.input.spacing.x_mm;
   std::vector<ContactBody> bodies(a.particles.size());
   std::vector<char> usable(a.particles.size(), 0);
   for (std::size_t i = 0; i < a.particles.size(); ++i) {
-    const ParticleResult& r = a.particles[i];
-    bodies[i] = r.bends ? body_from_fit(std::int64_t(i), r.pose, *r.bends, shape, x_mm)
-                        : body_from_pose(std::int64_t(i), r.pose, shape, x_mm);
-    if (shape.is_sphere()) bodies[i].radius_vox = r.radius_vox;
-    usable[i] = !r.failed() && r.pose.centre_vox.allFinite() && bodies[i].radius_vox > 0;
+    const std::optional<ContactBody> b = edge_body(a.particles[i], i, shape, x_mm);
+    usable[i] = b.has_value();
+    bodies[i] = b ? *b : body_from_pose(std::int64_t(i), a.particles[i].pose, shape, x_mm);
     if (!usable[i]) bodies[i].centre_vox = a.candidates.candidates[i].centroid_vox;
   }
-  EdgeSampleOptions eo;
-  eo.edge_sigma_vox = edge_sigma_vox(p.match.psf_sigma_vox);
-  // about 400 000 samples in all (240 particles of the 1500³ scan at 6000 each: 1.1 million, σ_e ± 0.001 voxel, 7.4 s
-  // for the stage), at most 6000 and at least 1000 per particle
-  const auto n_usable = static_cast<std::size_t>(std::count(usable.begin(), usable.end(), char(1)));
-  eo.max_samples = std::clamp<std::size_t>(400000 / std::max<std::size_t>(1, n_usable), 1000, 6000);
-  const double halo = 3.0 * eo.edge_sigma_vox;
-  double r_max = 0.5 * shape.d_mm / x_mm;
-  for (const ContactBody& b : bodies) r_max = std::max(r_max, b.radius_vox);
-  const double reach = 2.0 * (bounding_radius_mm(shape) / x_mm + r_max) + eo.band_vox +
-                       eo.margin_sigmas * eo.edge_sigma_vox + 1.0;
-  // the samples with their margins set by the blur σ_e_sel, and the fit
-  auto measure_at = [&](double sigma_e_sel) {
-    eo.edge_sigma_vox = sigma_e_sel;
-    std::vector<std::vector<EdgeSamples>> samples(a.particles.size());
-    for_each_with_neighbours(reader, seg, co, by_label, bodies, usable, reach + 3.0 * sigma_e_sel,
-                             [&](ParticleCrop& crop, std::size_t i, bool shared, std::span<const ContactBody> nb,
-                                 bool /*any_failed: the first pass's mask below holds a failed fit's region*/) {
-                               if (!usable[i]) return;
-                               CropMasks cm;  // what no body stands for: components not fitted, the container
-                               crop_masks(crop, a.candidates.candidates[i], shared, seg, p.segment, reach_vox,
-                                          std::max(halo, 3.0 * sigma_e_sel), cm);
-                               samples[i] = edge_samples(crop.grey, crop.grey.offset(), cm.foreign, bodies[i], nb, eo);
-                             });
-    std::vector<EdgeSamples> groups;  // in particle order
-    for (auto& g : samples)
-      for (EdgeSamples& e : g) groups.push_back(std::move(e));
-    EdgeWidthOptions wo;
-    wo.start_edge_sigma_vox = sigma_e_sel;
-    EdgeWidthFit f = fit_edge_width(groups, wo);
-    f.margin_edge_sigma_vox = sigma_e_sel;
-    f.edge_sigma_sd_vox *= std::sqrt(a.pose_variance_factor);  // correlated noise (noise.hpp)
-    f.psf_sigma_sd_vox *= std::sqrt(a.pose_variance_factor);
-    return f;
-  };
+  // a neighbour whose solid can come within the margin of a sample
+  const double reach = 2.0 * bounding_radius_mm(shape) / x_mm +
+                       eo.band_vox + eo.margin_sigmas * eo.edge_sigma_vox + 1.0;
+  std::vector<std::vector<EdgeSamples>> samples(a.particles.size());
+  for_each_with_neighbours(reader, seg, co, by_label, bodies, usable, reach,
+                           [&](ParticleCrop& crop, std::size_t i, bool shared, std::span<const ContactBody> nb,
+                               bool /*any_failed: the first pass's mask holds a failed fit's region*/) {
+                             if (usable[i])
+                               samples[i] = particle_edge_samples(crop, a.candidates.candidates[i], shared, seg, p,
+                                                                  reach_vox, bodies[i], nb, eo);
+                           });
+  return samples;
+}
+
+// The scan's edge width from the particles' samples (in particle order), its σ scaled for correlated noise.
+EdgeWidthFit edge_width_from(std::vector<std::vector<EdgeSamples>>& samples, const EdgeSampleOptions& eo,
+                             double pose_variance_factor) {
+  std::vector<EdgeSamples> groups;
+  for (auto& g : samples)
+    for (EdgeSamples& e : g) groups.push_back(std::move(e));
+  EdgeWidthOptions wo;
+  wo.start_edge_sigma_vox = eo.edge_sigma_vox;
+  EdgeWidthFit f = fit_edge_width(groups, wo);
+  f.margin_edge_sigma_vox = eo.edge_sigma_vox;
+  f.edge_sigma_sd_vox *= std::sqrt(pose_variance_factor);  // correlated noise (noise.hpp)
+  f.psf_sigma_sd_vox *= std::sqrt(pose_variance_factor);
   // The margins follow the assumed blur only. Chosen again with a measured wider one they leave too few samples on
   // small caps: the pour-a3.3 scene rendered at PSF σ 1.8 read 1.80 ± 0.03 from 110 caps with the margins of σ 1,
   // 1.54 ± 0.39 from 25 caps with those of σ 1.8.
-  EdgeWidthFit f = measure_at(eo.edge_sigma_vox);
   return f;
 }
 
@@ -946,6 +966,10 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
   const index_t reach = static_cast<index_t>(std::ceil(seg.erosion_radius_mm / sp.x_mm)) + 1;
   const std::string stage = sphere ? std::string("pose (sphere fit)")
                                    : std::string("pose") + (skeletons ? "+skeleton" : "") + (p.bends ? "+bends" : "");
+  // the edge width's samples, taken in the second pass when there is one (edge_folded), else in a pass of their own
+  const EdgeSampleOptions edge_options = edge_sample_options(p, a.particles.size());
+  std::vector<std::vector<EdgeSamples>> edge(a.particles.size());
+  bool edge_folded = false;
   CropOptions co;
   co.pad_vox = reach + 4 + static_cast<index_t>(std::ceil(3 * p.match.psf_sigma_vox));
   co.foreign_reach_vox = reach;
@@ -991,7 +1015,12 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
                           bool any_failed) {
                         refine_sphere(crop, a.candidates.candidates[i], shared, p, seg, reach, nb, any_failed,
                                       a.particles[i]);
+                        if (p.edge_width && sweep + 1 == p.sphere_passes)  // the last sweep: the final fits
+                          if (const auto b = edge_body(a.particles[i], i, shape, sp.x_mm))
+                            edge[i] = particle_edge_samples(crop, a.candidates.candidates[i], shared, seg, p, reach, *b,
+                                                            nb, edge_options);
                       });
+      edge_folded = p.edge_width;
     }
     if (!sphere && p.bends && p.arm_points == ArmPoints::cylinder) {
       // the neighbours of each particle as straight bodies at their fitted poses (failed fits left out: their
@@ -1007,7 +1036,12 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
                           bool any_failed) {
                         measure_arms(crop, a.candidates.candidates[i], shared, p, seg, shape, *model, reach, nb,
                                      any_failed, a.particles[i]);
+                        if (p.edge_width)  // its final pose and arms, the neighbours at their first-pass poses
+                          if (const auto b = edge_body(a.particles[i], i, shape, sp.x_mm))
+                            edge[i] = particle_edge_samples(crop, a.candidates.candidates[i], shared, seg, p, reach, *b,
+                                                            nb, edge_options);
                       });
+      edge_folded = p.edge_width;
     }
     for (std::size_t i = 0; i < a.particles.size(); ++i) a.particles[i].id = static_cast<int>(i);
     index_t low = 0;
@@ -1077,8 +1111,12 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
   } else if (a.particles.empty()) {
     report.skip("edge width", "no particles");
   } else {
-    a.edge_width = report.run("edge width", [&] { return measure_edge_width(reader, a, shape, p, co, by_label, reach); });
-    report.note("edge width", describe_edge_width(*a.edge_width, p.match.psf_sigma_vox));
+    a.edge_width = report.run("edge width", [&] {
+      if (!edge_folded) edge = edge_samples_pass(reader, a, shape, p, co, by_label, reach, edge_options);
+      return edge_width_from(edge, edge_options, a.pose_variance_factor);
+    });
+    report.note("edge width", describe_edge_width(*a.edge_width, p.match.psf_sigma_vox) +
+                                  (edge_folded ? fmt::format(" (samples taken in '{}')", stage) : std::string()));
   }
   if (!p.contacts) {
     report.skip("contacts", "not asked for");
