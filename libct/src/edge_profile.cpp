@@ -25,31 +25,11 @@ double segment_distance(const Eigen::Vector3d& p, const ArmSegment& s) {
   return (p - s.p0 - t * ab).norm();
 }
 
-// The x-range (inclusive, voxels) of row (y, z) within `reach` of segment s's infinite line (a point: of the point);
-// false when none.
-bool row_range(const ArmSegment& s, double y, double z, double reach, double& x_lo, double& x_hi) {
-  const Eigen::Vector3d ab = s.p1 - s.p0;
-  const double len = ab.norm();
-  const double dy = y - s.p0.y(), dz = z - s.p0.z();
-  if (len == 0) {
-    const double q = reach * reach - dy * dy - dz * dz;
-    if (q < 0) return false;
-    x_lo = s.p0.x() - std::sqrt(q), x_hi = s.p0.x() + std::sqrt(q);
-    return true;
-  }
-  // |w|² − (w·u)² ≤ reach², w = (X, dy, dz), X = x − p0.x:  A X² + B X + C ≤ 0
-  const Eigen::Vector3d u = ab / len;
-  const double q = dy * u.y() + dz * u.z();
-  const double A = 1 - u.x() * u.x(), B = -2 * u.x() * q, C = dy * dy + dz * dz - q * q - reach * reach;
-  if (A < 1e-12) {  // the line along x: the whole row or nothing
-    if (C > 0) return false;
-    x_lo = -1e300, x_hi = 1e300;
-    return true;
-  }
-  const double disc = B * B - 4 * A * C;
-  if (disc < 0) return false;
-  x_lo = s.p0.x() + (-B - std::sqrt(disc)) / (2 * A);
-  x_hi = s.p0.x() + (-B + std::sqrt(disc)) / (2 * A);
+// The x-range (inclusive, voxels) of row (y, z) within `reach` of the point c; false when none.
+bool row_range(const Eigen::Vector3d& c, double y, double z, double reach, double& x_lo, double& x_hi) {
+  const double dy = y - c.y(), dz = z - c.z(), q = reach * reach - dy * dy - dz * dz;
+  if (q < 0) return false;
+  x_lo = c.x() - std::sqrt(q), x_hi = c.x() + std::sqrt(q);
   return true;
 }
 
@@ -129,7 +109,7 @@ std::vector<EdgeSamples> edge_samples(VolumeView<const std::uint16_t> grey, Offs
     for (index_t z = z0; z <= z1; ++z)
       for (index_t y = y0; y <= y1; ++y) {
         double xl, xh;
-        if (!row_range(ball, double(y), double(z), reach, xl, xh)) continue;
+        if (!row_range(a.p1, double(y), double(z), reach, xl, xh)) continue;
         index_t x = index_t(std::ceil(std::max(xl, double(lo.x))));
         const index_t xe = index_t(std::floor(std::min(xh, double(lo.x + grey.nx() - 1))));
         const index_t phase = ((x + 3 * y + 7 * z) % stride + stride) % stride;  // the first x on the lattice
@@ -186,9 +166,6 @@ struct ParticleState {
 // (ball_r > 0) the exact Gaussian-blurred ball of radius R = ball_r + δ at ρ = s + ball_r from its centre,
 //   F = Φ(u) + Φ(v) − 1 − (σ/ρ) (φ(u) − φ(v)),  u = (R − ρ)/σ, v = (R + ρ)/σ
 // (the ball's indicator convolved with the isotropic Gaussian; → Φ(u) as R → ∞).
-using Profile = EdgeProfileValue;
-Profile profile(double s, double shift, double sigma, double ball_r) { return edge_profile_value(s, shift, sigma, ball_r); }
-
 }  // namespace
 
 EdgeProfileValue edge_profile_value(double s, double shift, double sigma, double ball_r) {
@@ -220,7 +197,7 @@ double median_of(std::vector<double> v) {
 void start_levels(const EdgeSamples& e, double sigma, ParticleState& st) {
   double n = 0, sf = 0, sff = 0, sg = 0, sgf = 0;
   for (std::size_t q = 0; q < e.s_vox.size(); ++q) {
-    const double F = profile(e.s_vox[q], 0.0, sigma, e.ball_radius_vox).F;
+    const double F = edge_profile_value(e.s_vox[q], 0.0, sigma, e.ball_radius_vox).F;
     n += 1, sf += F, sff += F * F, sg += e.grey[q], sgf += e.grey[q] * F;
   }
   const double det = n * sff - sf * sf;
@@ -236,7 +213,7 @@ void start_levels(const EdgeSamples& e, double sigma, ParticleState& st) {
 double group_scale(const EdgeSamples& e, const ParticleState& p, double sigma, std::vector<double>& abs_e) {
   abs_e.resize(e.s_vox.size());
   for (std::size_t q = 0; q < e.s_vox.size(); ++q)
-    abs_e[q] = std::abs(e.grey[q] - p.b - p.delta * profile(e.s_vox[q], p.shift, sigma, e.ball_radius_vox).F);
+    abs_e[q] = std::abs(e.grey[q] - p.b - p.delta * edge_profile_value(e.s_vox[q], p.shift, sigma, e.ball_radius_vox).F);
   const double s = detail::robust_scale(abs_e);
   return s > 0 ? s : 1e-6 * std::max(1.0, std::abs(p.delta));
 }
@@ -246,7 +223,7 @@ double group_cost(const EdgeSamples& e, const ParticleState& p, double sigma) {
   const double c = detail::kTukey, c2 = c * c / 6;
   double cost = 0;
   for (std::size_t q = 0; q < e.s_vox.size(); ++q) {
-    const double z = (e.grey[q] - p.b - p.delta * profile(e.s_vox[q], p.shift, sigma, e.ball_radius_vox).F) / p.scale;
+    const double z = (e.grey[q] - p.b - p.delta * edge_profile_value(e.s_vox[q], p.shift, sigma, e.ball_radius_vox).F) / p.scale;
     const double u = z / c;
     cost += std::abs(u) < 1 ? c2 * (1 - (1 - u * u) * (1 - u * u) * (1 - u * u)) : c2;
   }
@@ -265,7 +242,7 @@ GroupEquations group_equations(const EdgeSamples& e, const ParticleState& p, dou
   GroupEquations q;
   const double cut = detail::kTukey * p.scale, inv_var = 1.0 / (p.scale * p.scale);
   for (std::size_t k = 0; k < e.s_vox.size(); ++k) {
-    const Profile pr = profile(e.s_vox[k], p.shift, sigma, e.ball_radius_vox);
+    const EdgeProfileValue pr = edge_profile_value(e.s_vox[k], p.shift, sigma, e.ball_radius_vox);
     const double res = e.grey[k] - p.b - p.delta * pr.F;
     const double w = detail::tukey(res, cut);
     if (w <= 0) continue;

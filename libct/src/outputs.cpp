@@ -185,7 +185,6 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
                        {"assumed_psf_sigma_vox", p.match.psf_sigma_vox},
                        {"assumed_edge_sigma_vox", edge_sigma_vox(p.match.psf_sigma_vox)},
                        {"median_shift_vox", num(e.median_shift_vox)},
-                       {"margin_edge_sigma_vox", num(e.margin_edge_sigma_vox)},
                        {"particles", e.particles},
                        {"profiles", e.profiles},
                        {"samples", e.samples},

@@ -798,7 +798,6 @@ EdgeWidthFit edge_width_from(std::vector<std::vector<EdgeSamples>>& samples, con
   EdgeWidthOptions wo;
   wo.start_edge_sigma_vox = eo.edge_sigma_vox;
   EdgeWidthFit f = fit_edge_width(groups, wo);
-  f.margin_edge_sigma_vox = eo.edge_sigma_vox;
   f.edge_sigma_sd_vox *= std::sqrt(pose_variance_factor);  // correlated noise (noise.hpp)
   f.psf_sigma_sd_vox *= std::sqrt(pose_variance_factor);
   // The margins follow the assumed blur only. Chosen again with a measured wider one they leave too few samples on

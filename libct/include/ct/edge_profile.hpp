@@ -100,8 +100,6 @@ struct EdgeWidthFit {
   double psf_sigma_vox = std::numeric_limits<double>::quiet_NaN();      // psf_sigma_from_edge(σ_e)
   double psf_sigma_sd_vox = std::numeric_limits<double>::quiet_NaN();   // its standard deviation (σ_e / σ · sd)
   double median_shift_vox = std::numeric_limits<double>::quiet_NaN();   // the groups' δ_g, median
-  // the σ_e the samples' margins were chosen for (EdgeSampleOptions::edge_sigma_vox; set by the caller, NaN: unknown)
-  double margin_edge_sigma_vox = std::numeric_limits<double>::quiet_NaN();
   std::size_t profiles = 0;  // profile groups in the fit
   std::size_t particles = 0; // the particles they belong to (distinct EdgeSamples::particle)
   std::size_t samples = 0;   // their samples
