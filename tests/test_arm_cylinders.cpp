@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "ct/arm_cylinders.hpp"
@@ -63,12 +64,13 @@ struct Scores {
   int unfitted = 0;
 };
 
-Scores score(double alpha, double d_vox, double max_bend_deg, double noise, int n, std::uint64_t seed0) {
+Scores score(double alpha, double d_vox, double max_bend_deg, double noise, int n, std::uint64_t seed0,
+             const CylinderFitOptions& options = {}) {
   Scores S;
   for (int i = 0; i < n; ++i) {
     const One o = render(alpha, d_vox, max_bend_deg, noise, seed0 + std::uint64_t(i));
     const BendResult r = fit_arm_cylinders(o.grey.view(), {}, o.centre_vox, o.p.R, o.shape, Spacing::isotropic(kVox),
-                                           o.rp.background_level, o.rp.particle_level);
+                                           o.rp.background_level, o.rp.particle_level, {}, options);
     const auto truth = synth::true_bend_angles_deg(o.shape, o.p.bends, r.fit_from_mm, r.fit_to_mm, 4000);
     for (int k = 0; k < 12; ++k) {
       EXPECT_TRUE(std::isfinite(r.bend_deg[k]));
@@ -97,11 +99,16 @@ TEST(ArmCylinders, NoiseFreeStraightArmsAreExact) {
 }
 
 TEST(ArmCylinders, NoiseFreeBentArmsFollowTheTruth) {
-  // Arcs from a random start (the model's parabola starts at the centre): the model error.
+  // Arcs from a random start s₀ ∈ [0, h/2]: the model's straight part is fitted too (measured 0.015° / 0.05°
+  // median / p95 on the bench's renders); held at the centre (a parabola from c) it is 4× worse (0.061° / 0.23°).
   const Scores S = score(6.7, 10, 8, 0, 6, 200);
   EXPECT_EQ(S.unfitted, 0);
-  EXPECT_LT(quantile(S.err, 0.5), 0.1);
-  EXPECT_LT(quantile(S.err, 0.95), 0.3);
+  EXPECT_LT(quantile(S.err, 0.5), 0.03);
+  EXPECT_LT(quantile(S.err, 0.95), 0.1);
+  CylinderFitOptions held;
+  held.bend_start_chi2 = std::numeric_limits<double>::infinity();
+  const Scores H = score(6.7, 10, 8, 0, 6, 200, held);
+  EXPECT_GT(quantile(H.err, 0.5), 2 * quantile(S.err, 0.5));
 }
 
 TEST(ArmCylinders, ShortArmsMeetTheBendTargetAtD10) {
@@ -119,6 +126,9 @@ TEST(ArmCylinders, BentArmsMeetTheBendTarget) {
   const Scores S = score(6.7, 10, 8, 0.1, 6, 300);
   EXPECT_LE(quantile(S.err, 0.5), 0.15);
   EXPECT_LE(quantile(S.err, 0.95), 0.4);
+  // the σ through the curved fit's covariance (s₀ included where it was freed) is the right size
+  EXPECT_GT(quantile(S.z, 0.5), 0.33);
+  EXPECT_LT(quantile(S.z, 0.5), 1.35);
 }
 
 TEST(ArmCylinders, TouchingNeighbourInTheModel) {
@@ -215,6 +225,14 @@ TEST(ArmCylinders, SphereAndBadInput) {
   bad.curvature_chi2 = std::nan("");
   EXPECT_TRUE(throws([&] { fit_arm_cylinders(o.grey.view(), {}, o.centre_vox, o.p.R, o.shape, sp, b, p, {}, bad); },
                      "curvature_chi2"));
+  bad = {};
+  bad.bend_start_chi2 = -1;
+  EXPECT_TRUE(throws([&] { fit_arm_cylinders(o.grey.view(), {}, o.centre_vox, o.p.R, o.shape, sp, b, p, {}, bad); },
+                     "bend_start_chi2"));
+  bad = {};
+  bad.max_bend_start = 1;
+  EXPECT_TRUE(throws([&] { fit_arm_cylinders(o.grey.view(), {}, o.centre_vox, o.p.R, o.shape, sp, b, p, {}, bad); },
+                     "max_bend_start"));
   // the particle outside the crop: no voxels, every arm unfitted, finite angles, σ = unmeasured
   const BendResult far = fit_arm_cylinders(o.grey.view(), {}, o.centre_vox + Eigen::Vector3d(500, 0, 0), o.p.R,
                                            o.shape, sp, b, p);

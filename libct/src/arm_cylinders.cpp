@@ -31,12 +31,15 @@ struct ArmVoxel {
   float v;        // grey value
 };
 
-// An arm's centreline model: from the particle centre (the origin here), x(s) = s u + ½ s² k for s ∈ [0, h]
-// (u unit, k ⟂ u its curvature vector: a parabola, the small-angle form of a circular arc), radius r, a round cap
-// about x(h).
+// An arm's centreline model: from the particle centre (the origin here), x(s) = s u + ½ (s − s₀)₊² k for s ∈ [0, h]
+// (u unit, k ⟂ u its curvature vector: straight up to s₀, then a parabola, the small-angle form of a circular arc),
+// radius r, a round cap about x(h).
 struct Arm {
   Eigen::Vector3d u = Eigen::Vector3d::UnitX();
   Eigen::Vector3d k = Eigen::Vector3d::Zero();
+  double s0 = 0;  // the bend's start (mm from the centre)
+  double bent_length(double s) const { return std::max(0.0, s - s0); }
+  Eigen::Vector3d point(double s) const { return s * u + 0.5 * bent_length(s) * bent_length(s) * k; }
 };
 
 // Two unit vectors completing u to an orthonormal basis.
@@ -46,8 +49,8 @@ void basis(const Eigen::Vector3d& u, Eigen::Vector3d& e1, Eigen::Vector3d& e2) {
   e2 = u.cross(e1);
 }
 
-// Signed distance of x from an arm: s = clamp(x·u, 0, h), q = x − s u − ½ s² k (⟂ u), sd = |q| − r (to first order
-// in the slope s|k|; exact for a straight arm), n = q/|q|; cap = the clamp at h was active.
+// Signed distance of x from an arm: s = clamp(x·u, 0, h), q = x − x(s) (⟂ u), sd = |q| − r (to first order in the
+// slope (s − s₀)₊|k|; exact for a straight arm), n = q/|q|; cap = the clamp at h was active.
 struct ArmDistance {
   double sd, s;
   Eigen::Vector3d n;
@@ -57,21 +60,21 @@ struct ArmDistance {
 // spherical cap) — the first-order curvature correction of the planar edge profile, added to sd.
 ArmDistance arm_sd(const Arm& a, double h, double r, double c1, const Eigen::Vector3d& x) {
   const double t = x.dot(a.u), s = std::clamp(t, 0.0, h);
-  const Eigen::Vector3d q = x - s * a.u - 0.5 * s * s * a.k;
+  const Eigen::Vector3d q = x - a.point(s);
   const double rho = q.norm();
   return {rho - r + (t > h ? 2 * c1 : c1), s, rho > 1e-12 ? Eigen::Vector3d(q / rho) : Eigen::Vector3d(a.u.unitOrthogonal()),
           t > h};
 }
 
 // The outward TLS line direction of the arm's centreline over the part at centre distance [from, to] (the truth's
-// definition, synth/truth.hpp): 33 points of the parabola, principal axis of their scatter.
+// definition, synth/truth.hpp): 33 points of the centreline, principal axis of their scatter.
 Eigen::Vector3d fitted_direction(const Arm& a, double from, double to) {
   constexpr int kN = 33;
   std::array<Eigen::Vector3d, kN> p;
   Eigen::Vector3d m = Eigen::Vector3d::Zero();
   for (int i = 0; i < kN; ++i) {
     const double s = from + (to - from) * i / (kN - 1);  // arc length ≈ centre distance to second order
-    p[std::size_t(i)] = s * a.u + 0.5 * s * s * a.k;
+    p[std::size_t(i)] = a.point(s);
     m += p[std::size_t(i)];
   }
   m /= kN;
@@ -80,6 +83,37 @@ Eigen::Vector3d fitted_direction(const Arm& a, double from, double to) {
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
   Eigen::Vector3d u = es.eigenvectors().col(2);
   return u.dot(a.u) < 0 ? Eigen::Vector3d(-u) : u;
+}
+
+// The standard deviation (rad; the mean variance over the two axes ⟂ it) of fitted_direction(a) under the covariance
+// C of the fit's (α, β, k₁, k₂, s₀) (e₁, e₂ the basis of a.u; the first five of its seven parameters), through the
+// direction's derivatives by central differences. np: the first np of them were fitted (2: straight, 4: curved from
+// s₀ = 0, 5: s₀ free too); the others were held and add nothing.
+double direction_sigma_rad(const Arm& a, double from, double to, const Eigen::Matrix<double, 7, 7>& C, int np,
+                           double h) {
+  Eigen::Vector3d e1, e2, f1, f2;
+  basis(a.u, e1, e2);
+  const Eigen::Vector3d d0 = fitted_direction(a, from, to);
+  basis(d0, f1, f2);
+  Eigen::Matrix<double, 2, 5> Jd = Eigen::Matrix<double, 2, 5>::Zero();
+  for (int p = 0; p < np; ++p) {
+    const double st = p < 2 ? 1e-5 : p < 4 ? 1e-5 / h : 1e-4 * h;
+    auto moved = [&](double t) {
+      Arm b = a;
+      if (p == 0) b.u = (a.u + t * e1).normalized();
+      if (p == 1) b.u = (a.u + t * e2).normalized();
+      if (p == 2) b.k += t * e1;
+      if (p == 3) b.k += t * e2;
+      if (p == 4) b.s0 += t;
+      b.k -= b.k.dot(b.u) * b.u;
+      return fitted_direction(b, from, to);
+    };
+    const Eigen::Vector3d dd = (moved(st) - moved(-st)) / (2 * st);
+    Jd(0, p) = dd.dot(f1);
+    Jd(1, p) = dd.dot(f2);
+  }
+  const Eigen::Matrix2d V = Jd * C.topLeftCorner<5, 5>() * Jd.transpose();
+  return std::sqrt(std::max(0.0, 0.5 * V.trace()));
 }
 
 }  // namespace
@@ -97,6 +131,9 @@ void CylinderFitOptions::validate() const {
   if (min_voxels < 10) bad("min_voxels", double(min_voxels), "must be ≥ 10");
   if (!(max_turn_deg > 0 && max_turn_deg <= 90)) bad("max_turn_deg", max_turn_deg, "must be in (0, 90]");
   if (!(curvature_chi2 >= 0)) bad("curvature_chi2", curvature_chi2, "must be ≥ 0 (+inf: never curved)");
+  if (!(max_bend_start >= 0 && max_bend_start < 1)) bad("max_bend_start", max_bend_start, "must be in [0, 1)");
+  if (!(bend_start_chi2 >= 0)) bad("bend_start_chi2", bend_start_chi2, "must be ≥ 0 (+inf: never freed)");
+  if (!(bend_start_min_range_d >= 0)) bad("bend_start_min_range_d", bend_start_min_range_d, "must be ≥ 0");
 }
 
 BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView foreign, const Eigen::Vector3d& centre_vox,
@@ -246,8 +283,9 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
     }
   std::vector<Arm> arm(static_cast<std::size_t>(na));
   for (int a = 0; a < na; ++a) arm[std::size_t(a)].u = u0[std::size_t(a)];
-  std::vector<Eigen::Matrix<double, 6, 6>> cov(static_cast<std::size_t>(na), Eigen::Matrix<double, 6, 6>::Zero());
-  std::vector<char> ok(static_cast<std::size_t>(na), 0), bent(static_cast<std::size_t>(na), 0);
+  std::vector<Eigen::Matrix<double, 7, 7>> cov(static_cast<std::size_t>(na), Eigen::Matrix<double, 7, 7>::Zero());
+  std::vector<char> ok(static_cast<std::size_t>(na), 0), bent(static_cast<std::size_t>(na), 0),
+      free_start(static_cast<std::size_t>(na), 0);
   std::vector<double> rms(static_cast<std::size_t>(na), 0.0);
   const double max_turn = 5.0 / kRad2Deg, tol = o.tol_angle_deg / kRad2Deg;
   const double max_bend = max_turn / h;  // curvature step limit: 5° of tip turn
@@ -255,15 +293,21 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
   std::vector<float> sd_other, nb_occ;
   std::vector<double> abs_e;
 
-  // Gauss–Newton on one arm from P (curvature free or held at 0), the others fixed (sd_other).
+  // the bend's start stays in [0, s0_max]: beyond it too little of the arm is bent to tell s₀ from k
+  const double s0_max = o.max_bend_start * h;
+  // ... and is freed only on arms whose fit range is long enough for it (bend_start_min_range_d diameters)
+  const bool start_allowed = range.to_mm - range.from_mm >= o.bend_start_min_range_d * 2 * r;
+  // Gauss–Newton on one arm from P (curvature and start free, or the curvature held at 0), the others fixed
+  // (sd_other). Parameters (α, β, k₁, k₂, s₀, b, Δ).
   struct Fit {
     Arm P;
     double b = 0, delta = 0;
-    NormalEquations<6> ne;
+    NormalEquations<7> ne;
     bool failed = false;
     double score = 0;  // straight fits: the score (Lagrange multiplier) statistic of the curvature
   };
-  auto fit_one = [&](const std::vector<ArmVoxel>& V, Arm P, bool curved) {
+  auto fit_one = [&](const std::vector<ArmVoxel>& V, Arm P, bool curved, bool free_start) {
+    if (!free_start) P.s0 = 0;
     Fit F;
     if (!curved) P.k.setZero();
     double b = background, delta = particle - background;
@@ -281,7 +325,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       // the scale floored at 5 % of the contrast: on (nearly) noise-free data the MAD of the model's own small
       // errors would make every voxel near the junction or the cap an outlier, and the weights lopsided
       const double cut = o.robust ? kTukey * std::max(robust_scale(abs_e), 0.05 * contrast) : 0.0;
-      F.ne = NormalEquations<6>{};
+      F.ne = NormalEquations<7>{};
       for (std::size_t n = 0; n < V.size(); ++n) {
         const Eigen::Vector3d x(V[n].x, V[n].y, V[n].z);
         const ArmDistance d = arm_sd(P, h, r, c1, x);
@@ -292,45 +336,56 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
         const double w = tukey(e, cut);
         if (w == 0) continue;
         const double g = own && Fsum < 1.0 ? -delta * normal_pdf(z) / sigma : 0.0;  // ∂I/∂ρ
-        // ∂ρ/∂α = −s (n·e₁) − s (x·e₁)(n·k) on the side, −s (n·e₁) on the cap (s = h there); ∂ρ/∂k₁ = −½ s² (n·e₁)
+        // with ℓ = (s − s₀)₊ the bent length: ∂ρ/∂α = −s (n·e₁) − ℓ (x·e₁)(n·k) on the side, −s (n·e₁) on the cap
+        // (s = h there); ∂ρ/∂k₁ = −½ ℓ² (n·e₁); ∂ρ/∂s₀ = ℓ (n·k)
         const double n1 = d.n.dot(e1), n2 = d.n.dot(e2), nk = d.n.dot(P.k);
-        const double side = d.cap ? 0.0 : d.s;
-        Eigen::Matrix<double, 6, 1> J;
-        J << -g * (d.s * n1 + side * x.dot(e1) * nk), -g * (d.s * n2 + side * x.dot(e2) * nk),
-            -g * 0.5 * d.s * d.s * n1, -g * 0.5 * d.s * d.s * n2, 1.0, Phi;
+        const double l = P.bent_length(d.s), side = d.cap ? 0.0 : l;
+        Eigen::Matrix<double, 7, 1> J;
+        J << -g * (d.s * n1 + side * x.dot(e1) * nk), -g * (d.s * n2 + side * x.dot(e2) * nk), -g * 0.5 * l * l * n1,
+            -g * 0.5 * l * l * n2, g * l * nk, 1.0, Phi;
         F.ne.add(J, w, e);
       }
       if (F.ne.n < long(o.min_voxels)) {
         F.failed = true;
         break;
       }
+      // s₀ does not move a straight arm: held (its row and column replaced by the identity)
+      auto hold = [&](int q) {
+        F.ne.H.row(q).setZero();
+        F.ne.H.col(q).setZero();
+        F.ne.H(q, q) = 1;
+        F.ne.g[q] = 0;
+      };
+      if (!curved || !free_start || P.k.norm() * h < 1e-4) hold(4);  // (k ≈ 0: s₀ has no gradient yet)
       if (!curved) {  // the straight model: k held at 0 (its rows and columns replaced by the identity)
-        // the score test of k ≠ 0 at this estimate: gᵀ H⁻¹ g / σ̂² with the full (curved) normal equations
-        const Eigen::Matrix<double, 6, 6> Hf = F.ne.full();
+        // the score test of k ≠ 0 at this estimate: gᵀ H⁻¹ g / σ̂² with the full (curved) normal equations at s₀
+        const Eigen::Matrix<double, 7, 7> Hf = F.ne.full();
         const double s2 = F.ne.wsum > 4 ? F.ne.e2 / (F.ne.wsum - 4) : 0.0;
-        const Eigen::Matrix<double, 6, 1> gf = F.ne.g;
+        const Eigen::Matrix<double, 7, 1> gf = F.ne.g;
         F.score = s2 > 0 ? gf.dot(Hf.ldlt().solve(gf)) / s2 : 0.0;
-        F.ne.H.row(2).setZero();
-        F.ne.H.row(3).setZero();
-        F.ne.H.col(2).setZero();
-        F.ne.H.col(3).setZero();
-        F.ne.H(2, 2) = F.ne.H(3, 3) = 1;
-        F.ne.g[2] = F.ne.g[3] = 0;
+        hold(2);
+        hold(3);
       }
-      Eigen::Matrix<double, 6, 1> st = F.ne.solve(1e-9);
+      Eigen::Matrix<double, 7, 1> st = F.ne.solve(1e-9);
       if (!st.allFinite()) {
         F.failed = true;
         break;
       }
       const double turn = std::hypot(st[0], st[1]), bend = std::hypot(st[2], st[3]);
       double scale = 1.0;
-      for (int halve = 0; halve < 4 && (turn * scale > max_turn || bend * scale > max_bend); ++halve) scale *= 0.5;
+      for (int halve = 0; halve < 4 && (turn * scale > max_turn || bend * scale > max_bend ||
+                                        std::abs(st[4]) * scale > 0.25 * h);
+           ++halve)
+        scale *= 0.5;
       st *= scale;
       P.u = (P.u + st[0] * e1 + st[1] * e2).normalized();
       P.k += st[2] * e1 + st[3] * e2;
-      b += st[4];
-      delta += st[5];
-      if (scale == 1.0 && turn < tol && bend * h < tol) break;
+      const double s0_was = P.s0;
+      P.s0 = std::clamp(P.s0 + st[4], 0.0, s0_max);
+      b += st[5];
+      delta += st[6];
+      // converged: the direction, the tip's turn and the start's effect on it all below tol
+      if (scale == 1.0 && turn < tol && bend * h < tol && std::abs(P.s0 - s0_was) * P.k.norm() < tol) break;
     }
     P.k -= P.k.dot(P.u) * P.u;
     F.P = P;
@@ -338,8 +393,8 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
     F.delta = delta;
     return F;
   };
-  auto covariance = [](const Fit& F) -> Eigen::Matrix<double, 6, 6> {
-    const double dof = F.ne.wsum - 6.0;
+  auto covariance = [](const Fit& F) -> Eigen::Matrix<double, 7, 7> {
+    const double dof = F.ne.wsum - 7.0;
     return (dof > 0 ? F.ne.e2 / dof : 0.0) * F.ne.full().inverse();
   };
 
@@ -370,14 +425,14 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       // the straight model first; the curved one only when the score test says the curvature is significant
       // (kᵀC⁻¹k ≥ curvature_chi2 at the straight fit, to first order the Wald statistic of the curved fit), and kept
       // only if its own Wald statistic agrees
-      Fit F = fit_one(V, arm[A], false);
+      Fit F = fit_one(V, arm[A], false, false);
       bool curved = false;
       if (!F.failed && (o.curvature_chi2 == 0 || F.score >= o.curvature_chi2)) {
         Arm start = arm[A];
         if (start.k.squaredNorm() == 0) start = F.P;
-        const Fit G = fit_one(V, start, true);
+        const Fit G = fit_one(V, start, true, false);
         if (!G.failed) {
-          const Eigen::Matrix<double, 6, 6> C = covariance(G);
+          const Eigen::Matrix<double, 7, 7> C = covariance(G);
           Eigen::Vector3d e1, e2;
           basis(G.P.u, e1, e2);
           const Eigen::Vector2d k(G.P.k.dot(e1), G.P.k.dot(e2));
@@ -389,9 +444,23 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
           }
         }
       }
+      // a curved arm: its straight part s₀ freed, kept when its Wald statistic s₀² / C_s₀s₀ ≥ bend_start_chi2 (s₀
+      // and k nearly trade off on short arms, where freeing s₀ costs more precision than its bias)
+      bool start_free = false;
+      if (curved && start_allowed && std::isfinite(o.bend_start_chi2)) {
+        const Fit G = fit_one(V, F.P, true, true);
+        if (!G.failed) {
+          const double var = covariance(G)(4, 4);
+          const double wald = var > 0 ? G.P.s0 * G.P.s0 / var : 0.0;
+          if (wald >= o.bend_start_chi2) {
+            F = G;
+            start_free = true;
+          }
+        }
+      }
       const Eigen::Vector3d dir = fitted_direction(F.P, range.from_mm, range.to_mm);
       const double turn0 = std::acos(std::clamp(dir.dot(u0[A]), -1.0, 1.0)) * kRad2Deg;
-      if (F.failed || !(turn0 <= o.max_turn_deg) || !(F.P.k.norm() * h <= o.max_turn_deg / kRad2Deg) ||
+      if (F.failed || !(turn0 <= o.max_turn_deg) || !(F.P.k.norm() * (h - F.P.s0) <= o.max_turn_deg / kRad2Deg) ||
           !(F.delta * (particle - background) > 0)) {
         ok[A] = 0;
         continue;
@@ -399,6 +468,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       arm[A] = F.P;
       ok[A] = 1;
       bent[A] = curved;
+      free_start[A] = start_free;
       cov[A] = covariance(F);
       rms[A] = F.ne.rms() / std::abs(F.delta);
       lev_b[A] = F.b;
@@ -468,16 +538,9 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       af.ok = true;
       af.dir = fitted_direction(arm[A], range.from_mm, range.to_mm);
       const double tm = 0.5 * (range.from_mm + range.to_mm);
-      af.point_vox = (tm * arm[A].u + 0.5 * tm * tm * arm[A].k + c + shift).cwiseQuotient(S);
+      af.point_vox = (arm[A].point(tm) + c + shift).cwiseQuotient(S);
       af.rms_vox = rms[A];
-      // dir ≈ u + t̄ k (the slope of the parabola at the range's middle): var along e_i = C_αα + 2 t̄ C_αk + t̄² C_kk
-      // (straight arms: k ≡ 0, only the C_αα, C_ββ terms)
-      const auto& C = cov[A];
-      const double f = bent[A] ? 1.0 : 0.0;
-      const double v1 = C(0, 0) + f * (2 * tm * C(0, 2) + tm * tm * C(2, 2)),
-                   v2 = C(1, 1) + f * (2 * tm * C(1, 3) + tm * tm * C(3, 3));
-      const double v = 0.5 * (v1 + v2);
-      af.dir_sigma_rad = v > 0 ? std::sqrt(v) : 0.0;
+      af.dir_sigma_rad = direction_sigma_rad(arm[A], range.from_mm, range.to_mm, cov[A], bent[A] ? free_start[A] ? 5 : 4 : 2, h);
     } else {
       af.ok = false;
       af.dir = u0[A];

@@ -10,9 +10,10 @@
 //
 // Model (the template matcher's edge, ct/template_match.hpp, with each arm's centreline free):
 //     I(x) ≈ b + Δ · min(1, Φ(−sd_own(x)/σ_e) + Σ_j Φ(−sd_j(x)/σ_e)),
-//     sd_own(x) = min( sd_a(x), min_{b≠a} sd_b(x) ),   sd_a(x) = |x − c − s u_a − ½ s² k_a| − r + c₁,
-// arm a's centreline a parabola from the centre c (s = clamp((x − c)·u_a, 0, h), h = L/2 − d/2 the cap centre;
-// u_a unit, k_a ⟂ u_a its curvature: the small-angle form of a circular arc), r = d/2, a round cap beyond h;
+//     sd_own(x) = min( sd_a(x), min_{b≠a} sd_b(x) ),   sd_a(x) = |x − c − s u_a − ½ (s − s₀)₊² k_a| − r + c₁,
+// arm a's centreline straight from the centre c up to s₀, then a parabola (s = clamp((x − c)·u_a, 0, h), h = L/2 −
+// d/2 the cap centre; u_a unit, k_a ⟂ u_a its curvature: the small-angle form of a circular arc, s₀ ∈ [0,
+// max_bend_start · h] where the bend starts), r = d/2, a round cap beyond h;
 // c₁ = σ_e²/(2r) on the side and 2·that on the cap — the first-order curvature term of a blurred convex surface
 // (its half level lies that far inside), without which the planar profile's error at d = 10 tilts arms by tenths of
 // a degree; Φ the normal CDF, σ_e² = σ_psf² + 1/12 voxel² (blur plus partial volume); b, Δ the levels. The
@@ -28,17 +29,21 @@
 // Every k-th of them is kept, k = ⌊the band shell's voxel count / max_voxels_per_arm⌋, so that about
 // max_voxels_per_arm remain (at most twice that; deterministic, raster order).
 //
-// Fit, per arm: Gauss–Newton on (α, β, k₁, k₂, b, Δ) — u turned by (α, β) about c, k moved by (k₁, k₂), in the
-// basis e₁, e₂ ⟂ u re-based each step (u ← normalize(u + α e₁ + β e₂), k ← k + k₁ e₁ + k₂ e₂, then k ⟂ u):
-//     ∂ρ/∂α = −s (n·e₁) − s (x·e₁)(n·k) on the side, −h (n·e₁) on the cap,   ∂ρ/∂k₁ = −½ s² (n·e₁),
+// Fit, per arm: Gauss–Newton on (α, β, k₁, k₂, s₀, b, Δ) — u turned by (α, β) about c, k moved by (k₁, k₂), in the
+// basis e₁, e₂ ⟂ u re-based each step (u ← normalize(u + α e₁ + β e₂), k ← k + k₁ e₁ + k₂ e₂, then k ⟂ u); with
+// ℓ = (s − s₀)₊ the bent length:
+//     ∂ρ/∂α = −s (n·e₁) − ℓ (x·e₁)(n·k) on the side, −h (n·e₁) on the cap,   ∂ρ/∂k₁ = −½ ℓ² (n·e₁),   ∂ρ/∂s₀ = ℓ (n·k),
 // n the unit vector from the centreline to x; ∂I/∂ρ = −Δ φ(z)/σ_e (0 where the occupancy saturates at 1);
 // ∂I/∂b = 1, ∂I/∂Δ = the occupancy. Robust weights: Tukey biweight, c = 4.685 × max(1.4826 × median |e|, 5 % of
 // Δ) (the floor: on nearly noise-free data the MAD of the model's own tiny errors makes the weights lopsided —
-// measured 1.3° median error noise-free without it, 0.005° with). Steps turning by more than 5° are halved (at
-// most 4 times). Straight or curved: the straight model (k ≡ 0) is fitted first; the score statistic of the
+// measured 1.3° median error noise-free without it, 0.005° with). Steps turning by more than 5° (or moving s₀ by
+// more than h/4) are halved (at most 4 times). Straight or curved: the straight model (k ≡ 0) is fitted first; the score statistic of the
 // curvature at its solution (gᵀ H⁻¹ g / σ̂² with the full normal equations) decides whether the curved model is
 // fitted too, and the curvature is kept only when the curved fit's Wald statistic kᵀ C_k⁻¹ k ≥ curvature_chi2 (χ²₂
-// at 1 % by default; 0: always curved, +inf: never). At α = 3.3, d = 10, 10 % noise a free curvature costs a factor
+// at 1 % by default; 0: always curved, +inf: never). A curved arm is fitted from s₀ = 0 (the straight part held),
+// then once more with s₀ free where the fit range is at least bend_start_min_range_d diameters long, and s₀ is kept
+// when its Wald statistic s₀²/C_s₀s₀ ≥ bend_start_chi2 (χ²₁ at 1 %): on short arms s₀ and k nearly trade off and a
+// free s₀ costs more than the parabola-from-the-centre's bias; on long ones the bias dominates. At α = 3.3, d = 10, 10 % noise a free curvature costs a factor
 // 2.5 in precision (0.34° against 0.136° median on straight arms), and a bend too small to detect is below that
 // noise anyway; straight first also halves the time (most arms stop there). An arm ending more than max_turn_deg
 // from its pose direction, or with fewer than min_voxels voxels, is not fitted (its direction the pose's, flag
@@ -46,17 +51,14 @@
 //
 // Bends: the arm's line is the truth's (synth/truth.hpp): the outward TLS line of the fitted centreline over
 // [fit_from, fit_to] (33 points), θ_ab = asin(u_a · u_b) for the kHexapodArmPairs (arms.hpp). Uncertainty: C =
-// σ̂² (JᵀWJ)⁻¹, σ̂² = Σ w e² / (Σ w − 6); the line's direction ≈ u + t̄ k (t̄ the range's middle), so σ_u² per
-// perpendicular axis = mean over the two axes of C_αα + 2 t̄ C_αk + t̄² C_kk (straight: C_αα); the bends' σ as in
+// σ̂² (JᵀWJ)⁻¹, σ̂² = Σ w e² / (Σ w − 7); σ_u² = the mean over the two axes ⟂ the line of D C Dᵀ, D the line
+// direction's derivatives (central differences) in the fitted parameters (α, β; k₁, k₂ if curved; s₀ if freed);
+// the bends' σ as in
 // fit_arms (measured: |error|/σ has median 0.5–0.9, a half-normal's is 0.67). ArmFit::rms_vox here is the robust
 // residual RMS over the contrast (a fraction of Δ, not a distance); n_points = n_bins = the voxels used.
 //
-// Measured (bench/results/arm_cylinders.md: true pose, rendered alone, blur σ = 1, 10 % noise, d = 10 voxels,
-// |θ error| median / p95): straight α = 3.3 0.107° / 0.31° (grey-point line fits 0.79° / 2.6°); bent ±8° α = 6.7
-// 0.080° / 0.26°, α = 10 0.063° / 0.26° (line fits 0.105° / 0.30°, 0.046° / 0.13°: alone and bent at α ≥ 10 they
-// are better — the parabola from the centre against the renderer's arcs, 0.06° / 0.23° noise-free); bent α = 3.3
-// 0.46° / 1.4° (not the target). In the pipeline on data-synthetic/pour-a3.3 (30 touching hexapods in a
-// tube): 0.094° / 0.30° against 6.6° / 19.5° for the line fits with masked neighbours.
+// Accuracy against the Cramér–Rao bound of the bend angles (bench_arm_cylinders: renders alone at the true pose,
+// the bound with s₀ unknown; figures in bench/results/arm_cylinders.md, not here).
 //
 // Coordinates: voxels of the whole volume ((x, y, z) = (k + lo.x, j + lo.y, i + lo.z) of the crop), geometry in mm
 // through the spacing. Cost: O(voxels used × iterations × arms × (arms + nearby neighbour arms)); 16 B per voxel
@@ -85,6 +87,13 @@ struct CylinderFitOptions {
   double max_turn_deg = 20.0;             // a fit farther than this from the pose direction is rejected
   double curvature_chi2 = 9.21;           // keep an arm's curvature when its Wald statistic kᵀC⁻¹k ≥ this (χ²₂, 1 %);
                                           // 0: always curved, +inf: always straight
+  double bend_start_chi2 = 6.63;          // a curved arm's straight part s₀ freed and kept when its Wald
+                                          // statistic s₀²/C ≥ this (χ²₁, 1 %); 0: always, +inf: s₀ = 0 (a
+                                          // parabola from the centre)
+  double max_bend_start = 0.75;           // s₀ ∈ [0, this × h]
+  double bend_start_min_range_d = 1.0;    // s₀ freed only where the fit range is ≥ this many d long: on
+                                          // shorter arms it absorbs the model's other errors (α = 3.3, noise-free:
+                                          // 0.17° against 0.12° held at 0)
   bool robust = true;                     // Tukey biweight (scale floored at 5 % of the contrast)
   bool curvature_correction = true;       // the edge profile's first-order curvature term (see the header)
   bool fit_centre = true;                 // refine the common centre after each sweep (BendResult::centre_vox)
