@@ -104,12 +104,21 @@ void print(const char* label, const Row& r) {
 }
 
 // o == nullptr: the grey-point line fits; else fit_arm_cylinders with *o
-void add(Row& row, const Render& R, const ct::CylinderFitOptions* o) {
+// pose_error_deg > 0: the fit starts from the true pose turned by that much about an axis drawn from the render's
+// seed (what a pose stage's error does to the bends)
+void add(Row& row, const Render& R, const ct::CylinderFitOptions* o, double pose_error_deg = 0) {
   const ct::Spacing sp = ct::Spacing::isotropic(0.3);
+  Eigen::Matrix3d R0 = R.p.R;
+  if (pose_error_deg > 0) {
+    std::mt19937_64 g(R.rp.seed + 77);
+    std::normal_distribution<double> nd;
+    const Eigen::Vector3d axis = Eigen::Vector3d(nd(g), nd(g), nd(g)).normalized();
+    R0 = Eigen::AngleAxisd(pose_error_deg / 180.0 * M_PI, axis).toRotationMatrix() * R0;
+  }
   const double t0 = now_s();
   ct::BendResult b;
   if (o) {
-    b = ct::fit_arm_cylinders(R.grey.view(), {}, R.centre_vox, R.p.R, R.shape, sp, R.rp.background_level,
+    b = ct::fit_arm_cylinders(R.grey.view(), {}, R.centre_vox, R0, R.shape, sp, R.rp.background_level,
                               R.rp.particle_level, {}, *o);
   } else {
     const double d_vox = R.shape.d_mm / 0.3;
@@ -288,7 +297,14 @@ int monte_carlo(int K, int ci) {
     const char* label;
     ct::CylinderFitOptions o;
   };
-  std::vector<Setting> settings(3);
+  std::vector<Setting> settings(5);
+  settings[3].label = "rigid roots";
+  settings[3].o.rigid_roots = true;
+  settings[4].label = "rigid roots, always curved, s₀ free";
+  settings[4].o.rigid_roots = true;
+  settings[4].o.curvature_chi2 = 0;
+  settings[4].o.bend_start_chi2 = 0;
+  settings[4].o.bend_start_min_range_d = 0;
   settings[0].label = "defaults";
   settings[1].label = "always curved, s₀ = 0";
   settings[1].o.curvature_chi2 = 0;
@@ -377,6 +393,7 @@ int main(int argc, char** argv) {
     struct Setting {
       const char* label;
       ct::CylinderFitOptions o;
+      double pose_error_deg = 0;
     };
     std::vector<Setting> settings;
     auto with = [](auto f) {
@@ -394,10 +411,22 @@ int main(int argc, char** argv) {
     settings.push_back({"cylinders, bend start held at the centre (s₀ = 0, the parabola of 2026-12-15)",
                         with([](auto& o) { o.bend_start_chi2 = std::numeric_limits<double>::infinity(); })});
     settings.push_back({"cylinders, bend start always free", with([](auto& o) { o.bend_start_chi2 = 0; })});
+    settings.push_back({"cylinders, rigid roots (each arm leaves along the body's axis)",
+                        with([](auto& o) { o.rigid_roots = true; })});
+    settings.push_back({"cylinders, rigid roots, s₀ free on every arm", with([](auto& o) {
+                          o.rigid_roots = true;
+                          o.bend_start_min_range_d = 0;
+                        })});
+    settings.push_back({"cylinders, defaults, pose 0.1° off", {}, 0.1});
+    settings.push_back({"cylinders, rigid roots, pose 0.1° off", with([](auto& o) { o.rigid_roots = true; }), 0.1});
+    settings.push_back({"cylinders, rigid roots, 2 sweeps, pose 0.1° off", with([](auto& o) {
+                          o.rigid_roots = true;
+                          o.sweeps = 2;
+                        }), 0.1});
     Row defaults;
     for (const Setting& s : settings) {
       Row row;
-      for (const Render& r : R) add(row, r, &s.o);
+      for (const Render& r : R) add(row, r, &s.o, s.pose_error_deg);
       print(s.label, row);
       if (&s == &settings.front()) defaults = row;
     }

@@ -87,16 +87,17 @@ Eigen::Vector3d fitted_direction(const Arm& a, double from, double to) {
 
 // The standard deviation (rad; the mean variance over the two axes ⟂ it) of fitted_direction(a) under the covariance
 // C of the fit's (α, β, k₁, k₂, s₀) (e₁, e₂ the basis of a.u; the first five of its seven parameters), through the
-// direction's derivatives by central differences. np: the first np of them were fitted (2: straight, 4: curved from
-// s₀ = 0, 5: s₀ free too); the others were held and add nothing.
-double direction_sigma_rad(const Arm& a, double from, double to, const Eigen::Matrix<double, 7, 7>& C, int np,
+// direction's derivatives by central differences. fitted: bit p set = parameter p was fitted (α, β: 1 | 2; k₁, k₂:
+// 4 | 8; s₀: 16); the others were held and add nothing.
+double direction_sigma_rad(const Arm& a, double from, double to, const Eigen::Matrix<double, 7, 7>& C, int fitted,
                            double h) {
   Eigen::Vector3d e1, e2, f1, f2;
   basis(a.u, e1, e2);
   const Eigen::Vector3d d0 = fitted_direction(a, from, to);
   basis(d0, f1, f2);
   Eigen::Matrix<double, 2, 5> Jd = Eigen::Matrix<double, 2, 5>::Zero();
-  for (int p = 0; p < np; ++p) {
+  for (int p = 0; p < 5; ++p) {
+    if (!(fitted >> p & 1)) continue;
     const double st = p < 2 ? 1e-5 : p < 4 ? 1e-5 / h : 1e-4 * h;
     auto moved = [&](double t) {
       Arm b = a;
@@ -296,7 +297,8 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
   // the bend's start stays in [0, s0_max]: beyond it too little of the arm is bent to tell s₀ from k
   const double s0_max = o.max_bend_start * h;
   // ... and is freed only on arms whose fit range is long enough for it (bend_start_min_range_d diameters)
-  const bool start_allowed = range.to_mm - range.from_mm >= o.bend_start_min_range_d * 2 * r;
+  // (free roots only: with rigid roots nothing else moves the root, and s₀ is freed on every arm)
+  const bool start_allowed = o.rigid_roots || range.to_mm - range.from_mm >= o.bend_start_min_range_d * 2 * r;
   // Gauss–Newton on one arm from P (curvature and start free, or the curvature held at 0), the others fixed
   // (sd_other). Parameters (α, β, k₁, k₂, s₀, b, Δ).
   struct Fit {
@@ -305,6 +307,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
     NormalEquations<7> ne;
     bool failed = false;
     double score = 0;  // straight fits: the score (Lagrange multiplier) statistic of the curvature
+    Eigen::Matrix<double, 7, 7> curved_cov = Eigen::Matrix<double, 7, 7>::Zero();  // straight fits: σ̂² H⁻¹ with k free
   };
   auto fit_one = [&](const std::vector<ArmVoxel>& V, Arm P, bool curved, bool free_start) {
     if (!free_start) P.s0 = 0;
@@ -357,12 +360,17 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
         F.ne.g[q] = 0;
       };
       if (!curved || !free_start || P.k.norm() * h < 1e-4) hold(4);  // (k ≈ 0: s₀ has no gradient yet)
+      if (o.rigid_roots) {  // the root's direction is the body's (refined with the centre below), not the arm's
+        hold(0);
+        hold(1);
+      }
       if (!curved) {  // the straight model: k held at 0 (its rows and columns replaced by the identity)
         // the score test of k ≠ 0 at this estimate: gᵀ H⁻¹ g / σ̂² with the full (curved) normal equations at s₀
         const Eigen::Matrix<double, 7, 7> Hf = F.ne.full();
         const double s2 = F.ne.wsum > 4 ? F.ne.e2 / (F.ne.wsum - 4) : 0.0;
         const Eigen::Matrix<double, 7, 1> gf = F.ne.g;
         F.score = s2 > 0 ? gf.dot(Hf.ldlt().solve(gf)) / s2 : 0.0;
+        F.curved_cov = s2 * Hf.ldlt().solve(Eigen::Matrix<double, 7, 7>::Identity());
         hold(2);
         hold(3);
       }
@@ -401,6 +409,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
   std::vector<std::vector<float>> occ_of(static_cast<std::size_t>(na));
   std::vector<double> lev_b(static_cast<std::size_t>(na), background), lev_d(static_cast<std::size_t>(na), particle - background);
   Eigen::Vector3d shift = Eigen::Vector3d::Zero();  // the centre's refinement (mm)
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();  // the body's refinement: lab = rotation · model frame
   for (int sweep = 0; sweep < o.sweeps; ++sweep) {
     for (int a = 0; a < na; ++a) {
       const auto A = std::size_t(a);
@@ -425,6 +434,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       // the straight model first; the curved one only when the score test says the curvature is significant
       // (kᵀC⁻¹k ≥ curvature_chi2 at the straight fit, to first order the Wald statistic of the curved fit), and kept
       // only if its own Wald statistic agrees
+      if (o.rigid_roots) arm[A].u = u0[A];
       Fit F = fit_one(V, arm[A], false, false);
       bool curved = false;
       if (!F.failed && (o.curvature_chi2 == 0 || F.score >= o.curvature_chi2)) {
@@ -469,15 +479,17 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       ok[A] = 1;
       bent[A] = curved;
       free_start[A] = start_free;
-      cov[A] = covariance(F);
+      // under rigid roots a straight arm has no direction of its own: its σ is that of the curvature it could have
+      cov[A] = o.rigid_roots && !curved ? F.curved_cov : covariance(F);
       rms[A] = F.ne.rms() / std::abs(F.delta);
       lev_b[A] = F.b;
       lev_d[A] = F.delta;
       occ_of[A] = nb_occ;
     }
     if (!o.fit_centre) continue;
-    // The centre, the arms' shapes held: Gauss–Newton on its shift δ over every fitted arm's voxels,
-    // ∂I/∂δ = Δ φ(z)/σ · n (n from the nearest own arm's axis to the voxel), a step capped at half a voxel.
+    // The centre (and under rigid roots the body's rotation), the arms' shapes held: Gauss–Newton on its shift δ
+    // (and rotation ω) over every fitted arm's voxels, ∂I/∂δ = Δ φ(z)/σ · n, ∂I/∂ω = Δ φ(z)/σ · (x × n) (n from the
+    // nearest own arm's axis to the voxel; the model at x' = Q(ω)⁻¹(x − δ)), a step capped at half a voxel and 1°.
     abs_e.clear();
     auto own_sd = [&](const Eigen::Vector3d& x) {
       ArmDistance best{std::numeric_limits<double>::infinity(), 0, Eigen::Vector3d::UnitX(), false};
@@ -487,8 +499,10 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       }
       return best;
     };
-    for (int pass = 0; pass < 2; ++pass) {
-      NormalEquations<3> ne3;
+    const int np = o.rigid_roots ? 6 : 3;
+    const int steps = o.rigid_roots ? 4 : 1;  // the rotation converges more slowly than the centre
+    for (int pass = 0; pass <= steps; ++pass) {
+      NormalEquations<6> ne;
       const double cut = pass == 0 ? 0.0 : kTukey * std::max(robust_scale(abs_e), 0.05 * contrast);
       for (int a = 0; a < na; ++a) {
         const auto A = std::size_t(a);
@@ -505,25 +519,41 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
           }
           const double w = o.robust ? tukey(e, cut) : 1.0;
           if (w == 0 || Fsum >= 1.0) continue;
-          ne3.add(Eigen::Vector3d(lev_d[A] * normal_pdf(z) / sigma * d.n), w, e);
+          const double g = lev_d[A] * normal_pdf(z) / sigma;
+          Eigen::Matrix<double, 6, 1> J;
+          J << g * d.n, o.rigid_roots ? Eigen::Vector3d(g * x.cross(d.n)) : Eigen::Vector3d::Zero();
+          ne.add(J, w, e);
         }
       }
       if (pass == 0) continue;
-      if (ne3.n < long(o.min_voxels)) break;
-      Eigen::Vector3d dlt = ne3.solve(1e-9);
-      if (!dlt.allFinite()) break;
+      if (ne.n < long(o.min_voxels)) break;
+      for (int q = np; q < 6; ++q) {  // the rotation held
+        ne.H.row(q).setZero();
+        ne.H.col(q).setZero();
+        ne.H(q, q) = 1;
+        ne.g[q] = 0;
+      }
+      const Eigen::Matrix<double, 6, 1> step = ne.solve(1e-9);
+      if (!step.allFinite()) break;
+      Eigen::Vector3d dlt = step.head<3>(), w = step.tail<3>();
       if (dlt.norm() > 0.5 * vox) dlt *= 0.5 * vox / dlt.norm();
-      shift += dlt;
+      if (w.norm() > 1.0 / kRad2Deg) w *= 1.0 / kRad2Deg / w.norm();
+      shift += rotation * dlt;  // δ is in the model's frame
+      const Eigen::Matrix3d Qi =
+          w.norm() > 0 ? Eigen::AngleAxisd(-w.norm(), w.normalized()).toRotationMatrix() : Eigen::Matrix3d::Identity();
+      rotation = rotation * Qi.transpose();  // lab = rotation · (the model's frame)
+      auto move = [&](const Eigen::Vector3d& x) -> Eigen::Vector3d { return Qi * (x - dlt); };
       for (auto& V : vox_of)
         for (ArmVoxel& q : V) {
-          q.x -= float(dlt.x());
-          q.y -= float(dlt.y());
-          q.z -= float(dlt.z());
+          const Eigen::Vector3d x = move(Eigen::Vector3d(q.x, q.y, q.z));
+          q.x = float(x.x());
+          q.y = float(x.y());
+          q.z = float(x.z());
         }
       for (auto& list : near)
         for (Capsule& k : list) {
-          k.p0 -= dlt;
-          k.p1 -= dlt;
+          k.p0 = move(k.p0);
+          k.p1 = move(k.p1);
         }
     }
   }
@@ -536,11 +566,12 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
     af.n_points = af.n_bins = index_t(vox_of[A].size());
     if (ok[A]) {
       af.ok = true;
-      af.dir = fitted_direction(arm[A], range.from_mm, range.to_mm);
+      af.dir = rotation * fitted_direction(arm[A], range.from_mm, range.to_mm);
       const double tm = 0.5 * (range.from_mm + range.to_mm);
-      af.point_vox = (arm[A].point(tm) + c + shift).cwiseQuotient(S);
+      af.point_vox = (rotation * arm[A].point(tm) + c + shift).cwiseQuotient(S);
       af.rms_vox = rms[A];
-      af.dir_sigma_rad = direction_sigma_rad(arm[A], range.from_mm, range.to_mm, cov[A], bent[A] ? free_start[A] ? 5 : 4 : 2, h);
+      const int fitted = (o.rigid_roots ? 0 : 1 | 2) | (bent[A] || o.rigid_roots ? 4 | 8 : 0) | (free_start[A] ? 16 : 0);
+      af.dir_sigma_rad = direction_sigma_rad(arm[A], range.from_mm, range.to_mm, cov[A], fitted, h);
     } else {
       af.ok = false;
       af.dir = u0[A];

@@ -49,6 +49,15 @@
 // from its pose direction, or with fewer than min_voxels voxels, is not fitted (its direction the pose's, flag
 // "arm<a>_unfitted", its bends' σ = kUnmeasuredSigmaDeg).
 //
+// Rigid roots (rigid_roots, opt-in): each arm leaves the centre along the body's axis, u_a = Q e_a, Q the pose's
+// rotation refined with the centre after each sweep (∂I/∂ω = Δ φ(z)/σ · (x × n), the model at Q⁻¹(x − δ), 4 steps):
+// (α, β) are held, s₀ is freed on every curved arm, and only the bend (k, s₀) and the levels are the arm's. The
+// renderer's and a clamped cantilever's model (it cannot tell a root that leaves the centre off-axis, a moulding
+// defect, from a bend), and the one the bend's Cramér–Rao bound assumes: from the true pose it removes the trade-off
+// of each arm's root direction against its curvature and s₀. Not the default: from a pose that is off, the rotation
+// and the bends trade off instead (sweeps of one then the other do not separate them), and a bent particle's pose
+// from the template match is off by tenths of a degree.
+//
 // Bends: the arm's line is the truth's (synth/truth.hpp): the outward TLS line of the fitted centreline over
 // [fit_from, fit_to] (33 points), θ_ab = asin(u_a · u_b) for the kHexapodArmPairs (arms.hpp). Uncertainty: C =
 // σ̂² (JᵀWJ)⁻¹, σ̂² = Σ w e² / (Σ w − 7); σ_u² = the mean over the two axes ⟂ the line of D C Dᵀ, D the line
@@ -91,9 +100,12 @@ struct CylinderFitOptions {
                                           // statistic s₀²/C ≥ this (χ²₁, 1 %); 0: always, +inf: s₀ = 0 (a
                                           // parabola from the centre)
   double max_bend_start = 0.75;           // s₀ ∈ [0, this × h]
-  double bend_start_min_range_d = 1.0;    // s₀ freed only where the fit range is ≥ this many d long: on
-                                          // shorter arms it absorbs the model's other errors (α = 3.3, noise-free:
-                                          // 0.17° against 0.12° held at 0)
+  double bend_start_min_range_d = 1.0;    // free roots only: s₀ freed only where the fit range is ≥ this many
+                                          // d long (on shorter arms it trades off with the root's direction:
+                                          // α = 3.3 noise-free 0.17° against 0.12° held at 0)
+  bool rigid_roots = false;               // each arm leaves the centre along the body's axis (the pose's, refined
+                                          // with the centre after each sweep): only the bend (k, s₀) is the arm's
+                                          // (see the header: not yet for poses that are off)
   bool robust = true;                     // Tukey biweight (scale floored at 5 % of the contrast)
   bool curvature_correction = true;       // the edge profile's first-order curvature term (see the header)
   bool fit_centre = true;                 // refine the common centre after each sweep (BendResult::centre_vox)
