@@ -291,6 +291,10 @@ const Case kCases[] = {{3.3, 10, 0, 0.1}, {3.3, 10, 8, 0.1}, {6.7, 10, 8, 0.1}, 
 // inefficiency (SD above the bound) from its model error (bias).
 int monte_carlo(int K, int ci) {
   const Case& c = kCases[ci];
+  if (!(c.noise > 0)) {
+    std::fprintf(stderr, "bench_arm_cylinders: --mc needs a case with noise (case %d is noise-free)\n", ci);
+    return 2;
+  }
   const Render R0 = render(c.alpha, c.d, c.bend, c.noise, 1000);
   const BendBound bb = bend_crlb_deg(R0, R0.rp.noise_sigma);
   struct Setting {
@@ -361,11 +365,21 @@ int main(int argc, char** argv) {
   int n = 8, only = -1;
   double max_ratio = 0;
   int mc = 0;
-  for (int i = 1; i + 1 < argc; ++i) {
+  for (int i = 1; i < argc; i += 2) {
+    const bool known = !std::strcmp(argv[i], "--n") || !std::strcmp(argv[i], "--case") ||
+                       !std::strcmp(argv[i], "--max-ratio") || !std::strcmp(argv[i], "--mc");
+    if (!known || i + 1 >= argc) {
+      std::fprintf(stderr, "bench_arm_cylinders: %s %s\n", argv[i], known ? "needs a value" : "is not an option");
+      return 2;
+    }
     if (!std::strcmp(argv[i], "--n")) n = std::atoi(argv[i + 1]);
     if (!std::strcmp(argv[i], "--case")) only = std::atoi(argv[i + 1]);
     if (!std::strcmp(argv[i], "--max-ratio")) max_ratio = std::atof(argv[i + 1]);
     if (!std::strcmp(argv[i], "--mc")) mc = std::atoi(argv[i + 1]);
+  }
+  if (only >= int(std::size(kCases))) {
+    std::fprintf(stderr, "bench_arm_cylinders: --case %d: the list has %d cases\n", only, int(std::size(kCases)));
+    return 2;
   }
   if (n < 1) {
     std::fprintf(stderr, "bench_arm_cylinders: --n must be ≥ 1\n");
@@ -413,10 +427,6 @@ int main(int argc, char** argv) {
     settings.push_back({"cylinders, bend start always free", with([](auto& o) { o.bend_start_chi2 = 0; })});
     settings.push_back({"cylinders, rigid roots (each arm leaves along the body's axis)",
                         with([](auto& o) { o.rigid_roots = true; })});
-    settings.push_back({"cylinders, rigid roots, s₀ free on every arm", with([](auto& o) {
-                          o.rigid_roots = true;
-                          o.bend_start_min_range_d = 0;
-                        })});
     settings.push_back({"cylinders, defaults, pose 0.1° off", {}, 0.1});
     settings.push_back({"cylinders, rigid roots, pose 0.1° off", with([](auto& o) { o.rigid_roots = true; }), 0.1});
     settings.push_back({"cylinders, rigid roots, 2 sweeps, pose 0.1° off", with([](auto& o) {
@@ -459,11 +469,13 @@ int main(int argc, char** argv) {
     std::printf("|---|---|---|---|---|---|---|---|\n");
   }
   bool over = false;
+  int checked_rows = 0;
   for (const Summary& s : summary) {
     const double rm = s.fit_med / s.bound_med, rp = s.fit_p95 / s.bound_p95;
     // the target covers bent arms (a straight arm's bound depends on a start it does not have)
     const bool checked = s.bend > 0 && max_ratio > 0;
-    const bool fail = checked && (rm > max_ratio || rp > max_ratio);
+    const bool fail = checked && !(rm <= max_ratio && rp <= max_ratio);  // NaN fails
+    checked_rows += checked;
     over = over || fail;
     std::printf("| %.1f | %.0f | %s | %.0f %% | %.3f° / %.3f° | %.3f° / %.3f° | ×%.2f / ×%.2f%s | %.3f° / %.3f° |\n",
                 s.alpha, s.d, s.bend > 0 ? fmt_bend(s.bend).c_str() : "straight", 100 * s.noise, s.fit_med, s.fit_p95,
@@ -472,6 +484,10 @@ int main(int argc, char** argv) {
   if (over) {
     std::fprintf(stderr, "bench_arm_cylinders: the defaults exceed %.2f × the bound on a bent row (marked **over**)\n",
                  max_ratio);
+    return 1;
+  }
+  if (max_ratio > 0 && checked_rows == 0) {
+    std::fprintf(stderr, "bench_arm_cylinders: --max-ratio checked nothing (no bent row with noise ran)\n");
     return 1;
   }
   return 0;

@@ -6,7 +6,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <limits>
 #include <random>
 
@@ -135,14 +134,13 @@ TEST(ArmCylinders, BentArmsMeetTheBendTarget) {
 TEST(ArmCylinders, RigidRootsFromTheTruePose) {
   // each arm along the body's axis, only its bend fitted: from the true pose the bends of α = 6.7 at 10 % noise come
   // closer to their bound than with each root free (bench_arm_cylinders' seeds: 0.048° / 0.17° against 0.078° /
-  // 0.24°, the bound 0.051° / 0.148°; these seeds, measured 0.057° / 0.162° against 0.070° / 0.214°); straight arms
-  // come out exactly straight where the score test finds no curvature
+  // 0.24°, the bound 0.051° / 0.148°; these seeds, measured 0.057° / 0.162° against 0.070° / 0.214°). Straight
+  // arms come out straight by construction where the score test finds no curvature: the last check fails when the
+  // test calls half of them curved
   CylinderFitOptions rigid;
   rigid.rigid_roots = true;
   const Scores S = score(6.7, 10, 8, 0.1, 12, 300, rigid);
   const Scores F = score(6.7, 10, 8, 0.1, 12, 300);
-  std::printf("rigid roots %.4f / %.4f, free roots %.4f / %.4f\n", quantile(S.err, 0.5), quantile(S.err, 0.95),
-              quantile(F.err, 0.5), quantile(F.err, 0.95));
   EXPECT_EQ(S.unfitted, 0);
   EXPECT_LT(quantile(S.err, 0.5), quantile(F.err, 0.5));
   EXPECT_LT(quantile(S.err, 0.95), quantile(F.err, 0.95));

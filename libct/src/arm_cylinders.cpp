@@ -298,7 +298,8 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
   const double s0_max = o.max_bend_start * h;
   // ... and is freed only on arms whose fit range is long enough for it (bend_start_min_range_d diameters)
   // (free roots only: with rigid roots nothing else moves the root, and s₀ is freed on every arm)
-  const bool start_allowed = o.rigid_roots || range.to_mm - range.from_mm >= o.bend_start_min_range_d * 2 * r;
+  const bool rigid = o.rigid_roots;
+  const bool start_allowed = rigid || range.to_mm - range.from_mm >= o.bend_start_min_range_d * 2 * r;
   // Gauss–Newton on one arm from P (curvature and start free, or the curvature held at 0), the others fixed
   // (sd_other). Parameters (α, β, k₁, k₂, s₀, b, Δ).
   struct Fit {
@@ -360,7 +361,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
         F.ne.g[q] = 0;
       };
       if (!curved || !free_start || P.k.norm() * h < 1e-4) hold(4);  // (k ≈ 0: s₀ has no gradient yet)
-      if (o.rigid_roots) {  // the root's direction is the body's (refined with the centre below), not the arm's
+      if (rigid) {  // the root's direction is the body's (refined with the centre below), not the arm's
         hold(0);
         hold(1);
       }
@@ -434,7 +435,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       // the straight model first; the curved one only when the score test says the curvature is significant
       // (kᵀC⁻¹k ≥ curvature_chi2 at the straight fit, to first order the Wald statistic of the curved fit), and kept
       // only if its own Wald statistic agrees
-      if (o.rigid_roots) arm[A].u = u0[A];
+      if (rigid) arm[A].u = u0[A];
       Fit F = fit_one(V, arm[A], false, false);
       bool curved = false;
       if (!F.failed && (o.curvature_chi2 == 0 || F.score >= o.curvature_chi2)) {
@@ -480,7 +481,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       bent[A] = curved;
       free_start[A] = start_free;
       // under rigid roots a straight arm has no direction of its own: its σ is that of the curvature it could have
-      cov[A] = o.rigid_roots && !curved ? F.curved_cov : covariance(F);
+      cov[A] = rigid && !curved ? F.curved_cov : covariance(F);
       rms[A] = F.ne.rms() / std::abs(F.delta);
       lev_b[A] = F.b;
       lev_d[A] = F.delta;
@@ -499,8 +500,8 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       }
       return best;
     };
-    const int np = o.rigid_roots ? 6 : 3;
-    const int steps = o.rigid_roots ? 4 : 1;  // the rotation converges more slowly than the centre
+    const int np = rigid ? 6 : 3;
+    const int steps = rigid ? 4 : 1;  // the rotation converges more slowly than the centre
     for (int pass = 0; pass <= steps; ++pass) {
       NormalEquations<6> ne;
       const double cut = pass == 0 ? 0.0 : kTukey * std::max(robust_scale(abs_e), 0.05 * contrast);
@@ -521,7 +522,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
           if (w == 0 || Fsum >= 1.0) continue;
           const double g = lev_d[A] * normal_pdf(z) / sigma;
           Eigen::Matrix<double, 6, 1> J;
-          J << g * d.n, o.rigid_roots ? Eigen::Vector3d(g * x.cross(d.n)) : Eigen::Vector3d::Zero();
+          J << g * d.n, rigid ? Eigen::Vector3d(g * x.cross(d.n)) : Eigen::Vector3d::Zero();
           ne.add(J, w, e);
         }
       }
@@ -545,6 +546,12 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       auto move = [&](const Eigen::Vector3d& x) -> Eigen::Vector3d { return Qi * (x - dlt); };
       for (auto& V : vox_of)
         for (ArmVoxel& q : V) {
+          if (!rigid) {  // the shift alone, in float as ever (the default path's results to the last bit)
+            q.x -= float(dlt.x());
+            q.y -= float(dlt.y());
+            q.z -= float(dlt.z());
+            continue;
+          }
           const Eigen::Vector3d x = move(Eigen::Vector3d(q.x, q.y, q.z));
           q.x = float(x.x());
           q.y = float(x.y());
@@ -570,11 +577,11 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       const double tm = 0.5 * (range.from_mm + range.to_mm);
       af.point_vox = (rotation * arm[A].point(tm) + c + shift).cwiseQuotient(S);
       af.rms_vox = rms[A];
-      const int fitted = (o.rigid_roots ? 0 : 1 | 2) | (bent[A] || o.rigid_roots ? 4 | 8 : 0) | (free_start[A] ? 16 : 0);
+      const int fitted = (rigid ? 0 : 1 | 2) | (bent[A] || rigid ? 4 | 8 : 0) | (free_start[A] ? 16 : 0);
       af.dir_sigma_rad = direction_sigma_rad(arm[A], range.from_mm, range.to_mm, cov[A], fitted, h);
     } else {
       af.ok = false;
-      af.dir = u0[A];
+      af.dir = rotation * u0[A];  // the pose's axis, in the lab frame (the rotation refined under rigid roots)
       af.point_vox = centre_vox;
       af.dir_sigma_rad = 0.5 * std::numbers::pi;
       if (!res.flags.empty()) res.flags += '|';

@@ -51,7 +51,10 @@
 //
 // Rigid roots (rigid_roots, opt-in): each arm leaves the centre along the body's axis, u_a = Q e_a, Q the pose's
 // rotation refined with the centre after each sweep (∂I/∂ω = Δ φ(z)/σ · (x × n), the model at Q⁻¹(x − δ), 4 steps):
-// (α, β) are held, s₀ is freed on every curved arm, and only the bend (k, s₀) and the levels are the arm's. The
+// (α, β) are held, s₀ is freed on every curved arm (and kept by the same Wald test), and only the bend (k, s₀) and
+// the levels are the arm's; the bends' σ then counts k (also on a straight arm: the curvature it could have) and a
+// kept s₀, not the roots (a common rotation leaves the bend angles alone). With fit_centre = false the rotation is
+// not refined either: the roots stay at the pose's. The
 // renderer's and a clamped cantilever's model (it cannot tell a root that leaves the centre off-axis, a moulding
 // defect, from a bend), and the one the bend's Cramér–Rao bound assumes: from the true pose it removes the trade-off
 // of each arm's root direction against its curvature and s₀. Not the default: from a pose that is off, the rotation
@@ -61,9 +64,8 @@
 // Bends: the arm's line is the truth's (synth/truth.hpp): the outward TLS line of the fitted centreline over
 // [fit_from, fit_to] (33 points), θ_ab = asin(u_a · u_b) for the kHexapodArmPairs (arms.hpp). Uncertainty: C =
 // σ̂² (JᵀWJ)⁻¹, σ̂² = Σ w e² / (Σ w − 7); σ_u² = the mean over the two axes ⟂ the line of D C Dᵀ, D the line
-// direction's derivatives (central differences) in the fitted parameters (α, β; k₁, k₂ if curved; s₀ if freed);
-// the bends' σ as in
-// fit_arms (measured: |error|/σ has median 0.5–0.9, a half-normal's is 0.67). ArmFit::rms_vox here is the robust
+// direction's derivatives (central differences) in the fitted parameters (α, β unless rigid roots; k₁, k₂ if
+// curved or rigid; s₀ if freed); the bends' σ as in fit_arms (measured: |error|/σ has median 0.5–0.9, a half-normal's is 0.67). ArmFit::rms_vox here is the robust
 // residual RMS over the contrast (a fraction of Δ, not a distance); n_points = n_bins = the voxels used.
 //
 // Accuracy against the Cramér–Rao bound of the bend angles (bench_arm_cylinders: renders alone at the true pose,
