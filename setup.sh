@@ -67,9 +67,11 @@ case "$mode" in
       # path there through IoCommon.ReadWholeHoldsTheFile and AppAnalyze's --memory-limit runs.
       # EdgeProfile.AnalyzeReportsTheScansEdgeWidth (three analyses and a render, 58 s there): the edge width's code
       # runs there through the other EdgeProfile tests and every AppAnalyze run (the stage is on by default).
+      # ArmCylinders.RigidRootsFromTheTruePose (24 fits, an accuracy comparison): the rigid-roots path runs there
+      # through ArmCylinders.RigidRootsKeepStraightArmsStraight.
       # AppFloor's pour → synth --floor-thickness-mm → analyze → score stays in (14 s here): mark_floor and
       # truncated_floor run under the sanitizers.
-      slow='^(Analyze\.(SameForOneAndTwoThreads|HeldInMemoryOrStreamedTheSame)|DemPour\.ExtremeShape.*|EdgeProfile\.AnalyzeReportsTheScansEdgeWidth|ArmsRendered\.(BentAlpha3p3GreyMeetsTargetAtD30|StraightAlpha10GreyGivesSmallTheta|BentAlpha10GreyMeetsTarget)|AppAnalyze\.AsksForLessRunsLess|AppSynth\.BendsFromTheContactForces|AppScore\.EqualsThePythonScorerOnThePour|AppSeries\..*|AppBatch\.FailedScanIsReportedTheOthersCompleteAndARerunSkipsThem|independent_.*)$'
+      slow='^(Analyze\.(SameForOneAndTwoThreads|HeldInMemoryOrStreamedTheSame)|DemPour\.ExtremeShape.*|EdgeProfile\.AnalyzeReportsTheScansEdgeWidth|ArmCylinders\.RigidRootsFromTheTruePose|ArmsRendered\.(BentAlpha3p3GreyMeetsTargetAtD30|StraightAlpha10GreyGivesSmallTheta|BentAlpha10GreyMeetsTarget)|AppAnalyze\.AsksForLessRunsLess|AppSynth\.BendsFromTheContactForces|AppScore\.EqualsThePythonScorerOnThePour|AppSeries\..*|AppBatch\.FailedScanIsReportedTheOthersCompleteAndARerunSkipsThem|independent_.*)$'
       ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
         ctest --test-dir "$build-asan" --output-on-failure -j "$jobs" -E "$slow"
     fi

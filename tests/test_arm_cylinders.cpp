@@ -134,9 +134,7 @@ TEST(ArmCylinders, BentArmsMeetTheBendTarget) {
 TEST(ArmCylinders, RigidRootsFromTheTruePose) {
   // each arm along the body's axis, only its bend fitted: from the true pose the bends of α = 6.7 at 10 % noise come
   // closer to their bound than with each root free (bench_arm_cylinders' seeds: 0.048° / 0.17° against 0.078° /
-  // 0.24°, the bound 0.051° / 0.148°; these seeds, measured 0.057° / 0.162° against 0.070° / 0.214°). Straight
-  // arms come out straight by construction where the score test finds no curvature: the last check fails when the
-  // test calls half of them curved
+  // 0.24°, the bound 0.051° / 0.148°; these seeds, measured 0.057° / 0.162° against 0.070° / 0.214°)
   CylinderFitOptions rigid;
   rigid.rigid_roots = true;
   const Scores S = score(6.7, 10, 8, 0.1, 12, 300, rigid);
@@ -144,7 +142,15 @@ TEST(ArmCylinders, RigidRootsFromTheTruePose) {
   EXPECT_EQ(S.unfitted, 0);
   EXPECT_LT(quantile(S.err, 0.5), quantile(F.err, 0.5));
   EXPECT_LT(quantile(S.err, 0.95), quantile(F.err, 0.95));
+}
+
+TEST(ArmCylinders, RigidRootsKeepStraightArmsStraight) {
+  // Straight arms come out straight by construction where the score test finds no curvature: this fails when it
+  // calls half of them curved (and runs the rigid-roots path under the sanitizers: the test above is Release-only)
+  CylinderFitOptions rigid;
+  rigid.rigid_roots = true;
   const Scores T = score(3.3, 10, 0, 0.1, 6, 100, rigid);
+  EXPECT_EQ(T.unfitted, 0);
   EXPECT_LT(quantile(T.err, 0.5), 1e-9);
 }
 
