@@ -354,12 +354,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
         break;
       }
       // s₀ does not move a straight arm: held (its row and column replaced by the identity)
-      auto hold = [&](int q) {
-        F.ne.H.row(q).setZero();
-        F.ne.H.col(q).setZero();
-        F.ne.H(q, q) = 1;
-        F.ne.g[q] = 0;
-      };
+      auto hold = [&](int q) { F.ne.hold(q); };
       if (!curved || !free_start || P.k.norm() * h < 1e-4) hold(4);  // (k ≈ 0: s₀ has no gradient yet)
       if (rigid) {  // the root's direction is the body's (refined with the centre below), not the arm's
         hold(0);
@@ -528,12 +523,7 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
       }
       if (pass == 0) continue;
       if (ne.n < long(o.min_voxels)) break;
-      for (int q = np; q < 6; ++q) {  // the rotation held
-        ne.H.row(q).setZero();
-        ne.H.col(q).setZero();
-        ne.H(q, q) = 1;
-        ne.g[q] = 0;
-      }
+      for (int q = np; q < 6; ++q) ne.hold(q);  // the rotation held
       const Eigen::Matrix<double, 6, 1> step = ne.solve(1e-9);
       if (!step.allFinite()) break;
       Eigen::Vector3d dlt = step.head<3>(), w = step.tail<3>();

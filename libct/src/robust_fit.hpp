@@ -51,6 +51,13 @@ struct NormalEquations {
     const double sw = std::sqrt(w);
     dpsi += sw * (5 * sw - 4);
   }
+  // Parameter q held at its value: its row and column replaced by the identity's, its gradient zeroed (its step is 0)
+  void hold(int q) {
+    H.row(q).setZero();
+    H.col(q).setZero();
+    H(q, q) = 1;
+    g[q] = 0;
+  }
   double rms() const { return wsum > 0 ? std::sqrt(e2 / wsum) : 0.0; }
   Eigen::Matrix<double, N, N> full() const { return H.template selfadjointView<Eigen::Lower>(); }
   // The parameters' covariance for independent residuals, by Huber's M-estimator formula for Tukey biweight (or unit)
