@@ -407,9 +407,9 @@ TEST(Tube, ParticlesTouchingTheWallSeparateAfterMasking) {
 
 // A faint wall (0.3 and 0.4 of the particle contrast above the air, noise 10 % of the particle contrast: a wall CNR of
 // 3–4) with particles touching it: found (at a threshold between the air and the wall when the global Otsu misses
-// it), the radii biased into the wall by at most 0.35 / 0.15 voxel (measured 0.31 / 0.12: the mid level
-// (wall + background) / 2 sits high, the wall level coming from noisy profile maxima — not mended; the line
-// refinement of each crossing changes this scene by < 0.01 voxel and a DEM pour's r_in at 0.4 from 50.23 to 50.00).
+// it), with both radii within 0.08 voxel of the truth either way (measured −0.03 / −0.02 at 0.3, −0.035 / −0.02 at
+// 0.4). The edge crossings alone lay 0.31 / 0.12 voxel inside the wall; the fit of the median radial profile
+// (tube.cpp, step 6) takes their place, and its edge σ is the render's blur widened by the partial volume.
 TEST(Tube, FaintWallRadiiUnderNoise) {
   for (double wf : {0.3, 0.4}) {
     const Scene s = tube_scene(40, 100, {49.37, 50.71, 0.0}, Vector3d::UnitZ(), 38.4, 46.2);
@@ -421,9 +421,10 @@ TEST(Tube, FaintWallRadiiUnderNoise) {
     io::MemoryReader r(v.view());
     const auto g = f ? f : find_tube(r, t_low);
     ASSERT_TRUE(g.has_value()) << "wf " << wf;
-    const double tol = wf < 0.35 ? 0.35 : 0.15;
-    EXPECT_NEAR(g->inner_radius_vox, 38.4, tol) << "wf " << wf;
-    EXPECT_NEAR(g->outer_radius_vox, 46.2, tol) << "wf " << wf;
-    EXPECT_GT(g->inner_radius_vox, 38.4 - 0.05) << "into the wall, not out of it";
+    std::printf("wall %.1f: r_in err %+.3f, r_out err %+.3f, edge sigma %.3f\n", wf, g->inner_radius_vox - 38.4,
+                g->outer_radius_vox - 46.2, g->edge_sigma_vox);
+    EXPECT_NEAR(g->inner_radius_vox, 38.4, 0.08) << "wf " << wf;
+    EXPECT_NEAR(g->outer_radius_vox, 46.2, 0.08) << "wf " << wf;
+    EXPECT_NEAR(g->edge_sigma_vox, 1.05, 0.1) << "the profile fit was kept";
   }
 }

@@ -268,12 +268,16 @@ Segmentation segment_scan(io::SlabReader& reader, const SegmentParams& p, RunRep
                                      std::min(p.tube_options.sample_slices, shape.nz)));
       report.note("tube", out.tube ? fmt::format("axis through ({:.2f}, {:.2f}, {:.2f}) vox along ({:.4f}, {:.4f}, "
                                                  "{:.4f}), r_in {:.2f} vox, r_out {:.2f} vox, rms {:.3f} vox, "
-                                                 "{} ring slices",
+                                                 "{} ring slices{}",
                                                  out.tube->axis_point_vox.x(), out.tube->axis_point_vox.y(),
                                                  out.tube->axis_point_vox.z(), out.tube->axis_dir.x(),
                                                  out.tube->axis_dir.y(), out.tube->axis_dir.z(),
                                                  out.tube->inner_radius_vox, out.tube->outer_radius_vox,
-                                                 out.tube->rms_residual_vox, out.tube->slices_used) +
+                                                 out.tube->rms_residual_vox, out.tube->slices_used,
+                                                 out.tube->edge_sigma_vox > 0
+                                                     ? fmt::format(", radii from the wall profile (edge σ {:.2f} vox)",
+                                                                   out.tube->edge_sigma_vox)
+                                                     : std::string(", radii from the edge crossings")) +
                                          (lower ? fmt::format(", found at the three-class Otsu's lower t = {}",
                                                               out.lower_threshold)
                                                 : std::string()) +

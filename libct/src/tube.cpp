@@ -269,7 +269,7 @@ struct Ray {
 // squares) to the samples within ±1 voxel of it, twice re-centred: under noise the first sample pair to cross m lies
 // early (towards the start of the ray). Kept only when the line crosses m with the expected sign of slope within the
 // window; else x. (What remains for a faint wall is the mid level's own bias: the wall level from noisy profile
-// maxima lies high, which moves both edges into the wall — Tube.FaintWallRadiiUnbiasedUnderNoise.)
+// maxima lies high, which moves both edges into the wall; step 6 replaces these radii by the profile fit's.)
 double refine_crossing(const Ray &ray, double x, double m, bool rising) {
   const double half = 1.0 / kStep;  // ±1 voxel in samples
   for (int pass = 0; pass < 2; ++pass) {
@@ -501,6 +501,135 @@ Cylinders robust_cylinders(Cylinders c, const std::vector<EdgePoint3>& pts, std:
 
 Vector3d physical_scale(const Spacing &s) { return {1.0, s.y_mm / s.x_mm, s.z_mm / s.x_mm}; }
 
+// ---- 6. the radii from the median radial profile --------------------------------------------------------------------
+// The crossings of steps 2–3 lie inside a faint wall: where the wall is little brighter than the air (a wall CNR of
+// 3), a noisy sample inside it falls below the mid level before the true inner edge, and the mid level itself, taken
+// from noisy profile maxima, lies high — both edges move into the wall (by 0.35 voxel at a wall of 0.3 × the particle
+// contrast). Here every voxel of the ring slices within kProfileReach voxels of the wall is binned by its distance r
+// from the fitted axis (bins of kStep); each bin's median grey (the particles touching the wall from inside are a
+// minority of every bin) is fitted by least squares, weighted by √(voxels in the bin), with the blurred wall
+//   v(r) = b + (w − b) · [Φ((r − r_in)/σ) − Φ((r − r_out)/σ)]
+// in (b, w, r_in, r_out, σ). The noise is averaged out before the non-linear step, so the radii carry no bias from
+// it. The fit is kept when it stays within kProfileMaxShift of the crossings' radii, with σ in (0.1, 5) voxel and a
+// wall step of the sign and at least a quarter of the size seen before; else the crossings' radii stay.
+constexpr double kProfileReach = 4.0;
+constexpr double kProfileMaxShift = 1.5;
+
+struct WallProfile {
+  double b = 0, w = 0, r_in = 0, r_out = 0, sigma = 1;
+};
+
+struct ProfileBin {
+  double r = 0, v = 0, weight = 0;
+};
+
+// Binned medians of the grey against the distance from the tube's axis, over the given slices (voxel z).
+std::vector<ProfileBin> radial_profile(io::SlabReader &reader, const TubeFit &fit, const std::vector<index_t> &zs) {
+  const io::VolumeInfo &info = reader.info();
+  const Shape sh = info.shape;
+  const Vector3d k = physical_scale(info.spacing);
+  const double r_lo = std::max(0.0, fit.inner_radius_vox - kProfileReach), r_hi = fit.outer_radius_vox + kProfileReach;
+  const auto n_bins = static_cast<std::size_t>(std::ceil((r_hi - r_lo) / kStep));
+  std::vector<std::vector<float>> grey(n_bins);
+  std::vector<double> r_sum(n_bins, 0.0);
+  for (const index_t z : zs) {
+    const Volume<std::uint16_t> slice = info.dtype == DType::u16
+                                            ? reader.read_slab<std::uint16_t>(z, 1)
+                                            : Volume<std::uint16_t>::copy_of(reader.read_slab<std::uint8_t>(z, 1).view());
+    // the voxels to look at: per row, the x-intervals between the circle of radius r_lo − 1 and the ellipse (the
+    // cut of the outer cylinder) of semi-axes ≤ (r_hi + 1) / |u_z| around the axis' point in this slice; all of
+    // the slice for an axis far from z
+    const bool upper = fit.upper && double(z) >= fit.split_z_vox;
+    const Vector3d ap = upper ? fit.upper->axis_point_vox : fit.axis_point_vox;
+    const Vector3d ad = (upper ? fit.upper->axis_dir : fit.axis_dir).cwiseQuotient(k);  // voxel units
+    const bool boxed = std::abs(ad.z()) > 0.5 * ad.norm();
+    const Vector3d c = boxed ? Vector3d(ap + (double(z) - ap.z()) / ad.z() * ad) : ap;
+    const double R_out = r_hi / std::abs((upper ? fit.upper->axis_dir : fit.axis_dir).z()) + 1.0;
+    const double R_in = std::max(0.0, r_lo - 1.0);
+    for (index_t j = 0; j < sh.ny; ++j) {
+      const double dy = (double(j) - c.y()) * k.y();
+      index_t i0 = 0, i1 = sh.nx - 1, h0 = 1, h1 = 0;  // [i0, i1] minus the hole [h0, h1]
+      if (boxed) {
+        if (std::abs(dy) > R_out) continue;
+        const double wo = std::sqrt(R_out * R_out - dy * dy);
+        i0 = std::max<index_t>(0, static_cast<index_t>(std::floor(c.x() - wo)));
+        i1 = std::min<index_t>(sh.nx - 1, static_cast<index_t>(std::ceil(c.x() + wo)));
+        if (std::abs(dy) < R_in) {
+          const double wi = std::sqrt(R_in * R_in - dy * dy);
+          h0 = static_cast<index_t>(std::ceil(c.x() - wi)), h1 = static_cast<index_t>(std::floor(c.x() + wi));
+        }
+      }
+      for (index_t i = i0; i <= i1; ++i) {
+        if (i >= h0 && i <= h1) {
+          i = h1;
+          continue;
+        }
+        const double r = tube_radial_distance_vox(fit, Vector3d(double(i), double(j), double(z)));
+        if (!(r >= r_lo && r < r_hi)) continue;
+        const auto b = std::min(n_bins - 1, static_cast<std::size_t>((r - r_lo) / kStep));
+        grey[b].push_back(float(slice.data()[j * sh.nx + i]));
+        r_sum[b] += r;
+      }
+    }
+  }
+  std::vector<ProfileBin> out;
+  for (std::size_t b = 0; b < n_bins; ++b) {
+    if (grey[b].size() < 8) continue;
+    std::vector<double> g(grey[b].begin(), grey[b].end());
+    out.push_back({r_sum[b] / double(g.size()), median(std::move(g)), std::sqrt(double(grey[b].size()))});
+  }
+  return out;
+}
+
+std::optional<WallProfile> fit_wall_profile(const std::vector<ProfileBin> &bins, WallProfile start) {
+  if (bins.size() < 12) return std::nullopt;
+  auto eval = [&](const WallProfile &q, Eigen::MatrixXd &A, Eigen::VectorXd &g) {
+    A.setZero();
+    g.setZero();
+    double cost = 0;
+    Eigen::Matrix<double, 5, 1> J;
+    const double c = 1.0 / std::sqrt(2.0 * kPi);
+    for (const ProfileBin &p : bins) {
+      const double si = (p.r - q.r_in) / q.sigma, so = (p.r - q.r_out) / q.sigma;
+      const double Pi = 0.5 * std::erfc(-si / std::sqrt(2.0)), Po = 0.5 * std::erfc(-so / std::sqrt(2.0));
+      const double fi = c * std::exp(-0.5 * si * si), fo = c * std::exp(-0.5 * so * so);
+      const double D = Pi - Po, h = q.w - q.b;
+      const double res = p.weight * (q.b + h * D - p.v);
+      J << 1.0 - D, D, -h * fi / q.sigma, h * fo / q.sigma, h * (-fi * si + fo * so) / q.sigma;
+      J *= p.weight;
+      A += J * J.transpose();
+      g += J * res;
+      cost += res * res;
+    }
+    return cost;
+  };
+  auto apply = [](WallProfile q, const Eigen::VectorXd &d) {
+    q.b += d(0), q.w += d(1), q.r_in += d(2), q.r_out += d(3), q.sigma = std::max(1e-3, q.sigma + d(4));
+    return q;
+  };
+  const WallProfile q = levenberg_marquardt(start, 5, eval, apply, 100);
+  if (!(std::isfinite(q.b) && std::isfinite(q.w) && std::isfinite(q.r_in) && std::isfinite(q.r_out) &&
+        q.sigma > 0.1 && q.sigma < 5.0))
+    return std::nullopt;
+  return q;
+}
+
+// The radii of `fit` from its ring slices' median wall profile (above), when that fit is kept; σ of the wall's
+// blurred edges in `edge_sigma_vox` then, 0 otherwise.
+void radii_from_profile(io::SlabReader &reader, const std::vector<index_t> &zs, const TubeOptions &o, TubeFit &fit) {
+  WallProfile start{fit.background_level, fit.wall_level, fit.inner_radius_vox, fit.outer_radius_vox, 1.0};
+  const auto q = fit_wall_profile(radial_profile(reader, fit, zs), start);
+  const double step0 = fit.wall_level - fit.background_level;
+  if (!q || std::abs(q->r_in - fit.inner_radius_vox) > kProfileMaxShift ||
+      std::abs(q->r_out - fit.outer_radius_vox) > kProfileMaxShift || !(q->r_in >= o.min_inner_radius_vox) ||
+      !(q->r_out - q->r_in >= o.min_wall_vox) || !((q->w - q->b) * step0 > 0) ||
+      !(std::abs(q->w - q->b) >= 0.25 * std::abs(step0)))
+    return;
+  fit.inner_radius_vox = q->r_in;
+  fit.outer_radius_vox = q->r_out;
+  fit.edge_sigma_vox = q->sigma;
+}
+
 }  // namespace
 
 std::optional<TubeFit> find_tube(io::SlabReader &reader, std::uint16_t threshold, const TubeOptions &o) {
@@ -699,11 +828,14 @@ std::optional<TubeFit> find_tube(io::SlabReader &reader, std::uint16_t threshold
   }
   std::vector<double> walls, bgs;
   for (const auto &r : rings) walls.push_back(r.wall), bgs.push_back(r.background);
-  fit.inner_radius_mm = fit.inner_radius_vox * info.spacing.x_mm;
-  fit.outer_radius_mm = fit.outer_radius_vox * info.spacing.x_mm;
   fit.wall_level = median(walls);
   fit.background_level = median(bgs);
   fit.spacing = info.spacing;
+  std::vector<index_t> zs;
+  for (const auto &r : rings) zs.push_back(static_cast<index_t>(std::llround(r.z_phys / k.z())));
+  radii_from_profile(reader, zs, o, fit);
+  fit.inner_radius_mm = fit.inner_radius_vox * info.spacing.x_mm;
+  fit.outer_radius_mm = fit.outer_radius_vox * info.spacing.x_mm;
   return fit;
 }
 

@@ -54,15 +54,17 @@ def main():
             bad.append("%s: the polydisperse re-run %s" % (name, "did not run" if name.startswith("t2") else "ran"))
         if int(num("contact_false_far")) != 0:
             bad.append("%s: %s contacts called at a gap ≥ 1 voxel" % (name, row["contact_false_far"]))
-        # the gaps' σ (contacts.hpp gap_sd_vox): no pair the poses call surely touching is apart, the |error / σ|
-        # has a median within a factor 2 of a Gaussian's 0.674 (the spheres since their refit with the neighbours
-        # modelled: 0.78 here, 1.3 before) and, for the hexapods, the true touching pairs lie in the range the poses
-        # allow
+        # the gaps' σ (contacts.hpp gap_sd_vox): no pair the poses call surely touching is apart; the |error / σ|
+        # has a median at most a factor 2 above a Gaussian's 0.674 (σ not too small: the spheres since their refit
+        # with the neighbours modelled: 0.78 here, 1.3 before) and at most a factor 3 below it, as the poses' own σ
+        # below (t5's correlated noise overstates its poses' σ ~2× and the gaps inherit them: 0.33 since the tube's
+        # radii come from its wall profile; the radii's bias into the faint wall had lifted it to 0.51); and, for
+        # the hexapods, the true touching pairs lie in the range the poses allow
         hexapods = name.startswith("t5")
         sure_false, z = int(num("pairs_sure_false")), num("gap_z_med")
-        print("%-26s %-13s %.3f (need %.2f–%.2f); surely touching but apart: %d" % (name, "gap |z| med", z, 0.34,
-                                                                                   1.35, sure_false))
-        if sure_false or not 0.34 <= z <= 1.35:
+        print("%-26s %-13s %.3f (need %.3f–%.2f); surely touching but apart: %d" % (name, "gap |z| med", z, 0.225,
+                                                                                    1.35, sure_false))
+        if sure_false or not 0.225 <= z <= 1.35:
             bad.append("%s: gap calibration: median |z| %.3f, %d sure pairs apart" % (name, z, sure_false))
         # the fits' own σ (particles.csv centre_sd_vox, orientation_sd_deg) against their errors: the median of
         # |error| / σ within a factor 3 of a Gaussian's 1.54 (t2 2.5, t5 0.91 and 0.69: its correlated noise's

@@ -48,6 +48,12 @@
 //      radii of the lower side are kept; the upper's must agree within 1 voxel), and the split height is refined by
 //      reading the slices between the two ring slices that bracket it (each goes to the side whose axis its ring
 //      centre is nearer; slices without a ring leave the split at the midpoint of what is known).
+//   6. The radii from the median radial profile: the ring slices' voxels within 4 voxels of the wall, binned by
+//      their distance from the fitted axis (¼-voxel bins), each bin's median grey, fitted by least squares with a
+//      blurred wall b + (w − b)·[Φ((r − r_in)/σ) − Φ((r − r_out)/σ)]. The crossings of step 2 lie inside a faint wall
+//      under noise (its noisy samples fall below the mid level early, and the wall level from noisy maxima lies
+//      high); the profile's noise averages out before the fit. Kept (edge_sigma_vox = σ > 0) when it stays within
+//      1.5 voxel of the crossings' radii with σ in (0.1, 5) voxel; else the crossings' radii stay.
 // No tube (nullopt) when: fewer than max(min_ring_slices, ⌈min_ring_fraction ·
 // S⌉) sampled slices show a ring, or the 3D fit ends with rms > max_rms_vox,
 // r_in < min_inner_radius_vox or a wall thinner than min_wall_vox. A volume
@@ -71,7 +77,8 @@
 //     ⟂ z, the point nearest the centre).
 //   * the tube is taken as infinite along its axis (the mask applies to every
 //   slice).
-// Memory: one slice of the input (2 bytes/voxel of a slice) plus profiles;
+// Memory: one slice of the input (2 bytes/voxel of a slice) plus profiles (step 6: 4 bytes per voxel of the wall's
+// band in the ring slices);
 // mask_tube works in place, O(1) extra.
 #pragma once
 #include <Eigen/Core>
@@ -109,6 +116,9 @@ struct TubeFit {
   index_t edge_points = 0;      // inlier edge points in the final fit
   double wall_level = 0;        // median grey of the wall (over the ring slices)
   double background_level = 0;  // median grey of the background (voxels ≤ threshold)
+  // σ of the wall's blurred edges when the radii come from the fit of the ring slices' median radial profile (see
+  // tube.cpp, step 6); 0 when that fit was not kept and the radii are the edge crossings'.
+  double edge_sigma_vox = 0;
   Spacing spacing{};            // of the volume (defines the physical frame)
   // A split shear cell after shearing: above z = split_z_vox (voxel z) the tube is a second one of the same radii
   // whose axis is offset (the top tube moved by the shear); none = one tube. Every geometry function below uses the
