@@ -4,6 +4,9 @@ file(GLOB_RECURSE CT_HEADERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/inclu
 
 add_library(ct SHARED ${CT_SOURCES} ${CT_HEADERS})
 add_library(ct::ct ALIAS ct)
+if(CT_UNITY_BUILD)
+  set_target_properties(ct PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
+endif()
 set_target_properties(ct PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
                                     OUTPUT_NAME ct EXPORT_NAME ct)
 target_include_directories(ct PUBLIC

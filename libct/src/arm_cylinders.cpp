@@ -11,6 +11,7 @@
 #include "ct/error.hpp"
 #include "ct/geometry/segment_distance.hpp"
 #include "ct/template_match.hpp"
+#include "ct/units.hpp"
 #include "robust_fit.hpp"
 
 namespace ct {
@@ -24,7 +25,6 @@ using detail::NormalEquations;
 using detail::robust_scale;
 using detail::tukey;
 
-constexpr double kRad2Deg = 180.0 / std::numbers::pi;
 
 struct ArmVoxel {
   float x, y, z;  // position relative to the particle centre, mm

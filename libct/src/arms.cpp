@@ -10,12 +10,12 @@
 
 #include "ct/distance.hpp"
 #include "ct/error.hpp"
+#include "ct/units.hpp"
 
 namespace ct {
 
 namespace {
 
-constexpr double kRad2Deg = 180.0 / std::numbers::pi;
 
 void add_flag(std::string& f, const std::string& x) {
   if (!f.empty()) f += "|";

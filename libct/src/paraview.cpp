@@ -12,7 +12,7 @@ namespace ct {
 
 namespace {
 
-std::string num(double v) { return std::isfinite(v) ? fmt::format("{:.9g}", v) : std::string("nan"); }
+std::string vtk_num(double v) { return std::isfinite(v) ? fmt::format("{:.9g}", v) : std::string("nan"); }
 
 std::string header(const char* title) { return fmt::format("# vtk DataFile Version 4.2\n{}\nASCII\nDATASET POLYDATA\n", title); }
 
@@ -21,7 +21,7 @@ std::string scalars(const char* name, const char* type, const std::vector<T>& v)
   std::string s = fmt::format("SCALARS {} {} 1\nLOOKUP_TABLE default\n", name, type);
   for (const T& x : v) {
     if constexpr (std::is_floating_point_v<T>)
-      s += num(x);
+      s += vtk_num(x);
     else
       s += fmt::format("{}", x);
     s += '\n';
@@ -67,7 +67,7 @@ std::string particles_vtk(const Analysis& a, const StarShape& shape, double voxe
   const std::size_t cells = id.size();
   std::string s = header("libct particles (voxel coordinates): arms as lines from the centre to the tips");
   s += fmt::format("POINTS {} double\n", pts.size());
-  for (const auto& p : pts) s += fmt::format("{} {} {}\n", num(p.x()), num(p.y()), num(p.z()));
+  for (const auto& p : pts) s += fmt::format("{} {} {}\n", vtk_num(p.x()), vtk_num(p.y()), vtk_num(p.z()));
   if (sphere) {
     s += fmt::format("VERTICES {} {}\n", cells, 2 * cells);
     for (std::size_t c = 0; c < cells; ++c) s += fmt::format("1 {}\n", c);
@@ -90,7 +90,7 @@ std::string contacts_vtk(const Analysis& a) {
   const std::vector<const Contact*> held = a.contacts ? a.contacts->holding() : std::vector<const Contact*>{};
   std::string s = header("libct contacts (voxel coordinates) at the primary threshold");
   s += fmt::format("POINTS {} double\n", held.size());
-  for (const Contact* c : held) s += fmt::format("{} {} {}\n", num(c->point_vox.x()), num(c->point_vox.y()), num(c->point_vox.z()));
+  for (const Contact* c : held) s += fmt::format("{} {} {}\n", vtk_num(c->point_vox.x()), vtk_num(c->point_vox.y()), vtk_num(c->point_vox.z()));
   s += fmt::format("VERTICES {} {}\n", held.size(), 2 * held.size());
   for (std::size_t i = 0; i < held.size(); ++i) s += fmt::format("1 {}\n", i);
   if (held.empty()) return s;
@@ -111,7 +111,7 @@ std::string contacts_vtk(const Analysis& a) {
   s += scalars("arm_b", "int", ab);
   s += scalars("gap_vox", "double", gap);
   s += "VECTORS normal double\n";
-  for (const Contact* c : held) s += fmt::format("{} {} {}\n", num(c->normal.x()), num(c->normal.y()), num(c->normal.z()));
+  for (const Contact* c : held) s += fmt::format("{} {} {}\n", vtk_num(c->normal.x()), vtk_num(c->normal.y()), vtk_num(c->normal.z()));
   return s;
 }
 
@@ -140,7 +140,7 @@ std::string skeletons_vtk(const Analysis& a) {
   }
   std::string s = header("libct skeletons (voxel coordinates): 26-adjacent skeleton voxels joined");
   s += fmt::format("POINTS {} double\n", pts.size());
-  for (const Eigen::Vector3d* p : pts) s += fmt::format("{} {} {}\n", num(p->x()), num(p->y()), num(p->z()));
+  for (const Eigen::Vector3d* p : pts) s += fmt::format("{} {} {}\n", vtk_num(p->x()), vtk_num(p->y()), vtk_num(p->z()));
   s += fmt::format("LINES {} {}\n", lines.size(), 3 * lines.size());
   for (const auto& [u, w] : lines) s += fmt::format("2 {} {}\n", u, w);
   if (pts.empty()) return s;

@@ -107,7 +107,7 @@ std::pair<double, double> cone_integrals(double r, double h) {
   return {v, m2};
 }
 
-bool is_hexapod_arm_set(const StarShape& s) {
+bool is_axis_aligned_hexapod(const StarShape& s) {
   if (s.arms.size() != 6) return false;
   for (int a = 0; a < 6; ++a) {
     Eigen::Vector3d e = Eigen::Vector3d::Zero();
@@ -220,7 +220,7 @@ double hexapod_volume_quadrature_mm3(double d_mm, double L_mm) {
 double volume_mm3(const StarShape& s) {
   const double r = s.radius_mm();
   if (s.is_sphere()) return 4.0 / 3.0 * kPi * r * r * r;
-  if (is_hexapod_arm_set(s)) {
+  if (is_axis_aligned_hexapod(s)) {
     if (s.arm_half_length_mm() >= r) return hexapod_volume_inclusion_exclusion_mm3(s.d_mm, s.L_mm);
     return hexapod_volume_quadrature_mm3(s.d_mm, s.L_mm);
   }
@@ -230,7 +230,7 @@ double volume_mm3(const StarShape& s) {
 Eigen::Matrix3d inertia_unit_density_mm5(const StarShape& s) {
   const double r = s.radius_mm();
   if (s.is_sphere()) return (8.0 / 15.0 * kPi * std::pow(r, 5)) * Eigen::Matrix3d::Identity();
-  if (is_hexapod_arm_set(s)) {
+  if (is_axis_aligned_hexapod(s)) {
     const double m2 = 48.0 * cone_integrals(r, s.arm_half_length_mm()).second;  // ∫ |p|²
     return (2.0 / 3.0 * m2) * Eigen::Matrix3d::Identity();
   }

@@ -137,7 +137,7 @@ ScanAnalyses scan_analyses(std::span<const ScanParticle> particles, std::span<co
 }
 
 namespace {
-std::string num(double v) { return std::isfinite(v) ? fmt::format("{:.6f}", v) : std::string(); }
+std::string fixed6(double v) { return std::isfinite(v) ? fmt::format("{:.6f}", v) : std::string(); }
 nlohmann::json jnum(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
 }  // namespace
 
@@ -147,7 +147,7 @@ std::string clusters_csv(std::span<const ScanParticle> particles, const ScanAnal
   for (const ClusterAtCut& c : a.clusters) s += fmt::format(",c{:g}", c.q_percent);
   s += '\n';
   for (std::size_t i = 0; i < particles.size(); ++i) {
-    s += fmt::format("{},{}", particles[i].id, num(a.theta_deg[i]));
+    s += fmt::format("{},{}", particles[i].id, fixed6(a.theta_deg[i]));
     if (a.contacts_measured) {
       s += fmt::format(",{},{},{}", a.z[i], a.z_arm_pairs[i], a.z_wall[i]);
       for (int k : a.arm_contacts[i]) s += fmt::format(",{}", k);
@@ -164,7 +164,7 @@ std::string clusters_csv(std::span<const ScanParticle> particles, const ScanAnal
 std::string profile_csv(const ScanAnalyses& a) {
   std::string s = "z_rel_vox,z_vox,count,mean_theta_deg\n";
   for (const ProfileBin& b : a.profile)
-    s += fmt::format("{:.4f},{:.4f},{},{}\n", b.z_centre, b.z_centre + a.shear_plane_z_vox, b.count, num(b.mean));
+    s += fmt::format("{:.4f},{:.4f},{},{}\n", b.z_centre, b.z_centre + a.shear_plane_z_vox, b.count, fixed6(b.mean));
   return s;
 }
 

@@ -197,7 +197,7 @@ Series series_analysis(std::span<const SeriesScan> scans, double max_move_vox, d
 }
 
 namespace {
-std::string num(double v) { return std::isfinite(v) ? fmt::format("{:.6g}", v) : std::string(); }
+std::string csv6(double v) { return std::isfinite(v) ? fmt::format("{:.6g}", v) : std::string(); }
 }  // namespace
 
 std::string series_csv(std::span<const SeriesScan> scans, const Series& s) {
@@ -214,19 +214,19 @@ std::string series_csv(std::span<const SeriesScan> scans, const Series& s) {
   for (std::size_t k = 0; k < s.steps.size(); ++k) {
     const SeriesStep& st = s.steps[k];
     const ClusterStats& c0 = st.analyses.clusters.front().stats;
-    out += fmt::format("{},{},{},{},{},{},{},{},{}", k, scans[k].name, num(scans[k].strain), st.track.size(), st.matched,
-                       st.lost, st.appeared, num(st.theta_total_deg), num(c0.mean_z));
+    out += fmt::format("{},{},{},{},{},{},{},{},{}", k, scans[k].name, csv6(scans[k].strain), st.track.size(), st.matched,
+                       st.lost, st.appeared, csv6(st.theta_total_deg), csv6(c0.mean_z));
     for (const ClusterAtCut& c : st.analyses.clusters) {
       const double i2 = c.shape ? c.shape->i2_over_i1 : std::numeric_limits<double>::quiet_NaN();
       const double i3 = c.shape ? c.shape->i3_over_i1 : std::numeric_limits<double>::quiet_NaN();
-      out += fmt::format(",{},{},{},{},{}", c.stats.n_cluster, num(c.stats.mean_z_cluster), num(c.stats.mean_z_other),
-                         num(i2), num(i3));
+      out += fmt::format(",{},{},{},{},{}", c.stats.n_cluster, csv6(c.stats.mean_z_cluster), csv6(c.stats.mean_z_other),
+                         csv6(i2), csv6(i3));
     }
     const ClusterAtCut& k0 = st.analyses.clusters.front();
-    out += fmt::format(",{},{},{}", num(st.cluster_changed), num(k0.mean_z_range[0]), num(k0.mean_z_range[1]));
+    out += fmt::format(",{},{},{}", csv6(st.cluster_changed), csv6(k0.mean_z_range[0]), csv6(k0.mean_z_range[1]));
     for (const ClusterAtCut& c : st.analyses.clusters)
-      out += fmt::format(",{},{},{},{}", num(c.mean_z_cluster_range[0]), num(c.mean_z_cluster_range[1]),
-                         num(c.mean_z_other_range[0]), num(c.mean_z_other_range[1]));
+      out += fmt::format(",{},{},{},{}", csv6(c.mean_z_cluster_range[0]), csv6(c.mean_z_cluster_range[1]),
+                         csv6(c.mean_z_other_range[0]), csv6(c.mean_z_other_range[1]));
     out += "\n";
   }
   return out;
@@ -238,7 +238,7 @@ std::string tracks_csv(std::span<const SeriesScan> scans, const Series& s) {
     const SeriesStep& st = s.steps[k];
     const auto& m = st.analyses.clusters.front().member;
     for (std::size_t i = 0; i < st.track.size(); ++i)
-      out += fmt::format("{},{},{},{},{}\n", k, scans[k].particles[i].id, st.track[i], num(st.analyses.theta_deg[i]),
+      out += fmt::format("{},{},{},{},{}\n", k, scans[k].particles[i].id, st.track[i], csv6(st.analyses.theta_deg[i]),
                          m[i] == Member::cluster ? "1" : m[i] == Member::other ? "0" : "");
   }
   return out;
@@ -248,7 +248,7 @@ std::string profiles_csv(std::span<const SeriesScan> scans, const Series& s) {
   std::string out = "step,strain,z_rel_vox,count,mean_theta_deg\n";
   for (std::size_t k = 0; k < s.steps.size(); ++k)
     for (const ProfileBin& b : s.steps[k].analyses.profile)
-      out += fmt::format("{},{},{:.4f},{},{}\n", k, num(scans[k].strain), b.z_centre, b.count, num(b.mean));
+      out += fmt::format("{},{},{:.4f},{},{}\n", k, csv6(scans[k].strain), b.z_centre, b.count, csv6(b.mean));
   return out;
 }
 

@@ -9,18 +9,18 @@
 
 #include "ct/error.hpp"
 #include "ct/particle.hpp"
+#include "ct/units.hpp"
 
 namespace ct {
 namespace {
 
-constexpr double kMm = 1e-3;
 
 // A number for the CSV: 12 significant digits; empty when not finite (σ3/σ1 of an empty region).
-std::string num(double v) { return std::isfinite(v) ? fmt::format("{:.12g}", v) : std::string(); }
+std::string csv12(double v) { return std::isfinite(v) ? fmt::format("{:.12g}", v) : std::string(); }
 // Appends ",v" (GCC 12 warns falsely, -Wrestrict, on `"," + std::string`).
 void cell(std::string& s, double v) {
   s += ',';
-  s += num(v);
+  s += csv12(v);
 }
 
 // "name_xx_pa,name_xy_pa,…" row by row.
@@ -185,10 +185,10 @@ std::string stress_particles_csv(const SceneStress& s) {
   std::string t = "id,x_mm,y_mm,z_mm,volume_m3" + tensor_header() + kPrincipalHeader + kInvariantHeader +
                   ",theta,contacts,wall_contacts\n";
   for (const auto& r : s.particles)
-    t += fmt::format("{},{},{},{},{}", r.id, num(r.centre_mm.x()), num(r.centre_mm.y()), num(r.centre_mm.z()),
-                     num(r.volume_m3)) +
+    t += fmt::format("{},{},{},{},{}", r.id, csv12(r.centre_mm.x()), csv12(r.centre_mm.y()), csv12(r.centre_mm.z()),
+                     csv12(r.volume_m3)) +
          tensor_cells(r.sigma_pa) + principal_cells(r.principal) + invariant_cells(r.principal) +
-         fmt::format(",{},{},{}\n", num(r.theta), r.contacts, r.wall_contacts);
+         fmt::format(",{},{},{}\n", csv12(r.theta), r.contacts, r.wall_contacts);
   return t;
 }
 
@@ -197,7 +197,7 @@ std::string stress_regions_csv(const SceneStress& s) {
   for (int k = 1; k <= 3; ++k) t += fmt::format(",axis{0}_x,axis{0}_y,axis{0}_z", k);
   t += std::string(kInvariantHeader) + ",antisymmetric_norm_pa\n";
   for (const auto& r : s.regions) {
-    t += fmt::format("{},{},{},{}", r.name, r.particles, r.contact_ends, num(r.volume_m3)) + tensor_cells(r.sigma_pa) +
+    t += fmt::format("{},{},{},{}", r.name, r.particles, r.contact_ends, csv12(r.volume_m3)) + tensor_cells(r.sigma_pa) +
          principal_cells(r.principal);
     for (int k = 0; k < 3; ++k)
       for (int c = 0; c < 3; ++c) cell(t, r.principal.axes(c, k));
@@ -213,9 +213,9 @@ std::string stress_phi_csv(const SceneStress& s) {
   for (const auto& r : s.regions)
     for (int b = 0; b < kPhiBins; ++b) {
       const auto& d = r.decomposition[static_cast<std::size_t>(b)];
-      t += fmt::format("{},{},{},{},{},{},{}\n", r.name, num(90.0 * b / kPhiBins), num(90.0 * (b + 1) / kPhiBins),
-                       r.phi_counts[static_cast<std::size_t>(b)], num(d.phi_th_deg), num(d.sigma3_proj_over_sigma1),
-                       num(d.sigma3_eigen_over_sigma1));
+      t += fmt::format("{},{},{},{},{},{},{}\n", r.name, csv12(90.0 * b / kPhiBins), csv12(90.0 * (b + 1) / kPhiBins),
+                       r.phi_counts[static_cast<std::size_t>(b)], csv12(d.phi_th_deg), csv12(d.sigma3_proj_over_sigma1),
+                       csv12(d.sigma3_eigen_over_sigma1));
     }
   return t;
 }
@@ -226,9 +226,9 @@ std::string stress_series_csv(const std::vector<SceneStress>& scenes) {
   for (const auto& s : scenes) {
     const RegionStressRow& w = s.regions.at(1);
     const PrincipalStress& p = w.principal;
-    t += fmt::format("{},{},{},{},{},{},{},{},{},{}\n", s.name, s.displacement_mm ? num(*s.displacement_mm) : "",
-                     w.particles, num(p.p_pa), num(p.q_paper_pa), num(p.q_von_mises_pa), num(p.values_pa[0]),
-                     num(p.values_pa[2]), num(p.ratio31), num(s.regions.at(3).principal.ratio31));
+    t += fmt::format("{},{},{},{},{},{},{},{},{},{}\n", s.name, s.displacement_mm ? csv12(*s.displacement_mm) : "",
+                     w.particles, csv12(p.p_pa), csv12(p.q_paper_pa), csv12(p.q_von_mises_pa), csv12(p.values_pa[0]),
+                     csv12(p.values_pa[2]), csv12(p.ratio31), csv12(s.regions.at(3).principal.ratio31));
   }
   return t;
 }

@@ -9,12 +9,12 @@
 #include "ct/dem/system.hpp"
 #include "ct/error.hpp"
 #include "ct/geometry/segment_distance.hpp"
+#include "ct/units.hpp"
 
 namespace ct::dem {
 
 namespace {
 
-constexpr double kMm = 1e-3;
 // At or below this many items a loop runs serially: the OpenMP fork costs more than the work (results do not depend on it).
 constexpr std::int64_t kParallelMin = 64;
 

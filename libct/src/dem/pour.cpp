@@ -8,11 +8,11 @@
 #include <string>
 
 #include "ct/error.hpp"
+#include "ct/units.hpp"
 
 namespace ct::dem {
 
 namespace {
-constexpr double kMm = 1e-3;
 
 double halton(std::int64_t i, int base) {
   double f = 1, r = 0;

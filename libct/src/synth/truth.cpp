@@ -13,12 +13,12 @@
 
 #include "ct/error.hpp"
 #include "ct/geometry/segment_distance.hpp"
+#include "ct/units.hpp"
 
 namespace ct::synth {
 
 namespace {
 
-constexpr double kRad2Deg = 180.0 / std::numbers::pi;
 
 // An arm (or a sphere's single point) in the lab frame, mm: centre c + curve (a, n rotated into the lab).
 struct LabArm {
