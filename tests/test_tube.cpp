@@ -407,7 +407,7 @@ TEST(Tube, ParticlesTouchingTheWallSeparateAfterMasking) {
 
 // A faint wall (0.3 and 0.4 of the particle contrast above the air, noise 10 % of the particle contrast: a wall CNR of
 // 3–4) with particles touching it: found (at a threshold between the air and the wall when the global Otsu misses
-// it), with both radii within 0.08 voxel of the truth either way (measured −0.03 / −0.02 at 0.3, −0.035 / −0.02 at
+// it), with both radii within 0.08 voxel of the truth either way (measured +0.004 / −0.013 at 0.3, −0.010 / −0.006 at
 // 0.4). The edge crossings alone lay 0.31 / 0.12 voxel inside the wall; the fit of the median radial profile
 // (tube.cpp, step 6) takes their place, and its edge σ is the render's blur widened by the partial volume.
 TEST(Tube, FaintWallRadiiUnderNoise) {

@@ -507,35 +507,52 @@ Vector3d physical_scale(const Spacing &s) { return {1.0, s.y_mm / s.x_mm, s.z_mm
 // from noisy profile maxima, lies high — both edges move into the wall (by 0.35 voxel at a wall of 0.3 × the particle
 // contrast). Here every voxel of the ring slices within kProfileReach voxels of the wall is binned by its distance r
 // from the fitted axis (bins of kStep); each bin's median grey (the particles touching the wall from inside are a
-// minority of every bin) is fitted by least squares, weighted by √(voxels in the bin), with the blurred wall
-//   v(r) = b + (w − b) · [Φ((r − r_in)/σ) − Φ((r − r_out)/σ)]
-// in (b, w, r_in, r_out, σ). The noise is averaged out before the non-linear step, so the radii carry no bias from
-// it. The fit is kept when it stays within kProfileMaxShift of the crossings' radii, with σ in (0.1, 5) voxel and a
-// wall step of the sign and at least a quarter of the size seen before; else the crossings' radii stay.
+// minority of every bin) is fitted by least squares, weighted by √(voxels in the bin), with the blurred wall between
+// two backgrounds (the bore's, raised by particles and cupping, and the outside's)
+//   v(r) = b_in + (w − b_in) · Φ((r − r_in)/σ) − (w − b_out) · Φ((r − r_out)/σ)
+// in (b_in, b_out, w, r_in, r_out, σ). The noise is averaged out before the non-linear step, so the radii carry no
+// bias from it. Kept only where the profile can tell the radii apart from the wall's contrast: the wall resolved
+// (r_out − r_in ≥ 1.5σ: a thinner blurred wall is a bump whose width and height trade off — h109's 3.85-voxel wall
+// under a PSF of σ 1.5 with rings fitted as a 0.2-voxel wall 17 times too bright), its step within a factor 2 of the
+// crossings' wall level over the background, each radius within kProfileMaxShift of the crossings' and σ in
+// (0.1, 5) voxel; else the crossings' radii stay.
 constexpr double kProfileReach = 4.0;
-constexpr double kProfileMaxShift = 1.5;
+constexpr double kProfileMaxShift = 0.75;
 
 struct WallProfile {
-  double b = 0, w = 0, r_in = 0, r_out = 0, sigma = 1;
+  double b_in = 0, b_out = 0, w = 0, r_in = 0, r_out = 0, sigma = 1;
 };
 
 struct ProfileBin {
   double r = 0, v = 0, weight = 0;
 };
 
-// Binned medians of the grey against the distance from the tube's axis, over the given slices (voxel z).
-std::vector<ProfileBin> radial_profile(io::SlabReader &reader, const TubeFit &fit, const std::vector<index_t> &zs) {
+// Binned medians of the grey against the distance from the tube's axis, over the given slices (voxel z). Left out: the
+// angular sectors (≈ 3 voxels of arc at the wall, per slice) where a particle touches the wall from inside — more
+// than a fifth of the sector's voxels 1.5–3.5 voxels inside the wall are foreground (value > t on the slice smoothed
+// as in extreme_points). Their grey would otherwise lift the bore's side of every bin near the wall and move r_in
+// inwards (a sphere packing at CNR 3: by 0.11–0.15 voxel).
+std::vector<ProfileBin> radial_profile(io::SlabReader &reader, const TubeFit &fit, const std::vector<index_t> &zs,
+                                       std::uint16_t t) {
   const io::VolumeInfo &info = reader.info();
   const Shape sh = info.shape;
   const Vector3d k = physical_scale(info.spacing);
   const double r_lo = std::max(0.0, fit.inner_radius_vox - kProfileReach), r_hi = fit.outer_radius_vox + kProfileReach;
   const auto n_bins = static_cast<std::size_t>(std::ceil((r_hi - r_lo) / kStep));
+  const auto n_sectors = static_cast<std::size_t>(std::clamp(std::round(2 * kPi * fit.inner_radius_vox / 3.0), 16.0, 720.0));
   std::vector<std::vector<float>> grey(n_bins);
   std::vector<double> r_sum(n_bins, 0.0);
+  struct Sample {
+    index_t at;
+    double r;
+    std::size_t sector;
+  };
+  std::vector<Sample> samples;
   for (const index_t z : zs) {
     const Volume<std::uint16_t> slice = info.dtype == DType::u16
                                             ? reader.read_slab<std::uint16_t>(z, 1)
                                             : Volume<std::uint16_t>::copy_of(reader.read_slab<std::uint8_t>(z, 1).view());
+    const std::vector<float> smooth = binomial5_smoothed_slice(slice.data(), sh.ny, sh.nx);
     // the voxels to look at: per row, the x-intervals between the circle of radius r_lo − 1 and the ellipse (the
     // cut of the outer cylinder) of semi-axes ≤ (r_hi + 1) / |u_z| around the axis' point in this slice; all of
     // the slice for an axis far from z
@@ -546,6 +563,8 @@ std::vector<ProfileBin> radial_profile(io::SlabReader &reader, const TubeFit &fi
     const Vector3d c = boxed ? Vector3d(ap + (double(z) - ap.z()) / ad.z() * ad) : ap;
     const double R_out = r_hi / std::abs((upper ? fit.upper->axis_dir : fit.axis_dir).z()) + 1.0;
     const double R_in = std::max(0.0, r_lo - 1.0);
+    samples.clear();
+    std::vector<index_t> band(n_sectors, 0), band_fg(n_sectors, 0);
     for (index_t j = 0; j < sh.ny; ++j) {
       const double dy = (double(j) - c.y()) * k.y();
       index_t i0 = 0, i1 = sh.nx - 1, h0 = 1, h1 = 0;  // [i0, i1] minus the hole [h0, h1]
@@ -566,10 +585,19 @@ std::vector<ProfileBin> radial_profile(io::SlabReader &reader, const TubeFit &fi
         }
         const double r = tube_radial_distance_vox(fit, Vector3d(double(i), double(j), double(z)));
         if (!(r >= r_lo && r < r_hi)) continue;
-        const auto b = std::min(n_bins - 1, static_cast<std::size_t>((r - r_lo) / kStep));
-        grey[b].push_back(float(slice.data()[j * sh.nx + i]));
-        r_sum[b] += r;
+        const double phi = std::atan2(dy, double(i) - c.x()) + kPi;  // [0, 2π]
+        const auto sector = std::min(n_sectors - 1, static_cast<std::size_t>(phi / (2 * kPi) * double(n_sectors)));
+        const index_t at = j * sh.nx + i;
+        samples.push_back({at, r, sector});
+        if (r >= fit.inner_radius_vox - 3.5 && r <= fit.inner_radius_vox - 1.5)
+          ++band[sector], band_fg[sector] += smooth[std::size_t(at)] > float(t);
       }
+    }
+    for (const Sample &q : samples) {
+      if (boxed && 5 * band_fg[q.sector] > band[q.sector]) continue;  // a particle at the wall
+      const auto b = std::min(n_bins - 1, static_cast<std::size_t>((q.r - r_lo) / kStep));
+      grey[b].push_back(float(slice.data()[q.at]));
+      r_sum[b] += q.r;
     }
   }
   std::vector<ProfileBin> out;
@@ -587,15 +615,15 @@ std::optional<WallProfile> fit_wall_profile(const std::vector<ProfileBin> &bins,
     A.setZero();
     g.setZero();
     double cost = 0;
-    Eigen::Matrix<double, 5, 1> J;
+    Eigen::Matrix<double, 6, 1> J;
     const double c = 1.0 / std::sqrt(2.0 * kPi);
     for (const ProfileBin &p : bins) {
       const double si = (p.r - q.r_in) / q.sigma, so = (p.r - q.r_out) / q.sigma;
       const double Pi = 0.5 * std::erfc(-si / std::sqrt(2.0)), Po = 0.5 * std::erfc(-so / std::sqrt(2.0));
       const double fi = c * std::exp(-0.5 * si * si), fo = c * std::exp(-0.5 * so * so);
-      const double D = Pi - Po, h = q.w - q.b;
-      const double res = p.weight * (q.b + h * D - p.v);
-      J << 1.0 - D, D, -h * fi / q.sigma, h * fo / q.sigma, h * (-fi * si + fo * so) / q.sigma;
+      const double hi = q.w - q.b_in, ho = q.w - q.b_out;
+      const double res = p.weight * (q.b_in + hi * Pi - ho * Po - p.v);
+      J << 1.0 - Pi, Po, Pi - Po, -hi * fi / q.sigma, ho * fo / q.sigma, (-hi * fi * si + ho * fo * so) / q.sigma;
       J *= p.weight;
       A += J * J.transpose();
       g += J * res;
@@ -604,30 +632,34 @@ std::optional<WallProfile> fit_wall_profile(const std::vector<ProfileBin> &bins,
     return cost;
   };
   auto apply = [](WallProfile q, const Eigen::VectorXd &d) {
-    q.b += d(0), q.w += d(1), q.r_in += d(2), q.r_out += d(3), q.sigma = std::max(1e-3, q.sigma + d(4));
+    q.b_in += d(0), q.b_out += d(1), q.w += d(2), q.r_in += d(3), q.r_out += d(4);
+    q.sigma = std::max(1e-3, q.sigma + d(5));
     return q;
   };
-  const WallProfile q = levenberg_marquardt(start, 5, eval, apply, 100);
-  if (!(std::isfinite(q.b) && std::isfinite(q.w) && std::isfinite(q.r_in) && std::isfinite(q.r_out) &&
-        q.sigma > 0.1 && q.sigma < 5.0))
+  const WallProfile q = levenberg_marquardt(start, 6, eval, apply, 100);
+  if (!(std::isfinite(q.b_in) && std::isfinite(q.b_out) && std::isfinite(q.w) && std::isfinite(q.r_in) &&
+        std::isfinite(q.r_out) && q.sigma > 0.1 && q.sigma < 5.0))
     return std::nullopt;
   return q;
 }
 
-// The radii of `fit` from its ring slices' median wall profile (above), when that fit is kept; σ of the wall's
-// blurred edges in `edge_sigma_vox` then, 0 otherwise.
-void radii_from_profile(io::SlabReader &reader, const std::vector<index_t> &zs, const TubeOptions &o, TubeFit &fit) {
-  WallProfile start{fit.background_level, fit.wall_level, fit.inner_radius_vox, fit.outer_radius_vox, 1.0};
-  const auto q = fit_wall_profile(radial_profile(reader, fit, zs), start);
-  const double step0 = fit.wall_level - fit.background_level;
+// The radii and the wall level of `fit` from its ring slices' median wall profile (above), when that fit is kept; σ
+// of the wall's blurred edges in `edge_sigma_vox` then, 0 otherwise.
+void radii_from_profile(io::SlabReader &reader, const std::vector<index_t> &zs, std::uint16_t t, const TubeOptions &o,
+                        TubeFit &fit) {
+  const WallProfile start{fit.background_level, fit.background_level, fit.wall_level,
+                          fit.inner_radius_vox,  fit.outer_radius_vox,  1.0};
+  const auto q = fit_wall_profile(radial_profile(reader, fit, zs, t), start);
+  const double step0 = fit.wall_level - fit.background_level, step = q ? q->w - q->b_out : 0.0;
   if (!q || std::abs(q->r_in - fit.inner_radius_vox) > kProfileMaxShift ||
       std::abs(q->r_out - fit.outer_radius_vox) > kProfileMaxShift || !(q->r_in >= o.min_inner_radius_vox) ||
-      !(q->r_out - q->r_in >= o.min_wall_vox) || !((q->w - q->b) * step0 > 0) ||
-      !(std::abs(q->w - q->b) >= 0.25 * std::abs(step0)))
+      !(q->r_out - q->r_in >= std::max(o.min_wall_vox, 1.5 * q->sigma)) || !(step * step0 > 0) ||
+      !(std::abs(step) >= 0.5 * std::abs(step0) && std::abs(step) <= 2.0 * std::abs(step0)))
     return;
   fit.inner_radius_vox = q->r_in;
   fit.outer_radius_vox = q->r_out;
   fit.edge_sigma_vox = q->sigma;
+  fit.wall_level = q->w;  // the plateau, not the noisy maxima's median of a thin wall (which lies high)
 }
 
 }  // namespace
@@ -833,7 +865,7 @@ std::optional<TubeFit> find_tube(io::SlabReader &reader, std::uint16_t threshold
   fit.spacing = info.spacing;
   std::vector<index_t> zs;
   for (const auto &r : rings) zs.push_back(static_cast<index_t>(std::llround(r.z_phys / k.z())));
-  radii_from_profile(reader, zs, o, fit);
+  radii_from_profile(reader, zs, threshold, o, fit);
   fit.inner_radius_mm = fit.inner_radius_vox * info.spacing.x_mm;
   fit.outer_radius_mm = fit.outer_radius_vox * info.spacing.x_mm;
   return fit;

@@ -50,10 +50,11 @@
 //      centre is nearer; slices without a ring leave the split at the midpoint of what is known).
 //   6. The radii from the median radial profile: the ring slices' voxels within 4 voxels of the wall, binned by
 //      their distance from the fitted axis (¼-voxel bins), each bin's median grey, fitted by least squares with a
-//      blurred wall b + (w − b)·[Φ((r − r_in)/σ) − Φ((r − r_out)/σ)]. The crossings of step 2 lie inside a faint wall
-//      under noise (its noisy samples fall below the mid level early, and the wall level from noisy maxima lies
-//      high); the profile's noise averages out before the fit. Kept (edge_sigma_vox = σ > 0) when it stays within
-//      1.5 voxel of the crossings' radii with σ in (0.1, 5) voxel; else the crossings' radii stay.
+//      blurred wall between two backgrounds, b_in + (w − b_in)·Φ((r − r_in)/σ) − (w − b_out)·Φ((r − r_out)/σ). The
+//      crossings of step 2 lie inside a faint wall under noise (its noisy samples fall below the mid level early, and
+//      the wall level from noisy maxima lies high); the profile's noise averages out before the fit. Kept
+//      (edge_sigma_vox = σ > 0) when the wall is resolved (r_out − r_in ≥ 1.5σ), its step within a factor 2 of the
+//      crossings' and each radius within 0.75 voxel of the crossings', σ in (0.1, 5); else the crossings' radii stay.
 // No tube (nullopt) when: fewer than max(min_ring_slices, ⌈min_ring_fraction ·
 // S⌉) sampled slices show a ring, or the 3D fit ends with rms > max_rms_vox,
 // r_in < min_inner_radius_vox or a wall thinner than min_wall_vox. A volume
@@ -114,7 +115,7 @@ struct TubeFit {
   index_t slices_used = 0;      // ring slices in the final fit
   index_t slices_sampled = 0;   // slices read
   index_t edge_points = 0;      // inlier edge points in the final fit
-  double wall_level = 0;        // median grey of the wall (over the ring slices)
+  double wall_level = 0;        // grey of the wall: the profile fit's plateau (step 6), else the ring slices' median
   double background_level = 0;  // median grey of the background (voxels ≤ threshold)
   // σ of the wall's blurred edges when the radii come from the fit of the ring slices' median radial profile (see
   // tube.cpp, step 6); 0 when that fit was not kept and the radii are the edge crossings'.
