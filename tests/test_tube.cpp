@@ -428,3 +428,22 @@ TEST(Tube, FaintWallRadiiUnderNoise) {
     EXPECT_NEAR(g->edge_sigma_vox, 1.05, 0.1) << "the profile fit was kept";
   }
 }
+
+// A thin wall under a wide blur (2 voxels, PSF σ 1.5): its blurred profile is a bump whose width and height trade off.
+// The edge crossings at the half level of that bump, which stays below the wall's grey, lie outside the wall (−0.84 /
+// +0.77 voxel, measured with step 6 switched off); the profile fit, kept by its gate here, widens the wall and lowers
+// its grey less (−0.44 / +0.40). Asserted: no radius more than 0.5 voxel off.
+TEST(Tube, ThinWallUnderAWideBlurKeepsSaneRadii) {
+  const Scene s = tube_scene(40, 100, {49.37, 50.71, 0.0}, Vector3d::UnitZ(), 40.2, 42.2);
+  RenderParams rp = noisy();
+  rp.blur_sigma_vox = 1.5;
+  const auto v = render(s, rp);
+  const auto f = find_in(v);
+  ASSERT_TRUE(f.has_value());
+  std::printf("thin wall: r_in err %+.3f, r_out err %+.3f, radii from the %s (edge sigma %.3f)\n",
+              f->inner_radius_vox - 40.2, f->outer_radius_vox - 42.2,
+              f->edge_sigma_vox > 0 ? "wall profile" : "edge crossings", f->edge_sigma_vox);
+  EXPECT_NEAR(f->inner_radius_vox, 40.2, 0.5);
+  EXPECT_NEAR(f->outer_radius_vox, 42.2, 0.5);
+  EXPECT_GT(f->outer_radius_vox - f->inner_radius_vox, 1.0);
+}
