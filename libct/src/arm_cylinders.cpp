@@ -25,7 +25,6 @@ using detail::NormalEquations;
 using detail::robust_scale;
 using detail::tukey;
 
-
 struct ArmVoxel {
   float x, y, z;  // position relative to the particle centre, mm
   float v;        // grey value
@@ -354,11 +353,10 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
         break;
       }
       // s₀ does not move a straight arm: held (its row and column replaced by the identity)
-      auto hold = [&](int q) { F.ne.hold(q); };
-      if (!curved || !free_start || P.k.norm() * h < 1e-4) hold(4);  // (k ≈ 0: s₀ has no gradient yet)
+      if (!curved || !free_start || P.k.norm() * h < 1e-4) F.ne.hold(4);  // (k ≈ 0: s₀ has no gradient yet)
       if (rigid) {  // the root's direction is the body's (refined with the centre below), not the arm's
-        hold(0);
-        hold(1);
+        F.ne.hold(0);
+        F.ne.hold(1);
       }
       if (!curved) {  // the straight model: k held at 0 (its rows and columns replaced by the identity)
         // the score test of k ≠ 0 at this estimate: gᵀ H⁻¹ g / σ̂² with the full (curved) normal equations at s₀
@@ -367,8 +365,8 @@ BendResult fit_arm_cylinders(VolumeView<const std::uint16_t> grey, MaskView fore
         const Eigen::Matrix<double, 7, 1> gf = F.ne.g;
         F.score = s2 > 0 ? gf.dot(Hf.ldlt().solve(gf)) / s2 : 0.0;
         F.curved_cov = s2 * Hf.ldlt().solve(Eigen::Matrix<double, 7, 7>::Identity());
-        hold(2);
-        hold(3);
+        F.ne.hold(2);
+        F.ne.hold(3);
       }
       Eigen::Matrix<double, 7, 1> st = F.ne.solve(1e-9);
       if (!st.allFinite()) {

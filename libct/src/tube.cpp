@@ -539,7 +539,8 @@ std::vector<ProfileBin> radial_profile(io::SlabReader &reader, const TubeFit &fi
   const Vector3d k = physical_scale(info.spacing);
   const double r_lo = std::max(0.0, fit.inner_radius_vox - kProfileReach), r_hi = fit.outer_radius_vox + kProfileReach;
   const auto n_bins = static_cast<std::size_t>(std::ceil((r_hi - r_lo) / kStep));
-  const auto n_sectors = static_cast<std::size_t>(std::clamp(std::round(2 * kPi * fit.inner_radius_vox / 3.0), 16.0, 720.0));
+  const auto n_sectors =
+      static_cast<std::size_t>(std::clamp(std::round(2 * kPi * fit.inner_radius_vox / 3.0), 16.0, 720.0));
   std::vector<std::vector<float>> grey(n_bins);
   std::vector<double> r_sum(n_bins, 0.0);
   struct Sample {
@@ -549,9 +550,7 @@ std::vector<ProfileBin> radial_profile(io::SlabReader &reader, const TubeFit &fi
   };
   std::vector<Sample> samples;
   for (const index_t z : zs) {
-    const Volume<std::uint16_t> slice = info.dtype == DType::u16
-                                            ? reader.read_slab<std::uint16_t>(z, 1)
-                                            : Volume<std::uint16_t>::copy_of(reader.read_slab<std::uint8_t>(z, 1).view());
+    const Volume<std::uint16_t> slice = io::read_slab_u16(reader, z, 1);
     const std::vector<float> smooth = binomial5_smoothed_slice(slice.data(), sh.ny, sh.nx);
     // the voxels to look at: per row, the x-intervals between the circle of radius r_lo − 1 and the ellipse (the
     // cut of the outer cylinder) of semi-axes ≤ (r_hi + 1) / |u_z| around the axis' point in this slice; all of
@@ -680,12 +679,7 @@ std::optional<TubeFit> find_tube(io::SlabReader &reader, std::uint16_t threshold
   std::vector<SliceRing> rings;
   for (index_t s = 0; s < S; ++s) {
     const index_t z = static_cast<index_t>(std::floor((double(s) + 0.5) * double(sh.nz) / double(S)));
-    Volume<std::uint16_t> slice;
-    if (info.dtype == DType::u16) {
-      slice = reader.read_slab<std::uint16_t>(z, 1);
-    } else {
-      slice = Volume<std::uint16_t>::copy_of(reader.read_slab<std::uint8_t>(z, 1).view());
-    }
+    const Volume<std::uint16_t> slice = io::read_slab_u16(reader, z, 1);
     const Slice sl{slice.data(), sh.ny, sh.nx, k.y()};
     if (auto r = ring_in_slice(sl, double(z) * k.z(), threshold, o)) rings.push_back(std::move(*r));
   }
@@ -816,9 +810,7 @@ std::optional<TubeFit> find_tube(io::SlabReader &reader, std::uint16_t threshold
       double split_phys = zb;
       index_t last_lower = z_lo, first_upper = z_hi;
       for (index_t z = z_lo + 1; z < z_hi; ++z) {
-        Volume<std::uint16_t> slice = info.dtype == DType::u16
-                                          ? reader.read_slab<std::uint16_t>(z, 1)
-                                          : Volume<std::uint16_t>::copy_of(reader.read_slab<std::uint8_t>(z, 1).view());
+        const Volume<std::uint16_t> slice = io::read_slab_u16(reader, z, 1);
         const Slice sl{slice.data(), sh.ny, sh.nx, k.y()};
         const double zp = double(z) * k.z();
         if (auto r = ring_in_slice(sl, zp, threshold, o)) {
