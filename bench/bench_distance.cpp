@@ -1,5 +1,6 @@
 // Exact EDT and erosion: voxels per second and peak bytes per voxel, on a synthetic hexapod mask (make_mask below)
-// at 256³ and 512³. bench/peer_distance.py drives it and runs scipy.ndimage.distance_transform_edt on the same
+// at 256³ and 512³ (erosion also at 64³, a mask that stays in the L2 cache: the kernel's arithmetic without the memory
+// traffic). bench/peer_distance.py drives it and runs scipy.ndimage.distance_transform_edt on the same
 // mask in the same run.
 //   bench_distance [--benchmark_...]         Google Benchmark timings (the mask is generated, or read from
 //                                            $CT_BENCH_MASK_DIR/hexapod_mask_<N>.npy when that file exists)
@@ -144,8 +145,8 @@ void BM_ErodeStreaming(benchmark::State& st) {
 
 BENCHMARK(BM_DistanceTransformSq)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_DistanceTransform)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_Erode)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_ErodeStreaming)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Erode)->Arg(64)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_ErodeStreaming)->Arg(64)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int run_once(const std::string& func, const std::string& file) {
   const ct::Mask m = read_mask_npy(file);

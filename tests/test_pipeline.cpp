@@ -2,6 +2,8 @@
 // composed by hand on the whole volume, for several slab sizes; its plan (what is skipped), and its refusals.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <map>
 #include <random>
 
 #include "ct/io/memory_reader.hpp"
@@ -69,6 +71,34 @@ TEST(Pipeline, StreamedSegmentationEqualsTheComposedStages) {
                             st.name != "denoise" && st.name != "read into memory")
           << st.name;
   }
+}
+
+TEST(Pipeline, TheReportCountsWhatEachStageReads) {
+  const auto v = grey_blobs({37, 41, 43}, 3);
+  const double scan = double(v.size()) * 2;  // uint16
+  for (index_t slab : {4, 64}) {
+    SegmentParams p = params_for_test();
+    p.slab_slices = slab;
+    io::MemoryReader r(v.view(), "blobs");
+    RunReport rep;
+    (void)segment(r, p, rep);
+    std::map<std::string, double> read;
+    for (const auto& st : rep.stages()) {
+      read[st.name] = st.read_bytes;
+      EXPECT_GE(st.cpu_s, 0.0) << st.name;
+      EXPECT_TRUE(std::isfinite(st.cpu_s)) << st.name;
+      if (!st.ran) EXPECT_EQ(st.read_bytes, 0.0) << st.name;
+    }
+    EXPECT_EQ(read.at("histogram"), scan) << "slab " << slab;       // one pass over the scan
+    EXPECT_EQ(read.at("binarize+erode"), scan) << "slab " << slab;  // and one more
+    EXPECT_EQ(read.at("label"), 0.0) << "slab " << slab;            // on the runs, no read
+    EXPECT_EQ(rep.total_read_bytes(), double(r.bytes_read())) << "slab " << slab;
+    EXPECT_EQ(rep.to_json()["total_read_bytes"].get<double>(), rep.total_read_bytes());
+  }
+  // no counter outside segment/analyze: nothing counted
+  RunReport plain;
+  plain.run("x", [] {});
+  EXPECT_EQ(plain.stages().front().read_bytes, 0.0);
 }
 
 TEST(Pipeline, PerSliceAndManualModes) {

@@ -1,6 +1,8 @@
 #include "ct/pipeline.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <numeric>
 
 #include <fmt/core.h>
 
@@ -138,6 +140,20 @@ std::unique_ptr<io::MemoryReader> hold_in_memory_if_it_fits(io::SlabReader& read
     return held;
   });
 }
+
+// The report counts what `reader` (the scan's file, or the caller's reader) delivers per stage while it lives.
+class ReadCounterScope {
+ public:
+  ReadCounterScope(RunReport& report, const io::SlabReader& reader) : report_(report) {
+    report_.set_read_counter([&reader] { return double(reader.bytes_read()); });
+  }
+  ~ReadCounterScope() { report_.set_read_counter(nullptr); }
+  ReadCounterScope(const ReadCounterScope&) = delete;
+  ReadCounterScope& operator=(const ReadCounterScope&) = delete;
+
+ private:
+  RunReport& report_;
+};
 
 // What the segmentation refuses, checked before anything is read (or held).
 void check_segment_input(const io::VolumeInfo& info, const SegmentParams& p) {
@@ -385,6 +401,7 @@ Segmentation segment_scan(io::SlabReader& reader, const SegmentParams& p, RunRep
 Segmentation segment(io::SlabReader& reader, const SegmentParams& p, RunReport& report) {
   p.validate();
   check_segment_input(reader.info(), p);
+  const ReadCounterScope counted(report, reader);
   const auto held = hold_in_memory_if_it_fits(reader, p, report);
   return segment_scan(held ? *held : reader, p, report);
 }
@@ -1051,14 +1068,24 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
     for (const auto& r : a.particles) low += r.overlap < p.match.overlap_bent;
     const bool second = !sphere && p.bends && p.arm_points == ArmPoints::cylinder;
     const bool second_sphere = sphere && p.refine_with_neighbours && p.sphere_passes > 0;
-    report.note(stage, fmt::format("{} particles, {} with overlap < {:.2f}{}", a.particles.size(), low,
-                                   p.match.overlap_bent,
+    // the voxels one pass's crops span (each pass reads them and builds masks on them): the stage's work, against
+    // d³ per particle (bench/RESULTS.md, the paper-scale table)
+    std::vector<double> box_voxels;
+    for (index_t l = 1; l <= seg.components.n_components; ++l)
+      box_voxels.push_back(double(crop_box(seg.components, std::uint32_t(l), co.pad_vox).second.size()));
+    std::sort(box_voxels.begin(), box_voxels.end());
+    const double box_sum = std::accumulate(box_voxels.begin(), box_voxels.end(), 0.0);
+    const double box_median = box_voxels.empty() ? 0.0 : box_voxels[box_voxels.size() / 2];
+    report.note(stage, fmt::format("{} particles, {} with overlap < {:.2f}{}; crops {:.3g} voxels a pass (a box's "
+                                   "median {:.3g})",
+                                   a.particles.size(), low, p.match.overlap_bent,
                                    second ? fmt::format("; second pass: {}arm cylinders with the neighbours modelled",
                                                         p.refine_with_neighbours ? "poses re-refined, " : "")
                                    : second_sphere ? fmt::format("; second pass ({} sweep{}): each sphere with its "
                                                                  "neighbours and the container modelled",
                                                                  p.sphere_passes, p.sphere_passes > 1 ? "s" : "")
-                                                   : std::string()));
+                                                   : std::string(),
+                                   box_sum, box_median));
   });
   if (skeletons)  // its work was done per particle in the stage above (and its time is that stage's)
     report.run("skeleton", [&] {
@@ -1168,6 +1195,7 @@ Analysis analyze(io::SlabReader& reader, const AnalyzeParams& p, RunReport& repo
   p.validate();
   check_cubic(reader.info());
   check_segment_input(reader.info(), p.segment);
+  const ReadCounterScope counted(report, reader);
   const auto held = hold_in_memory_if_it_fits(reader, p.segment, report);
   return analyze_scan(held ? *held : reader, p, report);
 }

@@ -44,6 +44,8 @@ void SlabReader::read(index_t z0, index_t n, void* dst) {
       throw InputError(fmt::format("'{}' holds NaN at (z, y, x) = ({}, {}, {}); NaN volumes are rejected",
                                    info_.source, (*p)[0] + z0, (*p)[1], (*p)[2]));
   }
+  bytes_read_.fetch_add(static_cast<std::uint64_t>(n * info_.shape.ny * info_.shape.nx) * dtype_size(info_.dtype),
+                        std::memory_order_relaxed);
 }
 
 AnyVolume SlabReader::read_all() {

@@ -22,6 +22,7 @@
 //     and the (z, y, x) of the first NaN), or call find_first_nan() / check_no_nan() on a volume in memory.
 #pragma once
 #include <array>
+#include <atomic>
 #include <bit>
 #include <cstdint>
 #include <filesystem>
@@ -95,6 +96,9 @@ class SlabReader {
   }
   // The whole volume, of the file's dtype.
   AnyVolume read_all();
+  // Bytes delivered by read() (and everything built on it) since the reader was opened: the run report's per-stage
+  // read volume. Counted after each read that succeeded.
+  std::uint64_t bytes_read() const { return bytes_read_.load(std::memory_order_relaxed); }
 
   void set_spacing(Spacing s);  // imposes a voxel size (spacing_known becomes true); ParameterError unless every
                                 // axis is finite and > 0
@@ -106,6 +110,7 @@ class SlabReader {
   void check_range(index_t z0, index_t n) const;
   VolumeInfo info_;
   bool reject_nan_ = false;
+  std::atomic<std::uint64_t> bytes_read_{0};
 };
 
 // Slices [z0, z0 + n) as uint16: 16-bit files as they are, 8-bit files widened (value kept); InputError naming the
