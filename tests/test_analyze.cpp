@@ -12,6 +12,7 @@
 
 #include <filesystem>
 
+#include "ct/io/memory_reader.hpp"
 #include "ct/io/reader.hpp"
 #include "ct/pipeline.hpp"
 #include "ct/pose.hpp"
@@ -19,6 +20,7 @@
 #include "ct/skeleton.hpp"
 #include "ct/arms.hpp"
 #include "ct/score.hpp"
+#include "ct/synth/render.hpp"
 #include "ct/synth/truth.hpp"
 
 using namespace ct;
@@ -448,4 +450,63 @@ TEST(Analyze, HeldInMemoryOrStreamedTheSame) {
     if (limit != need) EXPECT_NE(st.note.find("exceed the memory limit"), std::string::npos) << st.note;
     EXPECT_EQ(seg.components.n_components, held.a.segmentation.components.n_components);
   }
+}
+
+// A sphere the segmentation loses (missed_spheres.hpp): a ±25 % packing's smallest sphere (d = 0.7 of the nominal)
+// between two of the largest, blurred by σ 1.5 and binarized at Otsu, leaves no core of its own at the nominal
+// erosion d/3, so the first pass fits only the large ones; the grey they leave unexplained gives it back, at its
+// place and size. Rendered by ct synth (the fits' own model), CNR 10.
+TEST(Analyze, ASphereTheSegmentationLostIsFoundInTheResidual) {
+  synth::Scene scene;
+  scene.volume.voxel_mm = 0.3;
+  scene.volume.shape = {36, 40, 64};
+  const double d_mm = 3.3;  // nominal: 11 voxels
+  scene.shapes = {StarShape::sphere(1.25 * d_mm), StarShape::sphere(0.7 * d_mm)};
+  const double r_big = 0.5 * 1.25 * d_mm / 0.3, r_small = 0.5 * 0.7 * d_mm / 0.3;
+  const Eigen::Vector3d a(17.3, 20.2, 18.1), c = a + Eigen::Vector3d(r_big + r_small, 0.4, -0.3).normalized() * (r_big + r_small);
+  const Eigen::Vector3d b = c + Eigen::Vector3d(r_big + r_small, -0.3, 0.2).normalized() * (r_big + r_small);
+  for (const auto& [centre, shape] : {std::pair{a, 0}, std::pair{c, 1}, std::pair{b, 0}}) {
+    synth::SceneParticle q;
+    q.id = std::int64_t(scene.particles.size());
+    q.shape = shape;
+    q.centre_mm = scene.volume.to_mm(centre);
+    scene.particles.push_back(q);
+  }
+  synth::RenderParams rp;
+  rp.blur_sigma_vox = 1.5;
+  rp.noise_sigma = 2000;
+  rp.seed = 5;
+  const Volume<std::uint16_t> v = synth::render_slab(scene, rp, 0, scene.volume.shape.nz);
+  AnalyzeParams p;
+  p.segment.d_mm = d_mm;
+  p.segment.L_mm = d_mm;
+  p.contacts = false;
+  auto run = [&](bool missed) {
+    AnalyzeParams q = p;
+    q.missed_spheres = missed;
+    io::MemoryReader r(v.view(), "three spheres");
+    RunReport rep;
+    return analyze(r, q, rep);
+  };
+  auto fitted = [](const Analysis& x) {
+    std::vector<const ParticleResult*> out;
+    for (const auto& r : x.particles)
+      if (!r.failed()) out.push_back(&r);
+    return out;
+  };
+  const Analysis without = run(false), with = run(true);
+  // without: the two large ones only
+  ASSERT_EQ(fitted(without).size(), 2u);
+  for (const auto* r : fitted(without)) EXPECT_GT((r->pose.centre_vox - c).norm(), r_small + r_big - 1.0);
+  // with: all three, the small one flagged residual_seed, at its place and size
+  const auto f = fitted(with);
+  ASSERT_EQ(f.size(), 3u);
+  const ParticleResult* small = nullptr;
+  for (const auto* r : f)
+    if (r->flags.find("residual_seed") != std::string::npos) small = r;
+  ASSERT_NE(small, nullptr);
+  EXPECT_LT((small->pose.centre_vox - c).norm(), 0.3) << small->pose.centre_vox.transpose();
+  EXPECT_NEAR(small->radius_vox, r_small, 0.3);
+  for (const auto* r : f)
+    if (r != small) EXPECT_TRUE(r->flags.find("residual_seed") == std::string::npos);
 }

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <map>
 #include <numbers>
+#include <random>
 
 #include "ct/candidates.hpp"
 #include "ct/distance.hpp"
@@ -17,6 +18,7 @@
 #include "ct/io/reader.hpp"
 #include "ct/label.hpp"
 #include "ct/pipeline.hpp"
+#include "ct/missed_spheres.hpp"
 #include "ct/synth/random_scene.hpp"
 #include "ct/synth/render.hpp"
 #include "ct/synth/scene.hpp"
@@ -436,4 +438,69 @@ TEST(Candidates, FlagNamesAndRefusals) {
   EXPECT_THROW(split_component(rl, 1, p), ParameterError);
   p.multi_volume_ratio = 1.0;
   EXPECT_THROW(classify_components(rl, p), ParameterError);
+}
+
+// The seeds of spheres the fits missed (missed_spheres.hpp), on a crop rendered with the fits' own model at CNR 5: a
+// fitted ball of radius 7 touching an unfitted one of radius 4.4 (a ±25 % packing's smallest beside its largest).
+TEST(Candidates, ResidualSeedsFindTheUnfittedSphere) {
+  const double b = 10000, delta = 10000, sigma_e = 1.04;
+  const Offset lo{100, 200, 300};
+  const Vector3d big(315, 220, 120), small(315 + 11.4, 220.3, 119.8);  // (x, y, z), volume coordinates
+  auto render = [&](std::initializer_list<FittedBall> balls, std::uint64_t seed) {
+    Volume<std::uint16_t> g({40, 40, 44}, Spacing::isotropic(0.1), lo);
+    std::mt19937_64 rng(seed);
+    std::normal_distribution<double> noise(0, delta / 5);
+    for (index_t i = 0; i < g.nz(); ++i)
+      for (index_t j = 0; j < g.ny(); ++j)
+        for (index_t k = 0; k < g.nx(); ++k) {
+          const Vector3d x(double(k + lo.x), double(j + lo.y), double(i + lo.z));
+          double f = 0;
+          for (const FittedBall& q : balls) f += 0.5 * std::erfc(((x - q.centre_vox).norm() - q.radius_vox) / (sigma_e * std::sqrt(2.0)));
+          g(i, j, k) = static_cast<std::uint16_t>(std::clamp(std::round(b + delta * std::min(1.0, f) + noise(rng)), 0.0, 65535.0));
+        }
+    return g;
+  };
+  ResidualBlobOptions o;
+  o.edge_sigma_vox = sigma_e;
+  const std::vector<FittedBall> fitted{{big, 7.0}};
+  for (std::uint64_t seed : {1, 2, 3}) {
+    const auto g = render({{big, 7.0}, {small, 4.4}}, seed);
+    const auto seeds = residual_blobs(g.view(), {}, fitted, b, delta, o);
+    ASSERT_EQ(seeds.size(), 1u) << "seed " << seed;
+    EXPECT_LT((seeds[0] - small).norm(), 1.0) << "seed " << seed << ": " << seeds[0].transpose();
+    // both fitted: nothing left
+    const std::vector<FittedBall> both{{big, 7.0}, {small, 4.4}};
+    EXPECT_TRUE(residual_blobs(g.view(), {}, both, b, delta, o).empty()) << "seed " << seed;
+    // the small one left out (excluded): nothing either
+    Mask ex(g.shape(), g.spacing(), lo);
+    for (index_t i = 0; i < ex.nz(); ++i)
+      for (index_t j = 0; j < ex.ny(); ++j)
+        for (index_t k = 0; k < ex.nx(); ++k)
+          ex(i, j, k) = (Vector3d(double(k + lo.x), double(j + lo.y), double(i + lo.z)) - small).norm() < 8.0;
+    EXPECT_TRUE(residual_blobs(g.view(), ex.view(), fitted, b, delta, o).empty()) << "seed " << seed;
+    // one sphere alone, fitted 0.3 voxel small and 0.5 voxel off: its shell is no seed
+    const auto one = render({{big, 7.0}}, seed + 10);
+    const std::vector<FittedBall> off{{big + Vector3d(0.5, 0, 0), 6.7}};
+    EXPECT_TRUE(residual_blobs(one.view(), {}, off, b, delta, o).empty()) << "seed " << seed;
+  }
+  const auto g = render({{big, 7.0}}, 4);
+  EXPECT_THROW(residual_blobs(g.view(), {}, fitted, b, 0.0, o), ParameterError);
+  EXPECT_THROW(residual_blobs(g.view(), Mask({3, 3, 3}).view(), fitted, b, delta, o), ParameterError);
+  ResidualBlobOptions bad = o;
+  bad.smooth_sigma_vox = 0;
+  EXPECT_THROW(residual_blobs(g.view(), {}, fitted, b, delta, bad), ParameterError);
+  // a piece as a candidate of its component: its own box, its centroid
+  Mask piece(g.shape(), g.spacing(), lo);
+  piece(5, 6, 7) = piece(5, 6, 8) = 1;
+  const RunLabels rl = label_runs(Mask({200, 300, 400}).view());
+  CandidateParams p;
+  p.expected_core_voxels = 100;
+  const Candidate c = candidate_from_mask(piece, rl, 7, p);
+  EXPECT_EQ(c.label, 7u);
+  EXPECT_EQ(c.voxels, 2);
+  ASSERT_TRUE(c.mask.has_value());
+  EXPECT_EQ(c.mask->shape(), (Shape{1, 1, 2}));
+  EXPECT_EQ(c.box_lo, (Offset{105, 206, 307}));
+  EXPECT_NEAR((c.centroid_vox - Vector3d(307.5, 206, 105)).norm(), 0.0, 1e-12);
+  EXPECT_EQ(candidate_flags_string(candidate_flag::residual_seed), "residual_seed");
 }

@@ -145,6 +145,9 @@ void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a) {
                  "spheres: sweeps of the refit with the neighbours and the container in the model (0: the first fit, "
                  "neighbours masked)")
       ->capture_default_str()->group("Measurement");
+  cmd.add_flag("--no-missed-spheres", a.no_missed_spheres,
+               "spheres: do not look for spheres the segmentation lost in the grey the fits leave unexplained")
+      ->group("Measurement");
   cmd.add_flag("--no-bends", a.no_bends, "pose only: no arm fits, no bend angles")->group("Measurement");
   cmd.add_option("--arm-points", a.arm_points, "how the arm lines are measured: cylinder (each arm's blurred cylinder fitted to the grey image; default), or lines through grey, core or skeleton points")
       ->check(CLI::IsMember({"cylinder", "grey", "core", "skeleton"}))->capture_default_str()->group("Measurement");
@@ -193,6 +196,7 @@ AnalyzeParams AnalyzeArgs::params() const {
   p.split = !no_split;
   p.polydisperse_erosion_fraction = polydisperse_erosion_fraction;
   p.sphere_passes = sphere_passes;
+  p.missed_spheres = !no_missed_spheres;
   p.bends = !no_bends;
   p.arm_points = parse_arm_points(arm_points);
   p.skeleton.preserve_thin = true;

@@ -57,7 +57,7 @@ struct AnalyzeArgs {
   SegmentArgs seg;
   std::string arm_points = "cylinder";
   bool no_bends = false, no_split = false, no_contacts = false, no_analyses = false, pictures = false,
-       write_skeletons = false, no_edge_width = false;
+       write_skeletons = false, no_edge_width = false, no_missed_spheres = !AnalyzeParams{}.missed_spheres;
   std::string write_labels;  // file name in the output folder, empty: none
   std::optional<double> shear_plane_z_vox;
   double polydisperse_erosion_fraction = AnalyzeParams{}.polydisperse_erosion_fraction;

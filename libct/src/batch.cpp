@@ -159,6 +159,7 @@ nlohmann::json analyze_parameters_json(const AnalyzeParams& p, const io::OpenOpt
   j["arm_points"] = std::string(arm_points_name(p.arm_points));
   j["refine_with_neighbours"] = p.refine_with_neighbours;
   j["sphere_passes"] = p.sphere_passes;
+  j["missed_spheres"] = p.missed_spheres;
   j["skeleton_preserve_thin"] = p.skeleton.preserve_thin;
   j["skeletons"] = p.skeletons;
   j["contacts"] = p.contacts;

@@ -16,8 +16,9 @@
 namespace ct {
 
 std::string candidate_flags_string(std::uint32_t flags) {
-  static constexpr std::array<const char*, 7> names{"multi_volume",   "multi_arms",  "truncated_border",
-                                                    "truncated_tube", "split_piece", "split_failed", "truncated_floor"};
+  static constexpr std::array<const char*, 8> names{"multi_volume", "multi_arms",   "truncated_border",
+                                                    "truncated_tube", "split_piece", "split_failed",
+                                                    "truncated_floor", "residual_seed"};
   std::string s;
   for (std::size_t b = 0; b < names.size(); ++b)
     if (flags & (1u << b)) {
@@ -467,16 +468,7 @@ std::vector<Candidate> split_core(const Mask& core, const RunLabels& rl, std::ui
     for (std::int32_t r = 1; r <= count; ++r) {
       Mask piece(core.shape(), core.spacing(), core.offset());
       for (index_t v = 0; v < n; ++v) piece[v] = f.region[v] > 0 && number[owner[f.region[v]]] == r;
-      Candidate c = classify([&](auto&& fn) { runs_of_mask(piece, fn); }, rl, p, tube);
-      // the piece on its own box
-      Mask own({c.box_hi.z - c.box_lo.z, c.box_hi.y - c.box_lo.y, c.box_hi.x - c.box_lo.x}, core.spacing(), c.box_lo);
-      const Offset o = core.offset();
-      for (index_t i = 0; i < own.nz(); ++i)
-        for (index_t j = 0; j < own.ny(); ++j)
-          std::copy_n(piece.row(i + c.box_lo.z - o.z, j + c.box_lo.y - o.y) + (c.box_lo.x - o.x), own.nx(),
-                      own.row(i, j));
-      c.label = label;
-      c.mask = std::move(own);
+      Candidate c = candidate_from_mask(piece, rl, label, p, tube);
       if (c.core_ratio > p.multi_volume_ratio && depth < 3) {
         auto sub = split_core(padded(*c.mask, rl, split_pad(p)), rl, label, p, tube, foreground, depth + 1);
         if (!sub.empty()) {
@@ -500,6 +492,21 @@ void check_foreground(const RunLabels& rl, const Mask* fg) {
                                      to_string(fg->shape()), to_string(rl.shape)));
 }
 }  // namespace
+
+Candidate candidate_from_mask(const Mask& piece, const RunLabels& rl, std::uint32_t label, const CandidateParams& p,
+                              const std::optional<TubeFit>& tube) {
+  Candidate c = classify([&](auto&& fn) { runs_of_mask(piece, fn); }, rl, p, tube);
+  c.label = label;
+  if (c.voxels == 0) return c;
+  // the piece on its own box
+  Mask own({c.box_hi.z - c.box_lo.z, c.box_hi.y - c.box_lo.y, c.box_hi.x - c.box_lo.x}, piece.spacing(), c.box_lo);
+  const Offset o = piece.offset();
+  for (index_t i = 0; i < own.nz(); ++i)
+    for (index_t j = 0; j < own.ny(); ++j)
+      std::copy_n(piece.row(i + c.box_lo.z - o.z, j + c.box_lo.y - o.y) + (c.box_lo.x - o.x), own.nx(), own.row(i, j));
+  c.mask = std::move(own);
+  return c;
+}
 
 CandidateSet classify_components(const RunLabels& rl, const CandidateParams& p, const std::optional<TubeFit>& tube) {
   p.validate();

@@ -163,6 +163,7 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
   j["parameters"]["split"] = p.split;
   j["parameters"]["polydisperse_erosion_fraction"] = p.polydisperse_erosion_fraction;
   j["parameters"]["sphere_passes"] = p.sphere_passes;
+  j["parameters"]["missed_spheres"] = p.missed_spheres;
   j["polydisperse_rerun"] = an.polydisperse_rerun;
   j["polydisperse_rerun_rejected"] = an.polydisperse_rerun_rejected;
   j["parameters"]["psf_sigma_vox"] = p.match.psf_sigma_vox;

@@ -12,6 +12,7 @@
 #include "ct/io/memory_reader.hpp"
 #include "ct/particle.hpp"
 #include "ct/pose.hpp"
+#include "ct/missed_spheres.hpp"
 
 namespace ct {
 
@@ -554,6 +555,18 @@ void crop_masks(ParticleCrop& crop, const Candidate& cand, bool crop_shared, con
   mark_container(seg, sp_params, extra_margin_vox, m.foreign);
 }
 
+// A sphere fit's centre, radius, their covariances and levels into a particle's result.
+void store_sphere_fit(const SphereFit& f, ParticleResult& r) {
+  r.pose.centre_vox = f.centre_vox;
+  r.radius_vox = f.radius_vox;
+  r.pose_cov = PoseCovariance::Zero();
+  r.pose_cov.topLeftCorner<3, 3>() = f.centre_cov_vox;
+  r.radius_var_vox2 = f.radius_var_vox2;
+  r.centre_radius_cov_vox2 = f.centre_radius_cov_vox2;
+  r.match.background_level = f.background_level;
+  r.match.particle_level = f.particle_level;
+}
+
 void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
              const Segmentation& seg, const StarShape& shape, const TemplateModel* model, index_t reach_vox,
              ParticleResult& r) {
@@ -567,15 +580,8 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   if (shape.is_sphere()) {
     const Eigen::Vector3d c0 = cand.centroid_vox;
     const SphereFit f = fit_sphere(crop.grey, lo, foreign, t, shape, sp, c0, scan_match_options(p, seg));
-    r.pose.centre_vox = f.centre_vox;
-    r.radius_vox = f.radius_vox;
-    r.pose_cov = PoseCovariance::Zero();
-    r.pose_cov.topLeftCorner<3, 3>() = f.centre_cov_vox;
-    r.radius_var_vox2 = f.radius_var_vox2;
-    r.centre_radius_cov_vox2 = f.centre_radius_cov_vox2;
+    store_sphere_fit(f, r);
     r.overlap = f.overlap;
-    r.match.background_level = f.background_level;
-    r.match.particle_level = f.particle_level;
     add_flag(r.flags, f.flags);
     return;
   }
@@ -700,6 +706,153 @@ void refine_sphere(ParticleCrop& crop, const Candidate& cand, bool crop_shared, 
   r.centre_radius_cov_vox2 = f.centre_radius_cov_vox2;
   r.match.background_level = f.background_level;
   r.match.particle_level = f.particle_level;
+}
+
+// The spheres the first pass missed (AnalyzeParams::missed_spheres; missed_spheres.hpp): one more pass over the
+// crops. In each crop whose own spheres all have a first fit, the residual seeds of the grey against every fitted
+// sphere reaching into it (a failed one: a ball of d/2 at its core's centroid), the container and its halo left
+// out; a sphere fitted from each seed with its surroundings modelled (its candidate: the voxels within 1 of the seed,
+// flagged residual_seed) is kept
+// by the rule in pipeline.hpp and when its centre lies inside the crop (a voxel from its faces; the ball may reach
+// beyond: a sphere the segmentation lost lies beside a component, at the edge of its crop). The new candidates and particles are
+// appended in label order, a sphere found from two crops once (the same for any thread count); by_label extended.
+// Cost: Σ over crops of (crop voxels × the balls reaching into it).
+// The fraction of a crop's voxels within `radius_vox` of `centre_vox` above `threshold` (1 when none lies inside).
+double ball_overlap(VolumeView<const std::uint16_t> grey, const Eigen::Vector3d& centre_vox, double radius_vox,
+                    double threshold) {
+  const Offset lo = grey.offset();
+  index_t n = 0, above = 0;
+  for (index_t i = 0; i < grey.nz(); ++i)
+    for (index_t j = 0; j < grey.ny(); ++j)
+      for (index_t k = 0; k < grey.nx(); ++k)
+        if ((Eigen::Vector3d(double(k + lo.x), double(j + lo.y), double(i + lo.z)) - centre_vox).norm() <= radius_vox) {
+          ++n;
+          above += double(grey(i, j, k)) > threshold;
+        }
+  return n ? double(above) / double(n) : 1.0;
+}
+
+struct MissedSpheres {
+  index_t seeds = 0, added = 0;
+};
+MissedSpheres find_missed_spheres(io::SlabReader& reader, const Segmentation& seg, const CropOptions& co,
+                                  const AnalyzeParams& p, const StarShape& shape,
+                                  std::vector<std::vector<std::size_t>>& by_label, Analysis& a) {
+  const CandidateParams cp = candidate_params(p.segment, seg, seg.tube ? p.segment.tube_margin_vox : 0.0);
+  const double r_nominal = 0.5 * shape.d_mm / seg.input.spacing.x_mm;
+  ResidualBlobOptions ro;
+  ro.edge_sigma_vox = edge_sigma_vox(p.match.psf_sigma_vox);
+  std::vector<FittedBall> all(a.particles.size());
+  std::vector<char> fitted(a.particles.size(), 0);
+  for (std::size_t i = 0; i < a.particles.size(); ++i) {
+    const ParticleResult& r = a.particles[i];
+    fitted[i] = !r.failed() && r.radius_vox > 0 && r.pose.centre_vox.allFinite();
+    all[i] = fitted[i] ? FittedBall{r.pose.centre_vox, r.radius_vox}
+                       : FittedBall{a.candidates.candidates[i].centroid_vox, r_nominal};
+  }
+  std::vector<std::vector<std::pair<Candidate, ParticleResult>>> found(by_label.size());
+  std::vector<index_t> seeds(by_label.size(), 0);
+  for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
+#pragma omp parallel for schedule(dynamic)
+    for (std::size_t b = 0; b < batch.size(); ++b) {
+      ParticleCrop& crop = batch[b];
+      const auto& own = by_label[crop.label];
+      if (own.empty() || !std::all_of(own.begin(), own.end(), [&](std::size_t i) { return fitted[i] != 0; })) continue;
+      const Offset lo = crop.grey.offset();
+      const Eigen::Vector3d box_lo(double(lo.x), double(lo.y), double(lo.z));
+      const Eigen::Vector3d box_hi = box_lo + Eigen::Vector3d(double(crop.grey.nx() - 1), double(crop.grey.ny() - 1),
+                                                              double(crop.grey.nz() - 1));
+      auto within = [&](const Eigen::Vector3d& c, double r) {  // the ball (c, r) reaches into / lies inside the box
+        return std::pair{((c - box_lo).cwiseMin(Eigen::Vector3d::Zero()) + (c - box_hi).cwiseMax(Eigen::Vector3d::Zero())).norm() < r,
+                         ((c - box_lo).array() >= r).all() && ((box_hi - c).array() >= r).all()};
+      };
+      std::vector<FittedBall> balls;
+      for (const FittedBall& f : all)
+        if (within(f.centre_vox, f.radius_vox + 4.0 * ro.edge_sigma_vox).first) balls.push_back(f);
+      std::vector<double> bg, contrast;
+      for (const std::size_t i : own) {
+        bg.push_back(a.particles[i].match.background_level);
+        contrast.push_back(a.particles[i].match.particle_level - a.particles[i].match.background_level);
+      }
+      std::sort(bg.begin(), bg.end());
+      std::sort(contrast.begin(), contrast.end());
+      if (!(contrast[contrast.size() / 2] > 0)) continue;
+      Mask excluded(crop.grey.shape(), crop.grey.spacing(), lo);
+      mark_container(seg, p.segment, 3.0 * ro.edge_sigma_vox, excluded.view());
+      const auto blobs = residual_blobs(crop.grey, excluded.view(), balls, bg[bg.size() / 2],
+                                        contrast[contrast.size() / 2], ro);
+      seeds[crop.label] += index_t(blobs.size());
+      for (const Eigen::Vector3d& x : blobs) {
+        Mask piece(crop.grey.shape(), crop.grey.spacing(), lo);
+        for (index_t i = 0; i < piece.nz(); ++i)
+          for (index_t j = 0; j < piece.ny(); ++j)
+            for (index_t k = 0; k < piece.nx(); ++k)
+              piece(i, j, k) = (Eigen::Vector3d(double(k + lo.x), double(j + lo.y), double(i + lo.z)) - x).norm() <= 1.0;
+        Candidate c = candidate_from_mask(piece, seg.components, crop.label, cp, seg.tube);
+        if (c.voxels == 0) continue;
+        c.flags |= candidate_flag::residual_seed;
+        // fitted with the spheres around it and the container in the model (refine_sphere_with_neighbours: a lost
+        // sphere sits in their blur, where masking them leaves too little of it), started at the seed with the room
+        // the fitted spheres leave it (a lost sphere touches one), at most d/2
+        double room = r_nominal;
+        for (const FittedBall& o : balls) room = std::min(room, (x - o.centre_vox).norm() - o.radius_vox);
+        SphereFit first;
+        first.centre_vox = x;
+        first.radius_vox = std::max(0.6 * r_nominal, room);
+        first.radius_mm = first.radius_vox * seg.input.spacing.x_mm;
+        first.background_level = bg[bg.size() / 2];
+        first.particle_level = first.background_level + contrast[contrast.size() / 2];
+        std::vector<ContactBody> around;
+        for (const FittedBall& o : balls) {
+          ContactBody body;
+          body.id = std::int64_t(around.size());
+          body.centre_vox = o.centre_vox;
+          body.radius_vox = o.radius_vox;
+          around.push_back(body);
+        }
+        SphereSurroundings su;
+        su.neighbours = around;
+        if (seg.tube) su.tube = &*seg.tube, su.wall_level = seg.tube->wall_level;
+        if (seg.floor) su.floor = &*seg.floor, su.floor_level = seg.floor->median_level;
+        const SphereFit f = refine_sphere_with_neighbours(crop.grey, lo, MaskView{}, crop.grey.spacing(), first, su,
+                                                          p.match, 20);
+        ParticleResult r;
+        r.candidate = c;
+        r.candidate.mask.reset();
+        add_flag(r.flags, candidate_flags_string(c.flags));
+        store_sphere_fit(f, r);
+        r.overlap = ball_overlap(crop.grey, f.centre_vox, f.radius_vox - 1.0, seg.threshold);
+        const bool ok = f.iterations > 0 && f.converged && f.centre_vox.allFinite() &&
+                        (f.centre_vox - x).norm() < r_nominal && f.radius_vox >= 0.6 * r_nominal &&
+                        f.radius_vox <= 1.4 * r_nominal && within(f.centre_vox, 1.0).second &&
+                        std::all_of(balls.begin(), balls.end(), [&](const FittedBall& o) {
+                          return (o.centre_vox - f.centre_vox).norm() > 0.75 * (o.radius_vox + f.radius_vox);
+                        });
+        if (!ok) continue;
+        balls.push_back({r.pose.centre_vox, r.radius_vox});
+        found[crop.label].emplace_back(std::move(c), std::move(r));
+      }
+    }
+  });
+  MissedSpheres m;
+  std::vector<FittedBall> added;
+  for (std::size_t l = 1; l < found.size(); ++l) {
+    m.seeds += seeds[l];
+    for (auto& [c, r] : found[l]) {
+      const bool twice = std::any_of(added.begin(), added.end(), [&](const FittedBall& o) {
+        return (o.centre_vox - r.pose.centre_vox).norm() <= 0.75 * (o.radius_vox + r.radius_vox);
+      });
+      if (twice) continue;
+      added.push_back({r.pose.centre_vox, r.radius_vox});
+      c.piece = static_cast<int>(by_label[l].size());
+      r.candidate.piece = c.piece;
+      by_label[l].push_back(a.particles.size());
+      a.candidates.candidates.push_back(std::move(c));
+      a.particles.push_back(std::move(r));
+      ++m.added;
+    }
+  }
+  return m;
 }
 
 // For each body, the other bodies whose centres are closer than `reach_vox` (sorted by z, a sweep over the window).
@@ -1009,6 +1162,11 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
         r.candidate.mask.reset();
       }
     });
+    std::optional<MissedSpheres> missed;
+    if (sphere && p.missed_spheres) {
+      missed = find_missed_spheres(reader, seg, co, p, shape, by_label, a);
+      edge.resize(a.particles.size());
+    }
     auto with_neighbours = [&](const std::vector<ContactBody>& bodies, const std::vector<char>& usable,
                                double reach_vox, auto&& fn) {
       for_each_with_neighbours(reader, seg, co, by_label, bodies, usable, reach_vox, fn);
@@ -1076,9 +1234,13 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
     std::sort(box_voxels.begin(), box_voxels.end());
     const double box_sum = std::accumulate(box_voxels.begin(), box_voxels.end(), 0.0);
     const double box_median = box_voxels.empty() ? 0.0 : box_voxels[box_voxels.size() / 2];
-    report.note(stage, fmt::format("{} particles, {} with overlap < {:.2f}{}; crops {:.3g} voxels a pass (a box's "
+    const std::string missed_note =
+        missed ? fmt::format("; {} spheres added from {} seeds in the grey the first fits leave unexplained",
+                             missed->added, missed->seeds)
+               : std::string();
+    report.note(stage, fmt::format("{} particles, {} with overlap < {:.2f}{}{}; crops {:.3g} voxels a pass (a box's "
                                    "median {:.3g})",
-                                   a.particles.size(), low, p.match.overlap_bent,
+                                   a.particles.size(), low, p.match.overlap_bent, missed_note,
                                    second ? fmt::format("; second pass: {}arm cylinders with the neighbours modelled",
                                                         p.refine_with_neighbours ? "poses re-refined, " : "")
                                    : second_sphere ? fmt::format("; second pass ({} sweep{}): each sphere with its "

@@ -75,6 +75,8 @@ inline constexpr std::uint32_t truncated_tube = 1u << 3;
 inline constexpr std::uint32_t split_piece = 1u << 4;
 inline constexpr std::uint32_t split_failed = 1u << 5;
 inline constexpr std::uint32_t truncated_floor = 1u << 6;
+// a sphere found in the grey the fitted spheres leave unexplained (ct/missed_spheres.hpp), not in a core
+inline constexpr std::uint32_t residual_seed = 1u << 7;
 inline constexpr std::uint32_t multi = multi_volume | multi_arms;
 inline constexpr std::uint32_t truncated = truncated_border | truncated_tube | truncated_floor;
 }  // namespace candidate_flag
@@ -135,6 +137,12 @@ CandidateSet classify_components(const RunLabels& rl, const CandidateParams& p,
 std::vector<Candidate> split_component(const RunLabels& rl, std::uint32_t label, const CandidateParams& p,
                                        const std::optional<TubeFit>& tube = std::nullopt,
                                        const Mask* foreground = nullptr);
+// A piece of component `label`'s core given as a mask (volume coordinates in its offset, of any box within the
+// labelled volume): classified as a whole component is (voxels, centroid, box, core_ratio against
+// p.expected_core_voxels, the truncated flags), label set, `mask` the piece on its own box. No voxel: voxels = 0,
+// no mask.
+Candidate candidate_from_mask(const Mask& piece, const RunLabels& rl, std::uint32_t label, const CandidateParams& p,
+                              const std::optional<TubeFit>& tube = std::nullopt);
 // classify_components, then (with p.split) every multi component replaced by its pieces (split with the
 // reference V), in label order.
 CandidateSet find_candidates(const RunLabels& rl, const CandidateParams& p,

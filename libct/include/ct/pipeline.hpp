@@ -177,6 +177,12 @@ struct AnalyzeParams {
   // must also exceed 3 × the fits' σ (t3's scatter, 0.58, fails that).
   double polydisperse_erosion_fraction = 0.25;      // the second analysis runs with this set to 0 (no third)
   double polydisperse_p10_ratio = 0.95;
+  // Spheres: after the first fits, one more pass over the crops looks for spheres the segmentation lost (too small
+  // or too faint to leave a core of their own) in the grey the fitted spheres leave unexplained (missed_spheres.hpp)
+  // and fits a sphere from each seed with the spheres around it and the container in the model; a fit is kept when
+  // it converged within d/2 of its seed, has a radius within [0.6, 1.4] × d/2 and is no duplicate (centres farther
+  // apart than 0.75 × the radii's sum). Candidates flagged residual_seed.
+  bool missed_spheres = true;
   MatchOptions match{};
   bool bends = true;                // hexapods: fit the arms and give the bend angles
   ArmPoints arm_points = ArmPoints::cylinder;
