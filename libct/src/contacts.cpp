@@ -745,6 +745,7 @@ std::vector<Contact> detect_contacts(io::SlabReader& reader, std::span<const Con
   std::vector<std::size_t> order(cand.size());
   std::iota(order.begin(), order.end(), std::size_t{0});
   std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) { return zr[x].first < zr[y].first; });
+  io::SlabBufferU16 buffer;
   for (std::size_t q0 = 0; q0 < order.size();) {
     const index_t w0 = std::max<index_t>(0, zr[order[q0]].first);
     index_t w1 = w0;
@@ -757,8 +758,7 @@ std::vector<Contact> detect_contacts(io::SlabReader& reader, std::span<const Con
     }
     w1 = std::min(std::max(w1, w0 + 1), sh.nz);
     if (w0 >= sh.nz) break;  // boxes wholly above the volume: nothing to read (their level stays −1)
-    const Volume<std::uint16_t> slab = read_slab_u16(reader, w0, w1 - w0);
-    test_range(slab.view(), bodies, cand, batch, d_vox, tube, floor, opt, out);
+    test_range(buffer.read(reader, w0, w1 - w0), bodies, cand, batch, d_vox, tube, floor, opt, out);
     q0 = q1;
   }
   return out;

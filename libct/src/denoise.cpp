@@ -55,14 +55,16 @@ void GaussianSmoothedReader::read_impl(index_t z0, index_t n, void* dst) {
   const Shape sh = info_.shape;
   const index_t h = static_cast<index_t>(kernel_.size() / 2), ny = sh.ny, nx = sh.nx, plane = ny * nx;
   const index_t a = std::max<index_t>(0, z0 - h), b = std::min(sh.nz, z0 + n + h);
-  const Volume<std::uint16_t> in = io::read_slab_u16(base_, a, b - a);
+  const VolumeView<const std::uint16_t> in = in_.read(base_, a, b - a);
   const float* k = kernel_.data();
-  // along x, then y (each slice of the read), then z (the n slices asked for)
-  std::vector<float> t1(std::size_t((b - a) * plane)), t2(t1.size());
+  // along x, then y (each slice of the read), then z (the n slices asked for); the buffers kept from read to read
+  if (t1_.size() < std::size_t((b - a) * plane)) t1_.resize(std::size_t((b - a) * plane)), t2_.resize(t1_.size());
+  float* t1 = t1_.data();
+  float* t2 = t2_.data();
 #pragma omp parallel for schedule(static)
   for (index_t r = 0; r < (b - a) * ny; ++r) {
     const std::uint16_t* row = in.data() + r * nx;
-    float* out = t1.data() + r * nx;
+    float* out = t1 + r * nx;
     for (index_t x = 0; x < nx; ++x) {
       float s = 0;
       for (index_t d = -h; d <= h; ++d) s += k[d + h] * float(row[std::clamp<index_t>(x + d, 0, nx - 1)]);
@@ -72,7 +74,7 @@ void GaussianSmoothedReader::read_impl(index_t z0, index_t n, void* dst) {
 #pragma omp parallel for schedule(static)
   for (index_t r = 0; r < (b - a) * ny; ++r) {
     const index_t i = r / ny, j = r % ny;
-    float* out = t2.data() + r * nx;
+    float* out = t2 + r * nx;
     for (index_t x = 0; x < nx; ++x) {
       float s = 0;
       for (index_t d = -h; d <= h; ++d) s += k[d + h] * t1[std::size_t(i * plane + std::clamp<index_t>(j + d, 0, ny - 1) * nx + x)];

@@ -21,6 +21,43 @@ void FloorOptions::validate() const {
   if (min_disc_voxels < 1) throw ParameterError(fmt::format("floor min_disc_voxels = {} must be ≥ 1", min_disc_voxels));
 }
 
+namespace {
+
+// One slice's disc: its voxel count, the value of rank ⌊percentile · (n − 1)⌋ and of rank ⌊(n − 1) / 2⌋ among its
+// values in increasing order (what std::nth_element gives), from a count of the 65 536 values: O(voxels + 65 536),
+// against the two selections' ~6 passes over a copy of the disc.
+struct DiscStats {
+  index_t voxels = 0;
+  double percentile = 0, median = 0;
+};
+DiscStats disc_stats(VolumeView<const std::uint16_t> v, MaskView disc, index_t i, double percentile) {
+  std::vector<std::uint32_t> count(65536, 0);
+  DiscStats st;
+  for (index_t j = 0; j < v.ny(); ++j) {
+    const std::uint16_t* row = v.row(i, j);
+    const std::uint8_t* in = disc.row(i, j);
+    for (index_t k = 0; k < v.nx(); ++k)
+      if (in[k]) ++count[row[k]], ++st.voxels;
+  }
+  if (st.voxels == 0) return st;
+  const auto q = static_cast<std::uint64_t>(std::floor(percentile * double(st.voxels - 1)));
+  const auto mid = static_cast<std::uint64_t>((st.voxels - 1) / 2);
+  std::uint64_t below = 0;  // values smaller than the current one
+  bool have_q = false;
+  for (std::size_t g = 0; g < count.size(); ++g) {
+    const std::uint64_t upto = below + count[g];
+    if (!have_q && q < upto) st.percentile = double(g), have_q = true;
+    if (mid < upto) {
+      st.median = double(g);
+      break;
+    }
+    below = upto;
+  }
+  return st;
+}
+
+}  // namespace
+
 std::optional<FloorFit> find_floor(io::SlabReader& reader, std::uint16_t threshold, const TubeFit* tube,
                                    const FloorOptions& o) {
   o.validate();
@@ -40,35 +77,28 @@ std::optional<FloorFit> find_floor(io::SlabReader& reader, std::uint16_t thresho
   std::vector<double> P;         // the disc's percentile per slice read
   std::vector<double> M;         // and its median
   std::vector<index_t> n_disc;   // its voxels
-  std::vector<std::uint16_t> vals;
   index_t k0 = -1, k1 = -1;      // the slab's run
   const index_t slab = 16;
+  std::vector<DiscStats> stats(static_cast<std::size_t>(slab));
+  io::SlabBufferU16 buffer;
   for (index_t z0 = 0; z0 < sh.nz; z0 += slab) {
     const index_t n = std::min(slab, sh.nz - z0);
-    const Volume<std::uint16_t> v = io::read_slab_u16(reader, z0, n);
+    const VolumeView<const std::uint16_t> v = buffer.read(reader, z0, n);
     // the discs of the slab's slices: mask_tube's bore (radial distance < inner − margin), row intervals
     Mask disc(v.shape());
     std::fill_n(disc.data(), disc.size(), std::uint8_t{1});
     if (tube) mask_tube(*tube, o.disc_margin_vox, disc.view(), z0);
+    // each slice's statistics at once (one slice per thread), then the slices in order as they were read
+#pragma omp parallel for schedule(static)
+    for (index_t i = 0; i < n; ++i) stats[std::size_t(i)] = disc_stats(v, disc.view(), i, o.percentile);
     bool done = false;
     for (index_t i = 0; i < n && !done; ++i) {
       const index_t z = z0 + i;
-      vals.clear();
-      for (index_t j = 0; j < sh.ny; ++j) {
-        const std::uint16_t* row = v.view().row(i, j);
-        const std::uint8_t* in = disc.view().row(i, j);
-        for (index_t k = 0; k < sh.nx; ++k)
-          if (in[k]) vals.push_back(row[k]);
-      }
-      n_disc.push_back(static_cast<index_t>(vals.size()));
-      if (static_cast<index_t>(vals.size()) < o.min_disc_voxels) return std::nullopt;
-      const std::size_t q = static_cast<std::size_t>(std::floor(o.percentile * double(vals.size() - 1)));
-      std::nth_element(vals.begin(), vals.begin() + static_cast<std::ptrdiff_t>(q), vals.end());
-      P.push_back(double(vals[q]));
-      const std::size_t mid = (vals.size() - 1) / 2;
-      std::nth_element(vals.begin() + static_cast<std::ptrdiff_t>(q), vals.begin() + static_cast<std::ptrdiff_t>(mid),
-                       vals.end());
-      M.push_back(double(vals[mid]));
+      const DiscStats& st = stats[std::size_t(i)];
+      n_disc.push_back(st.voxels);
+      if (st.voxels < o.min_disc_voxels) return std::nullopt;
+      P.push_back(st.percentile);
+      M.push_back(st.median);
       const bool is_floor = P.back() > double(threshold);
       if (k0 < 0) {
         if (is_floor) k0 = k1 = z;

@@ -178,11 +178,12 @@ Segmentation segment_scan(io::SlabReader& reader, const SegmentParams& p, RunRep
     Histogram h;
     report.run(stage, [&] {
       std::vector<OtsuResult> slices;
+      io::SlabBufferU16 buffer;
       for (index_t z0 = 0; z0 < shape.nz; z0 += slab) {
-        const auto v = io::read_slab_u16(r, z0, std::min(slab, shape.nz - z0));
-        h.add(histogram(v.view()));
+        const auto v = buffer.read(r, z0, std::min(slab, shape.nz - z0));
+        h.add(histogram(v));
         if (p.threshold_mode == ThresholdMode::otsu_per_slice) {
-          auto sl = otsu_slices(v.view());
+          auto sl = otsu_slices(v);
           slices.insert(slices.end(), sl.begin(), sl.end());
         }
       }
@@ -358,15 +359,16 @@ Segmentation segment_scan(io::SlabReader& reader, const SegmentParams& p, RunRep
       for (index_t i = 0; i < eroded.nz(); ++i)
         std::copy_n(eroded.row(i, 0), shape.ny * shape.nx, out.core->row(eroded.offset().z + i, 0));
     };
+    io::SlabBufferU16 buffer;
     for (index_t z0 = 0; z0 < shape.nz; z0 += slab) {
       const index_t n = std::min(slab, shape.nz - z0);
-      const auto v = io::read_slab_u16(src, z0, n);
+      const auto v = buffer.read(src, z0, n);
       if (bin.nz() != n) bin = Mask::uninitialized(v.shape(), info.spacing);
       if (p.threshold_mode == ThresholdMode::otsu_per_slice) {
         std::vector<std::uint16_t> t(out.slice_thresholds.begin() + z0, out.slice_thresholds.begin() + z0 + n);
-        bin = binarize_per_slice(v.view(), t);
+        bin = binarize_per_slice(v, t);
       } else {
-        binarize_into(v.view(), out.threshold, bin.view());
+        binarize_into(v, out.threshold, bin.view());
       }
       if (out.tube) mask_tube(*out.tube, p.tube_margin_vox, bin.view(), z0);
       if (out.floor) mask_floor(*out.floor, p.floor_margin_vox, bin.view(), z0);

@@ -6,8 +6,8 @@
 // normalised; the borders replicated), computed from slices [z0 − h, z0 + n + h) of the base reader (h = ⌈3σ⌉,
 // clipped to the volume), rounded to the nearest integer; 16-bit out (an 8-bit base is widened). Along z the
 // kernel runs over the slices the read holds, so every slice is the same whatever slab size the caller asks for
-// (the halo is always read). Memory per read: (n + 2h) slices of the base as uint16 and twice as float (the x and y
-// passes), 10 bytes per voxel of them.
+// (the halo is always read). Memory: (n + 2h) slices of the largest read so far, as uint16 and twice as float (the x
+// and y passes), 10 bytes per voxel of them, kept from read to read (no fresh pages per read).
 // Deterministic for any thread count (OpenMP over rows, no reduction).
 #pragma once
 #include <vector>
@@ -35,6 +35,8 @@ class GaussianSmoothedReader final : public io::SlabReader {
   io::SlabReader& base_;
   double sigma_;
   std::vector<float> kernel_;  // 2h + 1 weights
+  io::SlabBufferU16 in_;       // the base's slices of a read, and the x and y passes: kept from read to read
+  std::vector<float> t1_, t2_;
 };
 
 }  // namespace ct

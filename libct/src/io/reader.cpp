@@ -2,6 +2,7 @@
 
 #include <fmt/core.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -57,6 +58,26 @@ AnyVolume SlabReader::read_all() {
     case DType::f32: return read_slab<float>(0, nz);
   }
   throw InputError("'" + info_.source + "': unknown dtype");
+}
+
+VolumeView<const std::uint16_t> SlabBufferU16::read(SlabReader& r, index_t z0, index_t n) {
+  const VolumeInfo& info = r.info();
+  if (info.dtype != DType::u16 && info.dtype != DType::u8)
+    throw InputError(fmt::format("'{}' holds {} voxels; 8- or 16-bit integer CT data expected", info.source,
+                                 dtype_name(info.dtype)));
+  const index_t plane = info.shape.ny * info.shape.nx;
+  // (a range outside the volume is refused by read() before it writes)
+  const auto count = static_cast<std::size_t>(std::clamp<index_t>(n, 0, info.shape.nz) * plane);
+  if (wide_.size() < count) wide_.resize(count);
+  if (info.dtype == DType::u16) {
+    r.read(z0, n, wide_.data());
+  } else {
+    if (narrow_.size() < count) narrow_.resize(count);
+    r.read(z0, n, narrow_.data());
+    std::copy_n(narrow_.data(), count, wide_.data());
+  }
+  return VolumeView<const std::uint16_t>(wide_.data(), {n, info.shape.ny, info.shape.nx}, info.shape.nx, plane,
+                                         info.spacing, {z0, 0, 0});
 }
 
 Volume<std::uint16_t> read_slab_u16(SlabReader& r, index_t z0, index_t n) {

@@ -31,6 +31,7 @@
 #include <string>
 #include <string_view>
 #include <type_traits>
+#include <vector>
 
 #include "ct/error.hpp"
 #include "ct/volume.hpp"
@@ -116,6 +117,20 @@ class SlabReader {
 // Slices [z0, z0 + n) as uint16: 16-bit files as they are, 8-bit files widened (value kept); InputError naming the
 // file for any other dtype. For the stages that take integer CT data of either width.
 Volume<std::uint16_t> read_slab_u16(SlabReader& r, index_t z0, index_t n);
+
+// read_slab_u16 into one buffer kept from read to read: a streamed pass then writes its slab memory once, not once
+// per slab (a slab beyond malloc's mmap threshold is a fresh mapping each time, and every page of it faults on its
+// first write: bench_memory's first touch, 0.9 GB/s on one thread here, against 8 GB/s for the read itself from
+// the page cache). The view is valid until the next read(); offset (z0, 0, 0), the reader's spacing. The same
+// errors as read_slab_u16.
+class SlabBufferU16 {
+ public:
+  VolumeView<const std::uint16_t> read(SlabReader& r, index_t z0, index_t n);
+
+ private:
+  std::vector<std::uint16_t> wide_;
+  std::vector<std::uint8_t> narrow_;
+};
 
 // The format of a path: a folder is a TIFF stack; otherwise the extension, case-insensitive (.raw/.bin/.json -> raw,
 // .tif/.tiff -> tiff, .h5/.hdf5/.hdf/.he5 -> hdf5, .vol/.xtekVolume/.vgi -> nikon), and for other extensions the
