@@ -28,7 +28,9 @@
 // slab should be a few voxels thick (its plateau is F).
 //
 // Conventions: positions in voxels (voxel [i, j, k] at (x, y, z) = (k, j, i)); z_vox is the height of the top
-// surface in voxel coordinates (a voxel centred at z lies below it when z < z_vox).
+// surface in voxel coordinates (a voxel centred at z lies below it when z < z_vox). Cost: per slice read, one count
+// of its disc's 65 536 values (the percentile and the median as exact ranks), the 16 slices of a slab in parallel
+// (the same result for any thread count); memory: one slab of 16 slices (2 bytes per voxel) and its disc mask (1).
 #pragma once
 #include <cstdint>
 #include <optional>
