@@ -710,15 +710,6 @@ void refine_sphere(ParticleCrop& crop, const Candidate& cand, bool crop_shared, 
   r.match.particle_level = f.particle_level;
 }
 
-// The spheres the first pass missed (AnalyzeParams::missed_spheres; missed_spheres.hpp): one more pass over the
-// crops. In each crop whose own spheres all have a first fit, the residual seeds of the grey against every fitted
-// sphere reaching into it (a failed one: a ball of d/2 at its core's centroid), the container and its halo left
-// out; a sphere fitted from each seed with its surroundings modelled (its candidate: the voxels within 1 of the seed,
-// flagged residual_seed) is kept
-// by the rule in pipeline.hpp and when its centre lies inside the crop (a voxel from its faces; the ball may reach
-// beyond: a sphere the segmentation lost lies beside a component, at the edge of its crop). The new candidates and particles are
-// appended in label order, a sphere found from two crops once (the same for any thread count); by_label extended.
-// Cost: Σ over crops of (crop voxels × the balls reaching into it).
 // The fraction of a crop's voxels within `radius_vox` of `centre_vox` above `threshold` (1 when none lies inside).
 double ball_overlap(VolumeView<const std::uint16_t> grey, const Eigen::Vector3d& centre_vox, double radius_vox,
                     double threshold) {
@@ -734,6 +725,14 @@ double ball_overlap(VolumeView<const std::uint16_t> grey, const Eigen::Vector3d&
   return n ? double(above) / double(n) : 1.0;
 }
 
+// The spheres the first pass missed (AnalyzeParams::missed_spheres; missed_spheres.hpp): one more pass over the
+// crops. In each crop whose own spheres all have a first fit, the residual seeds of the grey against every fitted
+// sphere reaching into it (a failed one: a ball of d/2 at its core's centroid), the container and its halo left
+// out; a sphere fitted from each seed with its surroundings modelled (its candidate: the voxels within 1 of the
+// seed, flagged residual_seed) is kept by the rule in pipeline.hpp and when its centre lies inside the crop (a voxel
+// from its faces; the ball may reach beyond: a sphere the segmentation lost lies beside a component, at the edge of
+// its crop). The new candidates and particles are appended in label order, a sphere found from two crops once (the
+// same for any thread count); by_label extended. Cost: Σ over crops of (crop voxels × the balls reaching into it).
 struct MissedSpheres {
   index_t seeds = 0, added = 0;
 };

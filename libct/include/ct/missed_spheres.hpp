@@ -11,15 +11,15 @@
 //   ρ(x) = g(x) − m(x) on the voxels not excluded (0 on the excluded ones: the container, the crop's unfitted parts)
 // ρ smoothed by a Gaussian of σ_s (separable, truncated at ⌈3σ_s⌉, zero beyond the crop) is a matched filter for a
 // missing ball: a ball of radius R blurred by σ_e keeps P(χ₃ < R / √(σ_s² + σ_e²)) of Δ at its centre (R = 4.4,
-// σ_s = 2, σ_e = 1: 0.80 Δ), while white noise of σ_n keeps σ_n / (2^{3/2} π^{3/4} σ_s^{3/2}) (σ_s = 2: σ_n / 19) and a
+// σ_s = 2, σ_e = 1.04: 0.72 Δ), while white noise of σ_n keeps σ_n / (2^{3/2} π^{3/4} σ_s^{3/2}) (σ_s = 2: σ_n / 19) and a
 // fitted sphere whose radius is off by δ leaves a shell of δ Δ (smoothed: ~δ Δ / 2). A seed is a local maximum of
 // the smoothed ρ (26-neighbourhood; ties to the first in raster order) of at least min_fraction · Δ that lies
 // farther than r_j + margin_vox from every fitted centre. The caller fits a sphere from each seed and keeps the new
 // ones (ct::analyze, AnalyzeParams::missed_spheres).
 //
 // Conventions: points (x, y, z) in voxels of the volume (the crop's offset added), voxel [i, j, k] at
-// (x, y, z) = (k, j, i); distances in x-voxel units (isotropic voxels: the pipeline's spheres). Memory: two float
-// copies of the crop (8 bytes per crop voxel). Deterministic (no threads inside).
+// (x, y, z) = (k, j, i); distances in x-voxel units (isotropic voxels: the pipeline's spheres). Memory: one float
+// copy of the crop (4 bytes per crop voxel) and one line. Deterministic (no threads inside).
 #pragma once
 #include <Eigen/Core>
 #include <span>
