@@ -510,3 +510,58 @@ TEST(Analyze, ASphereTheSegmentationLostIsFoundInTheResidual) {
   for (const auto* r : f)
     if (r != small) EXPECT_TRUE(r->flags.find("residual_seed") == std::string::npos);
 }
+
+// Noise holes in a sharp scan's thin arms: at a CNR above the denoising line (3.5) but a PSF σ of 0.5 voxel, every
+// voxel keeps the noise's full σ, the erosion turns each hole into a gap in the core and much of the core falls
+// apart into specks (AnalyzeParams::fragmented_core_fraction). The analysis runs again on the smoothed scan's
+// segmentation and keeps that: more particles found, at the accuracy of the raw grey's fits. The scene: pour-a3.3
+// (30 hexapods in a tube) rendered sharp and noisy.
+TEST(Analyze, CoresBrokenByNoiseAreSegmentedAgainOnTheSmoothedScan) {
+  const synth::Scene scene = synth::read_scene(scene_dir("pour-a3.3") / "scene.json");
+  synth::RenderParams rp;
+  rp.blur_sigma_vox = 0.5;
+  rp.noise_sigma = 4000;  // contrast 20 000: CNR 5
+  rp.seed = 11;
+  const Volume<std::uint16_t> v = synth::render_slab(scene, rp, 0, scene.volume.shape.nz);
+  AnalyzeParams p;
+  p.segment.d_mm = scene.shapes.at(0).d_mm;
+  p.segment.L_mm = scene.shapes.at(0).L_mm;
+  p.contacts = false;
+  auto run = [&](double fraction) {
+    AnalyzeParams q = p;
+    q.fragmented_core_fraction = fraction;
+    io::MemoryReader r(v.view(), "pour-a3.3, sharp and noisy");
+    RunReport rep;
+    return analyze(r, q, rep);
+  };
+  const synth::Truth truth = synth::compute_truth(scene);
+  std::vector<Eigen::Vector3d> centres;
+  for (const auto& t : truth.particles) centres.push_back(t.centre_vox);
+  auto matched = [&](const Analysis& a) {  // the fitted particles' centres against the true ones
+    std::vector<Eigen::Vector3d> found;
+    for (const auto& r : a.particles) found.push_back(r.failed() ? Eigen::Vector3d::Constant(-1e6) : r.pose.centre_vox);
+    return match_centres(centres, found, 5.0);
+  };
+  const Analysis without = run(0.0), with = run(AnalyzeParams{}.fragmented_core_fraction);
+  EXPECT_FALSE(without.segmentation.denoised) << "measured CNR " << without.segmentation.noise.cnr;
+  EXPECT_GT(speck_fraction(without.segmentation), 0.05)
+      << without.segmentation.specks_removed << " specks, " << without.segmentation.components.n_components
+      << " components, " << without.segmentation.core_voxels << " core voxels";
+  const CentreMatch m0 = matched(without), m = matched(with);
+  // measured: the raw segmentation fits none of the 30; the smoothed one all, centre median 0.049 voxel, orientation
+  // 0.18° (the fits on the raw grey at a CNR of 5)
+  EXPECT_LT(m0.pairs.size(), 15u);
+  EXPECT_TRUE(with.fragmented_rerun);
+  EXPECT_FALSE(with.fragmented_rerun_rejected);
+  EXPECT_TRUE(with.segmentation.denoised);
+  ASSERT_EQ(m.pairs.size(), 30u);
+  EXPECT_TRUE(m.spurious.empty());
+  std::vector<double> ce, oe;
+  for (const auto& [ti, fi] : m.pairs) {
+    const auto& r = with.particles[fi];
+    ce.push_back((r.pose.centre_vox - truth.particles[ti].centre_vox).norm());
+    oe.push_back(orientation_error_deg(r.pose.R, truth.particles[ti].R));
+  }
+  EXPECT_LT(percentiles(ce).median, 0.1);
+  EXPECT_LT(percentiles(oe).median, 0.3);
+}

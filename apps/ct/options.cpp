@@ -137,6 +137,10 @@ void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a) {
   cmd.add_option("--multi-ratio", a.multi_ratio, "a core this many times one particle's holds several particles")
       ->capture_default_str()->group("Measurement");
   cmd.add_flag("--no-split", a.no_split, "do not split components that hold several particles")->group("Measurement");
+  cmd.add_option("--fragmented-core-fraction", a.fragmented_core_fraction,
+                 "segmented on the raw scan, more than this fraction of the core voxels in specks (noise holes in "
+                 "thin arms): the analysis again on the smoothed scan's segmentation, kept when it fits more (0: never)")
+      ->capture_default_str()->group("Measurement");
   cmd.add_option("--polydisperse-erosion-fraction", a.polydisperse_erosion_fraction,
                  "spheres whose fitted diameters spread (p10 below 0.95 × the median) are analysed again with this "
                  "erosion (fraction of d; 0: never; only with the default erosion)")
@@ -194,6 +198,7 @@ AnalyzeParams AnalyzeArgs::params() const {
   p.match.psf_sigma_vox = psf_sigma_vox;
   p.multi_volume_ratio = multi_ratio;
   p.split = !no_split;
+  p.fragmented_core_fraction = fragmented_core_fraction;
   p.polydisperse_erosion_fraction = polydisperse_erosion_fraction;
   p.sphere_passes = sphere_passes;
   p.missed_spheres = !no_missed_spheres;

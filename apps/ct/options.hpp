@@ -60,6 +60,7 @@ struct AnalyzeArgs {
        write_skeletons = false, no_edge_width = false, no_missed_spheres = !AnalyzeParams{}.missed_spheres;
   std::string write_labels;  // file name in the output folder, empty: none
   std::optional<double> shear_plane_z_vox;
+  double fragmented_core_fraction = AnalyzeParams{}.fragmented_core_fraction;
   double polydisperse_erosion_fraction = AnalyzeParams{}.polydisperse_erosion_fraction;
   int sphere_passes = AnalyzeParams{}.sphere_passes;
   double psf_sigma_vox = 1.0, multi_ratio = 1.5, contact_box_d = 0.6, contact_fraction = kContactFraction,

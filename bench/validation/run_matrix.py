@@ -11,7 +11,7 @@ DIR/<name>/score.json`. Writes DIR/matrix.csv (one row per scene), DIR/matrix.md
 (recall and contact F1 against CNR and against the container fraction). Exits 1 when any render / analyze / score
 failed (each failure is printed and recorded in the row's `error`), 0 otherwise.
 
-The two sets differ in seeds (tuning 1–21, held-out 101–113) and in parameter values (container fraction tuning 0.4 /
+The two sets differ in seeds (tuning 1–24, held-out 101–113) and in parameter values (container fraction tuning 0.4 /
 1.0 / 1.4, held-out 0.3 / 0.6 / 1.2 / 1.5; CNR 4 / 8 / 20 vs 2.5 / 3 / 5 / 10 / 30; d 10 / 12 vs 10.5 / 11 voxels;
 PSFs, correlation lengths, artefact amplitudes and FBP settings likewise), so that what is tuned on one is tested on
 the other. `--quick` runs 6 scenes of the set (incl. one FBP scene).
@@ -83,6 +83,11 @@ def tuning_set():
         S("t19-sph-cnr2.5", 19, n=30, cnr=2.5),
         S("t20-hex-cnr3", 20, kind="hexapods", n=16, cnr=3),
         S("t21-hex-cnr2.5", 21, kind="hexapods", n=16, cnr=2.5),
+        # sharp PSFs at a CNR of 4.5-6, where noise holes break thin cores into specks (added after held-out h107)
+        S("t22-hex-cf1.4-cnr4.5-lor0.7", 22, kind="hexapods", d_vox=10, cf=1.4, cnr=4.5, psf="lorentzian",
+          sigma=0.7),
+        S("t23-hex-cf0.4-cnr6-box0.6", 23, kind="hexapods", d_vox=12, cf=0.4, cnr=6, psf="box", sigma=0.6),
+        S("t24-sph-cnr4.5-lor0.6", 24, d_vox=10, cf=1.0, cnr=4.5, psf="lorentzian", sigma=0.6),
     ]
 
 

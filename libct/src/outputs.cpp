@@ -59,6 +59,7 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
                        {"core_voxels", s.core_voxels},
                        {"min_component_voxels", s.min_component_voxels},
                        {"specks_removed", s.specks_removed},
+                       {"speck_voxels", s.speck_voxels},
                        {"components", s.components.n_components},
                        {"denoised", s.denoised},
                        {"not_measured", s.not_measured.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.not_measured)}};
@@ -164,6 +165,9 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
   j["parameters"]["polydisperse_erosion_fraction"] = p.polydisperse_erosion_fraction;
   j["parameters"]["sphere_passes"] = p.sphere_passes;
   j["parameters"]["missed_spheres"] = p.missed_spheres;
+  j["parameters"]["fragmented_core_fraction"] = p.fragmented_core_fraction;
+  j["fragmented_rerun"] = an.fragmented_rerun;
+  j["fragmented_rerun_rejected"] = an.fragmented_rerun_rejected;
   j["polydisperse_rerun"] = an.polydisperse_rerun;
   j["polydisperse_rerun_rejected"] = an.polydisperse_rerun_rejected;
   j["parameters"]["psf_sigma_vox"] = p.match.psf_sigma_vox;

@@ -239,10 +239,12 @@ Segmentation segment_scan(io::SlabReader& reader, const SegmentParams& p, RunRep
       smoothed.emplace(reader, p.denoise_sigma_vox);
       out.denoised = true;
       histogram_pass(*smoothed, "denoise");
-      report.note("denoise", fmt::format("CNR {:.2f} < {}: the segmentation runs on the scan smoothed by a Gaussian of "
-                                         "σ = {} voxel (the fits keep the raw grey); {}",
-                                         out.noise.cnr, p.denoise_below_cnr, p.denoise_sigma_vox,
-                                         report.stages().back().note));
+      report.note("denoise", fmt::format("{}: the segmentation runs on the scan smoothed by a Gaussian of σ = {} "
+                                         "voxel (the fits keep the raw grey); {}",
+                                         std::isinf(p.denoise_below_cnr)
+                                             ? fmt::format("CNR {:.2f}, smoothing asked for at any CNR", out.noise.cnr)
+                                             : fmt::format("CNR {:.2f} < {}", out.noise.cnr, p.denoise_below_cnr),
+                                         p.denoise_sigma_vox, report.stages().back().note));
     } else {
       report.skip("denoise", out.not_measured.empty()
                                  ? fmt::format("CNR {:.2f} ≥ {}", out.noise.cnr, p.denoise_below_cnr)
@@ -389,11 +391,16 @@ Segmentation segment_scan(io::SlabReader& reader, const SegmentParams& p, RunRep
         p.min_component_voxels ? *p.min_component_voxels
                                : static_cast<index_t>(std::floor(p.min_component_fraction *
                                                                  expected_core_voxels(p, info.spacing)));
+    index_t all_voxels = 0, kept_voxels = 0;
+    for (const ComponentStats& c : out.components.stats) all_voxels += c.voxels;
     if (out.min_component_voxels > 0) out.components = remove_small_components(out.components, out.min_component_voxels);
+    for (const ComponentStats& c : out.components.stats) kept_voxels += c.voxels;
     out.specks_removed = before - out.components.n_components;
-    report.note("label", fmt::format("{} components ({}-connected), {} specks < {} voxels dropped",
+    out.speck_voxels = all_voxels - kept_voxels;
+    report.note("label", fmt::format("{} components ({}-connected), {} specks < {} voxels dropped ({:.2f} % of the "
+                                     "core voxels)",
                                      out.components.n_components, static_cast<int>(p.connectivity),
-                                     out.specks_removed, out.min_component_voxels));
+                                     out.specks_removed, out.min_component_voxels, 100.0 * speck_fraction(out)));
   });
   if (!p.keep_core) out.core.reset();
   return out;
@@ -443,6 +450,9 @@ void AnalyzeParams::validate() const {
   if (!(polydisperse_erosion_fraction >= 0 && polydisperse_erosion_fraction < 0.5))
     throw ParameterError(fmt::format("polydisperse erosion fraction {} must lie in [0, 0.5) (0: never)",
                                      polydisperse_erosion_fraction));
+  if (!(fragmented_core_fraction >= 0 && fragmented_core_fraction <= 1))
+    throw ParameterError(fmt::format("fragmented_core_fraction = {} must lie in [0, 1] (0: never)",
+                                     fragmented_core_fraction));
   if (!(polydisperse_p10_ratio > 0 && polydisperse_p10_ratio <= 1))
     throw ParameterError(fmt::format("polydisperse_p10_ratio = {} must lie in (0, 1]", polydisperse_p10_ratio));
   if (sphere_passes < 0 || sphere_passes > 10)
@@ -1093,6 +1103,53 @@ void check_cubic(const io::VolumeInfo& info) {
 }
 
 // The analysis on a reader the caller has chosen (the file, or the scan held in memory).
+Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport& report);
+
+// The particles whose fits did not fail.
+std::ptrdiff_t fitted_particles(const Analysis& x) {
+  return std::count_if(x.particles.begin(), x.particles.end(), [](const ParticleResult& r) { return !r.failed(); });
+}
+
+// AnalyzeParams::fragmented_core_fraction: the second analysis, on the smoothed scan's segmentation, when the first
+// one's cores lay too much in specks; it is returned when it fits more particles (else `a` is marked and nullopt).
+std::optional<Analysis> rerun_if_fragmented(io::SlabReader& reader, const AnalyzeParams& p, RunReport& report,
+                                            Analysis& a) {
+  const Segmentation& seg = a.segmentation;
+  const double f = speck_fraction(seg);
+  if (p.fragmented_core_fraction <= 0 || seg.denoised || !seg.not_measured.empty() ||
+      p.segment.threshold_mode == ThresholdMode::manual || p.segment.denoise_below_cnr <= 0) {
+    report.skip("fragmented cores", seg.denoised ? "segmented on the smoothed scan already"
+                                                 : "not asked for (or a manual threshold, or no smoothing)");
+    return std::nullopt;
+  }
+  if (f <= p.fragmented_core_fraction) {
+    report.skip("fragmented cores", fmt::format("{:.2f} % of the core voxels in specks (≤ {:g} %)", 100 * f,
+                                                100 * p.fragmented_core_fraction));
+    return std::nullopt;
+  }
+  const std::string why = fmt::format("{:.2f} % of the core voxels in specks (> {:g} %): the analysis again with the "
+                                      "segmentation on the smoothed scan",
+                                      100 * f, 100 * p.fragmented_core_fraction);
+  report.run("fragmented cores", [&] { report.note("fragmented cores", why); });
+  AnalyzeParams q = p;
+  q.segment.denoise_below_cnr = std::numeric_limits<double>::infinity();
+  Analysis b = analyze_scan(reader, q, report);
+  const auto n_first = fitted_particles(a), n_second = fitted_particles(b);
+  const bool second = n_second > n_first;
+  // the verdict after the second analysis's stages (which hold a "fragmented cores" line of their own)
+  report.run("fragmented cores", [&] {
+    report.note("fragmented cores", fmt::format("the second analysis (smoothed scan) fitted {} particles, the first "
+                                                "{}: the {} kept",
+                                                n_second, n_first, second ? "second" : "first"));
+  });
+  if (!second) {
+    a.fragmented_rerun_rejected = true;
+    return std::nullopt;
+  }
+  b.fragmented_rerun = true;
+  return b;
+}
+
 Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport& report) {
   Analysis a;
   a.segmentation = segment_scan(reader, p.segment, report);
@@ -1258,6 +1315,7 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
                                                         voxels, a.particles.size(), stage)
                                           : fmt::format("each core's, for the arm points (in '{}'; not kept)", stage));
     });
+  if (std::optional<Analysis> b = rerun_if_fragmented(reader, p, report, a)) return std::move(*b);
   if (sphere && p.polydisperse_erosion_fraction > 0 && !p.segment.erosion_radius_vox &&
       p.segment.erosion_fraction == SegmentParams{}.erosion_fraction) {
     const SizeSpread s = fitted_radius_spread(a.particles, a.pose_variance_factor);
@@ -1277,11 +1335,8 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
       // it fits more spheres. (Correlated noise can join the cores at the lower erosion into a few components whose
       // split pieces fit worse — held-out h102: 35 → 3 components, 37 spheres either way, centre median 0.17 →
       // 0.33 voxel.) The first analysis is held meanwhile (its particles and component runs, no volume).
-      const auto fitted = [](const Analysis& x) {
-        return std::count_if(x.particles.begin(), x.particles.end(), [](const ParticleResult& r) { return !r.failed(); });
-      };
       Analysis b = analyze_scan(reader, q, report);
-      const auto n_first = fitted(a), n_second = fitted(b);
+      const auto n_first = fitted_particles(a), n_second = fitted_particles(b);
       if (n_second <= n_first) {
         report.note("polydisperse spheres",
                     fmt::format("{}; the second analysis fitted {} spheres, the first {}: the first kept", why,

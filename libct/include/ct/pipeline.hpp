@@ -121,9 +121,15 @@ struct Segmentation {
   index_t core_voxels = 0;                     // after erosion
   index_t min_component_voxels = 0;            // speck size used
   index_t specks_removed = 0;
+  index_t speck_voxels = 0;                    // their core voxels
   RunLabels components;                        // the particle candidates, numbered 1..N in raster order
   std::optional<Mask> core;                    // with keep_core
 };
+
+// The fraction of the core voxels that lay in the dropped specks (0 for an empty core).
+inline double speck_fraction(const Segmentation& s) {
+  return s.core_voxels > 0 ? double(s.speck_voxels) / double(s.core_voxels) : 0.0;
+}
 
 // Runs the chain on a volume file (or a MemoryReader). The input must hold 8- or 16-bit integers (InputError
 // otherwise, naming the file); the voxel size must be known (from the file or set on the reader) unless
@@ -175,6 +181,17 @@ struct AnalyzeParams {
   // with their neighbours modelled (sphere_passes) the monodisperse tuning scenes measure 0.984–0.996 (t18 the
   // lowest) and t2 / t7 0.816 / 0.809; 0.95 lies twice the lowest one's distance from 1 below 1, and the spread
   // must also exceed 3 × the fits' σ (t3's scatter, 0.58, fails that).
+  // Cores broken by noise: a CNR above denoise_below_cnr can still leave holes in a sharp scan's thin arms (a
+  // sharp PSF keeps the voxel noise at its full σ), and the erosion turns each hole into a gap in the core; the
+  // pieces under min_component_fraction are dropped as specks and their particles lost. When the segmentation ran on
+  // the raw scan and more than fragmented_core_fraction of the core voxels lay in specks, the analysis runs once more
+  // with the segmentation on the smoothed scan (as below denoise_below_cnr), whose result is kept when it fits more
+  // particles (Analysis::fragmented_rerun / _rejected; report stage "fragmented cores"). 0: never; nor with a
+  // manual threshold or denoise_below_cnr = 0. Chosen on the validation matrix's tuning set (bench/RESULTS.md): the
+  // scenes segmented on the raw scan hold 0–0.6 % of their core voxels in specks, t22 (a Lorentzian PSF of σ 0.7
+  // at a CNR of 4.5) 77 %, where 1 of its 24 hexapods was fitted (24 after the rerun). The line lies low because a
+  // rerun that fits no more is dropped: a needless one costs a second analysis, not accuracy.
+  double fragmented_core_fraction = 0.02;
   double polydisperse_erosion_fraction = 0.25;      // the second analysis runs with this set to 0 (no third)
   double polydisperse_p10_ratio = 0.95;
   // Spheres: after the first fits, one more pass over the crops looks for spheres the segmentation lost (too small
@@ -264,6 +281,11 @@ struct Analysis {
   // The scan's edge width measured on the fitted particles (edge_profile.hpp), against the fits' assumed PSF σ;
   // when asked for and there are particles.
   std::optional<EdgeWidthFit> edge_width;
+  // Cores broken into specks by noise: the result is the second analysis's, segmented on the smoothed scan
+  // (AnalyzeParams::fragmented_core_fraction; segmentation.denoised is then true and the report holds both).
+  bool fragmented_rerun = false;
+  // That second analysis ran but fitted no more particles than this first one, which was kept.
+  bool fragmented_rerun_rejected = false;
   // Polydisperse spheres: the result is the second analysis's, at AnalyzeParams::polydisperse_erosion_fraction
   // (segmentation.erosion_radius_mm is the one used; the run report holds both analyses' stages).
   bool polydisperse_rerun = false;
