@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <map>
+#include <random>
 #include <set>
 #include <sstream>
 
@@ -12,6 +13,7 @@
 
 #include <filesystem>
 
+#include "ct/geometry/segment_distance.hpp"
 #include "ct/io/memory_reader.hpp"
 #include "ct/io/reader.hpp"
 #include "ct/pipeline.hpp"
@@ -22,6 +24,7 @@
 #include "ct/score.hpp"
 #include "ct/synth/render.hpp"
 #include "ct/synth/truth.hpp"
+#include "testutil.hpp"
 
 using namespace ct;
 namespace fs = std::filesystem;
@@ -564,4 +567,64 @@ TEST(Analyze, CoresBrokenByNoiseAreSegmentedAgainOnTheSmoothedScan) {
   }
   EXPECT_LT(percentiles(ce).median, 0.1);
   EXPECT_LT(percentiles(oe).median, 0.3);
+}
+
+// Two interlocked α = 10 hexapods at d = 8 voxels (closest arms 8.5 voxels apart axis to axis, half a voxel of gap):
+// the split of their one component finds no two markers (the junctions' few core voxels never form a level set of
+// their own before the arms join), so one fit lands between them and fails. With reseed_multi_pieces the failed
+// piece is fitted again from its junction seeds: both particles found.
+TEST(Analyze, InterlockedLongHexapodsTheSplitMissesAreFittedFromJunctionSeeds) {
+  std::mt19937_64 rng(1);
+  for (int t = 0; t < 558; ++t) test::random_rotation(rng), test::random_rotation(rng);  // the pair drawn 559th
+  const Eigen::Matrix3d R1 = test::random_rotation(rng), R2 = test::random_rotation(rng);
+  const StarShape s = StarShape::hexapod(2.4, 24.0);  // voxel 0.3 mm: d = 8, L = 80 voxels
+  const Eigen::Vector3d c1(50.3, 50.6, 50.2), c2 = c1 + Eigen::Vector3d(4.3, -13.9, 23.2);
+  double gap = 1e9;
+  const double h = s.arm_half_length_mm() / 0.3;
+  for (const auto& a : s.arms)
+    for (const auto& b : s.arms)
+      gap = std::min(gap, closest_points_segments(c1, c1 + h * (R1 * a), c2, c2 + h * (R2 * b)).distance - 8.0);
+  ASSERT_GT(gap, 0.3) << "the two particles do not overlap";
+  ASSERT_LT(gap, 1.0) << "and interlock closely";
+  synth::Scene scene;
+  scene.volume.voxel_mm = 0.3;
+  scene.volume.shape = {150, 120, 110};
+  scene.shapes = {s};
+  for (int q = 0; q < 2; ++q) {
+    synth::SceneParticle p;
+    p.id = q;
+    p.centre_mm = scene.volume.to_mm(q ? c2 : c1);
+    p.R = q ? R2 : R1;
+    scene.particles.push_back(p);
+  }
+  synth::RenderParams rp;
+  rp.blur_sigma_vox = 1.0;
+  rp.noise_sigma = 2000;  // 10 % of the contrast
+  rp.seed = 3;
+  const Volume<std::uint16_t> v = synth::render_slab(scene, rp, 0, scene.volume.shape.nz);
+  auto run = [&](bool reseed) {
+    AnalyzeParams p;
+    p.segment.d_mm = 2.4;
+    p.segment.L_mm = 24.0;
+    p.contacts = false;
+    p.reseed_multi_pieces = reseed;
+    io::MemoryReader r(v.view(), "two interlocked hexapods");
+    RunReport rep;
+    return analyze(r, p, rep);
+  };
+  const Analysis without = run(false), with = run(true);
+  ASSERT_EQ(without.segmentation.components.n_components, 1);
+  ASSERT_EQ(without.particles.size(), 1u);
+  EXPECT_TRUE(without.particles[0].failed()) << "the split fails and one fit lands between them";
+  ASSERT_EQ(with.particles.size(), 2u);
+  const Eigen::Vector3d c[2] = {c1, c2};
+  const Eigen::Matrix3d R[2] = {R1, R2};
+  for (const ParticleResult& r : with.particles) {
+    EXPECT_FALSE(r.failed()) << r.flags;
+    EXPECT_NE(r.flags.find("junction_seed"), std::string::npos) << r.flags;
+    const int q = (r.pose.centre_vox - c[0]).norm() < (r.pose.centre_vox - c[1]).norm() ? 0 : 1;
+    EXPECT_LT((r.pose.centre_vox - c[q]).norm(), 0.2) << q;
+    EXPECT_LT(orientation_error_deg(r.pose.R, R[q]), 0.2) << q;
+  }
+  EXPECT_GT((with.particles[0].pose.centre_vox - with.particles[1].pose.centre_vox).norm(), 20.0) << "one each";
 }

@@ -503,4 +503,5 @@ TEST(Candidates, ResidualSeedsFindTheUnfittedSphere) {
   EXPECT_EQ(c.box_lo, (Offset{105, 206, 307}));
   EXPECT_NEAR((c.centroid_vox - Vector3d(307.5, 206, 105)).norm(), 0.0, 1e-12);
   EXPECT_EQ(candidate_flags_string(candidate_flag::residual_seed), "residual_seed");
+  EXPECT_EQ(candidate_flags_string(candidate_flag::junction_seed | candidate_flag::split_piece), "split_piece|junction_seed");
 }

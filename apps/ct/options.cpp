@@ -149,6 +149,9 @@ void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a) {
                  "spheres: sweeps of the refit with the neighbours and the container in the model (0: the first fit, "
                  "neighbours masked)")
       ->capture_default_str()->group("Measurement");
+  cmd.add_flag("--no-reseed", a.no_reseed,
+               "hexapods: do not fit a failed split piece of several particles' core again from its junction seeds")
+      ->group("Measurement");
   cmd.add_flag("--no-missed-spheres", a.no_missed_spheres,
                "spheres: do not look for spheres the segmentation lost in the grey the fits leave unexplained")
       ->group("Measurement");
@@ -202,6 +205,7 @@ AnalyzeParams AnalyzeArgs::params() const {
   p.polydisperse_erosion_fraction = polydisperse_erosion_fraction;
   p.sphere_passes = sphere_passes;
   p.missed_spheres = !no_missed_spheres;
+  p.reseed_multi_pieces = !no_reseed;
   p.bends = !no_bends;
   p.arm_points = parse_arm_points(arm_points);
   p.skeleton.preserve_thin = true;

@@ -57,7 +57,8 @@ struct AnalyzeArgs {
   SegmentArgs seg;
   std::string arm_points = "cylinder";
   bool no_bends = false, no_split = false, no_contacts = false, no_analyses = false, pictures = false,
-       write_skeletons = false, no_edge_width = false, no_missed_spheres = !AnalyzeParams{}.missed_spheres;
+       write_skeletons = false, no_edge_width = false, no_missed_spheres = !AnalyzeParams{}.missed_spheres,
+       no_reseed = !AnalyzeParams{}.reseed_multi_pieces;
   std::string write_labels;  // file name in the output folder, empty: none
   std::optional<double> shear_plane_z_vox;
   double fragmented_core_fraction = AnalyzeParams{}.fragmented_core_fraction;

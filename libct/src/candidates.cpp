@@ -16,9 +16,9 @@
 namespace ct {
 
 std::string candidate_flags_string(std::uint32_t flags) {
-  static constexpr std::array<const char*, 8> names{"multi_volume", "multi_arms",   "truncated_border",
+  static constexpr std::array<const char*, 9> names{"multi_volume", "multi_arms",   "truncated_border",
                                                     "truncated_tube", "split_piece", "split_failed",
-                                                    "truncated_floor", "residual_seed"};
+                                                    "truncated_floor", "residual_seed", "junction_seed"};
   std::string s;
   for (std::size_t b = 0; b < names.size(); ++b)
     if (flags & (1u << b)) {

@@ -165,6 +165,7 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
   j["parameters"]["polydisperse_erosion_fraction"] = p.polydisperse_erosion_fraction;
   j["parameters"]["sphere_passes"] = p.sphere_passes;
   j["parameters"]["missed_spheres"] = p.missed_spheres;
+  j["parameters"]["reseed_multi_pieces"] = p.reseed_multi_pieces;
   j["parameters"]["fragmented_core_fraction"] = p.fragmented_core_fraction;
   j["fragmented_rerun"] = an.fragmented_rerun;
   j["fragmented_rerun_rejected"] = an.fragmented_rerun_rejected;

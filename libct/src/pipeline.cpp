@@ -12,6 +12,7 @@
 #include "ct/io/memory_reader.hpp"
 #include "ct/particle.hpp"
 #include "ct/pose.hpp"
+#include "ct/junction_seeds.hpp"
 #include "ct/missed_spheres.hpp"
 
 namespace ct {
@@ -866,6 +867,112 @@ MissedSpheres find_missed_spheres(io::SlabReader& reader, const Segmentation& se
   return m;
 }
 
+// Hexapods: the split pieces whose fit failed and whose core holds at least multi_volume_ratio × the fitted
+// particles' median core (AnalyzeParams::reseed_multi_pieces: several interlocked particles the watershed could not
+// separate; their one fit lands between them) are fitted again from junction seeds (junction_seeds.hpp): at each
+// seed the three arm axes from the core around it, then the template match from there, with the first pass's masks.
+// A fit is kept when it did not fail, lies within d of its seed and farther than d from every fitted particle and
+// every fit kept before. The piece's particle becomes its first kept fit; the others are appended to its
+// component (their candidate a copy of the piece's, flagged junction_seed, centroid = the seed).
+struct Reseeded {
+  index_t pieces = 0;  // pieces looked at
+  index_t fitted = 0;  // particles fitted from their seeds
+};
+Reseeded reseed_multi_pieces(io::SlabReader& reader, const Segmentation& seg, const CropOptions& co,
+                             const AnalyzeParams& p, const StarShape& shape, const TemplateModel& model,
+                             index_t reach_vox, std::vector<std::vector<std::size_t>>& by_label, Analysis& a) {
+  const Spacing sp = seg.input.spacing;
+  const double d_vox = shape.d_mm / sp.x_mm;
+  std::vector<double> cores;
+  for (const ParticleResult& r : a.particles)
+    if (!r.failed()) cores.push_back(double(r.candidate.voxels));
+  std::sort(cores.begin(), cores.end());
+  const double one = cores.size() >= 3 ? cores[cores.size() / 2] : a.candidates.reference_core_voxels;
+  std::vector<char> target(a.particles.size(), 0);
+  Reseeded out;
+  for (std::size_t i = 0; i < a.particles.size(); ++i) {
+    target[i] = a.particles[i].failed() && double(a.candidates.candidates[i].voxels) >= p.multi_volume_ratio * one;
+    out.pieces += target[i];
+  }
+  if (out.pieces == 0) return out;
+  std::vector<Eigen::Vector3d> fitted_centres;
+  for (const ParticleResult& r : a.particles)
+    if (!r.failed()) fitted_centres.push_back(r.pose.centre_vox);
+  const double reach_core = 0.5 * shape.L_mm / sp.x_mm - seg.erosion_radius_mm / sp.x_mm;
+  std::vector<std::vector<ParticleResult>> found(a.particles.size());
+  for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
+    const auto jobs = crop_jobs(batch, by_label);
+#pragma omp parallel for schedule(dynamic)
+    for (std::size_t j = 0; j < jobs.size(); ++j) {
+      const std::size_t i = jobs[j].second;
+      if (!target[i]) continue;
+      ParticleCrop& crop = *jobs[j].first;
+      const Candidate& cand = a.candidates.candidates[i];
+      CropMasks cm;
+      crop_masks(crop, cand, by_label[crop.label].size() > 1, seg, p.segment, reach_vox, 0.0, cm);
+      JunctionSeedOptions so;
+      so.sigma_vox = 0.5 * d_vox;
+      so.separation_vox = 2.0 * d_vox;
+      so.max_seeds = int(std::lround(double(cand.voxels) / one)) + 1;
+      AxesOptions ao;
+      ao.inner_vox = 1.5 * d_vox;
+      ao.outer_vox = std::max(ao.inner_vox + 1.0, reach_core);
+      for (const JunctionSeed& s : junction_seeds(cm.own, so)) {
+        const auto R = hexapod_axes_at(cm.own, s.centre_vox, sp, ao);
+        if (!R) continue;
+        Pose init;
+        init.centre_vox = s.centre_vox;
+        init.R = *R;
+        ParticleResult r;
+        r.match = match_template(crop.grey, crop.grey.offset(), cm.foreign, seg.threshold, model, init);
+        r.pose = r.match.pose;
+        r.pose_cov = r.match.pose_cov;
+        r.overlap = r.match.overlap;
+        add_flag(r.flags, r.match.flags);
+        const auto far_from = [&](const Eigen::Vector3d& c) { return (c - r.pose.centre_vox).norm() > d_vox; };
+        // a fit that settled on the crossing arms of its neighbours does not converge, or explains its template badly
+        if (r.failed() || !r.match.converged || r.overlap < p.match.overlap_bent * r.match.expected_overlap ||
+            !r.pose.centre_vox.allFinite() || (r.pose.centre_vox - s.centre_vox).norm() > d_vox ||
+            !std::all_of(fitted_centres.begin(), fitted_centres.end(), far_from) ||
+            !std::all_of(found[i].begin(), found[i].end(),
+                         [&](const ParticleResult& o) { return far_from(o.pose.centre_vox); }))
+          continue;
+        r.candidate = cand;
+        r.candidate.mask.reset();
+        r.candidate.flags |= candidate_flag::junction_seed;
+        r.candidate.centroid_vox = s.centre_vox;
+        r.flags = candidate_flags_string(r.candidate.flags) + (r.flags.empty() ? "" : "|") + r.flags;
+        found[i].push_back(std::move(r));
+      }
+    }
+  });
+  std::vector<Eigen::Vector3d> added;  // across pieces: one particle found from two pieces is kept once
+  for (std::size_t i = 0; i < found.size(); ++i) {
+    bool first = true;
+    for (ParticleResult& r : found[i]) {
+      if (std::any_of(added.begin(), added.end(),
+                      [&](const Eigen::Vector3d& c) { return (c - r.pose.centre_vox).norm() <= d_vox; }))
+        continue;
+      added.push_back(r.pose.centre_vox);
+      ++out.fitted;
+      if (first) {  // the piece's own particle
+        a.particles[i] = std::move(r);
+        first = false;
+        continue;
+      }
+      Candidate c = a.candidates.candidates[i];  // with the piece's mask: the second pass's own core
+      c.flags |= candidate_flag::junction_seed;
+      c.centroid_vox = r.candidate.centroid_vox;
+      c.piece = static_cast<int>(by_label[c.label].size());
+      r.candidate.piece = c.piece;
+      by_label[c.label].push_back(a.particles.size());
+      a.candidates.candidates.push_back(std::move(c));
+      a.particles.push_back(std::move(r));
+    }
+  }
+  return out;
+}
+
 // For each body, the other bodies whose centres are closer than `reach_vox` (sorted by z, a sweep over the window).
 std::vector<std::vector<std::size_t>> neighbour_lists(const std::vector<ContactBody>& bodies, double reach_vox) {
   std::vector<std::size_t> order(bodies.size());
@@ -1225,6 +1332,12 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
       missed = find_missed_spheres(reader, seg, co, p, shape, by_label, a);
       edge.resize(a.particles.size());
     }
+    // the arms of a reseeded particle are fitted in the second pass (the first pass's arm modes are not rerun)
+    std::optional<Reseeded> reseeded;
+    if (!sphere && p.reseed_multi_pieces && (!p.bends || p.arm_points == ArmPoints::cylinder)) {
+      reseeded = reseed_multi_pieces(reader, seg, co, p, shape, *model, reach, by_label, a);
+      edge.resize(a.particles.size());
+    }
     auto with_neighbours = [&](const std::vector<ContactBody>& bodies, const std::vector<char>& usable,
                                double reach_vox, auto&& fn) {
       for_each_with_neighbours(reader, seg, co, by_label, bodies, usable, reach_vox, fn);
@@ -1295,7 +1408,10 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
     const std::string missed_note =
         missed ? fmt::format("; {} spheres added from {} seeds in the grey the first fits leave unexplained",
                              missed->added, missed->seeds)
-               : std::string();
+        : reseeded && reseeded->pieces > 0
+            ? fmt::format("; {} particles fitted from junction seeds in {} failed pieces of several particles' core",
+                          reseeded->fitted, reseeded->pieces)
+            : std::string();
     report.note(stage, fmt::format("{} particles, {} with overlap < {:.2f}{}{}; crops {:.3g} voxels a pass (a box's "
                                    "median {:.3g})",
                                    a.particles.size(), low, p.match.overlap_bent, missed_note,

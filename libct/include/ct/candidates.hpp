@@ -77,6 +77,9 @@ inline constexpr std::uint32_t split_failed = 1u << 5;
 inline constexpr std::uint32_t truncated_floor = 1u << 6;
 // a sphere found in the grey the fitted spheres leave unexplained (ct/missed_spheres.hpp), not in a core
 inline constexpr std::uint32_t residual_seed = 1u << 7;
+// a particle fitted from a junction seed in a failed piece of several particles' core (pipeline.hpp
+// reseed_multi_pieces; ct/junction_seeds.hpp)
+inline constexpr std::uint32_t junction_seed = 1u << 8;
 inline constexpr std::uint32_t multi = multi_volume | multi_arms;
 inline constexpr std::uint32_t truncated = truncated_border | truncated_tube | truncated_floor;
 }  // namespace candidate_flag

@@ -200,6 +200,11 @@ struct AnalyzeParams {
   // it converged within d/2 of its seed, has a radius within [0.6, 1.4] × d/2 and is no duplicate (centres farther
   // apart than 0.75 × the radii's sum). Candidates flagged residual_seed.
   bool missed_spheres = true;
+  // Hexapods: a split piece whose fit failed and whose core holds at least multi_volume_ratio × the fitted
+  // particles' median core is fitted again from junction seeds (junction_seeds.hpp: where the arms meet, the axes
+  // from the core around it, the template match from there); candidates flagged junction_seed. Only with the arms
+  // fitted in the second pass (ArmPoints::cylinder, the default) or no bends.
+  bool reseed_multi_pieces = true;
   MatchOptions match{};
   bool bends = true;                // hexapods: fit the arms and give the bend angles
   ArmPoints arm_points = ArmPoints::cylinder;
