@@ -6,6 +6,8 @@
 // mask_tube + erosion + labelling.
 #include <gtest/gtest.h>
 
+#include <random>
+
 #include <cmath>
 #include <numbers>
 
@@ -446,4 +448,49 @@ TEST(Tube, ThinWallUnderAWideBlurKeepsSaneRadii) {
   EXPECT_NEAR(f->inner_radius_vox, 40.2, 0.5);
   EXPECT_NEAR(f->outer_radius_vox, 42.2, 0.5);
   EXPECT_GT(f->outer_radius_vox - f->inner_radius_vox, 1.0);
+}
+
+// Correlated noise at a low CNR (step 7): a single ray's crossings scatter by about a voxel, and the coaxial fit's rms
+// lies above max_rms_vox. With each ray averaged along the wall the tube is found, and its radii hold. The noise: a
+// white Gaussian field smoothed by a Gaussian of σ 1.2 voxel (separable, here), scaled to σ 8000 per voxel (the wall's contrast 28 000: CNR 3.5).
+TEST(Tube, CorrelatedNoiseAtLowContrastIsAveragedAlongTheWall) {
+  const Scene s = tube_scene(40, 100, {49.37, 50.71, 0.0}, Vector3d::UnitZ(), 40.4, 44.9);
+  RenderParams rp;
+  rp.blur_sigma_vox = 1.3;
+  Volume<std::uint16_t> v = render(s, rp);
+  const Shape sh = v.shape();
+  std::vector<double> n(static_cast<std::size_t>(sh.size()));
+  std::mt19937_64 rng(25);
+  std::normal_distribution<double> g(0.0, 1.0);
+  for (double& x : n) x = g(rng);
+  const double sc = 1.2;
+  std::vector<double> k;
+  for (int q = -4; q <= 4; ++q) k.push_back(std::exp(-0.5 * q * q / (sc * sc)));
+  const index_t stride[3] = {1, sh.nx, sh.nx * sh.ny}, len[3] = {sh.nx, sh.ny, sh.nz};
+  for (int axis = 0; axis < 3; ++axis) {
+    std::vector<double> out(n.size(), 0.0);
+    for (index_t i = 0; i < sh.size(); ++i) {
+      const index_t pos = (i / stride[axis]) % len[axis];
+      for (int q = -4; q <= 4; ++q)
+        if (pos + q >= 0 && pos + q < len[axis]) out[std::size_t(i)] += k[std::size_t(q + 4)] * n[std::size_t(i + q * stride[axis])];
+    }
+    n.swap(out);
+  }
+  double ss = 0;
+  for (double x : n) ss += x * x;
+  const double scale = 8000.0 / std::sqrt(ss / double(n.size()));
+  for (index_t i = 0; i < sh.size(); ++i)
+    v.data()[i] = static_cast<std::uint16_t>(std::clamp(double(v.data()[i]) + scale * n[std::size_t(i)], 0.0, 65535.0));
+  TubeOptions once;
+  once.noisy_ray_average = 0;
+  EXPECT_FALSE(find_in(v, once).has_value()) << "the single rays' crossings alone do not find it";
+  const auto f = find_in(v);
+  ASSERT_TRUE(f.has_value());
+  // measured: rms 0.50 voxel, r_in +0.009, r_out −0.082
+  EXPECT_EQ(f->ray_average, TubeOptions{}.noisy_ray_average);
+  EXPECT_LE(f->rms_residual_vox, TubeOptions{}.max_rms_vox);
+  EXPECT_NEAR(f->inner_radius_vox, 40.4, 0.25);
+  EXPECT_NEAR(f->outer_radius_vox, 44.9, 0.25);
+  EXPECT_NEAR(f->axis_point_vox.x(), 49.37, 0.25);
+  EXPECT_NEAR(f->axis_point_vox.y(), 50.71, 0.25);
 }

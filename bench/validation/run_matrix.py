@@ -88,6 +88,10 @@ def tuning_set():
           sigma=0.7),
         S("t23-hex-cf0.4-cnr6-box0.6", 23, kind="hexapods", d_vox=12, cf=0.4, cnr=6, psf="box", sigma=0.6),
         S("t24-sph-cnr4.5-lor0.6", 24, d_vox=10, cf=1.0, cnr=4.5, psf="lorentzian", sigma=0.6),
+        # a faint container under correlated noise and a wide PSF at a CNR of 3.5 (added after held-out h113)
+        S("t25-hex-cf0.9-cnr3.5-corr1.2-box1.3", 25, kind="hexapods", d_vox=10, cf=0.9, cnr=3.5, corr=1.2,
+          psf="box", sigma=1.3),
+        S("t26-sph-cf0.8-cnr3-corr0.8-g1.3", 26, d_vox=12, cf=0.8, cnr=3, corr=0.8, sigma=1.3),
     ]
 
 

@@ -91,6 +91,7 @@ nlohmann::json segmentation_json(const Segmentation& s, const SegmentParams& p) 
                  {"outer_radius_mm", s.tube->outer_radius_mm},
                  {"rms_residual_vox", s.tube->rms_residual_vox},
                  {"edge_sigma_vox", s.tube->edge_sigma_vox},
+                 {"ray_average", s.tube->ray_average},
                  {"radii_from", s.tube->edge_sigma_vox > 0 ? "wall profile" : "edge crossings"},
                  {"slices_used", s.tube->slices_used}};
   else

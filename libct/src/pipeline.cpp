@@ -302,6 +302,11 @@ Segmentation segment_scan(io::SlabReader& reader, const SegmentParams& p, RunRep
                                          (lower ? fmt::format(", found at the three-class Otsu's lower t = {}",
                                                               out.lower_threshold)
                                                 : std::string()) +
+                                         (out.tube->ray_average > 0
+                                              ? fmt::format(", each ray averaged with {} on either side (noisy "
+                                                            "crossings)",
+                                                            out.tube->ray_average)
+                                              : std::string()) +
                                          (out.tube->upper
                                               ? fmt::format("; split cell: above z = {:.1f} vox the axis through "
                                                             "({:.2f}, {:.2f}, {:.2f})",

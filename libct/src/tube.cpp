@@ -24,6 +24,8 @@ void TubeOptions::validate() const {
     bad(fmt::format("tube min_ray_fraction = {} must be in (0, 1]", min_ray_fraction));
   if (!(max_slice_rms_vox > 0) || !(max_rms_vox > 0))
     bad(fmt::format("tube max_slice_rms_vox = {}, max_rms_vox = {} must be > 0", max_slice_rms_vox, max_rms_vox));
+  if (ray_average < 0 || noisy_ray_average < 0)
+    bad(fmt::format("tube ray_average = {}, noisy_ray_average = {} must be ≥ 0", ray_average, noisy_ray_average));
   if (!(min_inner_radius_vox >= 0) || !(min_wall_vox >= 0))
     bad(fmt::format("tube min_inner_radius_vox = {}, min_wall_vox = {} must be ≥ 0", min_inner_radius_vox,
                     min_wall_vox));
@@ -265,6 +267,26 @@ struct Ray {
   double r(double i) const { return r0 - i * kStep; }
 };
 
+// Each ray's samples replaced by their mean over the rays a − k … a + k (around the circle; NaN samples, outside the
+// slice, left out): along a circular wall this averages the noise and leaves the radial edges where they are.
+void average_along_wall(std::vector<Ray> &rays, int k) {
+  const int n = int(rays.size());
+  std::vector<std::vector<double>> out(rays.size());
+  for (int a = 0; a < n; ++a) {
+    out[std::size_t(a)].assign(rays[std::size_t(a)].v.size(), NAN);
+    for (std::size_t i = 0; i < rays[std::size_t(a)].v.size(); ++i) {
+      double sum = 0;
+      int m = 0;
+      for (int q = -k; q <= k; ++q) {
+        const Ray &o = rays[std::size_t(((a + q) % n + n) % n)];
+        if (i < o.v.size() && !std::isnan(o.v[i])) sum += o.v[i], ++m;
+      }
+      if (m > 0 && !std::isnan(rays[std::size_t(a)].v[i])) out[std::size_t(a)][i] = sum / m;
+    }
+  }
+  for (int a = 0; a < n; ++a) rays[std::size_t(a)].v = std::move(out[std::size_t(a)]);
+}
+
 // A crossing of the level m near sample position x (fractional index), refined by the straight line fitted (least
 // squares) to the samples within ±1 voxel of it, twice re-centred: under noise the first sample pair to cross m lies
 // early (towards the start of the ray). Kept only when the line crosses m with the expected sign of slope within the
@@ -354,12 +376,16 @@ std::optional<SliceRing> ring_in_slice(const Slice &s, double z_phys, std::uint1
     ray.r0 = R + kOutside;
     const index_t n_samp = static_cast<index_t>(std::floor(ray.r0 / kStep)) + 1;
     ray.v.resize(static_cast<std::size_t>(n_samp));
-    double peak = NAN;
     for (index_t i = 0; i < n_samp; ++i) {
       const Vector2d p = outer.c + ray.r(double(i)) * ray.dir;
-      const double v = s.at(p.x(), p.y() / s.ky);
-      ray.v[i] = v;
-      const double r = ray.r(double(i));
+      ray.v[i] = s.at(p.x(), p.y() / s.ky);
+    }
+  }
+  if (o.ray_average > 0) average_along_wall(rays, o.ray_average);
+  for (const Ray &ray : rays) {
+    double peak = NAN;
+    for (std::size_t i = 0; i < ray.v.size(); ++i) {
+      const double r = ray.r(double(i)), v = ray.v[i];
       if (r >= R - 3 && r <= R + 1 && !std::isnan(v)) peak = std::isnan(peak) ? v : std::max(peak, v);
     }
     if (!std::isnan(peak)) peaks.push_back(peak);
@@ -663,8 +689,24 @@ void radii_from_profile(io::SlabReader &reader, const std::vector<index_t> &zs, 
 
 }  // namespace
 
+namespace {
+std::optional<TubeFit> find_tube_once(io::SlabReader &reader, std::uint16_t threshold, const TubeOptions &o);
+}  // namespace
+
 std::optional<TubeFit> find_tube(io::SlabReader &reader, std::uint16_t threshold, const TubeOptions &o) {
   o.validate();
+  std::optional<TubeFit> fit = find_tube_once(reader, threshold, o);
+  if (!fit && o.ray_average == 0 && o.noisy_ray_average > 0) {  // step 7: noisy crossings, averaged along the wall
+    TubeOptions q = o;
+    q.ray_average = o.noisy_ray_average;
+    fit = find_tube_once(reader, threshold, q);
+    if (fit) fit->ray_average = q.ray_average;
+  }
+  return fit;
+}
+
+namespace {
+std::optional<TubeFit> find_tube_once(io::SlabReader &reader, std::uint16_t threshold, const TubeOptions &o) {
   const io::VolumeInfo &info = reader.info();
   if (info.dtype != DType::u16 && info.dtype != DType::u8)
     throw InputError(
@@ -865,6 +907,8 @@ std::optional<TubeFit> find_tube(io::SlabReader &reader, std::uint16_t threshold
 
 namespace {
 // The axis (point in voxel coordinates, direction in the physical frame) of the tube segment holding height z.
+}  // namespace
+
 std::pair<Vector3d, Vector3d> axis_at(const TubeFit &tube, double z_vox) {
   if (tube.upper && z_vox >= tube.split_z_vox) return {tube.upper->axis_point_vox, tube.upper->axis_dir};
   return {tube.axis_point_vox, tube.axis_dir};

@@ -55,6 +55,12 @@
 //      the wall level from noisy maxima lies high); the profile's noise averages out before the fit. Kept
 //      (edge_sigma_vox = σ > 0) when the wall is resolved (r_out − r_in ≥ 1.5σ), its step within a factor 2 of the
 //      crossings' and each radius within 0.75 voxel of the crossings', σ in (0.1, 5); else the crossings' radii stay.
+//   7. Noisy crossings: when no tube is found (steps 1–6 with TubeOptions::ray_average = 0), the search runs once more
+//      with each ray's profile averaged over the noisy_ray_average rays on either side of it (about 17 voxels of arc at
+//      the wall; the radial edges of a circular wall stay where they are, the noise is averaged): under a CNR of 3–4
+//      with correlated noise the single-ray crossings scatter by a voxel, above max_rms_vox (tuning scenes t25 / t26
+//      of bench/validation: the coaxial fit's rms 1.05 / 0.97 voxel, 0.80 with 4 rays a side, 0.62 / 0.52 with 8).
+//      TubeFit::ray_average records it.
 // No tube (nullopt) when: fewer than max(min_ring_slices, ⌈min_ring_fraction ·
 // S⌉) sampled slices show a ring, or the 3D fit ends with rms > max_rms_vox,
 // r_in < min_inner_radius_vox or a wall thinner than min_wall_vox. A volume
@@ -102,6 +108,8 @@ struct TubeOptions {
   double max_rms_vox = 0.75;        // final coaxial-cylinder fit
   double min_inner_radius_vox = 4.0;
   double min_wall_vox = 1.0;
+  int ray_average = 0;        // step 2: each ray's profile averaged with this many rays on either side (0: none)
+  int noisy_ray_average = 8;  // step 7: with ray_average 0 and no tube found, once more with this (0: no retry)
   void validate() const;  // ParameterError naming the option
 };
 
@@ -113,6 +121,7 @@ struct TubeFit {
   double inner_radius_mm = 0, outer_radius_mm = 0;
   double rms_residual_vox = 0;  // rms distance of the inlier edge points from their cylinder
   index_t slices_used = 0;      // ring slices in the final fit
+  int ray_average = 0;          // the rays averaged with this many on either side (step 7; 0: none)
   index_t slices_sampled = 0;   // slices read
   index_t edge_points = 0;      // inlier edge points in the final fit
   double wall_level = 0;        // grey of the wall: the profile fit's plateau (step 6), else the ring slices' median
