@@ -27,6 +27,7 @@ Mask cores(Shape shape, Offset lo, const StarShape& s, double h, double r_core,
         for (const auto& [c, R] : stars) {
           const Eigen::Vector3d p = R.transpose() * (x - c);
           for (const auto& a : s.arms) in = in || (p - std::clamp(p.dot(a), 0.0, h) * a).norm() <= r_core;
+          if (in) break;
         }
         m(i, j, k) = in;
       }
@@ -85,7 +86,8 @@ TEST(JunctionSeeds, TwoInterlockedLongHexapodsGiveBothCentresAndAxes) {
   for (int t = 0; t < 4; ++t) {
     const Eigen::Matrix3d R1 = test::random_rotation(rng), R2 = test::random_rotation(rng);
     const Eigen::Vector3d c1(60.3, 60.6, 60.2), c2 = c1 + Eigen::Vector3d(4.3, -13.9, 23.2);
-    const Mask m = cores(Shape{150, 130, 130}, Offset{-5, 0, 0}, s, h, r_core, {{c1, R1}, {c2, R2}});
+    // the box that holds both (each reaches h + r_core < 41 from its centre)
+    const Mask m = cores(Shape{108, 98, 90}, Offset{18, 5, 18}, s, h, r_core, {{c1, R1}, {c2, R2}});
     JunctionSeedOptions o;
     o.separation_vox = 16;
     o.max_seeds = 3;
