@@ -11,7 +11,7 @@ DIR/<name>/score.json`. Writes DIR/matrix.csv (one row per scene), DIR/matrix.md
 (recall and contact F1 against CNR and against the container fraction). Exits 1 when any render / analyze / score
 failed (each failure is printed and recorded in the row's `error`), 0 otherwise.
 
-The two sets differ in seeds (tuning 1–24, held-out 101–115) and in parameter values (container fraction tuning 0.4 /
+The two sets differ in seeds (tuning 1–27, held-out 101–116) and in parameter values (container fraction tuning 0.4 /
 1.0 / 1.4, held-out 0.3 / 0.6 / 1.2 / 1.5; CNR 4 / 8 / 20 vs 2.5 / 3 / 5 / 10 / 30; d 10 / 12 vs 10.5 / 11 voxels;
 PSFs, correlation lengths, artefact amplitudes and FBP settings likewise), so that what is tuned on one is tested on
 the other. `--quick` runs 6 scenes of the set (incl. one FBP scene).
@@ -92,6 +92,8 @@ def tuning_set():
         S("t25-hex-cf0.9-cnr3.5-corr1.2-box1.3", 25, kind="hexapods", d_vox=10, cf=0.9, cnr=3.5, corr=1.2,
           psf="box", sigma=1.3),
         S("t26-sph-cf0.8-cnr3-corr0.8-g1.3", 26, d_vox=12, cf=0.8, cnr=3, corr=0.8, sigma=1.3),
+        # polydisperse hexapods (issue 14 item 1: d spread ±25 %, α kept)
+        S("t27-hex-poly0.25", 27, kind="hexapods", d_vox=11, d_spread=0.25, cf=1.0, cnr=10),
     ]
 
 
@@ -121,6 +123,7 @@ def heldout_set():
         # long thin arms in denser packings (added with the junction-seed refit, not looked at before it was fixed)
         S("h114-hex-a10-cf1.3-cnr8", 114, kind="hexapods", n=12, alpha=10, d_vox=8, cf=1.3, cnr=8),
         S("h115-hex-a8-d9-cf0.8", 115, kind="hexapods", n=12, alpha=8, d_vox=9, cf=0.8, cnr=12),
+        S("h116-hex-poly0.2-cf0.6-cnr8", 116, kind="hexapods", d_vox=11.5, d_spread=0.2, cf=0.6, cnr=8),
     ]
 
 
