@@ -70,6 +70,13 @@ Scored run(const std::string& name, AnalyzeParams p = {}) {
   return s;
 }
 
+// ct::analyze of a volume held in memory.
+Analysis analyze_volume(const Volume<std::uint16_t>& v, const AnalyzeParams& p, const char* name) {
+  io::MemoryReader r(v.view(), name);
+  RunReport rep;
+  return analyze(r, p, rep);
+}
+
 void expect_all_found(const Scored& s) {
   EXPECT_EQ(s.m.missed.size(), 0u) << "missed particles";
   EXPECT_EQ(s.m.spurious.size(), 0u) << "false particles";
@@ -487,9 +494,7 @@ TEST(Analyze, ASphereTheSegmentationLostIsFoundInTheResidual) {
   auto run = [&](bool missed) {
     AnalyzeParams q = p;
     q.missed_spheres = missed;
-    io::MemoryReader r(v.view(), "three spheres");
-    RunReport rep;
-    return analyze(r, q, rep);
+    return analyze_volume(v, q, "three spheres");
   };
   auto fitted = [](const Analysis& x) {
     std::vector<const ParticleResult*> out;
@@ -533,9 +538,7 @@ TEST(Analyze, CoresBrokenByNoiseAreSegmentedAgainOnTheSmoothedScan) {
   auto run = [&](double fraction) {
     AnalyzeParams q = p;
     q.fragmented_core_fraction = fraction;
-    io::MemoryReader r(v.view(), "pour-a3.3, sharp and noisy");
-    RunReport rep;
-    return analyze(r, q, rep);
+    return analyze_volume(v, q, "pour-a3.3, sharp and noisy");
   };
   const synth::Truth truth = synth::compute_truth(scene);
   std::vector<Eigen::Vector3d> centres;
@@ -608,9 +611,7 @@ TEST(Analyze, InterlockedLongHexapodsTheSplitMissesAreFittedFromJunctionSeeds) {
     p.segment.L_mm = 24.0;
     p.contacts = false;
     p.reseed_multi_pieces = reseed;
-    io::MemoryReader r(v.view(), "two interlocked hexapods");
-    RunReport rep;
-    return analyze(r, p, rep);
+    return analyze_volume(v, p, "two interlocked hexapods");
   };
   const Analysis without = run(false), with = run(true);
   ASSERT_EQ(without.segmentation.components.n_components, 1);

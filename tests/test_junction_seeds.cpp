@@ -45,14 +45,16 @@ TEST(JunctionSeeds, ScoresAreTheSmoothedMaskAndSeedsTheGreedyMaxima) {
   o.separation_vox = 4.5;
   o.min_score_fraction = 0.8;
   o.max_seeds = 6;
-  auto brute = [&](index_t i, index_t j, index_t k) {  // the 3-D Gaussian sum over the voxels within 3σ per axis
+  double norm = 0;  // the 1-D weights' sum (each axis' weights are normalised to 1)
+  for (int q = -4; q <= 4; ++q) norm += std::exp(-0.5 * q * q / 1.44);
+  auto brute = [&](index_t i, index_t j, index_t k) {  // the 3-D Gaussian sum over the voxels within ⌈3σ⌉ per axis
     double n = 0;
     for (index_t a = i - 4; a <= i + 4; ++a)
       for (index_t b = j - 4; b <= j + 4; ++b)
         for (index_t c = k - 4; c <= k + 4; ++c)
           if (a >= 0 && b >= 0 && c >= 0 && a < m.nz() && b < m.ny() && c < m.nx() && m(a, b, c))
             n += std::exp(-0.5 * double((a - i) * (a - i) + (b - j) * (b - j) + (c - k) * (c - k)) / 1.44);
-    return n;
+    return n / (norm * norm * norm);
   };
   double best = 0;
   for (index_t i = 0; i < m.nz(); ++i)
@@ -70,6 +72,20 @@ TEST(JunctionSeeds, ScoresAreTheSmoothedMaskAndSeedsTheGreedyMaxima) {
     EXPECT_GE(seeds[s].score, o.min_score_fraction * best * (1 - 1e-6));
     if (s > 0) EXPECT_LE(seeds[s].score, seeds[s - 1].score);
     for (std::size_t t = 0; t < s; ++t) EXPECT_GT((seeds[s].centre_vox - seeds[t].centre_vox).norm(), 4.5);
+  }
+  // the same mask as a strided view into a larger box: the same seeds
+  Mask big(Shape{m.nz() + 3, m.ny() + 5, m.nx() + 7});
+  for (index_t i = 0; i < m.nz(); ++i)
+    for (index_t j = 0; j < m.ny(); ++j)
+      for (index_t k = 0; k < m.nx(); ++k) big(i + 1, j + 2, k + 3) = m(i, j, k);
+  const MaskView strided(big.data() + (1 * big.ny() + 2) * big.nx() + 3, m.shape(), big.nx(), big.nx() * big.ny(),
+                         Spacing::isotropic(1.0), Offset{5, -3, 11});
+  ASSERT_FALSE(strided.contiguous());
+  const auto again = junction_seeds(strided, o);
+  ASSERT_EQ(again.size(), seeds.size());
+  for (std::size_t s = 0; s < seeds.size(); ++s) {
+    EXPECT_EQ(again[s].centre_vox, seeds[s].centre_vox);
+    EXPECT_EQ(again[s].score, seeds[s].score);
   }
   EXPECT_TRUE(junction_seeds(Mask(Shape{4, 4, 4}).view(), o).empty());
   o.sigma_vox = 0;

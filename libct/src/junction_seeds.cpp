@@ -7,6 +7,7 @@
 
 #include "ct/error.hpp"
 #include "ct/pose.hpp"
+#include "gaussian_blur.hpp"
 
 namespace ct {
 
@@ -16,31 +17,19 @@ std::vector<JunctionSeed> junction_seeds(MaskView core, const JunctionSeedOption
                          "max_seeds ≥ 1 are required");
   const index_t nz = core.nz(), ny = core.ny(), nx = core.nx();
   const index_t n = nz * ny * nx;
-  // the mask smoothed by a separable Gaussian (zero outside), truncated at 3σ
-  const index_t w = std::max<index_t>(1, index_t(std::ceil(3.0 * opt.sigma_vox)));
-  std::vector<double> g(static_cast<std::size_t>(2 * w + 1));
-  for (index_t q = -w; q <= w; ++q) g[std::size_t(q + w)] = std::exp(-0.5 * double(q * q) / (opt.sigma_vox * opt.sigma_vox));
-  std::vector<float> a(static_cast<std::size_t>(n)), b(static_cast<std::size_t>(n));
-  for (index_t q = 0; q < n; ++q) a[std::size_t(q)] = core.data()[q] != 0;
-  const index_t stride[3] = {1, nx, nx * ny}, len[3] = {nx, ny, nz};
-  for (int axis = 0; axis < 3; ++axis) {
-    const index_t st = stride[axis], L = len[axis];
-    for (index_t q = 0; q < n; ++q) {
-      const index_t pos = (q / st) % L;
-      double sum = 0;
-      for (index_t t = std::max(-w, -pos); t <= std::min(w, L - 1 - pos); ++t)
-        sum += g[std::size_t(t + w)] * a[std::size_t(q + t * st)];
-      b[std::size_t(q)] = float(sum);
-    }
-    a.swap(b);
-  }
+  std::vector<float> a(static_cast<std::size_t>(n));  // the mask, contiguous (the view may be strided)
+  for (index_t i = 0; i < nz; ++i)
+    for (index_t j = 0; j < ny; ++j)
+      for (index_t k = 0; k < nx; ++k) a[std::size_t((i * ny + j) * nx + k)] = core(i, j, k) != 0;
+  std::vector<char> in(a.begin(), a.end());
+  detail::gaussian_blur(a, nz, ny, nx, opt.sigma_vox);
   struct Scored {
     float score;
     index_t index;
   };
   std::vector<Scored> voxels;
   for (index_t q = 0; q < n; ++q)
-    if (core.data()[q]) voxels.push_back({a[std::size_t(q)], q});
+    if (in[std::size_t(q)]) voxels.push_back({a[std::size_t(q)], q});
   std::stable_sort(voxels.begin(), voxels.end(), [](const Scored& x, const Scored& y) { return x.score > y.score; });
   std::vector<JunctionSeed> seeds;
   const Offset lo = core.offset();

@@ -6,6 +6,7 @@
 #include <fmt/core.h>
 
 #include "ct/error.hpp"
+#include "gaussian_blur.hpp"
 
 namespace ct {
 
@@ -19,28 +20,6 @@ void ResidualBlobOptions::validate() const {
   if (!(std::isfinite(margin_vox) && margin_vox >= 0))
     throw ParameterError(fmt::format("residual_blobs: margin_vox = {} must be ≥ 0", margin_vox));
 }
-
-namespace {
-
-// One pass of the separable Gaussian along the axis of stride `step` (n samples a line, `lines` lines, each line's
-// first sample at line_start(l)); zero beyond the ends.
-template <class Start>
-void blur_axis(std::vector<float>& v, index_t n, index_t step, index_t lines, Start&& line_start,
-               const std::vector<double>& w) {
-  const index_t h = index_t(w.size() / 2);
-  std::vector<double> line(static_cast<std::size_t>(n));
-  for (index_t l = 0; l < lines; ++l) {
-    const index_t s = line_start(l);
-    for (index_t a = 0; a < n; ++a) line[a] = v[s + a * step];
-    for (index_t a = 0; a < n; ++a) {
-      double acc = 0;
-      for (index_t k = std::max<index_t>(0, a - h); k <= std::min(n - 1, a + h); ++k) acc += w[k - a + h] * line[k];
-      v[s + a * step] = float(acc);
-    }
-  }
-}
-
-}  // namespace
 
 std::vector<Eigen::Vector3d> residual_blobs(VolumeView<const std::uint16_t> grey, MaskView excluded,
                                             std::span<const FittedBall> balls, double background_level,
@@ -83,14 +62,7 @@ std::vector<Eigen::Vector3d> residual_blobs(VolumeView<const std::uint16_t> grey
       }
     }
   // the matched filter
-  const index_t h = index_t(std::ceil(3.0 * o.smooth_sigma_vox));
-  std::vector<double> w(static_cast<std::size_t>(2 * h + 1));
-  double sum = 0;
-  for (index_t a = -h; a <= h; ++a) sum += w[a + h] = std::exp(-0.5 * double(a * a) / (o.smooth_sigma_vox * o.smooth_sigma_vox));
-  for (double& v : w) v /= sum;
-  blur_axis(rho, nx, 1, nz * ny, [&](index_t l) { return l * nx; }, w);
-  blur_axis(rho, ny, nx, nz * nx, [&](index_t l) { return (l / nx) * ny * nx + l % nx; }, w);
-  blur_axis(rho, nz, ny * nx, ny * nx, [&](index_t l) { return l; }, w);
+  detail::gaussian_blur(rho, nz, ny, nx, o.smooth_sigma_vox);
   // seeds: local maxima above the line, away from the fitted spheres
   const float line = float(o.min_fraction * contrast);
   std::vector<Eigen::Vector3d> seeds;

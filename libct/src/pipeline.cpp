@@ -876,8 +876,9 @@ MissedSpheres find_missed_spheres(io::SlabReader& reader, const Segmentation& se
 // particles' median core (AnalyzeParams::reseed_multi_pieces: several interlocked particles the watershed could not
 // separate; their one fit lands between them) are fitted again from junction seeds (junction_seeds.hpp): at each
 // seed the three arm axes from the core around it, then the template match from there, with the first pass's masks.
-// A fit is kept when it did not fail, lies within d of its seed and farther than d from every fitted particle and
-// every fit kept before. The piece's particle becomes its first kept fit; the others are appended to its
+// A fit is kept when it did not fail, converged, explains its template (overlap ≥ overlap_bent × the noise's
+// expected overlap: a fit settled on the crossing arms of two neighbours does not), lies within d of its seed and
+// farther than d from every fitted particle and every fit kept before. The piece's particle becomes its first kept fit; the others are appended to its
 // component (their candidate a copy of the piece's, flagged junction_seed, centroid = the seed).
 struct Reseeded {
   index_t pieces = 0;  // pieces looked at
@@ -889,8 +890,9 @@ Reseeded reseed_multi_pieces(io::SlabReader& reader, const Segmentation& seg, co
   const Spacing sp = seg.input.spacing;
   const double d_vox = shape.d_mm / sp.x_mm;
   std::vector<double> cores;
+  std::vector<Eigen::Vector3d> fitted_centres;
   for (const ParticleResult& r : a.particles)
-    if (!r.failed()) cores.push_back(double(r.candidate.voxels));
+    if (!r.failed()) cores.push_back(double(r.candidate.voxels)), fitted_centres.push_back(r.pose.centre_vox);
   std::sort(cores.begin(), cores.end());
   const double one = cores.size() >= 3 ? cores[cores.size() / 2] : a.candidates.reference_core_voxels;
   std::vector<char> target(a.particles.size(), 0);
@@ -900,9 +902,6 @@ Reseeded reseed_multi_pieces(io::SlabReader& reader, const Segmentation& seg, co
     out.pieces += target[i];
   }
   if (out.pieces == 0) return out;
-  std::vector<Eigen::Vector3d> fitted_centres;
-  for (const ParticleResult& r : a.particles)
-    if (!r.failed()) fitted_centres.push_back(r.pose.centre_vox);
   const double reach_core = 0.5 * shape.L_mm / sp.x_mm - seg.erosion_radius_mm / sp.x_mm;
   std::vector<std::vector<ParticleResult>> found(a.particles.size());
   for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
@@ -935,7 +934,6 @@ Reseeded reseed_multi_pieces(io::SlabReader& reader, const Segmentation& seg, co
         r.overlap = r.match.overlap;
         add_flag(r.flags, r.match.flags);
         const auto far_from = [&](const Eigen::Vector3d& c) { return (c - r.pose.centre_vox).norm() > d_vox; };
-        // a fit that settled on the crossing arms of its neighbours does not converge, or explains its template badly
         if (r.failed() || !r.match.converged || r.overlap < p.match.overlap_bent * r.match.expected_overlap ||
             !r.pose.centre_vox.allFinite() || (r.pose.centre_vox - s.centre_vox).norm() > d_vox ||
             !std::all_of(fitted_centres.begin(), fitted_centres.end(), far_from) ||
@@ -946,7 +944,9 @@ Reseeded reseed_multi_pieces(io::SlabReader& reader, const Segmentation& seg, co
         r.candidate.mask.reset();
         r.candidate.flags |= candidate_flag::junction_seed;
         r.candidate.centroid_vox = s.centre_vox;
-        r.flags = candidate_flags_string(r.candidate.flags) + (r.flags.empty() ? "" : "|") + r.flags;
+        std::string flags = candidate_flags_string(r.candidate.flags);  // the candidate's first, as in measure
+        add_flag(flags, r.flags);
+        r.flags = std::move(flags);
         found[i].push_back(std::move(r));
       }
     }

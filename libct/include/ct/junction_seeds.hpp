@@ -4,8 +4,8 @@
 //
 // Seeds (junction_seeds). A star particle's centre is where its arms meet: there the core's voxels crowd closest (a
 // point on one arm sees two half-arms near it, the centre n_arms, a point where two arms of different particles
-// cross four). Each core voxel's score is the mask smoothed by a Gaussian of σ = `sigma_vox` (separable, truncated
-// at 3σ, zero outside the box): peaked at the centre, where a cube count would be flat along the arms. The seeds are
+// cross four). Each core voxel's score is the mask smoothed by a Gaussian of σ = `sigma_vox` (separable, weights
+// summing to 1, truncated at ⌈3σ⌉, zero outside the box): peaked at the centre, where a cube count would be flat along the arms. The seeds are
 // taken greedily in decreasing score (ties: raster order), each one farther than `separation_vox` from those taken,
 // down to `min_score_fraction` × the best score, at most `max_seeds`.
 //
@@ -18,8 +18,8 @@
 // hexapod's symmetry (pose.hpp); the template match refines it.
 //
 // Conventions: positions (x, y, z) in voxels of the whole volume, the mask's offset its corner (pose.hpp); the
-// result does not depend on the thread count (single-threaded). Memory: 8 bytes per voxel of the mask's box (two
-// float maps) plus 16 per core voxel.
+// result does not depend on the thread count (single-threaded). Memory: 5 bytes per voxel of the mask's box (a
+// float map and the mask's copy) plus 16 per core voxel.
 #pragma once
 #include <Eigen/Dense>
 #include <optional>
