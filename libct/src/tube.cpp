@@ -904,11 +904,10 @@ std::optional<TubeFit> find_tube_once(io::SlabReader &reader, std::uint16_t thre
   fit.outer_radius_mm = fit.outer_radius_vox * info.spacing.x_mm;
   return fit;
 }
+}  // namespace
 
 namespace {
 // The axis (point in voxel coordinates, direction in the physical frame) of the tube segment holding height z.
-}  // namespace
-
 std::pair<Vector3d, Vector3d> axis_at(const TubeFit &tube, double z_vox) {
   if (tube.upper && z_vox >= tube.split_z_vox) return {tube.upper->axis_point_vox, tube.upper->axis_dir};
   return {tube.axis_point_vox, tube.axis_dir};
