@@ -629,3 +629,112 @@ TEST(Analyze, InterlockedLongHexapodsTheSplitMissesAreFittedFromJunctionSeeds) {
   }
   EXPECT_GT((with.particles[0].pose.centre_vox - with.particles[1].pose.centre_vox).norm(), 20.0) << "one each";
 }
+
+// Hexapods of three sizes (0.8, 1.0, 1.2 × d = 10 voxels, α = 3.3 kept; 10 % noise): two touching pairs, one of the
+// large, one of the small. With AnalyzeParams::particle_size auto the fitted sizes spread, so each particle's own
+// size is used: every d within 0.05 voxel, L within 0.15, both touching pairs called with a model gap within 0.1 voxel
+// of 0. At the nominal size the large pair's model gap is 2 voxels (its arms 1 voxel thicker each): missed.
+TEST(Analyze, PolydisperseHexapodsTakeTheirOwnSizes) {
+  std::mt19937_64 rng(5);
+  const double vox = 0.1, d = 1.0, alpha = 3.3;
+  const double scale[5] = {1.2, 1.2, 0.8, 0.8, 1.0};
+  synth::Scene scene;
+  scene.volume.voxel_mm = vox;
+  scene.volume.shape = {120, 100, 170};
+  for (double k : {1.0, 1.2, 0.8}) scene.shapes.push_back(StarShape::hexapod(k * d, k * alpha * d));
+  auto shape_index = [](double k) { return k == 1.0 ? 0 : k == 1.2 ? 1 : 2; };
+  std::vector<Eigen::Vector3d> c(5);
+  std::vector<Eigen::Matrix3d> R(5);
+  for (auto& q : R) q = test::random_rotation(rng);
+  // the surface gap (voxels) between particles i and j at their centres and rotations
+  auto gap = [&](int i, int j) {
+    double g = 1e9;
+    const StarShape &si = scene.shapes[shape_index(scale[i])], &sj = scene.shapes[shape_index(scale[j])];
+    for (const auto& a : si.arms)
+      for (const auto& b : sj.arms)
+        g = std::min(g, closest_points_segments(c[i], c[i] + si.arm_half_length_mm() / vox * (R[i] * a), c[j],
+                                                c[j] + sj.arm_half_length_mm() / vox * (R[j] * b)).distance -
+                            (si.radius_mm() + sj.radius_mm()) / vox);
+    return g;
+  };
+  // each pair: the second particle brought along x towards the first until they touch (bisection to 10⁻⁶ voxel)
+  auto touch = [&](int i, int j) {
+    double far = 60, near = 60;
+    c[j] = c[i] + Eigen::Vector3d(far, 0, 0);
+    while (gap(i, j) > 0 && near > 0) near -= 0.5, c[j] = c[i] + Eigen::Vector3d(near, 0, 0);
+    ASSERT_GT(near, 0.0);
+    far = near + 0.5;
+    for (int it = 0; it < 60; ++it) {
+      const double mid = 0.5 * (near + far);
+      c[j] = c[i] + Eigen::Vector3d(mid, 0, 0);
+      (gap(i, j) > 0 ? far : near) = mid;
+    }
+    c[j] = c[i] + Eigen::Vector3d(far, 0, 0);
+  };
+  c[0] = {30.3, 30.6, 30.2};
+  touch(0, 1);
+  c[2] = {30.4, 30.3, 88.7};
+  touch(2, 3);
+  c[4] = {135.2, 50.4, 60.1};
+  ASSERT_NEAR(gap(0, 1), 0.0, 1e-4);
+  ASSERT_NEAR(gap(2, 3), 0.0, 1e-4);
+  for (int i = 0; i < 5; ++i)
+    for (int j = i + 1; j < 5; ++j)
+      if (!((i == 0 && j == 1) || (i == 2 && j == 3))) ASSERT_GT(gap(i, j), 3.0) << i << " " << j;
+  for (int i = 0; i < 5; ++i) {
+    synth::SceneParticle p;
+    p.id = i;
+    p.shape = shape_index(scale[i]);
+    p.centre_mm = scene.volume.to_mm(c[i]);
+    p.R = R[i];
+    scene.particles.push_back(p);
+  }
+  synth::RenderParams rp;
+  rp.blur_sigma_vox = 1.0;
+  rp.noise_sigma = 2000;  // 10 % of the contrast
+  rp.seed = 8;
+  const Volume<std::uint16_t> v = synth::render_slab(scene, rp, 0, scene.volume.shape.nz);
+  auto run = [&](ParticleSize size) {
+    AnalyzeParams p;
+    p.segment.d_mm = d;
+    p.segment.L_mm = alpha * d;
+    p.particle_size = size;
+    p.analyses = false;
+    return analyze_volume(v, p, "hexapods of three sizes");
+  };
+  // the found particle nearest each true one, and whether the pair (i, j) is called
+  auto nearest = [&](const Analysis& a, int i) {
+    std::size_t best = 0;
+    for (std::size_t q = 1; q < a.particles.size(); ++q)
+      if ((a.particles[q].pose.centre_vox - c[i]).norm() < (a.particles[best].pose.centre_vox - c[i]).norm()) best = q;
+    return best;
+  };
+  auto called = [&](const Analysis& a, int i, int j, double* gap_vox) -> bool {
+    const auto fi = a.particles[nearest(a, i)].id, fj = a.particles[nearest(a, j)].id;
+    for (const Contact* k : a.contacts->holding())
+      if ((k->id_a == fi && k->id_b == fj) || (k->id_a == fj && k->id_b == fi)) return *gap_vox = k->gap_vox, true;
+    return false;
+  };
+  const Analysis own = run(ParticleSize::automatic), nominal = run(ParticleSize::nominal);
+  for (const ParticleResult& r : own.particles)
+    std::printf("particle %d: d %.3f L %.3f voxel, overlap %.3f, %s\n", r.id, r.size.d_mm / vox, r.size.L_mm / vox,
+                r.overlap, r.flags.c_str());
+  ASSERT_EQ(own.particles.size(), 5u);
+  EXPECT_TRUE(own.own_sizes);
+  for (int i = 0; i < 5; ++i) {
+    const ParticleResult& r = own.particles[nearest(own, i)];
+    EXPECT_LT((r.pose.centre_vox - c[i]).norm(), 0.2) << i;
+    EXPECT_LT(orientation_error_deg(r.pose.R, R[i]), 0.2) << i;
+    ASSERT_TRUE(r.own_size) << i << " " << r.flags;
+    EXPECT_NEAR(r.size.d_mm / vox, scale[i] * d / vox, 0.05) << i;
+    EXPECT_NEAR(r.size.L_mm / vox, scale[i] * alpha * d / vox, 0.15) << i;
+    EXPECT_NE(r.flags.find("own_size"), std::string::npos) << r.flags;
+  }
+  double g = 0;
+  EXPECT_TRUE(called(own, 0, 1, &g)) << "the large pair";
+  EXPECT_NEAR(g, 0.0, 0.1);
+  EXPECT_TRUE(called(own, 2, 3, &g)) << "the small pair";
+  EXPECT_NEAR(g, 0.0, 0.1);
+  EXPECT_FALSE(nominal.own_sizes);
+  EXPECT_FALSE(called(nominal, 0, 1, &g)) << "at the nominal size the large pair's model gap is " << g;
+}

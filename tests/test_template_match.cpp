@@ -599,3 +599,55 @@ TEST(TemplateMatch, LargeSphereOnAThinnedBand) {
   EXPECT_GT(ratio, 1.2);  // the band was thinned ...
   EXPECT_LT(ratio, 1.7);  // ... by about half
 }
+
+// Each hexapod's own size (refine_pose_with_neighbours with fit_size): hexapods at 0.8, 1.0 and 1.2 × the nominal d
+// and L (α kept, d = 10 voxels nominal, 10 % noise, blur 1), matched with the nominal template from a start 0.5
+// voxel and 1° off, then refitted with their size free. d and L come back within a few hundredths of a voxel (measured
+// max 0.026 / 0.077), inside 4 of their own σ (max 1.4), and the centre at least as well as the nominal template gives
+// it. (Fitted on every band voxel, the creases where the arms meet included, d came out 0.1 voxel large.)
+TEST(TemplateMatch, EachHexapodsOwnSizeIsFittedWithItsPose) {
+  synth::Scene sc = hexapod_scene(12.0, 3.3, 9, Shape{110, 110, 110}, 4.0, 17);  // packed at the largest size
+  ASSERT_GE(sc.particles.size(), 6u);
+  const StarShape nominal = StarShape::hexapod(1.0, 3.3);
+  const std::array<double, 3> scale{1.0, 1.2, 0.8};
+  sc.shapes = {nominal, StarShape::hexapod(1.2, 1.2 * 3.3), StarShape::hexapod(0.8, 0.8 * 3.3)};
+  for (std::size_t i = 0; i < sc.particles.size(); ++i) sc.particles[i].shape = int(i % 3);
+  const auto grey = synth::render_slab(sc, paper_like_render(19), 0, sc.volume.shape.nz);
+  const Spacing sp = Spacing::isotropic(0.1);
+  const TemplateModel model = build_template(nominal, sp);
+  const double thr = 0.5 * (kBackground + kParticle);
+  std::vector<double> d_err, L_err, z_d, c_nom, c_own, o_nom, o_own;
+  for (std::size_t i = 0; i < sc.particles.size(); ++i) {
+    const auto& p = sc.particles[i];
+    const Eigen::Vector3d c = sc.volume.to_vox(p.centre_mm);
+    Pose init{c + Eigen::Vector3d(0.3, -0.3, 0.25),
+              Eigen::AngleAxisd(M_PI / 180, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix() * p.R};
+    const MatchResult m = match_template(grey.view(), {}, MaskView{}, thr, model, init);
+    RefineOptions ro;
+    ro.iterations = 12;
+    ro.fit_size = true;
+    const PoseRefinement f = refine_pose_with_neighbours(grey.view(), {}, MaskView{}, model, m.pose,
+                                                         m.background_level, m.particle_level, {}, ro);
+    ASSERT_TRUE(f.size.fitted) << i;
+    const double s = scale[i % 3];
+    d_err.push_back(std::abs(f.size.d_mm - s * 1.0) / 0.1);
+    L_err.push_back(std::abs(f.size.L_mm - s * 3.3) / 0.1);
+    z_d.push_back(std::abs(f.size.d_mm - s * 1.0) / std::sqrt(f.size.cov_mm2(0, 0)));
+    c_nom.push_back((m.pose.centre_vox - c).norm());
+    c_own.push_back((f.pose.centre_vox - c).norm());
+    o_nom.push_back(orientation_error_deg(m.pose.R, p.R));
+    o_own.push_back(orientation_error_deg(f.pose.R, p.R));
+  }
+  const Percentiles d = percentiles(d_err), L = percentiles(L_err), z = percentiles(z_d);
+  const Percentiles cn = percentiles(c_nom), co = percentiles(c_own), on = percentiles(o_nom), oo = percentiles(o_own);
+  std::printf("own size: |d| error med %.4f max %.4f vox, |L| med %.4f max %.4f vox, |d error|/σ med %.2f max %.2f; "
+              "centre med %.3f → %.3f vox, orientation med %.3f → %.3f°\n",
+              d.median, d.max, L.median, L.max, z.median, z.max, cn.median, co.median, on.median, oo.median);
+  EXPECT_LE(d.max, 0.05);
+  EXPECT_LE(L.max, 0.15);
+  EXPECT_LE(z.max, 4.0);
+  EXPECT_LE(co.median, 0.1);
+  EXPECT_LE(co.max, 0.2);
+  EXPECT_LE(oo.median, 0.12);  // the creases are left out of the size fit (refine_pose_with_neighbours): some precision
+  EXPECT_LE(co.median, cn.median);
+}

@@ -158,6 +158,11 @@ void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a) {
   cmd.add_flag("--no-bends", a.no_bends, "pose only: no arm fits, no bend angles")->group("Measurement");
   cmd.add_option("--arm-points", a.arm_points, "how the arm lines are measured: cylinder (each arm's blurred cylinder fitted to the grey image; default), or lines through grey, core or skeleton points")
       ->check(CLI::IsMember({"cylinder", "grey", "core", "skeleton"}))->capture_default_str()->group("Measurement");
+  cmd.add_option("--particle-size", a.particle_size,
+                 "hexapods: the size of each particle's model (contacts, arms): nominal (--d-mm, --L-mm), fitted (each "
+                 "particle's own d and L, fitted with its pose) or auto (fitted, used when the fitted sizes spread or "
+                 "differ from the nominal)")
+      ->check(CLI::IsMember({"nominal", "fitted", "auto"}))->capture_default_str()->group("Measurement");
   cmd.add_flag("--no-contacts", a.no_contacts, "no contact detection (no contacts.csv)")->group("Contacts");
   cmd.add_option("--contact-box-d", a.contact_box_d, "side of the local test's box, in units of d (paper: 0.6)")
       ->capture_default_str()->group("Contacts");
@@ -208,6 +213,7 @@ AnalyzeParams AnalyzeArgs::params() const {
   p.reseed_multi_pieces = !no_reseed;
   p.bends = !no_bends;
   p.arm_points = parse_arm_points(arm_points);
+  p.particle_size = parse_particle_size(particle_size);
   p.skeleton.preserve_thin = true;
   p.skeletons = write_skeletons;
   p.contacts = !no_contacts;

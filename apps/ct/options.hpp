@@ -56,6 +56,7 @@ struct AnalyzeArgs {
   VolumeArgs vol;
   SegmentArgs seg;
   std::string arm_points = "cylinder";
+  std::string particle_size{particle_size_name(AnalyzeParams{}.particle_size)};
   bool no_bends = false, no_split = false, no_contacts = false, no_analyses = false, pictures = false,
        write_skeletons = false, no_edge_width = false, no_missed_spheres = !AnalyzeParams{}.missed_spheres,
        no_reseed = !AnalyzeParams{}.reseed_multi_pieces;

@@ -446,6 +446,22 @@ ArmPoints parse_arm_points(std::string_view s) {
   throw ParameterError(fmt::format("unknown arm points '{}' (expected cylinder, grey, core or skeleton)", s));
 }
 
+std::string_view particle_size_name(ParticleSize s) {
+  switch (s) {
+    case ParticleSize::nominal: return "nominal";
+    case ParticleSize::fitted: return "fitted";
+    case ParticleSize::automatic: return "auto";
+  }
+  return "?";
+}
+
+ParticleSize parse_particle_size(std::string_view s) {
+  if (s == "nominal") return ParticleSize::nominal;
+  if (s == "fitted") return ParticleSize::fitted;
+  if (s == "auto") return ParticleSize::automatic;
+  throw ParameterError(fmt::format("unknown particle size '{}' (expected nominal, fitted or auto)", s));
+}
+
 void AnalyzeParams::validate() const {
   contact.validate();
   if (!(contact_fraction > 0 && contact_fraction < 1))
@@ -461,11 +477,21 @@ void AnalyzeParams::validate() const {
                                      fragmented_core_fraction));
   if (!(polydisperse_p10_ratio > 0 && polydisperse_p10_ratio <= 1))
     throw ParameterError(fmt::format("polydisperse_p10_ratio = {} must lie in (0, 1]", polydisperse_p10_ratio));
+  if (!(size_spread_ratio > 0 && size_spread_ratio <= 1))
+    throw ParameterError(fmt::format("size_spread_ratio = {} must lie in (0, 1]", size_spread_ratio));
   if (sphere_passes < 0 || sphere_passes > 10)
     throw ParameterError(fmt::format("sphere passes {} must lie in 0..10", sphere_passes));
   match.validate();
   arms.validate();
   analysis.validate();
+}
+
+StarShape ParticleResult::shape(const StarShape& nominal) const {
+  if (!own_size) return nominal;
+  StarShape s = nominal;
+  s.d_mm = size.d_mm;
+  s.L_mm = size.L_mm;
+  return s;
 }
 
 bool ParticleResult::failed() const {
@@ -483,6 +509,18 @@ void add_flag(std::string& flags, std::string_view f) {
   if (f.empty()) return;
   if (!flags.empty()) flags += '|';
   flags += f;
+}
+
+// The flags without every token equal to f.
+void remove_flag(std::string& flags, std::string_view f) {
+  std::string out;
+  for (std::size_t b = 0; b <= flags.size();) {
+    const std::size_t e = std::min(flags.find('|', b), flags.size());
+    const std::string_view t = std::string_view(flags).substr(b, e - b);
+    if (t != f) add_flag(out, t);
+    b = e + 1;
+  }
+  flags = std::move(out);
 }
 
 // A hexapod's skeleton is computed when the outputs keep it or the arm lines are fitted through it.
@@ -585,9 +623,30 @@ void store_sphere_fit(const SphereFit& f, ParticleResult& r) {
   r.match.particle_level = f.particle_level;
 }
 
+// A hexapod's own d and L in the first pass: fitted with its pose from the template match, the neighbours masked
+// (the pose is the match's; the second pass refits both with the neighbours modelled), and the overlap at that size
+// (a particle far from the nominal size fails the nominal template's overlap). Unfitted when the match gave no
+// levels or the fit moved the centre by a voxel or more.
+void first_size_fit(ParticleCrop& crop, MaskView foreign, const TemplateModel& model, std::size_t max_voxels,
+                    ParticleResult& r) {
+  if (!r.pose.centre_vox.allFinite() || !(r.match.particle_level > r.match.background_level)) return;
+  RefineOptions ro;
+  ro.fit_size = true;
+  ro.max_voxels = max_voxels;
+  const PoseRefinement f = refine_pose_with_neighbours(crop.grey, crop.grey.offset(), foreign, model, r.pose,
+                                                       r.match.background_level, r.match.particle_level, {}, ro);
+  if (!f.size.fitted || !((f.pose.centre_vox - r.pose.centre_vox).norm() < 1.0)) return;
+  r.size = f.size;
+  r.size_overlap = f.overlap;
+  r.size_expected_overlap = f.expected_overlap;
+}
+
+// size_sample: fit the hexapod's own size after its pose (first_size_fit); a failed match's is fitted whenever
+// sizes are (AnalyzeParams::particle_size not nominal). refit_sizes: the second pass refits them.
+constexpr std::size_t kDecisionVoxels = 8000;
 void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
              const Segmentation& seg, const StarShape& shape, const TemplateModel* model, index_t reach_vox,
-             ParticleResult& r) {
+             bool size_sample, bool refit_sizes, ParticleResult& r) {
   const Spacing sp = crop.grey.spacing();
   const Offset lo = crop.grey.offset();
   CropMasks cm;
@@ -609,6 +668,10 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
   r.pose_cov = r.match.pose_cov;
   r.overlap = r.match.overlap;
   add_flag(r.flags, r.match.flags);
+  // a size the second pass refits only decides whether sizes are used: on a thinned band (σ_d about twice the
+  // full band's, a few hundredths of a voxel: the decision's line lies at 5 % of d)
+  if (p.particle_size != ParticleSize::nominal && (size_sample || r.failed()))
+    first_size_fit(crop, foreign, *model, refit_sizes ? kDecisionVoxels : 0, r);
   // the skeleton of its own core, once: for the outputs and/or as the arm points
   std::vector<Eigen::Vector3d> skeleton;
   if (needs_skeleton(p)) skeleton = mask_points_vox(skeletonize(own, p.skeleton).view());
@@ -647,9 +710,11 @@ void measure(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const 
 // neighbours masked as in the first pass 1.02° / 3.8°; modelled and not masked 0.44° / 2.4°; with the edge
 // profile's curvature term 0.20° / 1.45°; with the wall's halo masked 0.18° / 0.64°; with the poses re-refined
 // 0.106° / 0.43° (orientation 0.18° / 0.43° → 0.084° / 0.157°); straight-first arms 0.094° / 0.30°.
+// own_sizes: the particles' own sizes are used (Analysis::own_sizes): the pose is refitted with its size free, from
+// the first pass's size (the nominal one when that was not fitted), and the arms are fitted at it.
 void measure_arms(ParticleCrop& crop, const Candidate& cand, bool crop_shared, const AnalyzeParams& p,
                   const Segmentation& seg, const StarShape& shape, const TemplateModel& model, index_t reach_vox,
-                  std::span<const ContactBody> neighbours, bool mask_neighbours, ParticleResult& r) {
+                  std::span<const ContactBody> neighbours, bool mask_neighbours, bool own_sizes, ParticleResult& r) {
   // the wall (and the floor) is not in the model: its blurred halo (3 σ_e inside the inner surface) is left out
   // with it
   const double halo = 3.0 * edge_sigma_vox(p.match.psf_sigma_vox);
@@ -662,21 +727,105 @@ void measure_arms(ParticleCrop& crop, const Candidate& cand, bool crop_shared, c
     mark_container(seg, p.segment, halo, cm.foreign);
   }  // else nothing to leave out: no mask at all (an empty view)
   if (p.refine_with_neighbours && !r.failed()) {
-    const PoseRefinement pr = refine_pose_with_neighbours(crop.grey, crop.grey.offset(), cm.foreign, model, r.pose,
-                                                          r.match.background_level, r.match.particle_level, neighbours);
+    const StarShape start = r.shape(shape);
+    RefineOptions ro;
+    ro.own_shape = &start;
+    ro.fit_size = own_sizes;
+    const PoseRefinement pr =
+        refine_pose_with_neighbours(crop.grey, crop.grey.offset(), cm.foreign, model, r.pose, r.match.background_level,
+                                    r.match.particle_level, neighbours, ro);
     if (pr.pose.centre_vox.allFinite() && pr.pose.R.allFinite() &&
         (pr.pose.centre_vox - r.pose.centre_vox).norm() < 1.0) {
       r.pose = pr.pose;
       if (pr.pose_cov.allFinite()) r.pose_cov = pr.pose_cov;  // else (no step taken) the first pass's stands
       r.match.background_level = pr.background_level;
       r.match.particle_level = pr.particle_level;
+      if (own_sizes && pr.size.fitted) r.size = pr.size, r.own_size = true;
     }
   }
   CylinderFitOptions co;
   co.psf_sigma_vox = p.match.psf_sigma_vox;
-  r.bends = fit_arm_cylinders(crop.grey, cm.foreign, r.pose.centre_vox, r.pose.R, shape, crop.grey.spacing(),
+  r.bends = fit_arm_cylinders(crop.grey, cm.foreign, r.pose.centre_vox, r.pose.R, r.shape(shape), crop.grey.spacing(),
                               r.match.background_level, r.match.particle_level, p.arms, co, neighbours);
   add_flag(r.flags, r.bends->flags);
+}
+
+// The fitted sizes of one dimension (d or L, mm) over the particles: how many, p10, median, p90, the fits' median σ.
+struct FittedSizes {
+  std::size_t n = 0;
+  double p10 = 0, median = 0, p90 = 0, median_sd = 0;
+};
+// A particle's fitted size is usable: its overlap at that size passes (a failed nominal match included: a particle
+// far from the nominal size fails the nominal template) and it lies within 0.5–2 × the nominal d.
+bool size_passes(const ParticleResult& r, const StarShape& nominal, const MatchOptions& m) {
+  const double k = r.size.d_mm / nominal.d_mm;
+  return r.size.fitted && r.size_overlap >= m.overlap_failed * r.size_expected_overlap && k >= 0.5 && k <= 2;
+}
+
+FittedSizes fitted_sizes(const std::vector<ParticleResult>& particles, const StarShape& nominal,
+                         const MatchOptions& m, int which, double variance_factor) {
+  std::vector<double> v, sd;
+  for (const ParticleResult& r : particles)
+    if (size_passes(r, nominal, m)) {
+      v.push_back(which == 0 ? r.size.d_mm : r.size.L_mm);
+      const double var = r.size.cov_mm2(which, which);
+      if (std::isfinite(var)) sd.push_back(std::sqrt(std::max(0.0, variance_factor * var)));
+    }
+  FittedSizes f;
+  f.n = v.size();
+  if (v.empty()) return f;
+  std::sort(v.begin(), v.end());
+  auto at = [&](double q) { return v[std::size_t(std::floor(q * double(v.size() - 1) + 0.5))]; };
+  f.p10 = at(0.1), f.median = at(0.5), f.p90 = at(0.9);
+  std::sort(sd.begin(), sd.end());
+  f.median_sd = sd.empty() ? 0.0 : sd[sd.size() / 2];
+  return f;
+}
+
+// Whether the particles' own sizes are used (AnalyzeParams::particle_size, size_spread_ratio): sets
+// Analysis::own_sizes and each fitted particle's own_size; returns the report's line.
+std::string decide_own_sizes(Analysis& a, const StarShape& shape, const AnalyzeParams& p) {
+  const FittedSizes d = fitted_sizes(a.particles, shape, p.match, 0, a.pose_variance_factor);
+  const FittedSizes L = fitted_sizes(a.particles, shape, p.match, 1, a.pose_variance_factor);
+  const double q = p.size_spread_ratio;
+  auto differs = [&](const FittedSizes& f, double nominal) {
+    const double noise = 3.0 * f.median_sd;
+    return (f.p10 < q * f.median && f.median - f.p10 > noise) || (f.p90 > f.median / q && f.p90 - f.median > noise) ||
+           (std::abs(f.median / nominal - 1) > 1 - q && std::abs(f.median - nominal) > noise);
+  };
+  const bool spread = d.n >= 5 && (differs(d, shape.d_mm) || differs(L, shape.L_mm));
+  a.own_sizes = d.n > 0 && (p.particle_size == ParticleSize::fitted || spread);
+  // each particle at its own size, its overlap and the flags judged on it (the nominal template's overlap fails a
+  // particle far smaller than it): a failed match is kept when its own size passes and lies within 0.5–2 × nominal
+  std::size_t rescued = 0;
+  if (a.own_sizes)
+    for (ParticleResult& r : a.particles) {
+      if (!r.size.fitted || !std::isfinite(r.size_overlap)) continue;
+      const double e = r.size_expected_overlap;
+      const bool pass = size_passes(r, shape, p.match);
+      if (r.failed() && !pass) continue;
+      rescued += r.failed();
+      r.own_size = true;
+      r.overlap = r.size_overlap;
+      remove_flag(r.flags, "failed");
+      remove_flag(r.flags, "bent");
+      if (!pass) add_flag(r.flags, "failed");
+      if (r.overlap < p.match.overlap_bent * e) add_flag(r.flags, "bent");
+    }
+  const std::string sizes =
+      d.n == 0 ? std::string("no size fitted")
+               : fmt::format("fitted d {:.4g} mm median (p10 {:.4g}, p90 {:.4g}, σ {:.2g}) against the nominal {:.4g}, "
+                             "L {:.4g} (p10 {:.4g}, p90 {:.4g}, σ {:.2g}) against {:.4g}, over {} particles",
+                             d.median, d.p10, d.p90, d.median_sd, shape.d_mm, L.median, L.p10, L.p90, L.median_sd,
+                             shape.L_mm, d.n);
+  const std::string kept = rescued ? fmt::format("; {} particles that failed the nominal template's overlap pass it at "
+                                                 "their own size", rescued)
+                                    : std::string();
+  if (p.particle_size == ParticleSize::fitted) return sizes + ": each particle's own size used (asked for)" + kept;
+  return sizes + (a.own_sizes ? fmt::format(": they differ from the nominal size beyond {:.2f} and 3 σ — each "
+                                            "particle's own size used (refitted in the second pass){}", q, kept)
+                              : fmt::format(": within {:.2f} of the nominal size (or of 3 σ) — the nominal size used",
+                                            q));
 }
 
 // The (crop, particle) pairs of a batch: each crop with the candidates of its component (several for a split one).
@@ -1037,8 +1186,8 @@ EdgeSampleOptions edge_sample_options(const AnalyzeParams& p, std::size_t n_part
 // when the bends were measured, body_from_fit; a sphere at its fitted radius); none when the fit failed.
 std::optional<ContactBody> edge_body(const ParticleResult& r, std::size_t i, const StarShape& shape, double x_mm) {
   if (r.failed() || !r.pose.centre_vox.allFinite()) return std::nullopt;
-  ContactBody b = r.bends ? body_from_fit(std::int64_t(i), r.pose, *r.bends, shape, x_mm)
-                          : body_from_pose(std::int64_t(i), r.pose, shape, x_mm);
+  ContactBody b = r.bends ? body_from_fit(std::int64_t(i), r.pose, *r.bends, r.shape(shape), x_mm)
+                          : body_from_pose(std::int64_t(i), r.pose, r.shape(shape), x_mm);
   if (shape.is_sphere()) b.radius_vox = r.radius_vox;
   if (!(b.radius_vox > 0)) return std::nullopt;
   return b;
@@ -1069,11 +1218,13 @@ std::vector<std::vector<EdgeSamples>> edge_samples_pass(io::SlabReader& reader, 
   for (std::size_t i = 0; i < a.particles.size(); ++i) {
     const std::optional<ContactBody> b = edge_body(a.particles[i], i, shape, x_mm);
     usable[i] = b.has_value();
-    bodies[i] = b ? *b : body_from_pose(std::int64_t(i), a.particles[i].pose, shape, x_mm);
+    bodies[i] = b ? *b : body_from_pose(std::int64_t(i), a.particles[i].pose, a.particles[i].shape(shape), x_mm);
     if (!usable[i]) bodies[i].centre_vox = a.candidates.candidates[i].centroid_vox;
   }
   // a neighbour whose solid can come within the margin of a sample
-  const double reach = 2.0 * bounding_radius_mm(shape) / x_mm +
+  double bounding_mm = bounding_radius_mm(shape);
+  for (const ParticleResult& r : a.particles) bounding_mm = std::max(bounding_mm, bounding_radius_mm(r.shape(shape)));
+  const double reach = 2.0 * bounding_mm / x_mm +
                        eo.band_vox + eo.margin_sigmas * eo.edge_sigma_vox + 1.0;
   std::vector<std::vector<EdgeSamples>> samples(a.particles.size());
   for_each_with_neighbours(reader, seg, co, by_label, bodies, usable, reach,
@@ -1165,10 +1316,14 @@ ContactResult find_contacts(io::SlabReader& reader, const Analysis& a, const Sta
   c.pose_variance_factor = a.pose_variance_factor;
   for (const ParticleResult& r : a.particles) {
     if (r.failed()) continue;
-    ContactBody b = body_from_pose(r.id, r.pose, shape, sp.x_mm);
+    ContactBody b = body_from_pose(r.id, r.pose, r.shape(shape), sp.x_mm);
     if (shape.is_sphere()) b.radius_vox = r.radius_vox;
     b.pose_cov = c.pose_variance_factor * r.pose_cov;
-    b.radius_var_vox2 = c.pose_variance_factor * r.radius_var_vox2 + p.contact.surface_sd_vox * p.contact.surface_sd_vox;
+    // a hexapod's own d: its radius' variance (d/2, in voxels)
+    const double own_var_vox2 = r.own_size && std::isfinite(r.size.cov_mm2(0, 0))
+                                    ? 0.25 * r.size.cov_mm2(0, 0) / (sp.x_mm * sp.x_mm) : 0.0;
+    b.radius_var_vox2 = c.pose_variance_factor * (r.radius_var_vox2 + own_var_vox2) +
+                        p.contact.surface_sd_vox * p.contact.surface_sd_vox;
     b.centre_radius_cov_vox2 = c.pose_variance_factor * r.centre_radius_cov_vox2;
     bodies.push_back(std::move(b));
     bg.push_back(r.match.background_level);
@@ -1317,6 +1472,15 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
   co.pad_vox = reach + 4 + static_cast<index_t>(std::ceil(3 * p.match.psf_sigma_vox));
   co.foreign_reach_vox = reach;
   co.slab_slices = p.segment.slab_slices;
+  std::string size_note;  // hexapods: the particle size's decision (stage "particle size")
+  // Sizes in the first pass: of every particle when asked for (fitted) or when no second pass will refit them; else
+  // of every size_stride-th candidate (about kSizeSample) and of the failed matches — enough to decide; the second
+  // pass then fits every particle's when they are used.
+  constexpr std::size_t kSizeSample = 24;
+  const bool second_pass = p.bends && p.arm_points == ArmPoints::cylinder && p.refine_with_neighbours;
+  const std::size_t size_stride = p.particle_size == ParticleSize::fitted || !second_pass
+                                      ? 1
+                                      : std::max<std::size_t>(1, a.candidates.candidates.size() / kSizeSample);
   report.run(stage, [&] {
     for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
       const auto jobs = crop_jobs(batch, by_label);
@@ -1328,7 +1492,7 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
         add_flag(r.flags, candidate_flags_string(r.candidate.flags));
         const bool shared = by_label[jobs[j].first->label].size() > 1;
         measure(*jobs[j].first, a.candidates.candidates[i], shared, p, seg, shape, model ? &*model : nullptr, reach,
-                r);
+                i % size_stride == 0, second_pass, r);
         r.candidate.mask.reset();
       }
     });
@@ -1343,6 +1507,7 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
       reseeded = reseed_multi_pieces(reader, seg, co, p, shape, *model, reach, by_label, a);
       edge.resize(a.particles.size());
     }
+    if (!sphere && p.particle_size != ParticleSize::nominal) size_note = decide_own_sizes(a, shape, p);
     auto with_neighbours = [&](const std::vector<ContactBody>& bodies, const std::vector<char>& usable,
                                double reach_vox, auto&& fn) {
       for_each_with_neighbours(reader, seg, co, by_label, bodies, usable, reach_vox, fn);
@@ -1381,15 +1546,18 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
       // region stays masked)
       std::vector<ContactBody> bodies(a.particles.size());
       std::vector<char> usable(a.particles.size(), 0);
+      double bounding_vox = bounding_radius_mm(shape) / sp.x_mm;
       for (std::size_t i = 0; i < a.particles.size(); ++i) {
-        bodies[i] = body_from_pose(std::int64_t(i), a.particles[i].pose, shape, sp.x_mm);
+        const StarShape own = a.particles[i].shape(shape);
+        bodies[i] = body_from_pose(std::int64_t(i), a.particles[i].pose, own, sp.x_mm);
         usable[i] = !a.particles[i].failed();
+        if (usable[i]) bounding_vox = std::max(bounding_vox, bounding_radius_mm(own) / sp.x_mm);
       }
-      with_neighbours(bodies, usable, 2.0 * bounding_radius_mm(shape) / sp.x_mm + 2.0 * co.pad_vox,
+      with_neighbours(bodies, usable, 2.0 * bounding_vox + 2.0 * co.pad_vox,
                       [&](ParticleCrop& crop, std::size_t i, bool shared, std::span<const ContactBody> nb,
                           bool any_failed) {
                         measure_arms(crop, a.candidates.candidates[i], shared, p, seg, shape, *model, reach, nb,
-                                     any_failed, a.particles[i]);
+                                     any_failed, a.own_sizes, a.particles[i]);
                         if (p.edge_width)  // its final pose and arms, the neighbours at their first-pass poses
                           if (const auto b = edge_body(a.particles[i], i, shape, sp.x_mm))
                             edge[i] = particle_edge_samples(crop, a.candidates.candidates[i], shared, seg, p, reach, *b,
@@ -1397,7 +1565,10 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
                       });
       edge_folded = p.edge_width;
     }
-    for (std::size_t i = 0; i < a.particles.size(); ++i) a.particles[i].id = static_cast<int>(i);
+    for (std::size_t i = 0; i < a.particles.size(); ++i) {
+      a.particles[i].id = static_cast<int>(i);
+      if (a.particles[i].own_size) add_flag(a.particles[i].flags, "own_size");
+    }
     index_t low = 0;
     for (const auto& r : a.particles) low += r.overlap < p.match.overlap_bent;
     const bool second = !sphere && p.bends && p.arm_points == ArmPoints::cylinder;
@@ -1428,6 +1599,12 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
                                                    : std::string(),
                                    box_sum, box_median));
   });
+  if (sphere)
+    report.skip("particle size", "spheres: each sphere's radius is fitted");
+  else if (p.particle_size == ParticleSize::nominal)
+    report.skip("particle size", "the nominal d and L for every particle (asked for)");
+  else  // its fits ran per particle in the stage above
+    report.run("particle size", [&] { report.note("particle size", size_note); });
   if (skeletons)  // its work was done per particle in the stage above (and its time is that stage's)
     report.run("skeleton", [&] {
       std::size_t voxels = 0;
@@ -1557,7 +1734,7 @@ std::string particles_csv(const Analysis& a) {
   for (int q = 0; q < 12; ++q) s += fmt::format(",bend_{}", q);
   s += ",theta_sum,flags,radius_vox,core_voxels,label";
   for (int q = 0; q < 12; ++q) s += fmt::format(",bend_sigma_{}", q);
-  s += ",contacts,wall_contacts,floor_contacts,centre_sd_vox,orientation_sd_deg,radius_sd_vox\n";
+  s += ",contacts,wall_contacts,floor_contacts,centre_sd_vox,orientation_sd_deg,radius_sd_vox,d_vox,L_vox,d_sd_vox,L_sd_vox\n";
   // contact numbers at the primary threshold: particle–particle contacts (a neighbour touched by two arm pairs counts
   // twice, as in contacts.csv), wall and floor contacts
   std::vector<int> z(a.particles.size(), 0), z_wall(a.particles.size(), 0), z_floor(a.particles.size(), 0);
@@ -1603,7 +1780,16 @@ std::string particles_csv(const Analysis& a) {
     const bool is_sphere = r.radius_vox > 0;
     s += std::isfinite(c_sd) ? fmt::format(",{:.6g}", c_sd) : std::string(",");
     s += !is_sphere && std::isfinite(w_sd) ? fmt::format(",{:.6g}", w_sd) : std::string(",");
-    s += is_sphere && std::isfinite(r_sd) ? fmt::format(",{:.6g}\n", r_sd) : std::string(",\n");
+    s += is_sphere && std::isfinite(r_sd) ? fmt::format(",{:.6g}", r_sd) : std::string(",");
+    if (r.size.fitted) {  // a hexapod's fitted size, voxels
+      const double x_mm = a.segmentation.input.spacing.x_mm;
+      const double d_sd = std::sqrt(f * r.size.cov_mm2(0, 0)) / x_mm, L_sd = std::sqrt(f * r.size.cov_mm2(1, 1)) / x_mm;
+      s += fmt::format(",{:.6f},{:.6f}", r.size.d_mm / x_mm, r.size.L_mm / x_mm);
+      s += std::isfinite(d_sd) ? fmt::format(",{:.6g}", d_sd) : std::string(",");
+      s += std::isfinite(L_sd) ? fmt::format(",{:.6g}\n", L_sd) : std::string(",\n");
+    } else {
+      s += ",,,,\n";
+    }
   }
   return s;
 }

@@ -158,32 +158,49 @@ Eigen::Matrix3d rotation_exp(const Eigen::Vector3d& w) {
   return Eigen::AngleAxisd(a, w / a).toRotationMatrix();
 }
 
+// A band sample of the shape `from` (body mm) carried to the same place relative to the surface of `to` (another d
+// and L, same arms): on a side its axial position scaled by h'/h and its radial offset from the surface kept; on a
+// cap its offset from the cap centre kept, moved outward with the radius.
+Eigen::Vector3d sample_on_shape(const Eigen::Vector3d& p, const StarShape& from, const StarShape& to) {
+  const Nearest nr = nearest_arm(from, p);
+  const Eigen::Vector3d& e = from.arms[std::size_t(nr.arm)];
+  const double h = from.arm_half_length_mm(), h2 = to.arm_half_length_mm(), dr = to.radius_mm() - from.radius_mm();
+  if (nr.cap) return h2 * e + (p - h * e) + dr * nr.n;
+  const double t = p.dot(e);
+  return (h > 0 ? t * h2 / h : t) * e + (p - t * e) + dr * nr.n;
+}
+
 // The final stage: forward-additive Gauss–Newton over the band's VOXELS at the current pose (each voxel once, no
 // interpolation: the least-squares = maximum-likelihood estimate for white noise), on the 6 pose parameters and the
-// two levels. The voxel set: the 8 trilinear corners of every fine band sample, deduplicated, every k-th kept so
-// that at most `max_voxels` remain.
+// two levels — and with kSize the particle's own size too: its radius r and cap-centre distance h (sd = dist − r +
+// the curvature term, ∂(−sd)/∂r = 1 + k σ²/(2r²) with k = 1 on a side, 2 on a cap; ∂(−sd)/∂h = n·e_a on a cap, 0 on
+// a side), on the voxels near one arm axis only (nearest_axis). The voxel set: the 8 trilinear corners of every fine
+// band sample (carried to `shape`, sample_on_shape), deduplicated, every k-th kept so that at most `max_voxels`
+// remain; with kSize chosen once more at the fitted size when it moved by more than a quarter of the band (a second
+// round of steps).
 struct VoxelRefine {
   int iterations = 0;
   bool converged = false;
   double rms = 0;
   PoseCovariance cov_mm = unmeasured_pose_covariance();  // (t in mm, ω) at the last step
+  Eigen::Matrix2d size_cov_mm2 = Eigen::Matrix2d::Constant(std::numeric_limits<double>::quiet_NaN());  // (r, h)
 };
 // Neighbours (refine_pose_with_neighbours): capsules in lab mm, their blurred occupancies added to the model
 // (I = b + Δ min(1, f + Σ_j Φ(−sd_j/σ))), and the edge's curvature term (sd + σ²/(2r) on a side, + σ²/r on a cap).
 using detail::neighbour_occupancy;
 using detail::NeighbourCapsule;
 
-VoxelRefine refine_on_voxels(const Image& img, const TemplateModel& m, Eigen::Vector3d& c, Eigen::Matrix3d& R,
-                             double& b, double& delta, const std::vector<NeighbourCapsule>& nb = {},
-                             bool curvature = false, int iterations = -1) {
-  const MatchOptions& opt = m.options;
-  const TemplateLevel& L = m.levels.back();
-  const Eigen::Vector3d S(m.spacing.x_mm, m.spacing.y_mm, m.spacing.z_mm);
+// The band's voxels (linear crop indices (i·ny + j)·nx + k) at pose (c, R) of `shape`.
+std::vector<index_t> band_voxels(const Image& img, const TemplateModel& m, const StarShape& shape,
+                                 const Eigen::Vector3d& c, const Eigen::Matrix3d& R) {
   const index_t nx = img.grey.nx(), ny = img.grey.ny(), nz = img.grey.nz();
+  const bool carried = shape.d_mm != m.shape.d_mm || shape.L_mm != m.shape.L_mm;
   std::vector<std::uint64_t> seen(std::size_t((nx * ny * nz + 63) / 64), 0);
-  std::vector<index_t> vox;  // linear crop index (i·ny + j)·nx + k
-  for (const TemplateSample& t : L.band) {
-    const Eigen::Vector3d q = (c + R * Eigen::Vector3d(t.p[0], t.p[1], t.p[2])).cwiseProduct(img.inv_s) - img.lo;
+  std::vector<index_t> vox;
+  for (const TemplateSample& t : m.levels.back().band) {
+    Eigen::Vector3d p(t.p[0], t.p[1], t.p[2]);
+    if (carried) p = sample_on_shape(p, m.shape, shape);
+    const Eigen::Vector3d q = (c + R * p).cwiseProduct(img.inv_s) - img.lo;
     const index_t k0 = index_t(std::floor(q.x())), j0 = index_t(std::floor(q.y())), i0 = index_t(std::floor(q.z()));
     for (index_t di = 0; di < 2; ++di)
       for (index_t dj = 0; dj < 2; ++dj)
@@ -199,69 +216,140 @@ VoxelRefine refine_on_voxels(const Image& img, const TemplateModel& m, Eigen::Ve
           vox.push_back(lin);
         }
   }
-  const std::size_t stride = std::max<std::size_t>(1, (vox.size() + opt.refine_max_voxels - 1) / opt.refine_max_voxels);
-  const double sigma = L.sigma_mm, wband = opt.band_sigmas * sigma, vx = mean_spacing(m.spacing);
-  const double c1 = curvature ? sigma * sigma / (2 * m.shape.radius_mm()) : 0.0;
-  std::vector<float> occ;  // the neighbours' occupancy per used voxel (they do not move)
-  if (!nb.empty()) {
-    occ.assign(vox.size(), 0.0f);
-    for (std::size_t n = 0; n < vox.size(); n += stride) {
-      const index_t lin = vox[n], k = lin % nx, j = (lin / nx) % ny, i = lin / (nx * ny);
-      const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + img.lo).cwiseProduct(S);
-      occ[n] = float(neighbour_occupancy(nb, x, sigma));
-    }
+  return vox;
+}
+
+// The size fit's voxels: those near ONE axis of the star only (the arms along one line — a hexapod's opposite pair —
+// are one capsule). Where two axes' surfaces come within the band of each other (the creases where the arms meet) the
+// blurred union is neither the min of the axes' sd (the pose's model: it misses the crease's blurred mass and fitted
+// a hexapod's d 0.12 voxel too large noise-free at d = 10, σ_e = 1.04, a lone rod's 0.003) nor the independent
+// product 1 − Π(1 − Φ_g) (exact for orthogonal half-spaces, but two crossing cylinders' surfaces meet at angles from
+// 90° to tangent: −0.08 voxel on a cross of two axes): those voxels are left out, costing precision only.
+// Returns the nearest arm (as nearest_arm) and in `second_sd` the distance to the surface of the nearest other axis.
+Nearest nearest_axis(const StarShape& s, const Eigen::Vector3d& p, double r, double& second_sd) {
+  const double h = s.arm_half_length_mm();
+  Nearest best{1e300, -1, Eigen::Vector3d::UnitX()};
+  std::array<double, 32> dist;  // refine_pose_with_neighbours admits at most 32 arms to a size fit
+  for (int a = 0; a < s.n_arms(); ++a) {
+    const Eigen::Vector3d& e = s.arms[std::size_t(a)];
+    const double t0 = p.dot(e), t = std::clamp(t0, 0.0, h);
+    const Eigen::Vector3d v = p - t * e;
+    const double d = dist[std::size_t(a)] = v.norm();
+    if (d < best.dist) best = {d, a, d > 0 ? Eigen::Vector3d(v / d) : Eigen::Vector3d(e), t0 > h};
   }
-  auto occupancy = [&](std::size_t n) { return occ.empty() ? 0.0 : double(occ[n]); };
-  std::vector<double> abs_e;
+  double second = 1e300;
+  for (int a = 0; a < s.n_arms(); ++a)
+    if (a != best.arm && s.arms[std::size_t(a)].dot(s.arms[std::size_t(best.arm)]) > -0.999)
+      second = std::min(second, dist[std::size_t(a)]);
+  second_sd = second - r;
+  return best;
+}
+
+template <bool kSize>
+VoxelRefine refine_on_voxels(const Image& img, const TemplateModel& m, StarShape& shape, Eigen::Vector3d& c,
+                             Eigen::Matrix3d& R, double& b, double& delta, const std::vector<NeighbourCapsule>& nb = {},
+                             bool curvature = false, int iterations = -1, std::size_t max_voxels = 0) {
+  constexpr int N = kSize ? 10 : 8;
+  const MatchOptions& opt = m.options;
+  const TemplateLevel& L = m.levels.back();
+  const Eigen::Vector3d S(m.spacing.x_mm, m.spacing.y_mm, m.spacing.z_mm);
+  const index_t nx = img.grey.nx(), ny = img.grey.ny();
+  const double sigma = L.sigma_mm, wband = opt.band_sigmas * sigma, vx = mean_spacing(m.spacing);
+  const double r0 = m.shape.radius_mm();
+  double r = shape.radius_mm(), h = shape.arm_half_length_mm();
   VoxelRefine out;
   const int n_iter = iterations >= 0 ? iterations : opt.refine_iterations;
-  for (int it = 0; it < n_iter; ++it) {
-    // residuals first (for the robust scale), then the normal equations
-    abs_e.clear();
-    for (std::size_t n = 0; n < vox.size(); n += stride) {
-      const index_t lin = vox[n], k = lin % nx, j = (lin / nx) % ny, i = lin / (nx * ny);
-      const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + img.lo).cwiseProduct(S);
-      const Nearest nr = nearest_arm(m.shape, R.transpose() * (x - c));
-      const double sd = nr.dist - m.shape.radius_mm() + (nr.cap ? 2 * c1 : c1);
-      if (std::abs(sd) >= wband) continue;
-      const double f = std::min(1.0, normal_cdf(-sd / sigma) + occupancy(n));
-      abs_e.push_back(std::abs(double(img.grey(i, j, k)) - b - delta * f));
+  std::vector<double> abs_e;
+  for (int round = 0; round < (kSize ? 2 : 1); ++round) {
+    const double r_start = r, h_start = h;
+    const std::vector<index_t> vox = band_voxels(img, m, shape, c, R);
+    const std::size_t cap = max_voxels > 0 ? max_voxels : opt.refine_max_voxels;
+    const std::size_t stride = std::max<std::size_t>(1, (vox.size() + cap - 1) / cap);
+    std::vector<float> occ;  // the neighbours' occupancy per used voxel (they do not move)
+    if (!nb.empty()) {
+      occ.assign(vox.size(), 0.0f);
+      for (std::size_t n = 0; n < vox.size(); n += stride) {
+        const index_t lin = vox[n], k = lin % nx, j = (lin / nx) % ny, i = lin / (nx * ny);
+        const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + img.lo).cwiseProduct(S);
+        occ[n] = float(neighbour_occupancy(nb, x, sigma));
+      }
     }
-    if (abs_e.size() < 64) break;
-    const double cut = opt.robust ? kTukey * robust_scale(abs_e) : 0.0;
-    NormalEquations<8> ne;
-    for (std::size_t n = 0; n < vox.size(); n += stride) {
-      const index_t lin = vox[n], k = lin % nx, j = (lin / nx) % ny, i = lin / (nx * ny);
-      const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + img.lo).cwiseProduct(S);
-      const Eigen::Vector3d q = x - c;
-      const Nearest nr = nearest_arm(m.shape, R.transpose() * q);
-      const double sd = nr.dist - m.shape.radius_mm() + (nr.cap ? 2 * c1 : c1);
-      if (std::abs(sd) >= wband) continue;
-      const double z = sd / sigma, fsum = normal_cdf(-z) + occupancy(n), f = std::min(1.0, fsum);
-      const double e = double(img.grey(i, j, k)) - b - delta * f;
-      const double w = opt.robust ? tukey(e, cut) : 1.0;
-      if (w == 0) continue;
-      const Eigen::Vector3d nl = R * nr.n;
-      const double dm = fsum < 1.0 ? delta * normal_pdf(z) / sigma : 0.0;  // ∂m/∂(−sd)
-      Eigen::Matrix<double, 8, 1> J;
-      J << dm * nl, dm * q.cross(nl), 1.0, f;
-      ne.add_counted(J, w, e);
+    auto occupancy = [&](std::size_t n) { return occ.empty() ? 0.0 : double(occ[n]); };
+    out.converged = false;
+    for (int it = 0; it < n_iter; ++it) {
+      const double c1 = curvature ? sigma * sigma / (2 * r) : 0.0;
+      // residuals first (for the robust scale), then the normal equations
+      abs_e.clear();
+      for (std::size_t n = 0; n < vox.size(); n += stride) {
+        const index_t lin = vox[n], k = lin % nx, j = (lin / nx) % ny, i = lin / (nx * ny);
+        const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + img.lo).cwiseProduct(S);
+        double second = 1e300;
+        const Nearest nr = kSize ? nearest_axis(shape, R.transpose() * (x - c), r, second)
+                                 : nearest_arm(shape, R.transpose() * (x - c));
+        const double sd = nr.dist - r + (nr.cap ? 2 * c1 : c1);
+        if (std::abs(sd) >= wband || second < wband) continue;
+        const double f = std::min(1.0, normal_cdf(-sd / sigma) + occupancy(n));
+        abs_e.push_back(std::abs(double(img.grey(i, j, k)) - b - delta * f));
+      }
+      if (abs_e.size() < 64) break;
+      const double cut = opt.robust ? kTukey * robust_scale(abs_e) : 0.0;
+      NormalEquations<N> ne;
+      for (std::size_t n = 0; n < vox.size(); n += stride) {
+        const index_t lin = vox[n], k = lin % nx, j = (lin / nx) % ny, i = lin / (nx * ny);
+        const Eigen::Vector3d x = (Eigen::Vector3d(double(k), double(j), double(i)) + img.lo).cwiseProduct(S);
+        const Eigen::Vector3d q = x - c;
+        double second = 1e300;
+        const Nearest nr = kSize ? nearest_axis(shape, R.transpose() * q, r, second) : nearest_arm(shape, R.transpose() * q);
+        const double sd = nr.dist - r + (nr.cap ? 2 * c1 : c1);
+        if (std::abs(sd) >= wband || second < wband) continue;
+        const double z = sd / sigma, fsum = normal_cdf(-z) + occupancy(n), f = std::min(1.0, fsum);
+        const double e = double(img.grey(i, j, k)) - b - delta * f;
+        const double w = opt.robust ? tukey(e, cut) : 1.0;
+        if (w == 0) continue;
+        const Eigen::Vector3d nl = R * nr.n;
+        const double dm = fsum < 1.0 ? delta * normal_pdf(z) / sigma : 0.0;  // ∂m/∂(−sd)
+        Eigen::Matrix<double, N, 1> J;
+        if constexpr (kSize) {
+          const double dr = 1.0 + (nr.cap ? 2.0 : 1.0) * c1 / r;  // ∂(−sd)/∂r (c1 / r = σ²/(2r²))
+          const double dh = nr.cap ? nr.n.dot(shape.arms[std::size_t(nr.arm)]) : 0.0;
+          J << dm * nl, dm * q.cross(nl), dm * dr, dm * dh, 1.0, f;
+        } else {
+          J << dm * nl, dm * q.cross(nl), 1.0, f;
+        }
+        ne.add_counted(J, w, e);
+      }
+      out.rms = ne.rms();
+      const Eigen::Matrix<double, N, N> C = ne.covariance();
+      out.cov_mm = C.template topLeftCorner<6, 6>();
+      if constexpr (kSize) out.size_cov_mm2 = C.template block<2, 2>(6, 6);
+      const Eigen::Matrix<double, N, 1> d = ne.solve();
+      if (!d.allFinite()) break;
+      const Eigen::Vector3d t = d.template head<3>(), w = d.template segment<3>(3);
+      // a step beyond a quarter of the band means the start was not converged: stop, keep the pose
+      if (t.norm() > 0.25 * wband || w.norm() * m.reach_mm > 0.25 * wband) break;
+      double ds = 0;
+      if constexpr (kSize) {
+        ds = std::max(std::abs(d[6]), std::abs(d[7]));
+        // a size step beyond a quarter of the band is shortened to it (a size far from the template's converges
+        // in a few steps); one leaving (0.3 r₀, 3 r₀) × [0, ∞) ends the fit at the last size
+        const double f = ds > 0.25 * wband ? 0.25 * wband / ds : 1.0;
+        if (!(r + f * d[6] > 0.3 * r0 && r + f * d[6] < 3 * r0) || !(h + f * d[7] >= 0)) break;
+        r += f * d[6], h += f * d[7];
+        shape.d_mm = 2 * r;
+        shape.L_mm = 2 * (h + r);
+      }
+      c += t;
+      R = nearest_rotation(rotation_exp(w) * R);
+      b += d[N - 2], delta += d[N - 1];
+      ++out.iterations;
+      if (t.norm() < opt.tol_centre_vox * vx && w.norm() < opt.tol_angle_deg * M_PI / 180 &&
+          ds < opt.tol_centre_vox * vx) {
+        out.converged = true;
+        break;
+      }
     }
-    out.rms = ne.rms();
-    out.cov_mm = ne.covariance().topLeftCorner<6, 6>();
-    const Eigen::Matrix<double, 8, 1> d = ne.solve();
-    if (!d.allFinite()) break;
-    const Eigen::Vector3d t = d.head<3>(), w = d.segment<3>(3);
-    // a step beyond a quarter of the band means the start was not converged: stop, keep the pose
-    if (t.norm() > 0.25 * wband || w.norm() * m.reach_mm > 0.25 * wband) break;
-    c += t;
-    R = nearest_rotation(rotation_exp(w) * R);
-    b += d[6], delta += d[7];
-    ++out.iterations;
-    if (t.norm() < opt.tol_centre_vox * vx && w.norm() < opt.tol_angle_deg * M_PI / 180) {
-      out.converged = true;
-      break;
-    }
+    // the size moved the band: once more on the voxels of the fitted one
+    if (!(std::max(std::abs(r - r_start), std::abs(h - h_start)) > 0.25 * wband)) break;
   }
   return out;
 }
@@ -348,6 +436,64 @@ TemplateModel build_template(const StarShape& shape, const Spacing& spacing, con
     }
   return m;
 }
+
+namespace {
+
+// The template's interior sample p (body mm, of `from`) carried to the solid of `to` (another d and L, same arms):
+// its axial position on a side scaled by h'/h and its distance from the axis by r'/r, its offset from a cap's centre
+// by r'/r; *w scaled by the volume element's change.
+Eigen::Vector3d interior_on_shape(const Eigen::Vector3d& p, const StarShape& from, const StarShape& to, double* w) {
+  const Nearest nr = nearest_arm(from, p);
+  const Eigen::Vector3d& e = from.arms[std::size_t(nr.arm)];
+  const double h = from.arm_half_length_mm(), h2 = to.arm_half_length_mm(), k = to.radius_mm() / from.radius_mm();
+  if (nr.cap) {
+    *w *= k * k * k;
+    return h2 * e + k * (p - h * e);
+  }
+  const double t = p.dot(e), a = h > 0 ? h2 / h : 1.0;
+  *w *= a * k * k;
+  return a * t * e + k * (p - t * e);
+}
+
+// The overlap (see the header) of `shape` at pose (c, R) — the template's own shape, or another size of it (the
+// interior samples carried, interior_on_shape): the fraction of the solid above `level`, the expected one under noise
+// σ_n (0: the model's own step), and the volumes (mm³) of the samples in all, inside the crop and not foreign, and
+// outside the crop.
+struct Overlap {
+  double overlap = 0, expected = 1, in_all = 0, in_ok = 0, in_out = 0;
+};
+Overlap overlap_at(const Image& img, const TemplateModel& model, const StarShape& shape, const Eigen::Vector3d& c,
+                   const Eigen::Matrix3d& R, double b, double delta, double level, double sigma_n) {
+  const bool carried = shape.d_mm != model.shape.d_mm || shape.L_mm != model.shape.L_mm;
+  const double sigma = model.levels.back().sigma_mm, r = shape.radius_mm();
+  double in_all = 0, in_ok = 0, in_fg = 0, in_out = 0, in_expected = 0;
+  for (const InteriorSample& t : model.interior) {
+    double w = t.w, f = t.f;
+    Eigen::Vector3d p(t.p[0], t.p[1], t.p[2]);
+    if (carried) {
+      p = interior_on_shape(p, model.shape, shape, &w);
+      const Nearest nr = nearest_arm(shape, p);
+      f = normal_cdf(-(nr.dist - r + sigma * sigma / (2 * r)) / sigma);  // as the template's InteriorSample::f
+    }
+    const Eigen::Vector3d q = c + R * p;
+    double v = 0;
+    in_all += w;
+    const Image::At at = img.sample(q, v);
+    if (at == Image::At::outside) in_out += w;
+    if (at != Image::At::ok) continue;
+    in_ok += w;
+    if (v > level) in_fg += w;
+    const double m = b + delta * f;
+    in_expected += w * (sigma_n > 0 ? normal_cdf((m - level) / sigma_n) : double(m > level));
+  }
+  Overlap o;
+  o.overlap = in_ok > 0 ? in_fg / in_ok : 0.0;
+  o.expected = in_ok > 0 ? in_expected / in_ok : 1.0;
+  o.in_all = in_all, o.in_ok = in_ok, o.in_out = in_out;
+  return o;
+}
+
+}  // namespace
 
 MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo, MaskView foreign, double threshold,
                            const TemplateModel& model, const Pose& init) {
@@ -446,7 +592,8 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
     if (fine) res.converged = conv && !failed;
   }
   if (!failed && opt.refine_iterations > 0) {
-    const VoxelRefine vr = refine_on_voxels(img, model, c, R, b, delta);
+    StarShape shape = model.shape;
+    const VoxelRefine vr = refine_on_voxels<false>(img, model, shape, c, R, b, delta);
     res.iterations += vr.iterations;
     if (vr.iterations > 0) res.rms_residual = vr.rms;
     res.pose_cov = pose_covariance_vox(vr.cov_mm, vox);
@@ -464,21 +611,10 @@ MatchResult match_template(VolumeView<const std::uint16_t> grey, Offset crop_lo,
   // rms): Σ w Φ((b + Δ f − level)/σ_n) over the same samples — at a CNR of 2–3 the noise alone takes 15–20 % of a
   // correctly fitted particle below its mid level, and the paper's 0.87 failed every particle of such a scan
   const double sigma_n = opt.noise_sigma > 0 ? opt.noise_sigma : res.rms_residual;
-  double in_all = 0, in_ok = 0, in_fg = 0, in_out = 0, in_expected = 0;
-  for (const InteriorSample& t : model.interior) {
-    const Eigen::Vector3d q = c + R * Eigen::Vector3d(t.p[0], t.p[1], t.p[2]);
-    double v = 0;
-    in_all += t.w;
-    const Image::At at = img.sample(q, v);
-    if (at == Image::At::outside) in_out += t.w;
-    if (at != Image::At::ok) continue;
-    in_ok += t.w;
-    if (v > level) in_fg += t.w;
-    const double m = b + delta * double(t.f);
-    in_expected += t.w * (have_levels && sigma_n > 0 ? normal_cdf((m - level) / sigma_n) : double(m > level));
-  }
-  res.overlap = in_ok > 0 ? in_fg / in_ok : 0.0;
-  res.expected_overlap = in_ok > 0 && have_levels ? in_expected / in_ok : 1.0;
+  const Overlap ov = overlap_at(img, model, model.shape, c, R, b, delta, level, have_levels ? sigma_n : 0.0);
+  res.overlap = ov.overlap;
+  res.expected_overlap = have_levels ? ov.expected : 1.0;
+  const double in_all = ov.in_all, in_ok = ov.in_ok, in_out = ov.in_out;
   if (failed || !have_levels)
     append_flag(res.flags, "failed");
   else if (res.overlap < opt.overlap_failed * res.expected_overlap)
@@ -769,16 +905,28 @@ SphereFit refine_sphere_with_neighbours(VolumeView<const std::uint16_t> grey, Of
 
 PoseRefinement refine_pose_with_neighbours(VolumeView<const std::uint16_t> grey, Offset crop_lo, MaskView foreign,
                                           const TemplateModel& model, const Pose& pose, double background,
-                                          double particle, std::span<const ContactBody> neighbours, int iterations) {
+                                          double particle, std::span<const ContactBody> neighbours,
+                                          const RefineOptions& ro) {
+  const int iterations = ro.iterations;
+  const StarShape* own_shape = ro.own_shape;
+  const bool fit_size = ro.fit_size;
   if (iterations < 0) throw ParameterError("refine_pose_with_neighbours: iterations must be ≥ 0");
+  if (ro.max_voxels > 0 && ro.max_voxels < 1000)
+    throw ParameterError(fmt::format("refine_pose_with_neighbours: max_voxels = {} must be 0 or ≥ 1000", ro.max_voxels));
   if (!pose.centre_vox.allFinite() || !pose.R.allFinite())
     throw ParameterError("refine_pose_with_neighbours: the pose is not finite");
+  StarShape shape = own_shape ? *own_shape : model.shape;
+  if (shape.arms.size() != model.shape.arms.size() || !(shape.d_mm > 0 && shape.L_mm > shape.d_mm) ||
+      !std::isfinite(shape.L_mm) || (fit_size && shape.arms.size() > 32))
+    throw ParameterError(fmt::format("refine_pose_with_neighbours: the particle's own shape (d {} mm, L {} mm, {} arms) "
+                                     "is not a star of the template's {} arms",
+                                     shape.d_mm, shape.L_mm, shape.arms.size(), model.shape.arms.size()));
   const Image img(grey, crop_lo, foreign, model.spacing);
   const Eigen::Vector3d S(model.spacing.x_mm, model.spacing.y_mm, model.spacing.z_mm);
   // only the neighbours' arms that come within the band of one of this particle's arms
-  const StarShape& shape = model.shape;
   const double r = shape.radius_mm(), h = shape.arm_half_length_mm();
-  const double reach = r + model.options.band_sigmas * model.levels.back().sigma_mm + mean_spacing(model.spacing);
+  const double reach = r + model.options.band_sigmas * model.levels.back().sigma_mm + mean_spacing(model.spacing) +
+                       (fit_size ? 0.25 * r : 0.0);  // a size fit may grow the arms
   const Eigen::Vector3d c0 = pose.centre_vox.cwiseProduct(S);
   std::vector<NeighbourCapsule> nb;
   for (std::size_t j = 0; j < neighbours.size(); ++j)
@@ -786,15 +934,17 @@ PoseRefinement refine_pose_with_neighbours(VolumeView<const std::uint16_t> grey,
       const NeighbourCapsule k{a.p0.cwiseProduct(S), a.p1.cwiseProduct(S), neighbours[j].radius_vox * model.spacing.x_mm, j};
       bool near = false;
       for (int b = 0; b < shape.n_arms() && !near; ++b)
-        near = closest_points_segments(c0, c0 + h * (pose.R * shape.arms[std::size_t(b)]), k.p0, k.p1).distance <
-               reach + k.radius;
+        near = closest_points_segments(c0, c0 + (fit_size ? 1.25 * h : h) * (pose.R * shape.arms[std::size_t(b)]),
+                                       k.p0, k.p1).distance < reach + k.radius;
       if (near) nb.push_back(k);
     }
   PoseRefinement out;
   Eigen::Vector3d c = pose.centre_vox.cwiseProduct(S);
   Eigen::Matrix3d R = pose.R;
   double b = background, delta = particle - background;
-  const VoxelRefine vr = refine_on_voxels(img, model, c, R, b, delta, nb, true, iterations);
+  const VoxelRefine vr =
+      fit_size ? refine_on_voxels<true>(img, model, shape, c, R, b, delta, nb, true, iterations, ro.max_voxels)
+               : refine_on_voxels<false>(img, model, shape, c, R, b, delta, nb, true, iterations, ro.max_voxels);
   out.pose.centre_vox = c.cwiseQuotient(S);
   out.pose.R = R;
   out.background_level = b;
@@ -802,6 +952,18 @@ PoseRefinement refine_pose_with_neighbours(VolumeView<const std::uint16_t> grey,
   out.iterations = vr.iterations;
   out.converged = vr.converged;
   out.pose_cov = pose_covariance_vox(vr.cov_mm, mean_spacing(model.spacing));
+  out.size.d_mm = shape.d_mm;
+  out.size.L_mm = shape.L_mm;
+  if (fit_size && vr.iterations > 0) {
+    // (d, L) = (2r, 2h + 2r): C_dL = A C_rh Aᵀ
+    Eigen::Matrix2d A;
+    A << 2, 0, 2, 2;
+    out.size.cov_mm2 = A * vr.size_cov_mm2 * A.transpose();
+    out.size.fitted = true;
+    const Overlap ov = overlap_at(img, model, shape, c, R, b, delta, b + 0.5 * delta, vr.rms);
+    out.overlap = ov.overlap;
+    out.expected_overlap = ov.expected;
+  }
   return out;
 }
 

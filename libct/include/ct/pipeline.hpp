@@ -160,6 +160,14 @@ enum class ArmPoints { cylinder, grey, core, skeleton };
 std::string_view arm_points_name(ArmPoints a);
 ArmPoints parse_arm_points(std::string_view s);  // ParameterError for an unknown name
 
+// Hexapods: the size each particle's model takes (its body in the contacts, its arms' cylinders, its neighbours'
+// model). "nominal": the given d and L. "fitted": each particle's own d and L, fitted with its pose
+// (refine_pose_with_neighbours with the size free). "auto": fitted, and used when the scan's fitted sizes say the
+// particles are not the nominal ones (AnalyzeParams::size_spread_ratio).
+enum class ParticleSize { nominal, fitted, automatic };
+std::string_view particle_size_name(ParticleSize s);  // "nominal", "fitted", "auto"
+ParticleSize parse_particle_size(std::string_view s);  // ParameterError for an unknown name
+
 struct AnalyzeParams {
   SegmentParams segment = [] {
     SegmentParams s;
@@ -205,6 +213,14 @@ struct AnalyzeParams {
   // from the core around it, the template match from there); candidates flagged junction_seed. Only with the arms
   // fitted in the second pass (ArmPoints::cylinder, the default) or no bends.
   bool reseed_multi_pieces = true;
+  // Hexapods of several sizes: with ParticleSize::automatic each particle's d and L are fitted in the first pass
+  // (after its pose), and used — refitted in the second pass with the neighbours at theirs — when the fitted d or L
+  // of at least 5 particles have their 10th percentile below size_spread_ratio × their median, their 90th above
+  // the median / that ratio, or their median off the nominal by more than 1 − that ratio (and in each case by more
+  // than 3 × the fits' median σ); the report says which (stage "particle size"). Contacts between polydisperse
+  // hexapods need it: at the nominal d, t27 / h116 (±25 / ±20 %) had a contact F1 of 0.49 / 0.51.
+  ParticleSize particle_size = ParticleSize::automatic;
+  double size_spread_ratio = 0.95;
   MatchOptions match{};
   bool bends = true;                // hexapods: fit the arms and give the bend angles
   ArmPoints arm_points = ArmPoints::cylinder;
@@ -238,6 +254,13 @@ struct ParticleResult {
   Eigen::Vector3d centre_radius_cov_vox2 = Eigen::Vector3d::Zero();  // a sphere's centre–radius covariance
   double overlap = 0;               // template (or ball) overlap with the binarized image
   MatchResult match;                // hexapods (pose = match.pose); spheres: the fitted levels only
+  // Hexapods: the particle's own d and L as fitted (ParticleSize not nominal; unfitted: NaN), and whether its model
+  // takes them (own_size; then its flags hold "own_size"); shape() the shape its model takes.
+  StarSize size;
+  double size_overlap = std::numeric_limits<double>::quiet_NaN();  // the overlap at that size (first pass)
+  double size_expected_overlap = std::numeric_limits<double>::quiet_NaN();
+  bool own_size = false;
+  StarShape shape(const StarShape& nominal) const;
   std::optional<BendResult> bends;  // hexapods with bends
   // hexapods with AnalyzeParams::skeletons: the Lee skeleton of its own eroded core (a split piece's own), as
   // mask_points_vox gives it — (x, y, z) = (k, j, i) voxel coordinates of the volume, integers, raster order; the same
@@ -297,6 +320,8 @@ struct Analysis {
   // The second analysis ran but fitted no more spheres than this first one, which was kept (report stage
   // "polydisperse spheres" says so).
   bool polydisperse_rerun_rejected = false;
+  // Hexapods: the particles' own sizes are used (AnalyzeParams::particle_size; the report's stage "particle size").
+  bool own_sizes = false;
   // What the scan's measured noise correlation does to the fits' white-noise variances (noise.hpp
   // correlated_noise_variance_factor; 1 for white noise or without a measurement): particles.csv's σ columns and the
   // contacts' gap σ carry it.
@@ -312,7 +337,8 @@ std::vector<ScanParticle> scan_particles(const Analysis& a);
 
 // particles.csv: id,x,y,z,r00,r01,r02,r10,r11,r12,r20,r21,r22,overlap,bend_0..bend_11,theta_sum,flags, then
 // radius_vox,core_voxels,label,bend_sigma_0..bend_sigma_11,contacts,wall_contacts,floor_contacts,centre_sd_vox,
-// orientation_sd_deg,radius_sd_vox (see README). Bends are empty for spheres and when bends were not asked for;
+// orientation_sd_deg,radius_sd_vox,d_vox,L_vox,d_sd_vox,L_sd_vox (see README); the last four a hexapod's fitted size
+// (empty when not fitted). Bends are empty for spheres and when bends were not asked for;
 // contacts (particle–particle contacts at the primary threshold), wall_contacts and floor_contacts are empty when
 // contacts did not run. The σ columns: the final fit's covariance times Analysis::pose_variance_factor, per axis
 // (√(trace/3) of the translation block; of the rotation block in degrees — |error| of a Gaussian has its median at

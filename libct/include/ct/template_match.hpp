@@ -211,23 +211,56 @@ SphereFit refine_sphere_with_neighbours(VolumeView<const std::uint16_t> grey_cro
                                         const SphereSurroundings& surroundings, const MatchOptions& opt = {},
                                         int iterations = 8);
 
+// A star particle's own size: its arm diameter d and span L (mm) as fitted with its pose, their covariance (mm²; order
+// d, L). Unfitted: the shape the fit was given, covariance NaN.
+struct StarSize {
+  double d_mm = std::numeric_limits<double>::quiet_NaN();
+  double L_mm = std::numeric_limits<double>::quiet_NaN();
+  Eigen::Matrix2d cov_mm2 = Eigen::Matrix2d::Constant(std::numeric_limits<double>::quiet_NaN());
+  bool fitted = false;
+};
+
 // The voxel-domain refinement of a matched pose (the last stage of match_template) with the neighbours in the model:
 // their blurred occupancies added (I = b + Δ · min(1, f + Σ_j Φ(−sd_j/σ_e)), sd_j of body j's straight capsules at
 // its pose, ct::body_from_pose; exact for disjoint bodies), and the edge profile's first-order curvature term
 // (sd + σ_e²/(2r) on an arm's side, + σ_e²/r on a cap: a blurred convex surface's half level lies that far inside).
 // For the second pass of the pipeline, once every particle has a pose: the neighbours then need not be masked (a
 // touching neighbour's halo is explained instead of pulling the fit). `iterations` Gauss–Newton steps on the pose
-// and the two levels, stopping at the model's tolerances. ParameterError for a non-finite pose or iterations < 0.
+// and the two levels, stopping at the model's tolerances.
+//
+// The particle's own size. `own_shape` (null: the template's): the particle at another d and L than the template's
+// (same arms; the band's voxels carried to it). `fit_size`: its radius r = d/2 and cap-centre distance h = (L − d)/2
+// are fitted with the pose (10 parameters; on a side ∂(−sd)/∂r = 1 + σ_e²/(2r²), on a cap 1 + σ_e²/r² and
+// ∂(−sd)/∂h = n·e_a) on the band's voxels near one arm axis only (the creases where two axes meet are left out: there
+// the min-of-sd model misses the blurred union's extra mass, which fitted d 0.12 voxel large at d = 10), the band
+// chosen again at the fitted size when it moved by more than a quarter of the band; the result's `size` holds them
+// with their covariance (Huber's formula as the pose's). A size step is shortened to a
+// quarter of the band; one leaving 0.3–3 × the template's r ends the fit at the last size. Polydisperse
+// hexapods (±25 % in d and L): the contacts' model gap needs each particle's size to a few hundredths of a voxel
+// (test_template_match: d within 0.05 voxel, L within 0.15, at 10 % noise).
+// ParameterError for a non-finite pose, iterations < 0, max_voxels in 1..999, or an own shape that is no star of the
+// template's arms.
 struct PoseRefinement {
   Pose pose;
   PoseCovariance pose_cov = unmeasured_pose_covariance();  // as MatchResult::pose_cov
   double background_level = 0, particle_level = 0;
   int iterations = 0;
   bool converged = false;
+  StarSize size;  // the size the fit used (fitted with fit_size, and then its covariance)
+  // fit_size: the overlap at the fitted size and pose (as MatchResult's, at the mid level b + Δ/2, the expected one
+  // under the fit's residual rms; the template's interior carried to the size), NaN otherwise
+  double overlap = std::numeric_limits<double>::quiet_NaN();
+  double expected_overlap = std::numeric_limits<double>::quiet_NaN();
+};
+struct RefineOptions {
+  int iterations = 8;                    // Gauss–Newton steps at most
+  const StarShape* own_shape = nullptr;  // the particle's own size to start from (null: the template's)
+  bool fit_size = false;                 // fit d and L with the pose
+  std::size_t max_voxels = 0;            // band voxels used (every k-th beyond); 0: MatchOptions::refine_max_voxels
 };
 PoseRefinement refine_pose_with_neighbours(VolumeView<const std::uint16_t> grey_crop, Offset crop_lo, MaskView foreign,
                                           const TemplateModel& model, const Pose& pose, double background,
                                           double particle, std::span<const ContactBody> neighbours,
-                                          int iterations = 8);
+                                          const RefineOptions& options = {});
 
 }  // namespace ct
