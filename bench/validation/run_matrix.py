@@ -16,7 +16,8 @@ The two sets differ in seeds (tuning 1–27, held-out 101–116) and in paramete
 PSFs, correlation lengths, artefact amplitudes and FBP settings likewise), so that what is tuned on one is tested on
 the other. `--quick` runs 6 scenes of the set (incl. one FBP scene).
 
-Columns: contact P / R / F1 as `ct score` reports them (all pairs: particle–particle, particle–wall and, when the floor
+Columns: size_med / size_p95 the |fitted d − true d| of the particles whose d was fitted (`ct score`'s size_d_vox:
+spheres, hexapods with their own size); contact P / R / F1 as `ct score` reports them (all pairs: particle–particle, particle–wall and, when the floor
 was found, particle–floor; `f1_resolved` leaves out the truth pairs at 0 < gap < 1 voxel), the floor's alone (ct score's
 `floor_contacts`), and a breakdown computed here from the same files (pp_*, wall_*: found centres matched one-to-one to
 the true ones within d/2, nearest first; truth = the scene's pair gaps ≤ 0, as recomputed by the renderer).
@@ -231,7 +232,7 @@ def breakdown(scene_json, analysis_dir, floor_found):
 COLUMNS = ["set", "name", "seed", "kind", "n", "alpha", "d_vox", "d_spread", "container_fraction", "cnr",
            "cnr_measured", "noise_corr", "psf", "psf_sigma", "psf_measured", "psf_measured_sd", "artefacts", "fbp_views", "fbp_dose", "shape",
            "render_s", "recall", "precision", "false", "missed", "centre_med", "centre_p95", "orient_med",
-           "orient_p95", "bend_med", "bend_p95", "tube_found", "floor_found", "contact_true", "contact_p",
+           "orient_p95", "bend_med", "bend_p95", "size_med", "size_p95", "tube_found", "floor_found", "contact_true", "contact_p",
            "contact_r", "contact_f1", "contact_f1_resolved", "contact_false_far", "floor_p", "floor_r", "floor_f1",
            "pp_true", "pp_p_own", "pp_r_own", "pp_f1_own", "wall_true", "wall_p_own", "wall_r_own", "wall_f1_own",
            "floor_true", "floor_p_own", "floor_r_own", "floor_f1_own", "gap_n", "gap_err_med", "gap_z_med", "gap_in_2sd",
@@ -295,7 +296,8 @@ def one_scene(sc, set_name, args):
     row["recall"] = s["matched"] / s["true"] if s["true"] else float("nan")
     row["precision"] = s["matched"] / s["found"] if s["found"] else float("nan")
     row["false"], row["missed"] = s["false"], s["missed"]
-    for key, col in (("centre_vox", "centre"), ("orientation_deg", "orient"), ("bend_deg", "bend")):
+    for key, col in (("centre_vox", "centre"), ("orientation_deg", "orient"), ("bend_deg", "bend"),
+                     ("size_d_vox", "size")):
         if key in s:
             row[col + "_med"], row[col + "_p95"] = s[key]["median"], s[key]["p95"]
     if "contacts" in s:
@@ -341,7 +343,7 @@ def write_outputs(rows, out):
                ("artefacts", "artefacts"), ("fbp_views", "FBP views"), ("fbp_dose", "dose"),
                ("recall", "recall"), ("precision", "prec"), ("centre_med", "ctr med"), ("centre_p95", "ctr p95"),
                ("orient_med", "ori med°"), ("orient_p95", "ori p95°"), ("bend_med", "bend med°"),
-               ("bend_p95", "bend p95°"), ("contact_p", "cP"), ("contact_r", "cR"), ("contact_f1", "cF1"),
+               ("bend_p95", "bend p95°"), ("size_med", "d err med"), ("contact_p", "cP"), ("contact_r", "cR"), ("contact_f1", "cF1"),
                ("contact_f1_resolved", "cF1 res"), ("pp_f1_own", "pp F1"), ("wall_r_own", "wall R"),
                ("wall_f1_own", "wall F1"), ("floor_found", "floor?"), ("floor_f1", "floor F1"),
                ("wall_s", "ct s"), ("render_s", "render s"), ("error", "error")]

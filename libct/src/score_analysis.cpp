@@ -32,7 +32,7 @@ AnalysisScore score_analysis(const synth::Scene& scene, const synth::Truth& trut
   s.matched = m.pairs.size();
   s.missed = m.missed.size();
   s.spurious = m.spurious.size();
-  std::vector<double> ce, oe, be;
+  std::vector<double> ce, oe, be, se;
   std::unordered_map<std::int64_t, std::int64_t> to_truth;  // found id → truth id
   for (std::size_t k = 0; k < m.pairs.size(); ++k) {
     const auto [ti, fi] = m.pairs[k];
@@ -45,6 +45,7 @@ AnalysisScore score_analysis(const synth::Scene& scene, const synth::Truth& trut
     }
     ce.push_back(m.error[k]);
     s.min_overlap = std::min(s.min_overlap, f.overlap);
+    if (std::isfinite(f.d_vox)) se.push_back(std::abs(f.d_vox - t.d_mm / scene.volume.voxel_mm));
     if (s.spheres) continue;
     oe.push_back(orientation_error_deg(f.R, t.R));
     if (f.bend_deg) {
@@ -56,6 +57,8 @@ AnalysisScore score_analysis(const synth::Scene& scene, const synth::Truth& trut
   s.orientation_deg = percentiles(oe);
   s.bend_deg = percentiles(be);
   s.n_bends = be.size();
+  s.size_d_vox = percentiles(se);
+  s.n_sizes = se.size();
   if (!contacts) return s;
 
   using Key = std::pair<std::int64_t, std::int64_t>;
@@ -125,6 +128,8 @@ std::vector<FoundParticle> found_particles(const Analysis& a) {
     if (r.bends) f.bend_deg = r.bends->bend_deg;
     f.overlap = r.overlap;
     f.flags = r.flags;
+    if (r.radius_vox > 0) f.d_vox = 2 * r.radius_vox;
+    else if (r.size.fitted) f.d_vox = r.size.d_mm / a.segmentation.input.spacing.x_mm;
     out.push_back(std::move(f));
   }
   return out;
@@ -210,6 +215,13 @@ std::vector<FoundParticle> read_found_particles(const std::filesystem::path& pat
     for (int j = 0; j < 3; ++j) rc[std::size_t(3 * i + j)] = c.col(fmt::format("r{}{}", i, j));
   std::array<std::size_t, 12> bc{};
   for (int q = 0; q < 12; ++q) bc[std::size_t(q)] = c.col(fmt::format("bend_{}", q));
+  // optional columns: a sphere's radius, a hexapod's fitted d (files written before them, or truth files, lack them)
+  constexpr std::size_t npos = std::size_t(-1);
+  auto optional_col = [&](const char* name) {
+    const auto it = std::find(c.header.begin(), c.header.end(), name);
+    return it == c.header.end() ? npos : std::size_t(it - c.header.begin());
+  };
+  const std::size_t rad = optional_col("radius_vox"), dv = optional_col("d_vox");
   std::vector<FoundParticle> out;
   for (std::size_t r = 0; r < c.rows.size(); ++r) {
     FoundParticle f;
@@ -219,6 +231,8 @@ std::vector<FoundParticle> read_found_particles(const std::filesystem::path& pat
       for (int j = 0; j < 3; ++j) f.R(i, j) = c.num(r, rc[std::size_t(3 * i + j)]);
     f.overlap = c.num(r, ov);
     f.flags = c.rows[r][fl];
+    if (rad != npos && !c.rows[r][rad].empty() && c.num(r, rad) > 0) f.d_vox = 2 * c.num(r, rad);
+    else if (dv != npos && !c.rows[r][dv].empty()) f.d_vox = c.num(r, dv);
     if (!c.rows[r][bc[0]].empty()) {
       std::array<double, 12> b{};
       for (int q = 0; q < 12; ++q) b[std::size_t(q)] = c.num(r, bc[std::size_t(q)]);
@@ -279,6 +293,9 @@ std::string score_table(const AnalysisScore& s) {
     if (s.n_bends) t += row("bend angles", s.bend_deg, "deg", 0.15, 0.4);
     t += fmt::format("min overlap    {:.4f}\n", s.min_overlap);
   }
+  if (s.n_sizes)
+    t += fmt::format("size d         median {:>8.4f}  p95 {:>8.4f}  max {:>8.4f} vox   ({} particles' fitted d)\n",
+                     s.size_d_vox.median, s.size_d_vox.p95, s.size_d_vox.max, s.n_sizes);
   if (s.contacts) {
     const ContactScore& c = *s.contacts;
     t += fmt::format(
@@ -306,6 +323,7 @@ nlohmann::json score_json(const AnalysisScore& s) {
     j["bend_angles_scored"] = s.n_bends;
     j["min_overlap"] = s.min_overlap;
   }
+  if (s.n_sizes) j["size_d_vox"] = pj(s.size_d_vox), j["sizes_scored"] = s.n_sizes;
   auto cj = [](const ContactScore& c) {
     return nlohmann::json{{"true", c.true_contacts},        {"called", c.called},
                           {"tp", c.tp},                     {"fp", c.fp},

@@ -14,7 +14,8 @@
 // out the truth pairs at 0 < gap < 1 voxel (calls there are neither right nor wrong); false_far = calls at a true
 // gap ≥ 1 voxel (or no near truth pair at all). The floor's pairs alone are scored once more (floor_contacts).
 // The targets quoted (score_table): centre median ≤ 0.2 / p95 ≤ 0.5 voxel, orientation ≤ 0.1° / 0.3°, bends ≤ 0.15° /
-// 0.4°, recall 100 %, no false particle, contact F1 ≥ 0.98.
+// 0.4°, recall 100 %, no false particle, contact F1 ≥ 0.98. Sizes: |fitted d − true d| (voxels) of the particles
+// whose d was fitted (spheres; hexapods with particles.csv's d_vox), no target.
 #pragma once
 #include <Eigen/Dense>
 #include <array>
@@ -42,6 +43,8 @@ struct FoundParticle {
   std::optional<std::array<double, 12>> bend_deg;  // hexapods with bends
   double overlap = 0;
   std::string flags;
+  // the particle's fitted diameter (voxels: a sphere's 2 × radius_vox, a hexapod's d_vox), NaN when not fitted
+  double d_vox = std::numeric_limits<double>::quiet_NaN();
 };
 struct FoundContact {
   std::int64_t id_a = 0, id_b = 0;  // id_b = kContactWall for the tube, kContactFloor for the floor
@@ -63,6 +66,8 @@ struct AnalysisScore {
   bool spheres = false;
   Percentiles centre_vox, orientation_deg, bend_deg;
   std::size_t n_bends = 0;  // angles scored
+  Percentiles size_d_vox;   // |fitted d − true d| over the scored particles with a fitted d (voxels)
+  std::size_t n_sizes = 0;
   double min_overlap = 1;   // over the scored particles
   std::optional<ContactScore> contacts;
   std::optional<ContactScore> floor_contacts;  // the particle–floor pairs alone (floor_measured)
