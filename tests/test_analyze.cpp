@@ -630,21 +630,22 @@ TEST(Analyze, InterlockedLongHexapodsTheSplitMissesAreFittedFromJunctionSeeds) {
   EXPECT_GT((with.particles[0].pose.centre_vox - with.particles[1].pose.centre_vox).norm(), 20.0) << "one each";
 }
 
-// Hexapods of three sizes (0.8, 1.0, 1.2 × d = 10 voxels, α = 3.3 kept; 10 % noise): two touching pairs, one of the
-// large, one of the small. With AnalyzeParams::particle_size auto the fitted sizes spread, so each particle's own
-// size is used: every d within 0.05 voxel, L within 0.15, both touching pairs called with a model gap within 0.1 voxel
-// of 0. At the nominal size the large pair's model gap is 2 voxels (its arms 1 voxel thicker each): missed.
+// Hexapods of four sizes (0.76, 0.8, 1.0, 1.2 × d = 10 voxels, α = 3.3 kept; 10 % noise): three touching pairs — two
+// large, two small, a nominal and the smallest (the small ones fail the nominal template: overlap 0.77–0.78). With
+// AnalyzeParams::particle_size auto the fitted sizes spread, so each particle's own size is used: every d within 0.05
+// voxel, L within 0.15, every touching pair called with a model gap within 0.1 voxel of 0. At the nominal size the
+// large pair's model gap is 2 voxels (its arms 1 voxel thicker each): missed.
 TEST(Analyze, PolydisperseHexapodsTakeTheirOwnSizes) {
   std::mt19937_64 rng(5);
   const double vox = 0.1, d = 1.0, alpha = 3.3;
-  const double scale[5] = {1.2, 1.2, 0.8, 0.8, 1.0};
+  const double scale[6] = {1.2, 1.2, 0.8, 0.8, 1.0, 0.76};
   synth::Scene scene;
   scene.volume.voxel_mm = vox;
   scene.volume.shape = {120, 100, 170};
-  for (double k : {1.0, 1.2, 0.8}) scene.shapes.push_back(StarShape::hexapod(k * d, k * alpha * d));
-  auto shape_index = [](double k) { return k == 1.0 ? 0 : k == 1.2 ? 1 : 2; };
-  std::vector<Eigen::Vector3d> c(5);
-  std::vector<Eigen::Matrix3d> R(5);
+  for (double k : {1.0, 1.2, 0.8, 0.76}) scene.shapes.push_back(StarShape::hexapod(k * d, k * alpha * d));
+  auto shape_index = [](double k) { return k == 1.0 ? 0 : k == 1.2 ? 1 : k == 0.8 ? 2 : 3; };
+  std::vector<Eigen::Vector3d> c(6);
+  std::vector<Eigen::Matrix3d> R(6);
   for (auto& q : R) q = test::random_rotation(rng);
   // the surface gap (voxels) between particles i and j at their centres and rotations
   auto gap = [&](int i, int j) {
@@ -675,13 +676,14 @@ TEST(Analyze, PolydisperseHexapodsTakeTheirOwnSizes) {
   touch(0, 1);
   c[2] = {30.4, 30.3, 88.7};
   touch(2, 3);
-  c[4] = {135.2, 50.4, 60.1};
+  c[4] = {112.2, 50.4, 60.1};
+  touch(4, 5);
   ASSERT_NEAR(gap(0, 1), 0.0, 1e-4);
   ASSERT_NEAR(gap(2, 3), 0.0, 1e-4);
-  for (int i = 0; i < 5; ++i)
-    for (int j = i + 1; j < 5; ++j)
-      if (!((i == 0 && j == 1) || (i == 2 && j == 3))) ASSERT_GT(gap(i, j), 3.0) << i << " " << j;
-  for (int i = 0; i < 5; ++i) {
+  for (int i = 0; i < 6; ++i)
+    for (int j = i + 1; j < 6; ++j)
+      if (!((i == 0 && j == 1) || (i == 2 && j == 3) || (i == 4 && j == 5))) ASSERT_GT(gap(i, j), 3.0) << i << " " << j;
+  for (int i = 0; i < 6; ++i) {
     synth::SceneParticle p;
     p.id = i;
     p.shape = shape_index(scale[i]);
@@ -719,9 +721,9 @@ TEST(Analyze, PolydisperseHexapodsTakeTheirOwnSizes) {
   for (const ParticleResult& r : own.particles)
     std::printf("particle %d: d %.3f L %.3f voxel, overlap %.3f, %s\n", r.id, r.size.d_mm / vox, r.size.L_mm / vox,
                 r.overlap, r.flags.c_str());
-  ASSERT_EQ(own.particles.size(), 5u);
+  ASSERT_EQ(own.particles.size(), 6u);
   EXPECT_TRUE(own.own_sizes);
-  for (int i = 0; i < 5; ++i) {
+  for (int i = 0; i < 6; ++i) {
     const ParticleResult& r = own.particles[nearest(own, i)];
     EXPECT_LT((r.pose.centre_vox - c[i]).norm(), 0.2) << i;
     EXPECT_LT(orientation_error_deg(r.pose.R, R[i]), 0.2) << i;
@@ -734,6 +736,8 @@ TEST(Analyze, PolydisperseHexapodsTakeTheirOwnSizes) {
   EXPECT_TRUE(called(own, 0, 1, &g)) << "the large pair";
   EXPECT_NEAR(g, 0.0, 0.1);
   EXPECT_TRUE(called(own, 2, 3, &g)) << "the small pair";
+  EXPECT_NEAR(g, 0.0, 0.1);
+  EXPECT_TRUE(called(own, 4, 5, &g)) << "the nominal one and the smallest";
   EXPECT_NEAR(g, 0.0, 0.1);
   EXPECT_FALSE(nominal.own_sizes);
   EXPECT_FALSE(called(nominal, 0, 1, &g)) << "at the nominal size the large pair's model gap is " << g;

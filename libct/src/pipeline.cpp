@@ -784,6 +784,21 @@ FittedSizes fitted_sizes(const std::vector<ParticleResult>& particles, const Sta
 
 // Whether the particles' own sizes are used (AnalyzeParams::particle_size, size_spread_ratio): sets
 // Analysis::own_sizes and each fitted particle's own_size; returns the report's line.
+// A particle takes its fitted size: its overlap and flags judged at it. A failed match only when its size passes
+// (size_passes); false when it was not taken.
+bool adopt_own_size(ParticleResult& r, const StarShape& shape, const MatchOptions& m) {
+  if (!r.size.fitted || !std::isfinite(r.size_overlap)) return false;
+  const bool pass = size_passes(r, shape, m);
+  if (r.failed() && !pass) return false;
+  r.own_size = true;
+  r.overlap = r.size_overlap;
+  remove_flag(r.flags, "failed");
+  remove_flag(r.flags, "bent");
+  if (!pass) add_flag(r.flags, "failed");
+  if (r.overlap < m.overlap_bent * r.size_expected_overlap) add_flag(r.flags, "bent");
+  return true;
+}
+
 std::string decide_own_sizes(Analysis& a, const StarShape& shape, const AnalyzeParams& p) {
   const FittedSizes d = fitted_sizes(a.particles, shape, p.match, 0, a.pose_variance_factor);
   const FittedSizes L = fitted_sizes(a.particles, shape, p.match, 1, a.pose_variance_factor);
@@ -800,17 +815,8 @@ std::string decide_own_sizes(Analysis& a, const StarShape& shape, const AnalyzeP
   std::size_t rescued = 0;
   if (a.own_sizes)
     for (ParticleResult& r : a.particles) {
-      if (!r.size.fitted || !std::isfinite(r.size_overlap)) continue;
-      const double e = r.size_expected_overlap;
-      const bool pass = size_passes(r, shape, p.match);
-      if (r.failed() && !pass) continue;
-      rescued += r.failed();
-      r.own_size = true;
-      r.overlap = r.size_overlap;
-      remove_flag(r.flags, "failed");
-      remove_flag(r.flags, "bent");
-      if (!pass) add_flag(r.flags, "failed");
-      if (r.overlap < p.match.overlap_bent * e) add_flag(r.flags, "bent");
+      const bool failed = r.failed();
+      rescued += adopt_own_size(r, shape, p.match) && failed;
     }
   const std::string sizes =
       d.n == 0 ? std::string("no size fitted")
@@ -828,6 +834,16 @@ std::string decide_own_sizes(Analysis& a, const StarShape& shape, const AnalyzeP
                                             q));
 }
 
+// With the particles' own sizes used, a match that failed at both the nominal size and its own fitted one (a small
+// particle's core is small: its first pose from it is off) is tried once more from its core with the template at the
+// scan's small size (its fitted sizes' 10th percentile), its own size fitted from there; kept when that passes.
+// Another pass over the crops, only when such a failure is left and the small size lies under size_spread_ratio ×
+// the nominal d. Returns how many were kept.
+std::size_t retry_failed_at_small_size(io::SlabReader& reader, const Segmentation& seg, const CropOptions& co,
+                                       const AnalyzeParams& p, const StarShape& shape, index_t reach_vox,
+                                       bool refit_sizes, const std::vector<std::vector<std::size_t>>& by_label,
+                                       Analysis& a);
+
 // The (crop, particle) pairs of a batch: each crop with the candidates of its component (several for a split one).
 std::vector<std::pair<ParticleCrop*, std::size_t>> crop_jobs(std::vector<ParticleCrop>& batch,
                                                              const std::vector<std::vector<std::size_t>>& by_label) {
@@ -835,6 +851,50 @@ std::vector<std::pair<ParticleCrop*, std::size_t>> crop_jobs(std::vector<Particl
   for (ParticleCrop& c : batch)
     for (std::size_t i : by_label[c.label]) jobs.emplace_back(&c, i);
   return jobs;
+}
+
+// One pass over the crops for the particles `target` marks: fn(crop, i) for each, in parallel.
+template <class Fn>
+void for_each_target_crop(io::SlabReader& reader, const Segmentation& seg, const CropOptions& co,
+                          const std::vector<std::vector<std::size_t>>& by_label, const std::vector<char>& target,
+                          Fn&& fn) {
+  for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
+    const auto jobs = crop_jobs(batch, by_label);
+#pragma omp parallel for schedule(dynamic)
+    for (std::size_t j = 0; j < jobs.size(); ++j)
+      if (target[jobs[j].second]) fn(*jobs[j].first, jobs[j].second);
+  });
+}
+
+std::size_t retry_failed_at_small_size(io::SlabReader& reader, const Segmentation& seg, const CropOptions& co,
+                                       const AnalyzeParams& p, const StarShape& shape, index_t reach_vox,
+                                       bool refit_sizes, const std::vector<std::vector<std::size_t>>& by_label,
+                                       Analysis& a) {
+  const FittedSizes d = fitted_sizes(a.particles, shape, p.match, 0, a.pose_variance_factor);
+  const FittedSizes L = fitted_sizes(a.particles, shape, p.match, 1, a.pose_variance_factor);
+  std::vector<char> target(a.particles.size(), 0);
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < a.particles.size(); ++i) n += target[i] = a.particles[i].failed();
+  if (!a.own_sizes || n == 0 || d.n == 0 || !(d.p10 < p.size_spread_ratio * shape.d_mm) || !(L.p10 > d.p10))
+    return 0;
+  StarShape small = shape;
+  small.d_mm = d.p10;
+  small.L_mm = L.p10;
+  const TemplateModel model = build_template(small, seg.input.spacing, scan_match_options(p, seg));
+  std::vector<std::optional<ParticleResult>> retried(a.particles.size());
+  for_each_target_crop(reader, seg, co, by_label, target, [&](ParticleCrop& crop, std::size_t i) {
+    ParticleResult r;
+    r.candidate = a.candidates.candidates[i];
+    add_flag(r.flags, candidate_flags_string(r.candidate.flags));
+    measure(crop, a.candidates.candidates[i], by_label[crop.label].size() > 1, p, seg, small, &model, reach_vox, true,
+            refit_sizes, r);
+    r.candidate.mask.reset();
+    if (adopt_own_size(r, shape, p.match) && !r.failed()) retried[i] = std::move(r);
+  });
+  std::size_t kept = 0;
+  for (std::size_t i = 0; i < retried.size(); ++i)
+    if (retried[i]) a.particles[i] = std::move(*retried[i]), ++kept;
+  return kept;
 }
 
 // The second pass of a sphere, once every sphere has a first fit: refined with the neighbours' balls at their first
@@ -1053,51 +1113,44 @@ Reseeded reseed_multi_pieces(io::SlabReader& reader, const Segmentation& seg, co
   if (out.pieces == 0) return out;
   const double reach_core = 0.5 * shape.L_mm / sp.x_mm - seg.erosion_radius_mm / sp.x_mm;
   std::vector<std::vector<ParticleResult>> found(a.particles.size());
-  for_each_crop(reader, seg.components, co, [&](std::vector<ParticleCrop>& batch) {
-    const auto jobs = crop_jobs(batch, by_label);
-#pragma omp parallel for schedule(dynamic)
-    for (std::size_t j = 0; j < jobs.size(); ++j) {
-      const std::size_t i = jobs[j].second;
-      if (!target[i]) continue;
-      ParticleCrop& crop = *jobs[j].first;
-      const Candidate& cand = a.candidates.candidates[i];
-      CropMasks cm;
-      crop_masks(crop, cand, by_label[crop.label].size() > 1, seg, p.segment, reach_vox, 0.0, cm);
-      JunctionSeedOptions so;
-      so.sigma_vox = 0.5 * d_vox;
-      so.separation_vox = 2.0 * d_vox;
-      so.max_seeds = int(std::lround(double(cand.voxels) / one)) + 1;
-      AxesOptions ao;
-      ao.inner_vox = 1.5 * d_vox;
-      ao.outer_vox = std::max(ao.inner_vox + 1.0, reach_core);
-      for (const JunctionSeed& s : junction_seeds(cm.own, so)) {
-        const auto R = hexapod_axes_at(cm.own, s.centre_vox, sp, ao);
-        if (!R) continue;
-        Pose init;
-        init.centre_vox = s.centre_vox;
-        init.R = *R;
-        ParticleResult r;
-        r.match = match_template(crop.grey, crop.grey.offset(), cm.foreign, seg.threshold, model, init);
-        r.pose = r.match.pose;
-        r.pose_cov = r.match.pose_cov;
-        r.overlap = r.match.overlap;
-        add_flag(r.flags, r.match.flags);
-        const auto far_from = [&](const Eigen::Vector3d& c) { return (c - r.pose.centre_vox).norm() > d_vox; };
-        if (r.failed() || !r.match.converged || r.overlap < p.match.overlap_bent * r.match.expected_overlap ||
-            !r.pose.centre_vox.allFinite() || (r.pose.centre_vox - s.centre_vox).norm() > d_vox ||
-            !std::all_of(fitted_centres.begin(), fitted_centres.end(), far_from) ||
-            !std::all_of(found[i].begin(), found[i].end(),
-                         [&](const ParticleResult& o) { return far_from(o.pose.centre_vox); }))
-          continue;
-        r.candidate = cand;
-        r.candidate.mask.reset();
-        r.candidate.flags |= candidate_flag::junction_seed;
-        r.candidate.centroid_vox = s.centre_vox;
-        std::string flags = candidate_flags_string(r.candidate.flags);  // the candidate's first, as in measure
-        add_flag(flags, r.flags);
-        r.flags = std::move(flags);
-        found[i].push_back(std::move(r));
-      }
+  for_each_target_crop(reader, seg, co, by_label, target, [&](ParticleCrop& crop, std::size_t i) {
+    const Candidate& cand = a.candidates.candidates[i];
+    CropMasks cm;
+    crop_masks(crop, cand, by_label[crop.label].size() > 1, seg, p.segment, reach_vox, 0.0, cm);
+    JunctionSeedOptions so;
+    so.sigma_vox = 0.5 * d_vox;
+    so.separation_vox = 2.0 * d_vox;
+    so.max_seeds = int(std::lround(double(cand.voxels) / one)) + 1;
+    AxesOptions ao;
+    ao.inner_vox = 1.5 * d_vox;
+    ao.outer_vox = std::max(ao.inner_vox + 1.0, reach_core);
+    for (const JunctionSeed& s : junction_seeds(cm.own, so)) {
+      const auto R = hexapod_axes_at(cm.own, s.centre_vox, sp, ao);
+      if (!R) continue;
+      Pose init;
+      init.centre_vox = s.centre_vox;
+      init.R = *R;
+      ParticleResult r;
+      r.match = match_template(crop.grey, crop.grey.offset(), cm.foreign, seg.threshold, model, init);
+      r.pose = r.match.pose;
+      r.pose_cov = r.match.pose_cov;
+      r.overlap = r.match.overlap;
+      add_flag(r.flags, r.match.flags);
+      const auto far_from = [&](const Eigen::Vector3d& c) { return (c - r.pose.centre_vox).norm() > d_vox; };
+      if (r.failed() || !r.match.converged || r.overlap < p.match.overlap_bent * r.match.expected_overlap ||
+          !r.pose.centre_vox.allFinite() || (r.pose.centre_vox - s.centre_vox).norm() > d_vox ||
+          !std::all_of(fitted_centres.begin(), fitted_centres.end(), far_from) ||
+          !std::all_of(found[i].begin(), found[i].end(),
+                       [&](const ParticleResult& o) { return far_from(o.pose.centre_vox); }))
+        continue;
+      r.candidate = cand;
+      r.candidate.mask.reset();
+      r.candidate.flags |= candidate_flag::junction_seed;
+      r.candidate.centroid_vox = s.centre_vox;
+      std::string flags = candidate_flags_string(r.candidate.flags);  // the candidate's first, as in measure
+      add_flag(flags, r.flags);
+      r.flags = std::move(flags);
+      found[i].push_back(std::move(r));
     }
   });
   std::vector<Eigen::Vector3d> added;  // across pieces: one particle found from two pieces is kept once
@@ -1507,7 +1560,11 @@ Analysis analyze_scan(io::SlabReader& reader, const AnalyzeParams& p, RunReport&
       reseeded = reseed_multi_pieces(reader, seg, co, p, shape, *model, reach, by_label, a);
       edge.resize(a.particles.size());
     }
-    if (!sphere && p.particle_size != ParticleSize::nominal) size_note = decide_own_sizes(a, shape, p);
+    if (!sphere && p.particle_size != ParticleSize::nominal) {
+      size_note = decide_own_sizes(a, shape, p);
+      if (const std::size_t k = retry_failed_at_small_size(reader, seg, co, p, shape, reach, second_pass, by_label, a))
+        size_note += fmt::format("; {} failed matches fitted from the template at the scan's small size", k);
+    }
     auto with_neighbours = [&](const std::vector<ContactBody>& bodies, const std::vector<char>& usable,
                                double reach_vox, auto&& fn) {
       for_each_with_neighbours(reader, seg, co, by_label, bodies, usable, reach_vox, fn);
