@@ -12,7 +12,8 @@ Prints one line: label, found/true, centre median/p95/max (voxels), orientation 
 (ceil(0.95 n)-th smallest, the convention of ct::percentiles and `ct score`). When DIR/contacts.csv and the scene's near_pairs.csv (beside SCENE.json) exist, a
 second line scores the contacts per particle pair and per particle–wall pair (truth: contact iff the smallest gap of
 the pair ≤ 0; floor contacts only when the analysis found the floor): precision / recall / F1 over every pair, F1 without
-the pairs at 0 < gap < 1 voxel, false contacts at gap ≥ 1 voxel, and how many of the 0 < gap < 1 pairs were called.
+the pairs at 0 < gap < 1 voxel, false contacts at gap ≥ 1 voxel, how many of the 0 < gap < 1 pairs were called, and F1
+by the contact targets' truth (a contact at gap ≤ 0.01 voxel, none at ≥ 0.25, the pairs between not scored).
 """
 import os
 import csv
@@ -114,9 +115,15 @@ def main():
         fp_res = len((called - truth) - sub)
         f1_res = 2 * tp / max(1, 2 * tp + fp_res + fn)
         far = sum(1 for k in called if gap.get(k, np.inf) >= 1)
+        # the contact targets' truth: a contact at gap <= 0.01 voxel, none at >= 0.25, the pairs between not scored
+        touch = {k for k, g in gap.items() if g <= 0.01}
+        tp_t = len(called & touch)
+        fp_t = sum(1 for k in called if gap.get(k, np.inf) >= 0.25)
+        f1_t = 2 * tp_t / max(1, 2 * tp_t + fp_t + len(touch - called))
         print(f"{label} contacts: {len(truth)} true, {len(called)} called: P {tp / max(1, len(called)):.3f} "
               f"R {tp / max(1, len(truth)):.3f} F1 {f1:.3f}; F1 without 0 < gap < 1 {f1_res:.3f}; "
-              f"false at gap >= 1: {far}; called at 0 < gap < 1: {len(called & sub)} of {len(sub)}")
+              f"false at gap >= 1: {far}; called at 0 < gap < 1: {len(called & sub)} of {len(sub)}; "
+              f"F1 by the target's truth {f1_t:.3f}")
 
 
 if __name__ == "__main__":

@@ -81,6 +81,7 @@ TEST(AppScore, EqualsThePythonScorerOnThePour) {
   EXPECT_NEAR(double(j["contacts"]["f1"]), after(py, " F1"), 6e-4);
   EXPECT_NEAR(double(j["contacts"]["f1_resolved"]), after(py, "F1 without 0 < gap < 1"), 6e-4);
   EXPECT_EQ(j["contacts"]["false_far"], int(after(py, "false at gap >= 1:")));
+  EXPECT_NEAR(double(j["contacts"]["f1_target"]), after(py, "F1 by the target's truth"), 6e-4);
 }
 
 TEST(AppScore, BadInputNamesTheCulprit) {

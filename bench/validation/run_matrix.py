@@ -17,8 +17,10 @@ PSFs, correlation lengths, artefact amplitudes and FBP settings likewise), so th
 the other. `--quick` runs 6 scenes of the set (incl. one FBP scene).
 
 Columns: size_med / size_p95 the |fitted d − true d| of the particles whose d was fitted (`ct score`'s size_d_vox:
-spheres, hexapods with their own size); contact P / R / F1 as `ct score` reports them (all pairs: particle–particle, particle–wall and, when the floor
-was found, particle–floor; `f1_resolved` leaves out the truth pairs at 0 < gap < 1 voxel), the floor's alone (ct score's
+spheres, hexapods with their own size); contact P / R / F1 as `ct score` reports them (all pairs: particle–particle,
+particle–wall and, when the floor was found, particle–floor; `f1_resolved` leaves out the truth pairs at 0 < gap < 1
+voxel; `contact_f1_target` scores by the targets' truth: a contact at gap ≤ 0.01 voxel, none at ≥ 0.25, the pairs
+between not scored), the floor's alone (ct score's
 `floor_contacts`), and a breakdown computed here from the same files (pp_*, wall_*: found centres matched one-to-one to
 the true ones within d/2, nearest first; truth = the scene's pair gaps ≤ 0, as recomputed by the renderer).
 """
@@ -233,7 +235,7 @@ COLUMNS = ["set", "name", "seed", "kind", "n", "alpha", "d_vox", "d_spread", "co
            "cnr_measured", "noise_corr", "psf", "psf_sigma", "psf_measured", "psf_measured_sd", "artefacts", "fbp_views", "fbp_dose", "shape",
            "render_s", "recall", "precision", "false", "missed", "centre_med", "centre_p95", "orient_med",
            "orient_p95", "bend_med", "bend_p95", "size_med", "size_p95", "tube_found", "floor_found", "contact_true", "contact_p",
-           "contact_r", "contact_f1", "contact_f1_resolved", "contact_false_far", "floor_p", "floor_r", "floor_f1",
+           "contact_r", "contact_f1", "contact_f1_resolved", "contact_f1_target", "contact_false_far", "floor_p", "floor_r", "floor_f1",
            "pp_true", "pp_p_own", "pp_r_own", "pp_f1_own", "wall_true", "wall_p_own", "wall_r_own", "wall_f1_own",
            "floor_true", "floor_p_own", "floor_r_own", "floor_f1_own", "gap_n", "gap_err_med", "gap_z_med", "gap_in_2sd",
            "pairs_true", "pairs_sure", "pairs_possible", "pairs_called", "pairs_sure_false", "centre_z_med",
@@ -303,7 +305,8 @@ def one_scene(sc, set_name, args):
     if "contacts" in s:
         c = s["contacts"]
         row.update(contact_true=c["true"], contact_p=c["precision"], contact_r=c["recall"], contact_f1=c["f1"],
-                   contact_f1_resolved=c["f1_resolved"], contact_false_far=c["false_far"])
+                   contact_f1_resolved=c["f1_resolved"], contact_false_far=c["false_far"],
+                   contact_f1_target=c.get("f1_target", ""))
     if "floor_contacts" in s:
         c = s["floor_contacts"]
         row.update(floor_p=c["precision"], floor_r=c["recall"], floor_f1=c["f1"])
@@ -344,7 +347,7 @@ def write_outputs(rows, out):
                ("recall", "recall"), ("precision", "prec"), ("centre_med", "ctr med"), ("centre_p95", "ctr p95"),
                ("orient_med", "ori med°"), ("orient_p95", "ori p95°"), ("bend_med", "bend med°"),
                ("bend_p95", "bend p95°"), ("size_med", "d err med"), ("contact_p", "cP"), ("contact_r", "cR"), ("contact_f1", "cF1"),
-               ("contact_f1_resolved", "cF1 res"), ("pp_f1_own", "pp F1"), ("wall_r_own", "wall R"),
+               ("contact_f1_resolved", "cF1 res"), ("contact_f1_target", "cF1 tgt"), ("pp_f1_own", "pp F1"), ("wall_r_own", "wall R"),
                ("wall_f1_own", "wall F1"), ("floor_found", "floor?"), ("floor_f1", "floor F1"),
                ("wall_s", "ct s"), ("render_s", "render s"), ("error", "error")]
     with open(os.path.join(out, "matrix.md"), "w") as f:

@@ -88,6 +88,7 @@ AnalysisScore score_analysis(const synth::Scene& scene, const synth::Truth& trut
   // P / R / F1 over the pairs `in` selects
   auto score_pairs = [&](auto&& in) {
     ContactScore cs;
+    int tp_t = 0, fp_t = 0, fn_t = 0;
     for (const auto& [k, g] : gap) {
       if (!in(k)) continue;
       const bool is_contact = g <= 0, was_called = called.count(k) > 0;
@@ -98,12 +99,18 @@ AnalysisScore score_analysis(const synth::Scene& scene, const synth::Truth& trut
         ++cs.near_misses;
         cs.called_near_misses += was_called;
       }
+      // the targets' truth: a contact at gap ≤ kTargetContactGap, none at ≥ kTargetApartGap, between: not scored
+      const bool target_contact = g <= kTargetContactGap, target_apart = g >= kTargetApartGap;
+      tp_t += target_contact && was_called;
+      fn_t += target_contact && !was_called;
+      fp_t += target_apart && was_called;
     }
     for (const Key& k : called) {
       if (!in(k)) continue;
       ++cs.called;
       const auto it = gap.find(k);
       cs.false_far += it == gap.end() || it->second >= 1.0;
+      fp_t += it == gap.end();  // a call where the truth has no near pair at all
     }
     cs.fp = cs.called - cs.tp;
     auto f1 = [](int tp, int fp, int fn) { return 2 * tp + fp + fn > 0 ? 2.0 * tp / (2 * tp + fp + fn) : 1.0; };
@@ -111,6 +118,9 @@ AnalysisScore score_analysis(const synth::Scene& scene, const synth::Truth& trut
     cs.recall = cs.true_contacts ? double(cs.tp) / cs.true_contacts : 1.0;
     cs.f1 = f1(cs.tp, cs.fp, cs.fn);
     cs.f1_resolved = f1(cs.tp, cs.fp - cs.called_near_misses, cs.fn);
+    cs.precision_target = tp_t + fp_t ? double(tp_t) / (tp_t + fp_t) : 1.0;
+    cs.recall_target = tp_t + fn_t ? double(tp_t) / (tp_t + fn_t) : 1.0;
+    cs.f1_target = f1(tp_t, fp_t, fn_t);
     return cs;
   };
   s.contacts = score_pairs([](const Key&) { return true; });
@@ -299,10 +309,13 @@ std::string score_table(const AnalysisScore& s) {
   if (s.contacts) {
     const ContactScore& c = *s.contacts;
     t += fmt::format(
-        "contacts       true {}  called {}  P {:.3f}  R {:.3f}  F1 {:.3f} (target ≥ 0.98{})  F1 without the {} "
-        "pairs at 0 < gap < 1 vox: {:.3f}; called at gap ≥ 1 vox: {}\n",
-        c.true_contacts, c.called, c.precision, c.recall, c.f1, c.f1 >= 0.98 ? ": met" : ": NOT MET", c.near_misses,
-        c.f1_resolved, c.false_far);
+        "contacts       true {}  called {}  P {:.3f}  R {:.3f}  F1 {:.3f}  F1 without the {} pairs at 0 < gap < 1 "
+        "vox: {:.3f}; called at gap ≥ 1 vox: {}\n"
+        "               the target's truth (contact at gap ≤ {} vox, none at ≥ {}): P {:.3f}  R {:.3f}  F1 {:.3f} "
+        "(target ≥ 0.98{})\n",
+        c.true_contacts, c.called, c.precision, c.recall, c.f1, c.near_misses, c.f1_resolved, c.false_far,
+        kTargetContactGap, kTargetApartGap, c.precision_target, c.recall_target, c.f1_target,
+        c.f1_target >= 0.98 ? ": met" : ": NOT MET");
   }
   if (s.floor_contacts) {
     const ContactScore& c = *s.floor_contacts;
@@ -330,7 +343,9 @@ nlohmann::json score_json(const AnalysisScore& s) {
                           {"fn", c.fn},                     {"precision", c.precision},
                           {"recall", c.recall},             {"f1", c.f1},
                           {"f1_resolved", c.f1_resolved},   {"near_misses", c.near_misses},
-                          {"called_near_misses", c.called_near_misses}, {"false_far", c.false_far}};
+                          {"called_near_misses", c.called_near_misses}, {"false_far", c.false_far},
+                          {"precision_target", c.precision_target}, {"recall_target", c.recall_target},
+                          {"f1_target", c.f1_target}};
   };
   if (s.contacts) j["contacts"] = cj(*s.contacts);
   if (s.floor_contacts) j["floor_contacts"] = cj(*s.floor_contacts);

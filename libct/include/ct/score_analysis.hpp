@@ -11,10 +11,11 @@
 // floor was found — floor_measured; else the truth's floor contacts are left out, the floor not being measured):
 // a truth pair is a contact iff its smallest gap ≤ 0; a found contact is mapped to truth ids through the particle
 // match (a found particle without a match makes its contact false). P / R / F1 over every pair; "resolved" leaves
-// out the truth pairs at 0 < gap < 1 voxel (calls there are neither right nor wrong); false_far = calls at a true
-// gap ≥ 1 voxel (or no near truth pair at all). The floor's pairs alone are scored once more (floor_contacts).
+// out the truth pairs at 0 < gap < 1 voxel (calls there are neither right nor wrong); "target" takes the contact
+// targets' own truth: a contact at a gap ≤ 0.01 voxel, none at ≥ 0.25, the pairs between not scored; false_far =
+// calls at a true gap ≥ 1 voxel (or no near truth pair at all). The floor's pairs alone are scored once more (floor_contacts).
 // The targets quoted (score_table): centre median ≤ 0.2 / p95 ≤ 0.5 voxel, orientation ≤ 0.1° / 0.3°, bends ≤ 0.15° /
-// 0.4°, recall 100 %, no false particle, contact F1 ≥ 0.98. Sizes: |fitted d − true d| (voxels) of the particles
+// 0.4°, recall 100 %, no false particle, contact F1 ≥ 0.98 by the target's truth. Sizes: |fitted d − true d| (voxels) of the particles
 // whose d was fitted (spheres; hexapods with particles.csv's d_vox), no target.
 #pragma once
 #include <Eigen/Dense>
@@ -60,7 +61,11 @@ struct ContactScore {
   int near_misses = 0, called_near_misses = 0;  // truth pairs at 0 < gap < 1 voxel, and how many were called
   int false_far = 0;                            // called at a true gap ≥ 1 voxel (or no truth pair)
   double precision = 0, recall = 0, f1 = 0, f1_resolved = 0;
+  // by the targets' truth (a contact at a gap ≤ kTargetContactGap, none at ≥ kTargetApartGap, the pairs between
+  // not scored: neither a call nor a miss there counts)
+  double precision_target = 0, recall_target = 0, f1_target = 0;
 };
+inline constexpr double kTargetContactGap = 0.01, kTargetApartGap = 0.25;  // voxels (issue 14's targets)
 struct AnalysisScore {
   std::size_t n_true = 0, n_found = 0, matched = 0, missed = 0, spurious = 0, fragments = 0;
   bool spheres = false;
