@@ -369,6 +369,7 @@ TEST(Contacts, ModelGapSeparatesSubVoxelGapsTheBoxCannot) {
         EXPECT_EQ(C[0].level, -1);
         box_called_half += C[0].box_level > tc;
         o.max_model_gap_vox = std::numeric_limits<double>::infinity();
+        o.model_gap_sigmas = std::numeric_limits<double>::infinity();
         const auto Cbox = detect_contacts(grey.view(), bodies, kDvox, std::nullopt, o);
         EXPECT_EQ(Cbox[0].level, C[0].box_level);
       }
@@ -379,6 +380,19 @@ TEST(Contacts, ModelGapSeparatesSubVoxelGapsTheBoxCannot) {
   EXPECT_THROW(bad.validate(), ParameterError);
   bad.max_model_gap_vox = std::nan("");
   EXPECT_THROW(bad.validate(), ParameterError);
+  bad = ContactOptions{};
+  bad.model_gap_sigmas = -1;
+  EXPECT_THROW(bad.validate(), ParameterError);
+  bad = ContactOptions{};
+  bad.model_gap_bias_vox = std::nan("");
+  EXPECT_THROW(bad.validate(), ParameterError);
+  // the σ tolerance (3σ + 0.1 voxel by default) within the fixed one (0.3)
+  const ContactOptions o;
+  EXPECT_TRUE(o.model_gap_passes(0.2, 0.05));     // 0.2 ≤ 0.25
+  EXPECT_FALSE(o.model_gap_passes(0.26, 0.047));  // 0.26 > 0.241: a pair 0.26 voxel apart, fitted at CNR 8
+  EXPECT_TRUE(o.model_gap_passes(0.26, std::nan("")));  // σ unknown: the fixed tolerance alone
+  EXPECT_FALSE(o.model_gap_passes(0.31, 1.0));    // beyond the fixed tolerance whatever the σ
+  EXPECT_TRUE(o.model_gap_passes(-2.0, 0.01));    // overlapping
 }
 
 // The merge level is the plain binarize-and-label verdict at every threshold; 6-connectivity never joins more
@@ -793,7 +807,7 @@ TEST(Contacts, PouredPackingAgainstItsTruth) {
   const synth::RenderParams rp;  // the default levels, as data-synthetic renders
   const std::int64_t tc = contrast_threshold(rp.background_level, rp.particle_level);
   const std::int64_t median = otsu_threshold(grey.view());
-  int tp = 0, fn = 0, fp_far = 0, fp_near = 0, near_median = 0;
+  int tp = 0, fn = 0, fp_far = 0, fp_near = 0, near_median = 0, near_contrast = 0;
   for (const auto& k : truth.pairs) {
     const bool wall = k.b < 0;
     if (k.b == synth::kFloorId) continue;
@@ -809,12 +823,16 @@ TEST(Contacts, PouredPackingAgainstItsTruth) {
       (k.gap_vox >= 1.0 ? fp_far : fp_near)++;
       if (k.gap_vox >= 1.0) std::printf("false %ld-%ld gap %.3f\n", long(k.a), long(k.b), k.gap_vox);
     }
-    if (it != contacts.end() && k.gap_vox > 0 && k.gap_vox < 1.0) near_median += it->holds(median);
+    if (it != contacts.end() && k.gap_vox > 0 && k.gap_vox < 1.0) {  // the box test alone at either threshold
+      near_median += it->box_level > median;
+      near_contrast += it->box_level > tc;
+    }
   }
-  std::printf("pour-a3.3: %d true contacts found, %d missed; false: %d at gap >= 1, %d at 0 < gap < 1 (%d at the "
-              "median, Otsu %ld)\n",
-              tp, fn, fp_far, fp_near, near_median, long(median));
-  EXPECT_GT(near_median, fp_near);  // the median calls more of the sub-voxel near misses contacts
+  std::printf("pour-a3.3: %d true contacts found, %d missed; false: %d at gap >= 1, %d at 0 < gap < 1 (the box "
+              "test alone: %d at the contrast threshold, %d at the median, Otsu %ld)\n",
+              tp, fn, fp_far, fp_near, near_contrast, near_median, long(median));
+  EXPECT_GT(near_median, near_contrast);  // the median calls more of the sub-voxel near misses contacts
+  EXPECT_LE(fp_near, near_contrast);      // and the model gap removes some of those the contrast threshold calls
   EXPECT_GE(tp, 75);
   EXPECT_EQ(fn, 0);
   EXPECT_EQ(fp_far, 0);

@@ -172,6 +172,12 @@ void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a) {
   cmd.add_option("--contact-max-gap-vox", a.contact_max_gap_vox,
                   "a contact also needs the fitted poses' gap to be at most this (voxels; inf: the box test alone)")
       ->capture_default_str()->group("Contacts");
+  cmd.add_option("--contact-gap-sigmas", a.contact_gap_sigmas,
+                  "... and at most this many of its σ plus --contact-gap-bias-vox (inf: the fixed tolerance alone)")
+      ->capture_default_str()->group("Contacts");
+  cmd.add_option("--contact-gap-bias-vox", a.contact_gap_bias_vox,
+                  "the model gap's allowance for an offset of the touching pairs' gaps (a PSF the fits do not assume)")
+      ->capture_default_str()->group("Contacts");
   cmd.add_flag("--no-analyses", a.no_analyses, "no rigid cluster, Z, profile or fabric (no clusters.csv, profile.csv)")
       ->group("Analyses");
   cmd.add_flag("--pictures", a.pictures,
@@ -220,6 +226,8 @@ AnalyzeParams AnalyzeArgs::params() const {
   p.contact.local.box_d = contact_box_d;
   p.contact_fraction = contact_fraction;
   p.contact.max_model_gap_vox = contact_max_gap_vox;
+  p.contact.model_gap_sigmas = contact_gap_sigmas;
+  p.contact.model_gap_bias_vox = contact_gap_bias_vox;
   p.analyses = !no_analyses;
   p.edge_width = !no_edge_width;
   p.analysis.shear_plane_z_vox = shear_plane_z_vox;

@@ -65,8 +65,9 @@ struct AnalyzeArgs {
   double fragmented_core_fraction = AnalyzeParams{}.fragmented_core_fraction;
   double polydisperse_erosion_fraction = AnalyzeParams{}.polydisperse_erosion_fraction;
   int sphere_passes = AnalyzeParams{}.sphere_passes;
-  double psf_sigma_vox = 1.0, multi_ratio = 1.5, contact_box_d = 0.6, contact_fraction = kContactFraction,
-         contact_max_gap_vox = ContactOptions{}.max_model_gap_vox;
+  double psf_sigma_vox = 1.0, multi_ratio = 1.5, contact_box_d = 0.6, contact_fraction = AnalyzeParams{}.contact_fraction,
+         contact_max_gap_vox = ContactOptions{}.max_model_gap_vox, contact_gap_sigmas = ContactOptions{}.model_gap_sigmas,
+         contact_gap_bias_vox = ContactOptions{}.model_gap_bias_vox;
   AnalyzeParams params() const;  // validated (ParameterError naming the parameter)
 };
 void add_analyze_options(CLI::App& cmd, AnalyzeArgs& a);

@@ -637,6 +637,9 @@ bool test_contact_at(VolumeView<const std::uint16_t> grey, std::span<const Conta
 void ContactOptions::validate() const {
   search.validate();
   local.validate();
+  if (!(model_gap_sigmas >= 0) || std::isnan(model_gap_bias_vox))
+    throw ParameterError(fmt::format("contact model_gap_sigmas = {} must be ≥ 0 (+inf: none) and model_gap_bias_vox = "
+                                     "{} a number", model_gap_sigmas, model_gap_bias_vox));
   if (!(max_model_gap_vox >= 0))
     throw ParameterError(fmt::format("contact max_model_gap_vox = {} must be ≥ 0 (+inf: no model gap test)",
                                      max_model_gap_vox));
@@ -688,7 +691,7 @@ void test_range(VolumeView<const std::uint16_t> grey, std::span<const ContactBod
     const auto nb = contact_neighbours(bodies, cand[i], d_vox, opt.local);
     out[i].box_level = merge_level(grey, bodies, cand[i], nb, d_vox, opt.local, tube, floor).level;
     out[i].image_level = out[i].box_level;
-    out[i].level = cand[i].gap_vox <= opt.max_model_gap_vox ? out[i].image_level : -1;
+    out[i].level = opt.model_gap_passes(cand[i].gap_vox, cand[i].gap_sd_vox) ? out[i].image_level : -1;
     if (opt.global_mode) {
       // The global mode's region may reach farther than the local box: its own neighbour list.
       LocalTestOptions wide = opt.local;

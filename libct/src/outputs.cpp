@@ -224,6 +224,10 @@ nlohmann::json write_scan_outputs(const std::filesystem::path& dir, const Analys
                      {"max_model_gap_vox", std::isfinite(p.contact.max_model_gap_vox)
                                                ? nlohmann::json(p.contact.max_model_gap_vox)
                                                : nlohmann::json("inf")},
+                     {"model_gap_sigmas", std::isfinite(p.contact.model_gap_sigmas)
+                                              ? nlohmann::json(p.contact.model_gap_sigmas)
+                                              : nlohmann::json("inf")},
+                     {"model_gap_bias_vox", p.contact.model_gap_bias_vox},
                      {"max_rule", c.range.rule},
                      {"thresholds", t}};
     auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };

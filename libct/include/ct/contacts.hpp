@@ -71,8 +71,9 @@
 //    max_unowned_vox) of each other, their boxes grown by r + max_unowned_vox) counts, i.e. "a and b touch in the
 //    binarized volume labelled by the particles" — the usual global approach, shown side by side (same `smooth`
 //    option; bench_contacts runs it on the raw grey).
-//    Model gap (max_model_gap_vox, default 0.3 voxel): the verdict also needs gap_vox, the gap between the bodies'
-//    capsules (from the fitted poses), to be at most this — level = box_level when it is, −1 otherwise. The box test
+//    Model gap (max_model_gap_vox, default 0.3 voxel, and model_gap_sigmas × gap_sd_vox + model_gap_bias_vox): the
+//    verdict also needs gap_vox, the gap between the bodies' capsules (from the fitted poses), to be at most both —
+//    level = box_level when it is, −1 otherwise. The box test
 //    cannot tell a sub-voxel gap from a contact (smoothed merge levels at blur 0.5–1.5: touching 0.85–0.96, gap 0.25
 //    0.80–0.91, gap 0.5 0.75–0.84 of the contrast), the fitted poses can: on data-synthetic pour-a3.3 the gaps from
 //    ct::analyze's poses are within 0.009 / 0.042 / 0.097 voxel (median / p95 / max) of the truth's. The model is the
@@ -255,6 +256,21 @@ struct ContactOptions {
   bool walls = true;          // with a tube: particle–wall candidates too; with a floor: particle–floor ones
   bool global_mode = false;   // also compute global_level
   double max_model_gap_vox = 0.3;  // the fitted poses' gap must not exceed this (+inf: the box test alone)
+  // ... nor model_gap_sigmas × its σ (gap_sd_vox) + model_gap_bias_vox, when the σ is known (+inf sigmas: the fixed
+  // tolerance alone). Touching pairs' model gaps scatter by their σ (0.05 voxel at a CNR of 8) about an offset that a
+  // PSF the fits do not assume moves (+0.08 voxel at t24's Lorentzian σ 0.6), so a fixed 0.3 calls pairs 0.26 voxel
+  // apart at 4σ. Chosen on the validation matrix's tuning set with contact_fraction (AnalyzeParams) 0.70: F1 by the
+  // targets' truth (contact ≤ 0.01 voxel, none ≥ 0.25) ≥ 0.98 on all 16 of its scenes at a CNR ≥ 5 (15 at 0.3 and
+  // 0.75: t1, t9, t10, t17 called pairs 0.26 voxel apart, t24 missed 12 touching ones), ≥ 0.9 on its 9 at CNR 2.5–4
+  // (8); neighbouring values (0.68–0.72, 2.5–4σ, 0.05–0.1) within 0.01 of it.
+  double model_gap_sigmas = 3.0;
+  double model_gap_bias_vox = 0.1;
+  // Whether a candidate's model gap (gap_vox, with its σ gap_sd_vox: NaN unknown) passes the two tolerances.
+  bool model_gap_passes(double gap_vox, double gap_sd_vox) const {
+    if (!(gap_vox <= max_model_gap_vox)) return false;
+    if (std::isinf(model_gap_sigmas) || !(gap_sd_vox >= 0)) return true;
+    return gap_vox <= model_gap_sigmas * gap_sd_vox + model_gap_bias_vox;
+  }
   // The model's own error in placing a body's surface (voxels), beyond its fit's statistical covariance, added in
   // quadrature to each body of a gap's σ (ct::analyze adds its square to every body's radius_var_vox2). Chosen on the
   // validation matrix's tuning set (bench/validation/gap_calibration.py): its hexapod contacts' gap errors over σ
@@ -301,7 +317,11 @@ ThresholdRange contact_threshold_range(std::span<const Contact> contacts, std::s
 // the 1-voxel levels up to 0.85 (the maximin path picks the noise). Gaps below 1 voxel are not resolved: 0.5 voxel
 // gives 0.74–0.80. The levels: the scan's (e.g. the medians of the template matcher's fitted background and
 // particle levels). ParameterError unless particle > background and 0 < fraction < 1.
+// The pipeline's default is 0.70 (kContactFractionScan): chosen on the validation matrix with the model gap's σ
+// tolerance (ContactOptions::model_gap_sigmas), which rejects the sub-voxel gaps the lower line lets through; under a
+// PSF the fits do not assume the touching pairs' levels reach down to 0.70 (t24: 0.70–0.86, 12 of 62 below 0.75).
 inline constexpr double kContactFraction = 0.75;
+inline constexpr double kContactFractionScan = 0.70;
 std::int64_t contrast_threshold(double background, double particle, double fraction = kContactFraction);
 
 // Container contacts on the container's own contrast. The merge level of a particle–container pair cannot exceed

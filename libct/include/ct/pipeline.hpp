@@ -235,7 +235,7 @@ struct AnalyzeParams {
   bool skeletons = false;           // hexapods: keep each particle's skeleton for the outputs (skeleton_vox)
   bool contacts = true;             // the local-threshold contact test (one more pass over the input)
   ContactOptions contact{};
-  double contact_fraction = kContactFraction;  // the contrast threshold of the primary verdict (fraction of Δ)
+  double contact_fraction = kContactFractionScan;  // the contrast threshold of the primary verdict (fraction of Δ)
   bool analyses = true;             // rigid cluster, Z, profile, fabric (needs the bends; Z and fabric the contacts)
   bool edge_width = true;           // measure the scan's edge width on the fitted particles (edge_profile.hpp)
   ScanAnalysesParams analysis{};
