@@ -102,6 +102,14 @@ TEST(Batch, EveryParameterChangesTheRecord) {
   EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.segment.min_component_voxels = 5; }));
   EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.contact.max_model_gap_vox = INFINITY; }));
   EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.analysis.shear_plane_z_vox = 10.0; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.particle_size = ParticleSize::nominal; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.size_spread_ratio = 0.9; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.contact.model_gap_sigmas = INFINITY; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.contact.model_gap_bias_vox = 0.2; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.reseed_multi_pieces = false; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.fragmented_core_fraction = 0.1; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.polydisperse_erosion_fraction = 0.2; }));
+  EXPECT_TRUE(differs([](AnalyzeParams& q, io::OpenOptions&) { q.polydisperse_p10_ratio = 0.9; }));
   EXPECT_TRUE(differs([](AnalyzeParams&, io::OpenOptions& oo) { oo.spacing = Spacing::isotropic(0.25); }));
   EXPECT_TRUE(differs([](AnalyzeParams&, io::OpenOptions& oo) { oo.header_bytes = 8; }));
   // report.json's "parameters" hold the same segmentation record (one serialisation of SegmentParams)

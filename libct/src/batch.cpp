@@ -157,6 +157,12 @@ nlohmann::json analyze_parameters_json(const AnalyzeParams& p, const io::OpenOpt
   j["psf_sigma_vox"] = num(p.match.psf_sigma_vox);
   j["bends"] = p.bends;
   j["arm_points"] = std::string(arm_points_name(p.arm_points));
+  j["particle_size"] = std::string(particle_size_name(p.particle_size));
+  j["size_spread_ratio"] = num(p.size_spread_ratio);
+  j["reseed_multi_pieces"] = p.reseed_multi_pieces;
+  j["fragmented_core_fraction"] = num(p.fragmented_core_fraction);
+  j["polydisperse_erosion_fraction"] = num(p.polydisperse_erosion_fraction);
+  j["polydisperse_p10_ratio"] = num(p.polydisperse_p10_ratio);
   j["refine_with_neighbours"] = p.refine_with_neighbours;
   j["sphere_passes"] = p.sphere_passes;
   j["missed_spheres"] = p.missed_spheres;
@@ -166,6 +172,8 @@ nlohmann::json analyze_parameters_json(const AnalyzeParams& p, const io::OpenOpt
   j["contact_box_d"] = num(p.contact.local.box_d);
   j["contact_fraction"] = num(p.contact_fraction);
   j["contact_max_model_gap_vox"] = num(p.contact.max_model_gap_vox);
+  j["contact_model_gap_sigmas"] = num(p.contact.model_gap_sigmas);
+  j["contact_model_gap_bias_vox"] = num(p.contact.model_gap_bias_vox);
   j["analyses"] = p.analyses;
   j["edge_width"] = p.edge_width;
   j["shear_plane_z_vox"] = opt(p.analysis.shear_plane_z_vox);
