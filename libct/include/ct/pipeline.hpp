@@ -213,8 +213,9 @@ struct AnalyzeParams {
   // from the core around it, the template match from there); candidates flagged junction_seed. Only with the arms
   // fitted in the second pass (ArmPoints::cylinder, the default) or no bends.
   bool reseed_multi_pieces = true;
-  // Hexapods of several sizes: with ParticleSize::automatic each particle's d and L are fitted in the first pass
-  // (after its pose), and used — refitted in the second pass with the neighbours at theirs — when the fitted d or L
+  // Hexapods of several sizes: with ParticleSize::automatic the d and L of about 24 particles and of every failed
+  // match are fitted in the first pass (after the pose; every particle's when no second pass refits them), and each
+  // particle's own size is used — refitted in the second pass with the neighbours at theirs — when the fitted d or L
   // of at least 5 particles have their 10th percentile below size_spread_ratio × their median, their 90th above
   // the median / that ratio, or their median off the nominal by more than 1 − that ratio (and in each case by more
   // than 3 × the fits' median σ); the report says which (stage "particle size"). Contacts between polydisperse
